@@ -1,0 +1,5 @@
+foreach(dir common capture tracking stamping depth detection link)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()

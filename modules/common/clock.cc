@@ -1,0 +1,79 @@
+#include "modules/common/clock.h"
+
+#include <chrono>
+
+namespace touchdown {
+namespace {
+int64_t SteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+}  // namespace
+
+WallClock::WallClock(Timestamp epoch) : epoch_(epoch), start_ns_(SteadyNs()) {}
+
+Timestamp WallClock::Now() const { return Timestamp{epoch_.ns + (SteadyNs() - start_ns_)}; }
+
+bool WallClock::SleepUntil(Timestamp t) {
+  std::unique_lock lock(mutex_);
+  while (!shutdown_) {
+    const int64_t remaining = t.ns - Now().ns;
+    if (remaining <= 0) return true;
+    cv_.wait_for(lock, std::chrono::nanoseconds(remaining));
+  }
+  return false;
+}
+
+void WallClock::Shutdown() {
+  {
+    std::lock_guard lock(mutex_);
+    shutdown_ = true;
+  }
+  cv_.notify_all();
+}
+
+SimulatedClock::SimulatedClock(Timestamp start, bool free_running)
+    : now_(start), free_running_(free_running) {}
+
+Timestamp SimulatedClock::Now() const {
+  std::lock_guard lock(mutex_);
+  return now_;
+}
+
+bool SimulatedClock::SleepUntil(Timestamp t) {
+  std::unique_lock lock(mutex_);
+  if (free_running_ && !shutdown_) {
+    if (t > now_) now_ = t;
+    cv_.notify_all();
+    return true;
+  }
+  cv_.wait(lock, [&] { return shutdown_ || now_ >= t; });
+  return !shutdown_;
+}
+
+void SimulatedClock::Shutdown() {
+  {
+    std::lock_guard lock(mutex_);
+    shutdown_ = true;
+  }
+  cv_.notify_all();
+}
+
+void SimulatedClock::Set(Timestamp t) {
+  {
+    std::lock_guard lock(mutex_);
+    if (t > now_) now_ = t;
+  }
+  cv_.notify_all();
+}
+
+void SimulatedClock::Advance(double dt_s) {
+  {
+    std::lock_guard lock(mutex_);
+    if (dt_s > 0) now_ = now_ + dt_s;
+  }
+  cv_.notify_all();
+}
+
+}  // namespace touchdown

@@ -1,0 +1,58 @@
+#pragma once
+// Status and StatusOr<T>: how bad config and bad input are reported. A Status
+// carries a message that names the thing that is wrong (file, key, value).
+
+#include <optional>
+#include <string>
+#include <utility>
+#include <variant>
+
+namespace touchdown {
+
+class [[nodiscard]] Status {
+ public:
+  Status() = default;  // OK
+  static Status Ok() { return Status(); }
+  static Status Error(std::string message) { return Status(std::move(message), false); }
+
+  bool ok() const { return ok_; }
+  const std::string& message() const { return message_; }
+  // Prefixes the message with context ("camera.yaml: " + message).
+  Status WithContext(const std::string& context) const {
+    return ok_ ? *this : Error(context + ": " + message_);
+  }
+
+ private:
+  Status(std::string message, bool ok) : ok_(ok), message_(std::move(message)) {}
+  bool ok_ = true;
+  std::string message_;
+};
+
+template <typename T>
+class [[nodiscard]] StatusOr {
+ public:
+  StatusOr(T value) : value_(std::move(value)) {}  // NOLINT(runtime/explicit)
+  StatusOr(Status status) : value_(std::move(status)) {  // NOLINT(runtime/explicit)
+    if (std::get<Status>(value_).ok()) value_ = Status::Error("StatusOr built from an OK status");
+  }
+  bool ok() const { return std::holds_alternative<T>(value_); }
+  Status status() const { return ok() ? Status::Ok() : std::get<Status>(value_); }
+  const T& value() const& { return std::get<T>(value_); }
+  T& value() & { return std::get<T>(value_); }
+  T&& value() && { return std::get<T>(std::move(value_)); }
+  const T& operator*() const& { return value(); }
+  T& operator*() & { return value(); }
+  const T* operator->() const { return &value(); }
+  T* operator->() { return &value(); }
+
+ private:
+  std::variant<T, Status> value_;
+};
+
+}  // namespace touchdown
+
+#define TD_RETURN_IF_ERROR(expr)            \
+  do {                                      \
+    ::touchdown::Status td_status_ = (expr); \
+    if (!td_status_.ok()) return td_status_; \
+  } while (0)
