@@ -1,0 +1,75 @@
+#include "sim/gpsins.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "sim/noise.h"
+
+namespace touchdown::sim {
+
+Status GpsInsOptions::Validate() const {
+  std::ostringstream e;
+  if (!(rate_hz > 0 && rate_hz <= 1000)) e << "gpsins.rate_hz must be in (0, 1000], got " << rate_hz;
+  else if (!(position_sigma_m >= 0 && position_sigma_m <= 1000)) e << "gpsins.position_sigma_m must be in [0, 1000], got " << position_sigma_m;
+  else if (!(attitude_quat_sigma >= 0 && attitude_quat_sigma <= 0.5)) e << "gpsins.attitude_quat_sigma must be in [0, 0.5], got " << attitude_quat_sigma;
+  else if (!position_bias_m.allFinite()) e << "gpsins.position_bias_m must be finite";
+  else if (!attitude_bias_rad.allFinite()) e << "gpsins.attitude_bias_rad must be finite";
+  else if (!(velocity_sigma_mps >= 0 && velocity_sigma_mps <= 100)) e << "gpsins.velocity_sigma_mps must be in [0, 100], got " << velocity_sigma_mps;
+  else if (!(std::abs(latency_s) <= 10)) e << "gpsins.latency_s must be in [-10, 10], got " << latency_s;
+  else if (!(jitter_s >= 0 && jitter_s <= 1)) e << "gpsins.jitter_s must be in [0, 1], got " << jitter_s;
+  else if (!(dropout_rate_hz >= 0 && dropout_rate_hz <= 10)) e << "gpsins.dropout_rate_hz must be in [0, 10], got " << dropout_rate_hz;
+  else if (!(dropout_duration_s >= 0 && dropout_duration_s <= 3600)) e << "gpsins.dropout_duration_s must be in [0, 3600], got " << dropout_duration_s;
+  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+GpsInsSample TrueGpsIns(const Trajectory& trajectory, const LocalFrame& frame, double t) {
+  const BodyState st = trajectory.At(t);
+  GpsInsSample s;
+  s.timestamp = Timestamp::FromSeconds(t);
+  s.position = frame.ToGeodetic(st.position);
+  s.roll_rad = st.roll;
+  s.pitch_rad = st.pitch;
+  s.yaw_rad = st.yaw;
+  s.vel_ned_mps = Eigen::Vector3d(st.velocity.y(), st.velocity.x(), -st.velocity.z());
+  return s;
+}
+
+std::vector<GpsInsSample> SimulateGpsIns(const Trajectory& trajectory, const LocalFrame& frame,
+                                         const GpsInsOptions& o, double t0, double t1, uint64_t seed) {
+  std::mt19937_64 rng(Hash64(seed * 7919 + 11));
+  std::normal_distribution<double> n01(0, 1);
+  std::uniform_real_distribution<double> u01(0, 1);
+  std::vector<GpsInsSample> out;
+  const double dt = 1.0 / o.rate_hz;
+  double dropout_until = -1e300;
+  for (int64_t k = 0;; ++k) {
+    const double t = t0 + k * dt;
+    if (t > t1 + 1e-9) break;
+    if (o.dropout_rate_hz > 0 && t >= dropout_until && u01(rng) < o.dropout_rate_hz * dt) {
+      dropout_until = t + o.dropout_duration_s;
+    }
+    if (t < dropout_until) continue;
+    const BodyState st = trajectory.At(t);
+    GpsInsSample s;
+    s.timestamp = Timestamp::FromSeconds(t + o.latency_s + o.jitter_s * n01(rng));
+    const Eigen::Vector3d noise(n01(rng), n01(rng), n01(rng));
+    s.position = frame.ToGeodetic(st.position + o.position_bias_m + o.position_sigma_m * noise);
+    // Seed ch. 5: a quaternion with mean [1 0 0 0] and per-component sigma
+    // multiplied onto the attitude.
+    const double sq = o.attitude_quat_sigma;
+    const Eigen::Quaterniond qn(1 + sq * n01(rng), sq * n01(rng), sq * n01(rng), sq * n01(rng));
+    const Eigen::Matrix3d ned_from_body =
+        qn.normalized().toRotationMatrix() *
+        NedFromBody(st.roll + o.attitude_bias_rad.x(), st.pitch + o.attitude_bias_rad.y(), st.yaw + o.attitude_bias_rad.z());
+    RollPitchYawFromNedFromBody(ned_from_body, &s.roll_rad, &s.pitch_rad, &s.yaw_rad);
+    s.vel_ned_mps = Eigen::Vector3d(st.velocity.y(), st.velocity.x(), -st.velocity.z()) +
+                    o.velocity_sigma_mps * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+    out.push_back(s);
+  }
+  std::stable_sort(out.begin(), out.end(), [](const GpsInsSample& a, const GpsInsSample& b) { return a.timestamp < b.timestamp; });
+  return out;
+}
+
+}  // namespace touchdown::sim
