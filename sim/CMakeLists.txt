@@ -1,7 +1,7 @@
 touchdown_library(td_sim
   SOURCES georaster.cc geotiff.cc gpsins.cc grid.cc noise.cc raycaster.cc renderer.cc
           safe_mask.cc trajectory.cc world.cc
-  DEPS td_common GDAL::GDAL opencv_core)
+  DEPS td_common td_capture GDAL::GDAL opencv_core)
 
 touchdown_test(td_sim_test
   SOURCES raycaster_test.cc renderer_test.cc world_test.cc gpsins_test.cc safe_mask_test.cc

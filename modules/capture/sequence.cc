@@ -1,0 +1,392 @@
+#include "modules/capture/sequence.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+#include <sstream>
+
+namespace touchdown {
+namespace fs = std::filesystem;
+namespace {
+
+std::string Fmt(const char* fmt, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), fmt, v);
+  return buf;
+}
+
+StatusOr<std::vector<double>> Numbers(const YAML::Node& node, size_t count, const std::string& what) {
+  if (!node || !node.IsSequence() || node.size() != count) {
+    return Status::Error(what + " must be a list of " + std::to_string(count) + " numbers");
+  }
+  std::vector<double> v;
+  for (const auto& n : node) {
+    try {
+      v.push_back(n.as<double>());
+    } catch (const YAML::Exception&) {
+      return Status::Error(what + " has a non-numeric entry");
+    }
+    if (!std::isfinite(v.back())) return Status::Error(what + " has a non-finite entry");
+  }
+  return v;
+}
+
+// Splits a CSV line; returns false if a field is not a finite number.
+bool ParseDoubles(const std::string& line, std::vector<double>* out) {
+  out->clear();
+  std::stringstream ss(line);
+  std::string field;
+  while (std::getline(ss, field, ',')) {
+    char* end = nullptr;
+    const double v = std::strtod(field.c_str(), &end);
+    if (end == field.c_str() || !std::isfinite(v)) return false;
+    while (*end == ' ' || *end == '\r') ++end;
+    if (*end != '\0') return false;
+    out->push_back(v);
+  }
+  return true;
+}
+
+const char kGpsInsHeader[] = "timestamp_s,lat_deg,lon_deg,height_m,roll_rad,pitch_rad,yaw_rad,vn_mps,ve_mps,vd_mps";
+const char kFramesHeader[] = "index,timestamp_s,file";
+
+std::string Trim(std::string s) {
+  while (!s.empty() && (s.back() == '\r' || s.back() == ' ')) s.pop_back();
+  return s;
+}
+
+}  // namespace
+
+Status WriteCameraYaml(const std::string& path, const SequenceCamera& c) {
+  YAML::Emitter e;
+  e << YAML::BeginMap;
+  e << YAML::Key << "width" << YAML::Value << c.camera.width();
+  e << YAML::Key << "height" << YAML::Value << c.camera.height();
+  e << YAML::Key << "K" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) e << c.camera.K()(r, k);
+  e << YAML::EndSeq;
+  const Distortion& d = c.camera.distortion();
+  e << YAML::Key << "distortion" << YAML::Value << YAML::Flow << YAML::BeginSeq << d.k1 << d.k2 << d.p1 << d.p2
+    << d.k3 << YAML::EndSeq;
+  e << YAML::Key << "cam_from_body" << YAML::Value << YAML::BeginMap;
+  e << YAML::Key << "R" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) e << c.cam_from_body.R(r, k);
+  e << YAML::EndSeq;
+  e << YAML::Key << "t" << YAML::Value << YAML::Flow << YAML::BeginSeq << c.cam_from_body.t.x()
+    << c.cam_from_body.t.y() << c.cam_from_body.t.z() << YAML::EndSeq;
+  e << YAML::EndMap << YAML::EndMap;
+  std::ofstream out(path);
+  out << e.c_str() << "\n";
+  out.close();
+  return out ? Status::Ok() : Status::Error(path + ": cannot write");
+}
+
+StatusOr<SequenceCamera> ReadCameraYaml(const std::string& path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::Exception& ex) {
+    return Status::Error(path + ": " + ex.what());
+  }
+  if (!root.IsMap()) return Status::Error(path + ": not a YAML map");
+  int w = 0, h = 0;
+  try {
+    w = root["width"].as<int>();
+    h = root["height"].as<int>();
+  } catch (const YAML::Exception&) {
+    return Status::Error(path + ": width and height must be integers");
+  }
+  auto K = Numbers(root["K"], 9, path + ": K");
+  if (!K.ok()) return K.status();
+  auto d = Numbers(root["distortion"], 5, path + ": distortion");
+  if (!d.ok()) return d.status();
+  const YAML::Node cfb = root["cam_from_body"];
+  if (!cfb || !cfb.IsMap()) return Status::Error(path + ": cam_from_body must be a map with R and t");
+  auto R = Numbers(cfb["R"], 9, path + ": cam_from_body.R");
+  if (!R.ok()) return R.status();
+  auto t = Numbers(cfb["t"], 3, path + ": cam_from_body.t");
+  if (!t.ok()) return t.status();
+  SequenceCamera c;
+  Eigen::Matrix3d Km, Rm;
+  for (int k = 0; k < 9; ++k) {
+    Km(k / 3, k % 3) = (*K)[k];
+    Rm(k / 3, k % 3) = (*R)[k];
+  }
+  c.camera = PinholeCamera(w, h, Km, Distortion{(*d)[0], (*d)[1], (*d)[2], (*d)[3], (*d)[4]});
+  TD_RETURN_IF_ERROR(c.camera.Validate().WithContext(path));
+  if ((Rm.transpose() * Rm - Eigen::Matrix3d::Identity()).norm() > 1e-6 || Rm.determinant() < 0) {
+    return Status::Error(path + ": cam_from_body.R is not a rotation matrix");
+  }
+  c.cam_from_body = Rigid3d(Rm, Eigen::Vector3d((*t)[0], (*t)[1], (*t)[2]));
+  return c;
+}
+
+Status WriteGpsInsCsv(const std::string& path, const std::vector<GpsInsSample>& samples) {
+  std::ofstream out(path);
+  out << kGpsInsHeader << "\n";
+  for (const auto& s : samples) {
+    out << Fmt("%.9f", s.timestamp.seconds()) << "," << Fmt("%.10f", s.position.lat_deg) << ","
+        << Fmt("%.10f", s.position.lon_deg) << "," << Fmt("%.4f", s.position.height_m) << ","
+        << Fmt("%.9f", s.roll_rad) << "," << Fmt("%.9f", s.pitch_rad) << "," << Fmt("%.9f", s.yaw_rad) << ","
+        << Fmt("%.5f", s.vel_ned_mps.x()) << "," << Fmt("%.5f", s.vel_ned_mps.y()) << ","
+        << Fmt("%.5f", s.vel_ned_mps.z()) << "\n";
+  }
+  out.close();
+  return out ? Status::Ok() : Status::Error(path + ": cannot write");
+}
+
+StatusOr<std::vector<GpsInsSample>> ReadGpsInsCsv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return Status::Error(path + ": cannot open");
+  std::string line;
+  if (!std::getline(in, line) || Trim(line) != kGpsInsHeader) {
+    return Status::Error(path + ": line 1: header must be '" + std::string(kGpsInsHeader) + "'");
+  }
+  std::vector<GpsInsSample> out;
+  std::vector<double> v;
+  for (int ln = 2; std::getline(in, line); ++ln) {
+    if (Trim(line).empty()) continue;
+    if (!ParseDoubles(line, &v) || v.size() != 10) {
+      return Status::Error(path + ": line " + std::to_string(ln) + ": expected 10 finite numbers");
+    }
+    GpsInsSample s;
+    s.timestamp = Timestamp::FromSeconds(v[0]);
+    s.position = {v[1], v[2], v[3]};
+    TD_RETURN_IF_ERROR(ValidateGeodetic(s.position, "position").WithContext(path + ": line " + std::to_string(ln)));
+    s.roll_rad = v[4];
+    s.pitch_rad = v[5];
+    s.yaw_rad = v[6];
+    s.vel_ned_mps = {v[7], v[8], v[9]};
+    out.push_back(s);
+  }
+  return out;
+}
+
+Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses) {
+  std::ofstream out(path);
+  for (const auto& p : poses) {
+    const Eigen::Quaterniond q = p.world_from_cam.quaternion();
+    out << Fmt("%.9f", p.timestamp.seconds()) << " " << Fmt("%.6f", p.world_from_cam.t.x()) << " "
+        << Fmt("%.6f", p.world_from_cam.t.y()) << " " << Fmt("%.6f", p.world_from_cam.t.z()) << " "
+        << Fmt("%.12f", q.x()) << " " << Fmt("%.12f", q.y()) << " " << Fmt("%.12f", q.z()) << " "
+        << Fmt("%.12f", q.w()) << "\n";
+  }
+  out.close();
+  return out ? Status::Ok() : Status::Error(path + ": cannot write");
+}
+
+StatusOr<std::vector<StampedPose>> ReadTum(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return Status::Error(path + ": cannot open");
+  std::vector<StampedPose> out;
+  std::string line;
+  for (int ln = 1; std::getline(in, line); ++ln) {
+    if (Trim(line).empty() || line[0] == '#') continue;
+    std::istringstream ss(line);
+    double v[8];
+    for (double& x : v) ss >> x;
+    if (!ss || !std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); })) {
+      return Status::Error(path + ": line " + std::to_string(ln) + ": expected 8 finite numbers 't tx ty tz qx qy qz qw'");
+    }
+    const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
+    if (std::abs(q.norm() - 1.0) > 1e-3) {
+      return Status::Error(path + ": line " + std::to_string(ln) + ": quaternion is not unit length");
+    }
+    out.push_back({Timestamp::FromSeconds(v[0]), Rigid3d::FromQuaternion(q, {v[1], v[2], v[3]})});
+  }
+  return out;
+}
+
+StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
+  SequenceReader r;
+  r.dir_ = dir;
+  if (!fs::is_directory(dir)) return Status::Error(dir + ": not a directory");
+  auto cam = ReadCameraYaml(dir + "/camera.yaml");
+  if (!cam.ok()) return cam.status();
+  r.camera_ = *cam;
+  // world.yaml: only the origin is needed here.
+  try {
+    const YAML::Node world = YAML::LoadFile(dir + "/world.yaml");
+    const YAML::Node o = world["origin"];
+    if (!o || !o.IsMap()) return Status::Error(dir + "/world.yaml: missing origin {lat_deg, lon_deg, height_m}");
+    r.origin_ = {o["lat_deg"].as<double>(), o["lon_deg"].as<double>(), o["height_m"].as<double>()};
+  } catch (const YAML::Exception& ex) {
+    return Status::Error(dir + "/world.yaml: " + ex.what());
+  }
+  TD_RETURN_IF_ERROR(ValidateGeodetic(r.origin_, "origin").WithContext(dir + "/world.yaml"));
+  // frames.csv
+  const std::string fpath = dir + "/frames.csv";
+  std::ifstream in(fpath);
+  if (!in) return Status::Error(fpath + ": cannot open");
+  std::string line;
+  if (!std::getline(in, line) || Trim(line) != kFramesHeader) {
+    return Status::Error(fpath + ": line 1: header must be '" + std::string(kFramesHeader) + "'");
+  }
+  for (int ln = 2; std::getline(in, line); ++ln) {
+    if (Trim(line).empty()) continue;
+    const size_t a = line.find(','), b = line.find(',', a + 1);
+    if (a == std::string::npos || b == std::string::npos) {
+      return Status::Error(fpath + ": line " + std::to_string(ln) + ": expected 'index,timestamp_s,file'");
+    }
+    FrameRecord f;
+    char* end = nullptr;
+    const std::string idx = line.substr(0, a), ts = line.substr(a + 1, b - a - 1);
+    f.index = static_cast<int>(std::strtol(idx.c_str(), &end, 10));
+    const bool idx_ok = end != idx.c_str() && *end == '\0';
+    const double t = std::strtod(ts.c_str(), &end);
+    if (!idx_ok || end == ts.c_str() || !std::isfinite(t)) {
+      return Status::Error(fpath + ": line " + std::to_string(ln) + ": bad index or timestamp");
+    }
+    f.timestamp = Timestamp::FromSeconds(t);
+    f.file = Trim(line.substr(b + 1));
+    if (!r.frames_.empty() && (f.index <= r.frames_.back().index || f.timestamp <= r.frames_.back().timestamp)) {
+      return Status::Error(fpath + ": line " + std::to_string(ln) + ": index and timestamp must increase");
+    }
+    if (!fs::exists(dir + "/" + f.file)) {
+      return Status::Error(fpath + ": line " + std::to_string(ln) + ": missing frame file " + f.file);
+    }
+    r.frames_.push_back(f);
+  }
+  if (r.frames_.empty()) return Status::Error(fpath + ": no frames");
+  auto g = ReadGpsInsCsv(dir + "/gpsins.csv");
+  if (!g.ok()) return g.status();
+  r.gpsins_ = std::move(*g);
+  if (fs::exists(dir + "/truth/poses.tum")) {
+    auto p = ReadTum(dir + "/truth/poses.tum");
+    if (!p.ok()) return p.status();
+    if (p->size() != r.frames_.size()) {
+      return Status::Error(dir + "/truth/poses.tum: has " + std::to_string(p->size()) + " poses for " +
+                           std::to_string(r.frames_.size()) + " frames");
+    }
+    r.truth_poses_ = std::move(*p);
+  }
+  return r;
+}
+
+StatusOr<Frame> SequenceReader::ReadFrame(size_t k) const {
+  if (k >= frames_.size()) return Status::Error("frame " + std::to_string(k) + " is out of range");
+  const std::string path = dir_ + "/" + frames_[k].file;
+  Frame f;
+  f.sequence = static_cast<uint64_t>(frames_[k].index);
+  f.timestamp = frames_[k].timestamp;
+  f.image = cv::imread(path, cv::IMREAD_UNCHANGED);
+  if (f.image.empty()) return Status::Error(path + ": cannot read image");
+  TD_RETURN_IF_ERROR(ValidateMonoImage(f.image, camera_.camera.width(), camera_.camera.height()).WithContext(path));
+  return f;
+}
+
+StatusOr<cv::Mat> SequenceReader::ReadTruthDepth(size_t k) const {
+  if (k >= frames_.size()) return Status::Error("frame " + std::to_string(k) + " is out of range");
+  char name[64];
+  std::snprintf(name, sizeof(name), "/truth/depth/%06d.tiff", frames_[k].index);
+  const std::string path = dir_ + name;
+  cv::Mat d = cv::imread(path, cv::IMREAD_UNCHANGED);
+  if (d.empty() || d.type() != CV_32FC1 || d.cols != camera_.camera.width() || d.rows != camera_.camera.height()) {
+    return Status::Error(path + ": missing or not a float32 depth image of the camera's size");
+  }
+  return d;
+}
+
+// ---------------------------------------------------------------- writer
+
+StatusOr<SequenceWriter> SequenceWriter::Begin(const std::string& dir, bool overwrite) {
+  std::error_code ec;
+  const fs::path target = fs::absolute(dir, ec);
+  if (fs::exists(target) && !overwrite) {
+    return Status::Error(dir + ": already exists (pass --overwrite to replace it)");
+  }
+  const fs::path parent = target.parent_path();
+  if (!fs::is_directory(parent)) {
+    fs::create_directories(parent, ec);
+    if (ec) return Status::Error(dir + ": cannot create parent directory: " + ec.message());
+  }
+  std::random_device rd;
+  SequenceWriter w;
+  w.dir_ = target.string();
+  w.overwrite_ = overwrite;
+  w.tmp_ = (parent / ("." + target.filename().string() + ".tmp-" + std::to_string(rd()))).string();
+  for (const char* sub : {"", "/frames", "/truth", "/truth/depth"}) {
+    fs::create_directories(w.tmp_ + sub, ec);
+    if (ec) return Status::Error(dir + ": output directory is not writable (" + ec.message() + ")");
+  }
+  return w;
+}
+
+SequenceWriter::SequenceWriter(SequenceWriter&& o) noexcept
+    : dir_(std::move(o.dir_)), tmp_(std::move(o.tmp_)), overwrite_(o.overwrite_), committed_(o.committed_),
+      frames_(std::move(o.frames_)), poses_(std::move(o.poses_)) {
+  o.committed_ = true;  // the moved-from writer owns nothing
+  o.tmp_.clear();
+}
+
+SequenceWriter::~SequenceWriter() {
+  if (!committed_ && !tmp_.empty()) {
+    std::error_code ec;
+    fs::remove_all(tmp_, ec);
+  }
+}
+
+Status SequenceWriter::WriteText(const std::string& rel, const std::string& text) {
+  std::ofstream out(PathFor(rel));
+  out << text;
+  out.close();
+  return out ? Status::Ok() : Status::Error(PathFor(rel) + ": cannot write");
+}
+
+Status SequenceWriter::WriteCamera(const SequenceCamera& camera) {
+  return WriteCameraYaml(PathFor("camera.yaml"), camera);
+}
+
+Status SequenceWriter::AddFrame(int index, Timestamp t, const cv::Mat& image, const cv::Mat* depth,
+                                const Rigid3d* world_from_cam) {
+  TD_RETURN_IF_ERROR(ValidateMonoImage(image));
+  char name[64];
+  std::snprintf(name, sizeof(name), "frames/%06d.png", index);
+  if (!cv::imwrite(PathFor(name), image)) return Status::Error(PathFor(name) + ": cannot write");
+  frames_.push_back({index, t, name});
+  if (depth) {
+    std::snprintf(name, sizeof(name), "truth/depth/%06d.tiff", index);
+    if (!cv::imwrite(PathFor(name), *depth)) return Status::Error(PathFor(name) + ": cannot write");
+  }
+  if (world_from_cam) poses_.push_back({t, *world_from_cam});
+  return Status::Ok();
+}
+
+Status SequenceWriter::WriteGpsIns(const std::vector<GpsInsSample>& samples) {
+  return WriteGpsInsCsv(PathFor("gpsins.csv"), samples);
+}
+
+Status SequenceWriter::Commit() {
+  {
+    std::ofstream out(PathFor("frames.csv"));
+    out << kFramesHeader << "\n";
+    for (const auto& f : frames_) out << f.index << "," << Fmt("%.9f", f.timestamp.seconds()) << "," << f.file << "\n";
+    out.close();
+    if (!out) return Status::Error(PathFor("frames.csv") + ": cannot write");
+  }
+  std::error_code ec;
+  if (!poses_.empty()) {
+    TD_RETURN_IF_ERROR(WriteTum(PathFor("truth/poses.tum"), poses_));
+  } else if (fs::is_empty(PathFor("truth/depth"), ec) && !fs::exists(PathFor("truth/dem.tif"))) {
+    fs::remove_all(PathFor("truth"), ec);  // a real recording has no truth/
+  }
+  if (fs::exists(dir_)) {
+    if (!overwrite_) return Status::Error(dir_ + ": appeared while writing; not replaced");
+    fs::remove_all(dir_, ec);
+    if (ec) return Status::Error(dir_ + ": cannot replace: " + ec.message());
+  }
+  fs::rename(tmp_, dir_, ec);
+  if (ec) return Status::Error(dir_ + ": cannot move the finished sequence into place: " + ec.message());
+  committed_ = true;
+  return Status::Ok();
+}
+
+}  // namespace touchdown

@@ -1,0 +1,116 @@
+#pragma once
+// The sequence directory (DESIGN §4; exact format in README "Sequence
+// format"): what `touchdown render` writes, what replay reads, and what the
+// daemon records in flight (without truth/).
+//
+//   world.yaml  camera.yaml  frames.csv  frames/NNNNNN.png  gpsins.csv
+//   truth/poses.tum  truth/depth/NNNNNN.tiff  truth/dem.tif  truth/safe_mask.tif
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core/mat.hpp>
+
+#include "modules/common/camera.h"
+#include "modules/common/geodesy.h"
+#include "modules/common/image.h"
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+#include "modules/common/vehicle_state.h"
+
+namespace touchdown {
+
+struct SequenceCamera {
+  PinholeCamera camera;
+  Rigid3d cam_from_body;  // body = forward-right-down
+};
+
+struct FrameRecord {
+  int index = 0;
+  Timestamp timestamp;
+  std::string file;  // relative to the sequence directory
+};
+
+struct StampedPose {
+  Timestamp timestamp;
+  Rigid3d world_from_cam;
+};
+
+// camera.yaml: width, height, K (9 numbers row-major), distortion (k1 k2 p1
+// p2 k3), cam_from_body {R: 9 numbers row-major, t: 3 numbers}.
+Status WriteCameraYaml(const std::string& path, const SequenceCamera& camera);
+StatusOr<SequenceCamera> ReadCameraYaml(const std::string& path);
+
+// gpsins.csv: timestamp_s,lat_deg,lon_deg,height_m,roll_rad,pitch_rad,yaw_rad,vn_mps,ve_mps,vd_mps
+Status WriteGpsInsCsv(const std::string& path, const std::vector<GpsInsSample>& samples);
+// Rows are returned in file order (out-of-order stamps are for stamping to
+// handle); a malformed line is an error naming its line number.
+StatusOr<std::vector<GpsInsSample>> ReadGpsInsCsv(const std::string& path);
+
+// TUM trajectory: "t tx ty tz qx qy qz qw" per line, world_from_cam.
+Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses);
+StatusOr<std::vector<StampedPose>> ReadTum(const std::string& path);
+
+class SequenceReader {
+ public:
+  // Reads and validates everything but the images: camera.yaml, frames.csv
+  // (every listed file must exist), gpsins.csv, world.yaml's origin, and
+  // truth/poses.tum when truth/ exists.
+  static StatusOr<SequenceReader> Open(const std::string& dir);
+
+  const std::string& dir() const { return dir_; }
+  const SequenceCamera& camera() const { return camera_; }
+  const Geodetic& origin() const { return origin_; }
+  const std::vector<FrameRecord>& frames() const { return frames_; }
+  const std::vector<GpsInsSample>& gpsins() const { return gpsins_; }
+  bool has_truth() const { return !truth_poses_.empty(); }
+  const std::vector<StampedPose>& truth_poses() const { return truth_poses_; }
+
+  // Frame k (0-based position in frames.csv), checked to be mono 8/16-bit of the camera's size.
+  StatusOr<Frame> ReadFrame(size_t k) const;
+  // truth/depth for frame k (CV_32FC1, metres; NaN where no ground).
+  StatusOr<cv::Mat> ReadTruthDepth(size_t k) const;
+  std::string TruthPath(const std::string& name) const { return dir_ + "/truth/" + name; }
+
+ private:
+  std::string dir_;
+  SequenceCamera camera_;
+  Geodetic origin_;
+  std::vector<FrameRecord> frames_;
+  std::vector<GpsInsSample> gpsins_;
+  std::vector<StampedPose> truth_poses_;
+};
+
+// Writes a sequence into a temporary sibling directory and renames it into
+// place on Commit, so a failed run never leaves a directory that looks
+// complete. An uncommitted writer removes its temporary directory.
+class SequenceWriter {
+ public:
+  // `overwrite`: replace an existing `dir` on Commit; otherwise an existing
+  // `dir` is an error (reported here, before any work).
+  static StatusOr<SequenceWriter> Begin(const std::string& dir, bool overwrite);
+  SequenceWriter(SequenceWriter&& other) noexcept;
+  SequenceWriter& operator=(SequenceWriter&&) = delete;
+  ~SequenceWriter();
+
+  Status WriteText(const std::string& relative_path, const std::string& text);
+  Status WriteCamera(const SequenceCamera& camera);
+  // Adds frames/NNNNNN.png and, when given, truth/depth/NNNNNN.tiff and the truth pose.
+  Status AddFrame(int index, Timestamp t, const cv::Mat& image, const cv::Mat* depth,
+                  const Rigid3d* world_from_cam);
+  Status WriteGpsIns(const std::vector<GpsInsSample>& samples);
+  // Absolute path inside the temporary directory (for truth rasters).
+  std::string PathFor(const std::string& relative_path) const { return tmp_ + "/" + relative_path; }
+  // Writes frames.csv and truth/poses.tum, then renames into place.
+  Status Commit();
+
+ private:
+  SequenceWriter() = default;
+  std::string dir_, tmp_;
+  bool overwrite_ = false, committed_ = false;
+  std::vector<FrameRecord> frames_;
+  std::vector<StampedPose> poses_;
+};
+
+}  // namespace touchdown

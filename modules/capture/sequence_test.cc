@@ -1,0 +1,175 @@
+#include "modules/capture/sequence.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <gtest/gtest.h>
+
+namespace touchdown {
+namespace {
+namespace fs = std::filesystem;
+
+class SequenceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = fs::temp_directory_path() / ("td_seq_test_" + std::to_string(::getpid()) + "_" +
+                                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+  }
+  void TearDown() override { fs::remove_all(root_); }
+
+  // Writes a 3-frame sequence; returns its directory.
+  std::string WriteSample(bool truth = true) {
+    const std::string dir = (root_ / "seq").string();
+    auto w = SequenceWriter::Begin(dir, false);
+    EXPECT_TRUE(w.ok()) << w.status().message();
+    EXPECT_TRUE(w->WriteText("world.yaml", "origin: {lat_deg: 0.5, lon_deg: 6.5, height_m: 12.5}\n").ok());
+    Eigen::Matrix3d K;
+    K << 500, 0, 319.5, 0, 501, 239.5, 0, 0, 1;
+    camera_ = SequenceCamera{PinholeCamera(64, 48, K, Distortion{0.01, -0.002, 0.0001, 0.0002, 0}),
+                             Rigid3d(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()).toRotationMatrix(), {0.1, 0, 0.2})};
+    // principal point must lie inside the small image
+    Eigen::Matrix3d K2 = K;
+    K2(0, 2) = 31.5;
+    K2(1, 2) = 23.5;
+    camera_.camera = PinholeCamera(64, 48, K2, camera_.camera.distortion());
+    EXPECT_TRUE(w->WriteCamera(camera_).ok());
+    for (int i = 0; i < 3; ++i) {
+      cv::Mat img(48, 64, CV_8UC1, cv::Scalar(10 * i)), depth(48, 64, CV_32FC1, cv::Scalar(100.0f + i));
+      const Rigid3d pose(Eigen::Matrix3d::Identity(), {1.0 * i, 2, 3});
+      EXPECT_TRUE(w->AddFrame(i, Timestamp::FromSeconds(0.2 * i + 1), img, truth ? &depth : nullptr,
+                              truth ? &pose : nullptr).ok());
+    }
+    std::vector<GpsInsSample> g(2);
+    g[0].timestamp = Timestamp::FromSeconds(1.0);
+    g[0].position = {0.5, 6.5, 130.25};
+    g[0].roll_rad = 0.01;
+    g[0].yaw_rad = -1.5;
+    g[0].vel_ned_mps = {8, 0.5, -0.1};
+    g[1] = g[0];
+    g[1].timestamp = Timestamp::FromSeconds(1.03);
+    EXPECT_TRUE(w->WriteGpsIns(g).ok());
+    EXPECT_TRUE(w->Commit().ok());
+    return dir;
+  }
+
+  fs::path root_;
+  SequenceCamera camera_;
+};
+
+TEST_F(SequenceTest, WriteReadRoundTrip) {
+  const std::string dir = WriteSample();
+  auto r = SequenceReader::Open(dir);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->frames().size(), 3u);
+  EXPECT_NEAR(r->origin().height_m, 12.5, 1e-12);
+  EXPECT_TRUE(r->camera().camera.K().isApprox(camera_.camera.K(), 1e-12));
+  EXPECT_NEAR(r->camera().camera.distortion().k2, -0.002, 1e-15);
+  EXPECT_TRUE(r->camera().cam_from_body.R.isApprox(camera_.cam_from_body.R, 1e-12));
+  ASSERT_EQ(r->gpsins().size(), 2u);
+  EXPECT_NEAR(r->gpsins()[1].timestamp.seconds(), 1.03, 1e-9);
+  EXPECT_NEAR(r->gpsins()[0].position.height_m, 130.25, 1e-4);
+  EXPECT_NEAR(r->gpsins()[0].vel_ned_mps.y(), 0.5, 1e-5);
+  ASSERT_TRUE(r->has_truth());
+  EXPECT_NEAR(r->truth_poses()[2].world_from_cam.t.x(), 2.0, 1e-6);
+  auto f = r->ReadFrame(2);
+  ASSERT_TRUE(f.ok()) << f.status().message();
+  EXPECT_EQ(f->image.at<uint8_t>(5, 5), 20);
+  EXPECT_NEAR(f->timestamp.seconds(), 1.4, 1e-9);
+  auto d = r->ReadTruthDepth(1);
+  ASSERT_TRUE(d.ok()) << d.status().message();
+  EXPECT_FLOAT_EQ(d->at<float>(3, 3), 101.0f);
+  // No temporary directory is left behind.
+  for (const auto& e : fs::directory_iterator(root_)) EXPECT_EQ(e.path().filename(), "seq");
+}
+
+TEST_F(SequenceTest, RecordingWithoutTruthHasNoTruthDirectory) {
+  const std::string dir = WriteSample(false);
+  EXPECT_FALSE(fs::exists(dir + "/truth"));
+  auto r = SequenceReader::Open(dir);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_FALSE(r->has_truth());
+}
+
+TEST_F(SequenceTest, ExistingDirectoryIsRefusedUnlessOverwrite) {
+  const std::string dir = WriteSample();
+  EXPECT_NE(SequenceWriter::Begin(dir, false).status().message().find("already exists"), std::string::npos);
+  EXPECT_TRUE(SequenceWriter::Begin(dir, true).ok());
+}
+
+TEST_F(SequenceTest, AbandonedWriterLeavesNothing) {
+  {
+    auto w = SequenceWriter::Begin((root_ / "never").string(), false);
+    ASSERT_TRUE(w.ok());
+    ASSERT_TRUE(w->WriteText("world.yaml", "x: 1\n").ok());
+  }
+  EXPECT_TRUE(fs::is_empty(root_));
+}
+
+TEST_F(SequenceTest, UnwritableOutputIsReported) {
+  if (::geteuid() == 0) {
+    // root can write anywhere; use a path under a regular file instead.
+    std::ofstream(root_ / "file") << "x";
+    EXPECT_FALSE(SequenceWriter::Begin((root_ / "file" / "seq").string(), false).ok());
+    return;
+  }
+  fs::permissions(root_, fs::perms::owner_read | fs::perms::owner_exec);
+  EXPECT_FALSE(SequenceWriter::Begin((root_ / "seq").string(), false).ok());
+  fs::permissions(root_, fs::perms::owner_all);
+}
+
+TEST_F(SequenceTest, BadFilesAreNamedWithLineNumbers) {
+  const std::string dir = WriteSample();
+  {
+    std::ofstream out(dir + "/gpsins.csv", std::ios::app);
+    out << "1.06,0.5,nan,1,0,0,0,0,0,0\n";
+  }
+  auto r = SequenceReader::Open(dir);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("gpsins.csv: line 4"), std::string::npos) << r.status().message();
+
+  std::ofstream(dir + "/gpsins.csv") << "timestamp_s,lat_deg,lon_deg,height_m,roll_rad,pitch_rad,yaw_rad,vn_mps,ve_mps,vd_mps\n";
+  std::ofstream(dir + "/camera.yaml") << "width: 64\nheight: 48\nK: [1, 2]\n";
+  r = SequenceReader::Open(dir);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("camera.yaml: K"), std::string::npos) << r.status().message();
+
+  std::ofstream(dir + "/camera.yaml") << "width: 64\nheight: 48\nK: [-5, 0, 1, 0, 5, 1, 0, 0, 1]\n"
+                                         "distortion: [0, 0, 0, 0, 0]\ncam_from_body: {R: [1,0,0,0,1,0,0,0,1], t: [0,0,0]}\n";
+  r = SequenceReader::Open(dir);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("focal"), std::string::npos) << r.status().message();
+}
+
+TEST_F(SequenceTest, WrongFrameSizeAndMissingFramesAreReported) {
+  const std::string dir = WriteSample();
+  cv::imwrite(dir + "/frames/000001.png", cv::Mat(10, 10, CV_8UC1, cv::Scalar(0)));
+  auto r = SequenceReader::Open(dir);
+  ASSERT_TRUE(r.ok());
+  auto f = r->ReadFrame(1);
+  ASSERT_FALSE(f.ok());
+  EXPECT_NE(f.status().message().find("expected 64x48"), std::string::npos) << f.status().message();
+  fs::remove(dir + "/frames/000002.png");
+  r = SequenceReader::Open(dir);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("missing frame file frames/000002.png"), std::string::npos);
+}
+
+TEST(Tum, RejectsMalformedLines) {
+  const std::string path = (fs::temp_directory_path() / "td_bad.tum").string();
+  std::ofstream(path) << "0 1 2 3 0 0 0 1\n1 2 3\n";
+  auto p = ReadTum(path);
+  ASSERT_FALSE(p.ok());
+  EXPECT_NE(p.status().message().find("line 2"), std::string::npos);
+  std::ofstream(path) << "0 1 2 3 0 0 0 2\n";
+  EXPECT_FALSE(ReadTum(path).ok());
+  fs::remove(path);
+}
+
+}  // namespace
+}  // namespace touchdown
