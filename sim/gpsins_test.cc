@@ -1,1 +1,151 @@
+#include "sim/gpsins.h"
+
 #include <gtest/gtest.h>
+
+namespace touchdown::sim {
+namespace {
+
+struct Stats {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero(), sd = Eigen::Vector3d::Zero();
+};
+
+TEST(GpsIns, NoiseMatchesConfiguredSigmaOver10000Samples) {
+  FlightOptions f;
+  f.attitude_wobble_deg = 0;
+  auto traj = Trajectory::Create(f, 100, 400);
+  ASSERT_TRUE(traj.ok());
+  const LocalFrame frame({37, -122, 0});
+  GpsInsOptions o;  // sigma 3 m, quaternion sigma 0.01
+  o.rate_hz = 25;
+  const auto samples = SimulateGpsIns(*traj, frame, o, 0, 399.99, 42);
+  ASSERT_EQ(samples.size(), 10000u);
+  std::vector<Eigen::Vector3d> pos_err, rot_err;
+  for (const auto& s : samples) {
+    const BodyState st = traj->At(s.timestamp.seconds());
+    pos_err.push_back(frame.ToEnu(s.position) - st.position);
+    // Noise quaternion = R_meas * R_true^T; its vector part ~ sigma per component.
+    const Eigen::Matrix3d meas = NedFromBody(s.roll_rad, s.pitch_rad, s.yaw_rad);
+    const Eigen::Quaterniond qn(meas * NedFromBody(st.roll, st.pitch, st.yaw).transpose());
+    rot_err.push_back(qn.vec() * (qn.w() < 0 ? -1.0 : 1.0));
+  }
+  auto stats = [](const std::vector<Eigen::Vector3d>& v) {
+    Stats s;
+    for (const auto& e : v) s.mean += e;
+    s.mean /= v.size();
+    for (const auto& e : v) s.sd += (e - s.mean).cwiseAbs2();
+    s.sd = (s.sd / (v.size() - 1)).cwiseSqrt();
+    return s;
+  };
+  const Stats p = stats(pos_err), r = stats(rot_err);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(p.sd[k], 3.0, 0.3) << "position axis " << k;
+    EXPECT_NEAR(p.mean[k], 0.0, 0.1);
+    // Normalising [1+n0, n1, n2, n3] leaves the vector part ~ N(0, 0.01).
+    EXPECT_NEAR(r.sd[k], 0.01, 0.001) << "quaternion component " << k + 1;
+  }
+}
+
+TEST(GpsIns, BiasLatencyJitterAndDropouts) {
+  FlightOptions f;
+  auto traj = Trajectory::Create(f, 100, 200);
+  ASSERT_TRUE(traj.ok());
+  const LocalFrame frame({0, 0, 0});
+  GpsInsOptions o;
+  o.position_sigma_m = 0;
+  o.attitude_quat_sigma = 0;
+  o.position_bias_m = {1.5, -2, 0.5};
+  o.latency_s = 0.1;
+  const auto biased = SimulateGpsIns(*traj, frame, o, 0, 10, 1);
+  const BodyState st = traj->At(biased[10].timestamp.seconds() - 0.1);
+  EXPECT_TRUE((frame.ToEnu(biased[10].position) - st.position).isApprox(o.position_bias_m, 1e-6));
+
+  o.jitter_s = 0.005;
+  const auto jittered = SimulateGpsIns(*traj, frame, o, 0, 100, 2);
+  for (size_t k = 1; k < jittered.size(); ++k) EXPECT_LE(jittered[k - 1].timestamp, jittered[k].timestamp);
+
+  o.jitter_s = 0;
+  o.dropout_rate_hz = 0.05;
+  o.dropout_duration_s = 3;
+  const auto dropped = SimulateGpsIns(*traj, frame, o, 0, 200, 3);
+  EXPECT_LT(dropped.size(), static_cast<size_t>(200 * o.rate_hz));
+  double max_gap = 0;
+  for (size_t k = 1; k < dropped.size(); ++k) max_gap = std::max(max_gap, dropped[k].timestamp - dropped[k - 1].timestamp);
+  EXPECT_GT(max_gap, 2.9);
+}
+
+TEST(GpsIns, OptionsValidation) {
+  EXPECT_TRUE(GpsInsOptions().Validate().ok());
+  GpsInsOptions o;
+  o.rate_hz = 0;
+  EXPECT_NE(o.Validate().message().find("gpsins.rate_hz"), std::string::npos);
+  o = {};
+  o.position_sigma_m = -1;
+  EXPECT_NE(o.Validate().message().find("gpsins.position_sigma_m"), std::string::npos);
+  o = {};
+  o.attitude_quat_sigma = 2;
+  EXPECT_NE(o.Validate().message().find("gpsins.attitude_quat_sigma"), std::string::npos);
+  o = {};
+  o.position_bias_m.x() = NAN;
+  EXPECT_FALSE(o.Validate().ok());
+  o = {};
+  o.jitter_s = -0.1;
+  EXPECT_NE(o.Validate().message().find("gpsins.jitter_s"), std::string::npos);
+  o = {};
+  o.dropout_rate_hz = 100;
+  EXPECT_NE(o.Validate().message().find("gpsins.dropout_rate_hz"), std::string::npos);
+}
+
+TEST(Trajectory, PatternsFlyAtConstantSpeedAndAltitude) {
+  for (auto pattern : {FlightOptions::Pattern::kLine, FlightOptions::Pattern::kLawnmower,
+                       FlightOptions::Pattern::kBox, FlightOptions::Pattern::kScrew}) {
+    FlightOptions f;
+    f.pattern = pattern;
+    f.speed_mps = 10;
+    auto traj = Trajectory::Create(f, 150, 120);
+    ASSERT_TRUE(traj.ok()) << PatternName(pattern);
+    for (double t = 1; t < 110; t += 3.7) {
+      const BodyState a = traj->At(t), b = traj->At(t + 0.1);
+      EXPECT_NEAR((b.position - a.position).head<2>().norm() / 0.1, 10.0, 0.3) << PatternName(pattern) << " t=" << t;
+      EXPECT_NEAR(a.position.z(), 150, 1e-9);
+      // Body forward is along the velocity (yaw follows the track).
+      const Eigen::Vector3d fwd = a.world_from_body.R * Eigen::Vector3d::UnitX();
+      EXPECT_GT(fwd.head<2>().normalized().dot(a.velocity.head<2>().normalized()), 0.95);
+    }
+  }
+  FlightOptions bad;
+  bad.speed_mps = 0;
+  EXPECT_NE(bad.Validate().message().find("flight.speed_mps"), std::string::npos);
+  bad = {};
+  bad.camera_tilt_deg = 95;
+  EXPECT_NE(bad.Validate().message().find("flight.camera_tilt_deg"), std::string::npos);
+  bad = {};
+  bad.altitude_agl_m = 1;
+  EXPECT_NE(bad.Validate().message().find("flight.altitude_agl_m"), std::string::npos);
+  EXPECT_FALSE(ParsePattern("zigzag").ok());
+}
+
+TEST(Trajectory, BoxSearchExpandsOutward) {
+  FlightOptions f;
+  f.pattern = FlightOptions::Pattern::kBox;
+  f.spacing_m = 50;
+  f.turn_radius_m = 0.5;
+  auto traj = Trajectory::Create(f, 100, 200);
+  ASSERT_TRUE(traj.ok());
+  double max_r_first = 0, max_r_late = 0;
+  for (double t = 0; t < 40; t += 0.5) max_r_first = std::max(max_r_first, traj->At(t).position.head<2>().norm());
+  for (double t = 150; t < 200; t += 0.5) max_r_late = std::max(max_r_late, traj->At(t).position.head<2>().norm());
+  EXPECT_GT(max_r_late, 2 * max_r_first);
+}
+
+TEST(Trajectory, NadirCameraLooksDownWithImageTopForward) {
+  const Rigid3d cam_from_body = CamFromBodyTilted(0);
+  const Eigen::Matrix3d world_from_cam = (EnuFromNed() * NedFromBody(0, 0, 0)) * cam_from_body.R.transpose();
+  EXPECT_TRUE((world_from_cam * Eigen::Vector3d::UnitZ()).isApprox(-Eigen::Vector3d::UnitZ(), 1e-12));  // looks down
+  EXPECT_TRUE((world_from_cam * -Eigen::Vector3d::UnitY()).isApprox(Eigen::Vector3d::UnitY(), 1e-12));  // top = north
+  const Eigen::Vector3d tilted = (EnuFromNed() * CamFromBodyTilted(30).R.transpose()) * Eigen::Vector3d::UnitZ();
+  EXPECT_NEAR(std::acos(-tilted.z()) * 180 / M_PI, 30.0, 1e-9);
+  EXPECT_GT(tilted.y(), 0);  // forward (north at yaw 0)
+}
+
+}  // namespace
+}  // namespace touchdown::sim

@@ -1,0 +1,8 @@
+touchdown_library(td_daemon_config
+  SOURCES config_node.cc world_config.cc
+  DEPS td_sim yaml-cpp)
+
+add_executable(touchdown touchdown_main.cc)
+target_link_libraries(touchdown PRIVATE td_daemon_config td_capture td_sim opencv_imgproc opencv_imgcodecs)
+
+touchdown_test(td_daemon_test SOURCES world_config_test.cc DEPS td_daemon_config)
