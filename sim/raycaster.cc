@@ -8,35 +8,61 @@ namespace touchdown::sim {
 
 Raycaster::Raycaster(const HeightGrid& heights)
     : h_(heights), cells_x_(heights.nx - 1), cells_y_(heights.ny - 1) {
-  // Level 1: maxima over 2x2 cells (3x3 posts); each next level halves.
-  int w = (cells_x_ + 1) / 2, hgt = (cells_y_ + 1) / 2;
-  Grid<float> l1(w, hgt, 0, 0, 2);
+  // Level 1: extrema over 2x2 cells (3x3 posts); each next level halves.
+  const int w = (cells_x_ + 1) / 2, hgt = (cells_y_ + 1) / 2;
+  Grid<float> mx(w, hgt, 0, 0, 2), mn(w, hgt, 0, 0, 2);
   for (int j = 0; j < hgt; ++j) {
     for (int i = 0; i < w; ++i) {
-      float m = -std::numeric_limits<float>::infinity();
+      float hi = -std::numeric_limits<float>::infinity(), lo = std::numeric_limits<float>::infinity();
       for (int b = 0; b <= 2; ++b)
         for (int a = 0; a <= 2; ++a) {
-          const int pi = std::min(2 * i + a, h_.nx - 1), pj = std::min(2 * j + b, h_.ny - 1);
-          m = std::max(m, h_.at(pi, pj));
+          const float z = h_.at(std::min(2 * i + a, h_.nx - 1), std::min(2 * j + b, h_.ny - 1));
+          hi = std::max(hi, z);
+          lo = std::min(lo, z);
         }
-      l1.at(i, j) = m;
+      mx.at(i, j) = hi;
+      mn.at(i, j) = lo;
     }
   }
-  levels_.push_back(std::move(l1));
-  min_height_ = *std::min_element(h_.values.begin(), h_.values.end());
-  while (levels_.back().nx > 1 || levels_.back().ny > 1) {
-    const Grid<float>& p = levels_.back();
+  levels_.push_back(std::move(mx));
+  min_levels_.push_back(std::move(mn));
+  auto reduce = [](const Grid<float>& p, bool take_max) {
     Grid<float> n((p.nx + 1) / 2, (p.ny + 1) / 2, 0, 0, p.spacing * 2);
     for (int j = 0; j < n.ny; ++j)
       for (int i = 0; i < n.nx; ++i) {
         float m = p.at(2 * i, 2 * j);
-        if (2 * i + 1 < p.nx) m = std::max(m, p.at(2 * i + 1, 2 * j));
-        if (2 * j + 1 < p.ny) m = std::max(m, p.at(2 * i, 2 * j + 1));
-        if (2 * i + 1 < p.nx && 2 * j + 1 < p.ny) m = std::max(m, p.at(2 * i + 1, 2 * j + 1));
+        auto take = [&](float v) { m = take_max ? std::max(m, v) : std::min(m, v); };
+        if (2 * i + 1 < p.nx) take(p.at(2 * i + 1, 2 * j));
+        if (2 * j + 1 < p.ny) take(p.at(2 * i, 2 * j + 1));
+        if (2 * i + 1 < p.nx && 2 * j + 1 < p.ny) take(p.at(2 * i + 1, 2 * j + 1));
         n.at(i, j) = m;
       }
-    levels_.push_back(std::move(n));
+    return n;
+  };
+  while (levels_.back().nx > 1 || levels_.back().ny > 1) {
+    levels_.push_back(reduce(levels_.back(), true));
+    min_levels_.push_back(reduce(min_levels_.back(), false));
   }
+}
+
+std::pair<float, float> Raycaster::MinMaxInRect(double x0, double y0, double x1, double y1) const {
+  const double s = h_.spacing;
+  const int c0 = std::clamp(FastFloor((x0 - h_.x0) / s), 0, cells_x_ - 1);
+  const int c1 = std::clamp(FastFloor((x1 - h_.x0) / s), 0, cells_x_ - 1);
+  const int r0 = std::clamp(FastFloor((y0 - h_.y0) / s), 0, cells_y_ - 1);
+  const int r1 = std::clamp(FastFloor((y1 - h_.y0) / s), 0, cells_y_ - 1);
+  // The level at which the rectangle spans at most ~16 nodes per axis.
+  int level = 1;
+  while (level < static_cast<int>(levels_.size()) && ((std::max(c1 - c0, r1 - r0) >> level) > 16)) ++level;
+  const Grid<float>& mx = levels_[level - 1];
+  const Grid<float>& mn = min_levels_[level - 1];
+  float hi = -std::numeric_limits<float>::infinity(), lo = std::numeric_limits<float>::infinity();
+  for (int j = r0 >> level; j <= (r1 >> level); ++j)
+    for (int i = c0 >> level; i <= (c1 >> level); ++i) {
+      hi = std::max(hi, mx.at(i, j));
+      lo = std::min(lo, mn.at(i, j));
+    }
+  return {lo, hi};
 }
 
 float Raycaster::NodeMax(int level, int ni, int nj) const {
@@ -48,7 +74,7 @@ float Raycaster::NodeMax(int level, int ni, int nj) const {
 }
 
 std::optional<double> Raycaster::Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
-                                           double t_min, double t_max) const {
+                                           double t_min, double t_max, double z_hi, double z_lo) const {
   // Grid units: u along columns (east), v along rows (north), z in metres.
   const double s = h_.spacing;
   const double ou = (origin.x() - h_.x0) / s, ov = (origin.y() - h_.y0) / s, oz = origin.z();
@@ -66,7 +92,7 @@ std::optional<double> Raycaster::Intersect(const Eigen::Vector3d& origin, const 
     return t0 <= t1;
   };
   if (!clip(ou, du, 0, cells_x_) || !clip(ov, dv, 0, cells_y_)) return std::nullopt;
-  const double zmax = max_height();
+  const double zmax = std::min<double>(z_hi, max_height());
   if (oz + dz * t0 > zmax) {
     if (dz >= 0) return std::nullopt;
     t0 = std::max(t0, (zmax - oz) / dz);
@@ -80,7 +106,7 @@ std::optional<double> Raycaster::Intersect(const Eigen::Vector3d& origin, const 
   // Start at the level whose nodes are about as wide as the ray's horizontal
   // travel through the height range: near-vertical rays start at single
   // cells, oblique ones higher up (the traversal is exact from any level).
-  const double zmin = min_height_;
+  const double zmin = std::max<double>(z_lo, min_height());
   const double t_floor = dz < 0 ? std::min(t1, (zmin - oz) / dz) : t1;
   const double travel = (t_floor - t0) * std::max(std::abs(du), std::abs(dv));
   int level = travel < 1 ? 0 : std::min(top, static_cast<int>(std::ceil(std::log2(travel))));
@@ -94,8 +120,8 @@ std::optional<double> Raycaster::Intersect(const Eigen::Vector3d& origin, const 
     const double tu = du != 0 ? (bu - ou) * inv_du : kInf;
     const double tv = dv != 0 ? (bv - ov) * inv_dv : kInf;
     const double t_exit = std::min(std::min(tu, tv), t1);
-    const double z_lo = std::min(oz + dz * t, oz + dz * t_exit);
-    const bool may_hit = level == top ? z_lo <= zmax : z_lo <= NodeMax(level, ni, nj);
+    const double z_seg_lo = std::min(oz + dz * t, oz + dz * t_exit);
+    const bool may_hit = z_seg_lo <= NodeMax(level, ni, nj);
     if (may_hit && level > 0) {
       --level;
       continue;

@@ -3,12 +3,27 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <tuple>
 #include <sstream>
 
 #include "modules/common/parallel.h"
 #include "sim/noise.h"
 
 namespace touchdown::sim {
+namespace {
+// 65536 standard normal samples (fixed seed): per-pixel noise by table
+// lookup costs ~1 ns instead of ~20 for std::normal_distribution.
+const std::vector<float>& GaussianTable() {
+  static const std::vector<float> table = [] {
+    std::vector<float> t(65536);
+    std::mt19937_64 rng(12345);
+    std::normal_distribution<double> n(0, 1);
+    for (float& x : t) x = static_cast<float>(n(rng));
+    return t;
+  }();
+  return table;
+}
+}  // namespace
 
 Status ImageOptions::Validate() const {
   std::ostringstream e;
@@ -50,37 +65,79 @@ Renderer::Output Renderer::Render(const Rigid3d& world_from_cam, double time_s, 
   const double gain = options_.gain * (1.0 + options_.exposure_drift *
                                                  std::sin(2 * M_PI * time_s / options_.exposure_period_s));
   const double full = wide ? 65535.0 : 255.0, scale = wide ? 257.0 : 1.0;
+  const double noise_sigma = options_.noise_sigma * scale;
   const double inv_f = 1.0 / camera_.fx();
   const Eigen::Matrix3d& R = world_from_cam.R;
   const Eigen::Vector3d& c = world_from_cam.t;
   const Raycaster& rc = world_.raycaster();
-  std::vector<int> missed(h, 0);
-  ParallelFor(0, h, ResolveThreads(options_.threads), [&](int v) {
-    std::mt19937_64 rng(Hash64(noise_seed * 1000003 + static_cast<uint64_t>(v)));
-    std::normal_distribution<double> noise(0.0, options_.noise_sigma);
-    float* depth_row = out.depth.ptr<float>(v);
-    for (int u = 0; u < w; ++u) {
-      const size_t k = static_cast<size_t>(v) * w + u;
-      const Eigen::Vector3d dir = R * rays_[k].cast<double>();
-      const auto t = rc.Intersect(c, dir, 1e-3, 1e7);
-      double value = 0;
-      if (t) {
-        depth_row[u] = static_cast<float>(*t);
-        const Eigen::Vector3d p = c + *t * dir;
-        // Ground footprint of the pixel: depth/f along the ray, stretched by
-        // the obliquity of the ray w.r.t. the vertical.
-        const double norm = dir.norm();
-        const double obliquity = std::max(std::abs(dir.z()) / norm, 0.25);
-        const double footprint = *t * inv_f * norm / obliquity;
-        value = full * gain * vignette_[k] * world_.Appearance(p.x(), p.y(), footprint);
-      } else {
-        depth_row[u] = std::numeric_limits<float>::quiet_NaN();
-        ++missed[v];
+  // Conservative terrain bounds per 16x16 tile. A tile's rays, while they
+  // descend from z_hi to z_lo, stay above the xy box spanned by its corner
+  // rays at those two heights (a pinhole maps the tile to a convex patch);
+  // terrain inside that box bounds where they can hit. Starting from the
+  // whole grid's range, two rounds shrink [z_lo, z_hi] to the local relief,
+  // so rays start just above the ground and traverse only a few nodes.
+  constexpr int kTile = 16;
+  const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
+  const double margin = 2 * world_.heights().spacing;
+  auto tile_bounds = [&](int tx, int ty, float* z_lo, float* z_hi) {
+    *z_lo = rc.min_height();
+    *z_hi = rc.max_height();
+    const int u0 = tx * kTile, v0 = ty * kTile;
+    const int u1 = std::min(u0 + kTile, w) - 1, v1 = std::min(v0 + kTile, h) - 1;
+    const int us[4] = {u0, u1, u0, u1}, vs[4] = {v0, v0, v1, v1};
+    Eigen::Vector3d dirs[4];
+    for (int k = 0; k < 4; ++k) {
+      dirs[k] = R * rays_[static_cast<size_t>(vs[k]) * w + us[k]].cast<double>();
+      if (dirs[k].z() >= -1e-6) return;  // a ray that never descends: keep the global range
+    }
+    for (int round = 0; round < 2; ++round) {
+      if (c.z() <= *z_hi) return;  // camera within the relief: no useful bound
+      double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+      for (const Eigen::Vector3d& d : dirs)
+        for (double z : {static_cast<double>(*z_hi), static_cast<double>(*z_lo)}) {
+          const double t = (z - c.z()) / d.z();
+          x0 = std::min(x0, c.x() + t * d.x());
+          x1 = std::max(x1, c.x() + t * d.x());
+          y0 = std::min(y0, c.y() + t * d.y());
+          y1 = std::max(y1, c.y() + t * d.y());
+        }
+      const double m = margin + 0.02 * std::max(x1 - x0, y1 - y0);
+      std::tie(*z_lo, *z_hi) = rc.MinMaxInRect(x0 - m, y0 - m, x1 + m, y1 + m);
+    }
+  };
+  const float* table = GaussianTable().data();
+  std::vector<int> missed(tiles_y, 0);
+  ParallelFor(0, tiles_y, ResolveThreads(options_.threads), [&](int ty) {
+    for (int tx = 0; tx < tiles_x; ++tx) {
+      float z_lo, z_hi;
+      tile_bounds(tx, ty, &z_lo, &z_hi);
+      for (int v = ty * kTile; v < std::min((ty + 1) * kTile, h); ++v) {
+        float* depth_row = out.depth.ptr<float>(v);
+        for (int u = tx * kTile; u < std::min((tx + 1) * kTile, w); ++u) {
+          const size_t k = static_cast<size_t>(v) * w + u;
+          const Eigen::Vector3d dir = R * rays_[k].cast<double>();
+          const auto t = rc.Intersect(c, dir, 1e-3, 1e7, z_hi, z_lo);
+          double value = 0;
+          if (t) {
+            depth_row[u] = static_cast<float>(*t);
+            const Eigen::Vector3d p = c + *t * dir;
+            // Ground footprint of the pixel: depth/f along the ray, stretched
+            // by the obliquity of the ray w.r.t. the vertical.
+            const double norm = dir.norm();
+            const double obliquity = std::max(std::abs(dir.z()) / norm, 0.25);
+            const double footprint = *t * inv_f * norm / obliquity;
+            value = full * gain * vignette_[k] * world_.Appearance(p.x(), p.y(), footprint);
+          } else {
+            depth_row[u] = std::numeric_limits<float>::quiet_NaN();
+            ++missed[ty];
+          }
+          // Noise from a hash of (seed, pixel): independent of tile order and threads.
+          if (noise_sigma > 0) value += noise_sigma * table[Hash64(noise_seed * 0x9e3779b97f4a7c15ull + k) >> 48];
+          value = std::clamp(std::round(value), 0.0, full);
+          if (wide) out.image.ptr<uint16_t>(v)[u] = static_cast<uint16_t>(value);
+          else out.image.ptr<uint8_t>(v)[u] = static_cast<uint8_t>(value);
+        }
       }
-      if (options_.noise_sigma > 0) value += scale * noise(rng);
-      value = std::clamp(std::round(value), 0.0, full);
-      if (wide) out.image.ptr<uint16_t>(v)[u] = static_cast<uint16_t>(value);
-      else out.image.ptr<uint8_t>(v)[u] = static_cast<uint8_t>(value);
     }
   });
   for (int m : missed) out.missed_pixels += m;

@@ -43,6 +43,38 @@ TEST(Renderer, DepthMatchesRaycastAndImageHasTexture) {
   EXPECT_LT(mean[0], 220);
 }
 
+// The per-tile height bounds only skip empty space: every pixel's depth
+// equals the unbounded ray cast, including at building walls and trees.
+TEST(Renderer, TileBoundsNeverChangeTheDepth) {
+  const auto world = SmallWorld();
+  const Obstacle* building = nullptr;
+  for (const Obstacle& o : world->obstacles())
+    if (o.kind == Obstacle::Kind::kBuilding) building = &o;
+  ASSERT_NE(building, nullptr);
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(200, 150, 70);
+  ImageOptions io;
+  io.noise_sigma = 0;
+  const Renderer r(*world, cam, io);
+  for (double tilt : {0.0, 35.0}) {
+    const Rigid3d pose = Rigid3d(EnuFromNed() * NedFromBody(0.05, 0, 1.0),
+                                 {building->x - 10, building->y - 20, building->base_z + 40}) *
+                         CamFromBodyTilted(tilt).Inverse();
+    const Renderer::Output out = r.Render(pose, 0, 1);
+    int compared = 0;
+    for (int v = 0; v < 150; ++v)
+      for (int u = 0; u < 200; ++u) {
+        const auto t = world->raycaster().Intersect(pose.t, pose.R * cam.Unproject({double(u), double(v)}), 1e-3, 1e7);
+        if (!t) {  // past the world's edge: both must miss
+          ASSERT_TRUE(std::isnan(out.depth.at<float>(v, u))) << u << "," << v;
+          continue;
+        }
+        ASSERT_NEAR(out.depth.at<float>(v, u), *t, 1e-4 * *t) << u << "," << v << " tilt " << tilt;
+        ++compared;
+      }
+    EXPECT_GT(compared, 200 * 150 / 2);
+  }
+}
+
 TEST(Renderer, NoiseExposureVignettingAnd16Bit) {
   const auto world = SmallWorld();
   const PinholeCamera cam = PinholeCamera::FromHorizontalFov(160, 120, 60);
