@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "daemon/eval_depth.h"
 #include "daemon/world_config.h"
 #include "modules/capture/sequence.h"
 #include "sim/render_sequence.h"
@@ -31,7 +32,10 @@ const char kUsage[] =
     "         [--size-m M] [--no-depth] [--threads T] [--overwrite]\n"
     "      Renders a sequence directory (frames, GPS/INS, truth poses/depth/DEM/safe mask).\n"
     "  contact-sheet SEQDIR --out PNG [--count N]\n"
-    "      Tiles N frames of a sequence beside their truth depth.\n";
+    "      Tiles N frames of a sequence beside their truth depth.\n"
+    "  eval depth SEQDIR [--out DIR] [--frames-per-reference N] [--reference-stride S]\n"
+    "         [--poses truth|FILE.tum] [--sgbm-baseline-m B] [--max-references R] [--threads T]\n"
+    "      RMFPP depth against OpenCV StereoSGBM (fixed and dynamic baseline); writes DIR/report.json.\n";
 
 // Minimal "--key value" / "--flag" parser with a whitelist.
 class Args {
@@ -218,6 +222,34 @@ int ContactSheet(int argc, char** argv) {
   return 0;
 }
 
+int EvalDepth(int argc, char** argv) {
+  Args args(argc, argv, 3,
+            {{"out", true}, {"frames-per-reference", true}, {"reference-stride", true}, {"poses", true},
+             {"sgbm-baseline-m", true}, {"max-references", true}, {"threads", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (args.positional().size() != 1) return UsageError("eval depth needs exactly one SEQDIR");
+  EvalDepthOptions o;
+  o.sequence_dir = args.positional()[0];
+  if (args.Has("out")) o.out_dir = args.Str("out");
+  if (args.Has("poses")) o.poses = args.Str("poses");
+  if (!args.Int("frames-per-reference", &o.frames_per_reference) || !args.Int("reference-stride", &o.reference_stride) ||
+      !args.Num("sgbm-baseline-m", &o.sgbm_baseline_m) || !args.Int("max-references", &o.max_references) ||
+      !args.Int("threads", &o.parallax.threads)) {
+    return UsageError(args.error());
+  }
+  const Status s = RunEvalDepth(o, ProgressBar("eval depth: references"));
+  if (!s.ok()) return Fail(s);
+  std::printf("wrote %s/report.json\n", o.out_dir.c_str());
+  return 0;
+}
+
+int Eval(int argc, char** argv) {
+  if (argc < 3) return UsageError("eval needs a kind: depth");
+  const std::string kind = argv[2];
+  if (kind == "depth") return EvalDepth(argc, argv);
+  return UsageError("unknown eval kind '" + kind + "'");
+}
+
 }  // namespace
 }  // namespace touchdown
 
@@ -230,6 +262,7 @@ int main(int argc, char** argv) {
   try {
     if (cmd == "render") return touchdown::Render(argc, argv);
     if (cmd == "contact-sheet") return touchdown::ContactSheet(argc, argv);
+    if (cmd == "eval") return touchdown::Eval(argc, argv);
   } catch (const std::exception& e) {
     std::cerr << "touchdown: " << cmd << ": " << e.what() << "\n";
     return 1;

@@ -32,6 +32,7 @@ Status ImageOptions::Validate() const {
   else if (!(exposure_period_s > 0)) e << "image.exposure_period_s must be > 0, got " << exposure_period_s;
   else if (!(vignetting >= 0 && vignetting <= 0.9)) e << "image.vignetting must be in [0, 0.9], got " << vignetting;
   else if (!(gain > 0 && gain <= 10)) e << "image.gain must be in (0, 10], got " << gain;
+  else if (!(blur_px >= 0 && blur_px <= 4)) e << "image.blur_px must be in [0, 4], got " << blur_px;
   else if (bit_depth != 8 && bit_depth != 16) e << "image.bit_depth must be 8 or 16, got " << bit_depth;
   else if (threads < 0 || threads > 256) e << "image.threads must be in [0, 256], got " << threads;
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
@@ -66,7 +67,7 @@ Renderer::Output Renderer::Render(const Rigid3d& world_from_cam, double time_s, 
                                                  std::sin(2 * M_PI * time_s / options_.exposure_period_s));
   const double full = wide ? 65535.0 : 255.0, scale = wide ? 257.0 : 1.0;
   const double noise_sigma = options_.noise_sigma * scale;
-  const double inv_f = 1.0 / camera_.fx();
+  const double inv_f = (1.0 + options_.blur_px) / camera_.fx();
   const Eigen::Matrix3d& R = world_from_cam.R;
   const Eigen::Vector3d& c = world_from_cam.t;
   const Raycaster& rc = world_.raycaster();
@@ -121,11 +122,13 @@ Renderer::Output Renderer::Render(const Rigid3d& world_from_cam, double time_s, 
           if (t) {
             depth_row[u] = static_cast<float>(*t);
             const Eigen::Vector3d p = c + *t * dir;
-            // Ground footprint of the pixel: depth/f along the ray, stretched
-            // by the obliquity of the ray w.r.t. the vertical.
-            const double norm = dir.norm();
-            const double obliquity = std::max(std::abs(dir.z()) / norm, 0.25);
-            const double footprint = *t * inv_f * norm / obliquity;
+            // Ground footprint of the pixel: its solid angle cos^3(theta)/f^2 at
+            // distance t/cos(theta) on ground tilted by i from the ray covers
+            // t^2 cos(theta) / (f^2 cos(i)); with dir = R (x', y', 1) that is
+            // (t/f)^2 / |dir_z| (ground taken as horizontal). Exactly t/f over
+            // a whole nadir view of flat ground, so a ground point keeps its
+            // blur as it crosses the image.
+            const double footprint = *t * inv_f / std::sqrt(std::max(std::abs(dir.z()), 0.06));
             value = full * gain * vignette_[k] * world_.Appearance(p.x(), p.y(), footprint);
           } else {
             depth_row[u] = std::numeric_limits<float>::quiet_NaN();

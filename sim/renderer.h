@@ -23,6 +23,7 @@ struct ImageOptions {
   double exposure_period_s = 30;   // period of that drift [s]
   double vignetting = 0.0;         // relative darkening at the image corners (cos^4-like), [0, 0.9]
   double gain = 1.0;               // appearance 1.0 maps to 255 * gain
+  double blur_px = 0.5;            // optics blur: texture filtered over (1 + blur_px) pixel footprints, [0, 4]
   int bit_depth = 8;               // 8 or 16
   int threads = 1;                 // rows split over threads; 0 = all cores
   Status Validate() const;

@@ -479,6 +479,16 @@ float World::Appearance(double x, double y, double footprint_m) const {
   return static_cast<float>(v * (1.0 / 255.0));
 }
 
+std::unique_ptr<World> World::FromGrids(const Geodetic& origin, HeightGrid heights, Grid<uint8_t> appearance) {
+  std::unique_ptr<World> w(new World());
+  w->options_.origin = origin;
+  w->frame_ = LocalFrame(origin);
+  w->heights_ = std::move(heights);
+  w->mips_ = BuildMips(std::move(appearance));
+  w->raycaster_ = std::make_unique<Raycaster>(w->heights_);
+  return w;
+}
+
 StatusOr<std::unique_ptr<World>> World::Build(const WorldOptions& o, const Progress& progress) {
   TD_RETURN_IF_ERROR(o.Validate());
   auto say = [&](const std::string& s) {

@@ -96,6 +96,8 @@ class World {
  public:
   using Progress = std::function<void(const std::string& stage)>;
   static StatusOr<std::unique_ptr<World>> Build(const WorldOptions& options, const Progress& progress = {});
+  // A world from given grids (same geometry), for tests with exact surfaces.
+  static std::unique_ptr<World> FromGrids(const Geodetic& origin, HeightGrid heights, Grid<uint8_t> appearance);
 
   const WorldOptions& options() const { return options_; }
   const LocalFrame& frame() const { return frame_; }

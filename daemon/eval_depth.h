@@ -1,0 +1,30 @@
+#pragma once
+// `touchdown eval depth`: RMFPP over a sequence against two OpenCV StereoSGBM
+// baselines on the same reference frames (issue 3 contract).
+
+#include <functional>
+#include <string>
+
+#include "modules/common/status.h"
+#include "modules/depth/planar_parallax.h"
+
+namespace touchdown {
+
+struct EvalDepthOptions {
+  std::string sequence_dir;
+  std::string out_dir = "eval-depth";
+  int frames_per_reference = 40;   // exactly this many frames per evaluated reference
+  int reference_stride = 0;        // frames between reference starts; 0 = frames_per_reference / 2
+  std::string poses = "truth";     // "truth" or a TUM file (world_from_cam per frame)
+  double sgbm_baseline_m = 1.0;    // fixed-baseline SGBM: the frame whose baseline is nearest this
+  int max_references = 0;          // 0 = all
+  depth::PlanarParallax::Options parallax;
+  depth::PlanarParallax::FilterOptions filter;
+  Status Validate() const;
+};
+
+// Runs the evaluation, writes DIR/report.json, DIR/depth/*.tiff,
+// DIR/references.csv and the plots; progress(done, total) per reference.
+Status RunEvalDepth(const EvalDepthOptions& options, const std::function<void(int, int)>& progress);
+
+}  // namespace touchdown

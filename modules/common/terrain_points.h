@@ -1,0 +1,26 @@
+#pragma once
+// A batch of 3-D terrain points in the world frame, as the depth stage emits
+// them for one retired reference image and the map consumes them (DESIGN §5, §7).
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "modules/common/time.h"
+
+namespace touchdown {
+
+struct TerrainPoint {
+  Eigen::Vector3f xyz;     // [m] world (ENU)
+  float var_z = 0;         // [m^2] vertical variance
+  float appearance = 0;    // reference intensity in [0, 1]
+};
+
+struct PointBatch {
+  uint64_t reference_sequence = 0;  // frame sequence number of the reference image
+  Timestamp timestamp;              // reference image time
+  std::vector<TerrainPoint> points;
+};
+
+}  // namespace touchdown

@@ -1,0 +1,93 @@
+#include "modules/depth/depth_mapper.h"
+
+#include <sstream>
+
+namespace touchdown::depth {
+
+Status DepthMapper::Options::Validate() const {
+  TD_RETURN_IF_ERROR(parallax.Validate());
+  TD_RETURN_IF_ERROR(filter.Validate());
+  TD_RETURN_IF_ERROR(plane_fit.Validate());
+  std::ostringstream e;
+  if (max_frames_per_reference < 2) e << "depth.max_frames_per_reference must be >= 2, got " << max_frames_per_reference;
+  else if (reference_stride < 1 || reference_stride > max_frames_per_reference) e << "depth.reference_stride must be in [1, max_frames_per_reference], got " << reference_stride;
+  else if (!(min_overlap >= 0 && min_overlap < 1)) e << "depth.min_overlap must be in [0, 1), got " << min_overlap;
+  else if (max_active < 1 || max_active > 16) e << "depth.max_active must be in [1, 16], got " << max_active;
+  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+DepthMapper::DepthMapper(const Eigen::Matrix3d& K, int width, int height, const Options& options)
+    : K_(K), width_(width), height_(height), options_(options) {}
+
+PointBatch DepthMapper::Retire(Active& a) {
+  PointBatch batch = a.parallax->Points(options_.filter);
+  if (!batch.points.empty()) {
+    double sum = 0;
+    for (const auto& p : batch.points) sum += p.xyz.z();
+    last_ground_z_ = sum / batch.points.size();
+  }
+  return batch;
+}
+
+StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, const Rigid3d& world_from_cam,
+                                                         const std::vector<Eigen::Vector3d>& sparse,
+                                                         std::optional<double> ground_z) {
+  TD_RETURN_IF_ERROR(options_.Validate());
+  TD_RETURN_IF_ERROR(ValidateMonoImage(frame.image, width_, height_).WithContext("frame " + std::to_string(frame.sequence)));
+  if (!world_from_cam.IsFinite()) return Status::Error("frame " + std::to_string(frame.sequence) + ": pose is not finite");
+  FrameResult result;
+  // Existing references take the frame first; retire on count or overlap.
+  for (size_t k = 0; k < active_.size();) {
+    auto stats = active_[k].parallax->AddFrame(frame.image, world_from_cam);
+    if (!stats.ok()) return stats.status();
+    const bool full = active_[k].parallax->frames() >= options_.max_frames_per_reference;
+    const bool left = stats->valid_fraction < options_.min_overlap;
+    if (full || left) {
+      result.batches.push_back(Retire(active_[k]));
+      active_.erase(active_.begin() + k);
+    } else {
+      ++k;
+    }
+  }
+  ++frames_since_start_;
+  if (active_.empty() || frames_since_start_ >= options_.reference_stride) {
+    if (static_cast<int>(active_.size()) >= options_.max_active) {
+      result.batches.push_back(Retire(active_.front()));
+      active_.erase(active_.begin());
+    }
+    // Reference plane: robust fit to the features, else a horizontal plane
+    // at the ground height we know best.
+    StatusOr<ReferencePlane> plane = Status::Error("no features");
+    if (static_cast<int>(sparse.size()) >= options_.plane_fit.min_points) {
+      plane = FitPlaneToWorldPoints(sparse, world_from_cam, options_.plane_fit);
+    }
+    if (!plane.ok()) {
+      const std::optional<double> z = ground_z ? ground_z : last_ground_z_;
+      if (!z) return Status::Error("frame " + std::to_string(frame.sequence) +
+                                   ": no feature points and no ground height for the reference plane");
+      plane = PlaneFromHeight(*z, world_from_cam);
+      // Until a batch gives a measured height, later references start from this one.
+      if (!last_ground_z_) last_ground_z_ = *z;
+    }
+    auto p = std::make_unique<PlanarParallax>(K_, width_, height_, options_.parallax);
+    const Status s = p->Reset(frame.image, world_from_cam, *plane, frame.timestamp, frame.sequence);
+    if (s.ok()) {
+      active_.push_back({std::move(p), frame.sequence});
+      result.started_reference = true;
+      frames_since_start_ = 0;
+    } else {
+      return s.WithContext("frame " + std::to_string(frame.sequence));
+    }
+  }
+  result.active_references = static_cast<int>(active_.size());
+  return result;
+}
+
+std::vector<PointBatch> DepthMapper::Flush() {
+  std::vector<PointBatch> out;
+  for (Active& a : active_) out.push_back(Retire(a));
+  active_.clear();
+  return out;
+}
+
+}  // namespace touchdown::depth

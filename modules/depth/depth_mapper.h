@@ -1,0 +1,70 @@
+#pragma once
+// Reference management for RMFPP (DESIGN §5): staggered references (a new one
+// every `reference_stride` frames, so at least two are active and coverage
+// has no gaps), each retired after `max_frames_per_reference` frames or when
+// its footprint overlap with the current frame falls below `min_overlap`;
+// a retired reference emits its filtered points as one batch.
+
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "modules/common/image.h"
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+#include "modules/common/terrain_points.h"
+#include "modules/depth/planar_parallax.h"
+#include "modules/depth/reference_plane.h"
+
+namespace touchdown::depth {
+
+class DepthMapper {
+ public:
+  struct Options {
+    PlanarParallax::Options parallax;
+    PlanarParallax::FilterOptions filter;
+    PlaneFitOptions plane_fit;
+    int max_frames_per_reference = 40;  // retire after this many frames
+    int reference_stride = 20;          // start a reference every this many frames (<= max/2 keeps >= 2 active)
+    double min_overlap = 0.3;           // retire when less of the reference warps into the frame
+    int max_active = 4;                 // memory bound on simultaneous references
+    Status Validate() const;
+  };
+
+  struct FrameResult {
+    std::vector<PointBatch> batches;  // references retired at this frame
+    int active_references = 0;
+    bool started_reference = false;
+  };
+
+  DepthMapper(const Eigen::Matrix3d& K, int width, int height, const Options& options);
+
+  // `sparse_points_world`: 3-D features from motion stamping for the reference
+  // plane; when too few, the plane is horizontal at `ground_z` (the mean
+  // terrain height under the footprint, e.g. from the map or previous
+  // batches), or at the last emitted batch's mean height.
+  StatusOr<FrameResult> AddFrame(const Frame& frame, const Rigid3d& world_from_cam,
+                                 const std::vector<Eigen::Vector3d>& sparse_points_world,
+                                 std::optional<double> ground_z);
+  // Retires every active reference (end of sequence or shutdown).
+  std::vector<PointBatch> Flush();
+  int active() const { return static_cast<int>(active_.size()); }
+
+ private:
+  struct Active {
+    std::unique_ptr<PlanarParallax> parallax;
+    uint64_t start_sequence;
+  };
+  PointBatch Retire(Active& a);
+
+  Eigen::Matrix3d K_;
+  int width_, height_;
+  Options options_;
+  std::vector<Active> active_;
+  int frames_since_start_ = 0;
+  std::optional<double> last_ground_z_;
+};
+
+}  // namespace touchdown::depth

@@ -1,0 +1,457 @@
+#include "modules/depth/planar_parallax.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <vector>
+
+#include "modules/common/image.h"
+#include "modules/common/parallel.h"
+
+namespace touchdown::depth {
+namespace {
+
+// Noise of a bilinearly interpolated pixel relative to a raw one: the mean of
+// ((1-a)^2 + a^2)((1-b)^2 + b^2) over uniform sub-pixel offsets = (2/3)^2.
+constexpr double kInterpolatedNoise = 4.0 / 9.0;
+
+// Robust sigma (1.4826 * median |r|) from a histogram of |r| in 1/16 grey-level bins.
+double RobustSigma(const std::vector<uint32_t>& hist, uint64_t count) {
+  if (count == 0) return 0;
+  uint64_t acc = 0;
+  for (size_t b = 0; b < hist.size(); ++b) {
+    acc += hist[b];
+    if (2 * acc >= count) return 1.4826 * (b + 0.5) / 16.0;
+  }
+  return 1.4826 * hist.size() / 16.0;
+}
+
+}  // namespace
+
+Status PlanarParallax::Options::Validate() const {
+  std::ostringstream e;
+  if (window_radius < 0 || window_radius > 7) e << "depth.window_radius must be in [0, 7], got " << window_radius;
+  else if (!(huber_k > 0)) e << "depth.huber_k must be > 0, got " << huber_k;
+  else if (!(gross_outlier_k > huber_k)) e << "depth.gross_outlier_k must be > huber_k, got " << gross_outlier_k;
+  else if (!(noise_sigma >= 0 && noise_sigma < 100)) e << "depth.noise_sigma must be in [0, 100), got " << noise_sigma;
+  else if (!(prior_information >= 0)) e << "depth.prior_information must be >= 0, got " << prior_information;
+  else if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1)) e << "depth.min_valid_fraction must be in [0, 1], got " << min_valid_fraction;
+  else if (threads < 0 || threads > 256) e << "depth.threads must be in [0, 256], got " << threads;
+  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+Status PlanarParallax::FilterOptions::Validate() const {
+  std::ostringstream e;
+  if (!(max_rel_sigma > 0)) e << "depth.max_rel_sigma must be > 0, got " << max_rel_sigma;
+  else if (!(max_residual_sigmas > 0)) e << "depth.max_residual_sigmas must be > 0, got " << max_residual_sigmas;
+  else if (!(max_median_sigmas > 0)) e << "depth.max_median_sigmas must be > 0, got " << max_median_sigmas;
+  else if (!(min_parallax_deg >= 0 && min_parallax_deg < 90)) e << "depth.min_parallax_deg must be in [0, 90), got " << min_parallax_deg;
+  else if (!(min_texture_snr >= 0)) e << "depth.min_texture_snr must be >= 0, got " << min_texture_snr;
+  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+PlanarParallax::PlanarParallax(const Eigen::Matrix3d& K, int width, int height, const Options& options)
+    : K_(K), K_inv_(K.inverse()), width_(width), height_(height), options_(options) {}
+
+double PlanarParallax::noise_sigma() const {
+  if (options_.noise_sigma > 0) return options_.noise_sigma;
+  return frames_ > 0 ? std::sqrt(sigma2_sum_ / frames_) : 1.0;
+}
+
+Status PlanarParallax::Reset(const cv::Mat& image, const Rigid3d& world_from_ref, const ReferencePlane& plane,
+                             Timestamp timestamp, uint64_t sequence) {
+  have_reference_ = false;
+  TD_RETURN_IF_ERROR(options_.Validate());
+  TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("reference image"));
+  if (!world_from_ref.IsFinite()) return Status::Error("reference pose is not finite");
+  TD_RETURN_IF_ERROR(plane.Validate());
+  ref_ = ToFloatGrey(image);
+  cv::Sobel(ref_, ref_gx_, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+  cv::Sobel(ref_, ref_gy_, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+  full_scale_ = 255.0;
+  // The reference is the first sample of every pixel's intensity. Its noise
+  // is raw, the frames' is interpolated (variance kInterpolatedNoise times
+  // smaller), so it weighs kInterpolatedNoise.
+  sw_ = cv::Mat(height_, width_, CV_32F, cv::Scalar(kInterpolatedNoise));
+  sj_ = cv::Mat::zeros(height_, width_, CV_32F);
+  sjj_ = cv::Mat::zeros(height_, width_, CV_32F);
+  sy_ = cv::Mat::zeros(height_, width_, CV_32F);
+  sjy_ = cv::Mat::zeros(height_, width_, CV_32F);
+  A_ = cv::Mat::zeros(height_, width_, CV_32F);
+  gamma_ = cv::Mat::zeros(height_, width_, CV_32F);
+  sr2_ = cv::Mat::zeros(height_, width_, CV_32F);
+  world_from_ref_ = world_from_ref;
+  world_from_last_ = world_from_ref;
+  plane_ = plane;
+  timestamp_ = timestamp;
+  sequence_ = sequence;
+  frames_ = 0;
+  sigma2_sum_ = 0;
+  last_valid_fraction_ = 1;
+  max_baseline_m_ = 0;
+  have_reference_ = true;
+  return Status::Ok();
+}
+
+StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& image, const Rigid3d& world_from_cam) {
+  if (!have_reference_) return Status::Error("no reference image (call Reset first)");
+  TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("frame"));
+  if (!world_from_cam.IsFinite()) return Status::Error("frame pose is not finite");
+  const int w = width_, h = height_;
+  const size_t n = static_cast<size_t>(w) * h;
+  FrameStats stats;
+  const RelativeMotion m = RelativeMotionBetween(world_from_ref_, world_from_cam);
+  stats.baseline_m = (world_from_cam.t - world_from_ref_.t).norm();
+  const Eigen::Matrix3d G = K_ * (m.R - m.T * plane_.N.transpose() / plane_.d) * K_inv_;
+  const Eigen::Vector3d e = K_ * m.T / plane_.d;
+
+  // Interleaved (I, dI/dx, dI/dy, 0) so one bilinear lookup fetches all three.
+  Scratch& sc = scratch_;
+  image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
+  const cv::Mat& img = sc.img;
+  cv::Sobel(img, sc.gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+  cv::Sobel(img, sc.gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+  const cv::Mat &gx = sc.gx, &gy = sc.gy;
+  sc.quad.resize(n);
+  auto& quad = sc.quad;
+  for (int v = 0; v < h; ++v) {
+    const float *pi = img.ptr<float>(v), *px = gx.ptr<float>(v), *py = gy.ptr<float>(v);
+    for (int u = 0; u < w; ++u) quad[static_cast<size_t>(v) * w + u] = {pi[u], px[u], py[u], 0.0f};
+  }
+
+  // Pass 1: warp every reference pixel with the current gamma; sample the
+  // frame and its gradient there; J_raw = grad I(w) . dw/dgamma.
+  sc.iw.resize(n);
+  sc.jraw.resize(n);
+  sc.valid.resize(n);
+  auto &iw = sc.iw, &jraw = sc.jraw;
+  auto& valid = sc.valid;
+  struct RowSums { double n = 0, x = 0, y = 0, xx = 0, xy = 0; };
+  std::vector<RowSums> sums(h);
+  const int threads = ResolveThreads(options_.threads);
+  const float g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1), g12 = G(1, 2),
+              g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
+  const float ex = e.x(), ey = e.y(), ez = e.z();
+  const Options::Gradient mode = options_.gradient;
+  ParallelFor(0, h, threads, [&](int v) {
+    const float* gam = gamma_.ptr<float>(v);
+    const float* ref = ref_.ptr<float>(v);
+    const float *rgx = ref_gx_.ptr<float>(v), *rgy = ref_gy_.ptr<float>(v);
+    RowSums s;
+    for (int u = 0; u < w; ++u) {
+      const size_t k = static_cast<size_t>(v) * w + u;
+      const float g = gam[u];
+      const float qx = g00 * u + g01 * v + g02 + g * ex;
+      const float qy = g10 * u + g11 * v + g12 + g * ey;
+      const float qz = g20 * u + g21 * v + g22 + g * ez;
+      valid[k] = 0;
+      if (!(qz > 1e-6f)) continue;
+      const float iz = 1.0f / qz;
+      const float wx = qx * iz, wy = qy * iz;
+      if (!(wx >= 0 && wy >= 0 && wx < w - 1 && wy < h - 1)) continue;
+      const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
+      const float a = wx - x0, b = wy - y0;
+      const auto& p00 = quad[static_cast<size_t>(y0) * w + x0];
+      const auto& p10 = quad[static_cast<size_t>(y0) * w + x0 + 1];
+      const auto& p01 = quad[static_cast<size_t>(y0 + 1) * w + x0];
+      const auto& p11 = quad[static_cast<size_t>(y0 + 1) * w + x0 + 1];
+      float smp[4];
+      for (int c = 0; c < 4; ++c) {
+        smp[c] = (1 - b) * ((1 - a) * p00[c] + a * p10[c]) + b * ((1 - a) * p01[c] + a * p11[c]);
+      }
+      // dw/dgamma = (e_xy - w e_z) / q_z (DESIGN §5).
+      const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
+      iw[k] = smp[0];
+      float gwx = smp[1], gwy = smp[2];
+      if (mode != Options::Gradient::kFrame) {
+        // Reference gradient mapped to the frame: grad_w I = grad_p I_r (dw/dp)^-1,
+        // dw/dp = (G_xy - w G_z) / q_z (columns u, v).
+        const float a11 = (g00 - wx * g20) * iz, a12 = (g01 - wx * g21) * iz;
+        const float a21 = (g10 - wy * g20) * iz, a22 = (g11 - wy * g21) * iz;
+        const float det = a11 * a22 - a12 * a21;
+        if (std::abs(det) > 1e-6f) {
+          const float rx = (rgx[u] * a22 - rgy[u] * a21) / det, ry = (-rgx[u] * a12 + rgy[u] * a11) / det;
+          if (mode == Options::Gradient::kReference) {
+            gwx = rx;
+            gwy = ry;
+          } else {
+            gwx = 0.5f * (gwx + rx);
+            gwy = 0.5f * (gwy + ry);
+          }
+        }
+      }
+      jraw[k] = gwx * dwx + gwy * dwy;
+      valid[k] = 1;
+      s.n += 1;
+      s.x += smp[0];
+      s.y += ref[u];
+      s.xx += static_cast<double>(smp[0]) * smp[0];
+      s.xy += static_cast<double>(smp[0]) * ref[u];
+    }
+    sums[v] = s;
+  });
+  RowSums tot;
+  for (const RowSums& s : sums) {
+    tot.n += s.n; tot.x += s.x; tot.y += s.y; tot.xx += s.xx; tot.xy += s.xy;
+  }
+  stats.valid_fraction = tot.n / n;
+  last_valid_fraction_ = stats.valid_fraction;
+  if (stats.valid_fraction < options_.min_valid_fraction || tot.n < 100) return stats;  // skipped
+
+  // Per-frame gain/bias compensation: I_r ~ gain * I_i(w) + bias, fitted by
+  // least squares on 16x16 block means. Fitting raw pixels would bias the gain
+  // low (noise in the regressor: regression dilution); block means average
+  // the noise away and keep the field-scale contrast.
+  double gain = 1, bias = 0;
+  {
+    constexpr int kBlock = 16;
+    struct BlockMean { double x, y; };
+    std::vector<BlockMean> blocks;
+    for (int by = 0; by + kBlock <= h; by += kBlock)
+      for (int bx = 0; bx + kBlock <= w; bx += kBlock) {
+        double mx = 0, my = 0;
+        int cnt = 0;
+        for (int v = by; v < by + kBlock; ++v) {
+          const float* ref = ref_.ptr<float>(v);
+          for (int u = bx; u < bx + kBlock; ++u) {
+            const size_t k = static_cast<size_t>(v) * w + u;
+            if (!valid[k]) continue;
+            mx += iw[k];
+            my += ref[u];
+            ++cnt;
+          }
+        }
+        if (cnt >= kBlock * kBlock * 9 / 10) blocks.push_back({mx / cnt, my / cnt});
+      }
+    // Robust fit: start from gain 1 and the median offset (occluded blocks
+    // are high-leverage, so a plain first least-squares pass is already
+    // ruined), drop blocks off by more than 3 robust sigmas, refit on the rest.
+    bool fitted = false;
+    if (blocks.size() >= 8) {
+      std::vector<double> off;
+      for (const auto& b : blocks) off.push_back(b.y - b.x);
+      std::nth_element(off.begin(), off.begin() + off.size() / 2, off.end());
+      double g = 1, c = off[off.size() / 2];
+      for (int pass = 0; pass < 2; ++pass) {
+        std::vector<double> res;
+        for (const auto& b : blocks) res.push_back(std::abs(g * b.x + c - b.y));
+        std::vector<double> sorted = res;
+        std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+        const double cut = 3 * 1.4826 * std::max(sorted[sorted.size() / 2], 0.1);
+        double sn = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+        for (size_t k = 0; k < blocks.size(); ++k) {
+          if (res[k] > cut) continue;
+          sn += 1; sx += blocks[k].x; sy += blocks[k].y; sxx += blocks[k].x * blocks[k].x; sxy += blocks[k].x * blocks[k].y;
+        }
+        const double var_x = sn > 0 ? sxx / sn - (sx / sn) * (sx / sn) : 0;
+        if (sn < 8 || var_x < 1e-3) break;
+        const double gn = (sxy / sn - (sx / sn) * (sy / sn)) / var_x;
+        if (!(gn > 0.2 && gn < 5)) break;  // implausible: keep the previous fit
+        g = gn;
+        c = sy / sn - gn * sx / sn;
+        fitted = true;
+      }
+      if (fitted) {
+        gain = g;
+        bias = c;
+      }
+    }
+    if (!fitted && tot.n > 0 && tot.x > 0) {
+      gain = tot.y / tot.x;  // too little block contrast: match the means
+      if (!(gain > 0.2 && gain < 5)) gain = 1;
+      bias = 0;
+    }
+  }
+  stats.gain = gain;
+  stats.bias = bias;
+
+  // Residual sigma of this frame (robust, from a histogram of |r|).
+  std::vector<std::vector<uint32_t>> hists(threads, std::vector<uint32_t>(16 * 64, 0));
+  sc.r.assign(n, 0.0f);
+  auto& r = sc.r;
+  const int chunk = (h + threads - 1) / threads;
+  ParallelFor(0, threads, threads, [&](int t) {
+    auto& hist = hists[t];
+    for (int v = t * chunk; v < std::min(h, (t + 1) * chunk); ++v) {
+      const float* ref = ref_.ptr<float>(v);
+      const float *psw = sw_.ptr<float>(v), *psj = sj_.ptr<float>(v), *psy = sy_.ptr<float>(v), *gam = gamma_.ptr<float>(v);
+      for (int u = 0; u < w; ++u) {
+        const size_t k = static_cast<size_t>(v) * w + u;
+        if (!valid[k]) continue;
+        // Residual against the current estimate of the pixel's intensity.
+        const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
+        r[k] = static_cast<float>(gain * iw[k] + bias) - mu;
+        const int bin = std::min(static_cast<int>(std::abs(r[k]) * 16), 16 * 64 - 1);
+        ++hist[bin];
+      }
+    }
+  });
+  for (int t = 1; t < threads; ++t)
+    for (size_t b = 0; b < hists[0].size(); ++b) hists[0][b] += hists[t][b];
+  const double sigma_r = std::max(RobustSigma(hists[0], static_cast<uint64_t>(tot.n)), 0.05);
+  stats.residual_sigma = sigma_r;
+  // Residual = interpolated frame noise (kInterpolatedNoise sigma^2) plus
+  // the intensity estimate's (about that over the samples so far).
+  const double samples = frames_ + 1.0;
+  sigma2_sum_ += sigma_r * sigma_r / (kInterpolatedNoise * (1 + 1 / samples));
+  const double sigma_use = options_.noise_sigma > 0
+                               ? options_.noise_sigma * std::sqrt(kInterpolatedNoise * (1 + 1 / samples))
+                               : sigma_r;
+  const float huber = static_cast<float>(options_.huber_k * sigma_use);
+  const float gross = static_cast<float>(options_.gross_outlier_k * sigma_use);
+
+  // Pass 2: fold the frame into the per-pixel sums and form the centred
+  // information a = Sjj - Sj^2/Sw and linear term b = Sjy - Sj Sy / Sw.
+  sc.a.create(h, w, CV_32F);
+  sc.b.create(h, w, CV_32F);
+  sc.rho.create(h, w, CV_32F);
+  cv::Mat &a = sc.a, &b = sc.b, &rj = sc.rho;
+  ParallelFor(0, h, threads, [&](int v) {
+    float *pa = a.ptr<float>(v), *pb = b.ptr<float>(v), *pr = rj.ptr<float>(v);
+    float *psw = sw_.ptr<float>(v), *psj = sj_.ptr<float>(v), *psjj = sjj_.ptr<float>(v), *psy = sy_.ptr<float>(v),
+          *psjy = sjy_.ptr<float>(v);
+    const float* gam = gamma_.ptr<float>(v);
+    const float* ref = ref_.ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      const size_t k = static_cast<size_t>(v) * w + u;
+      float rho = 0;
+      if (valid[k]) {
+        const float J = static_cast<float>(gain) * jraw[k];
+        // Huber, and gross outliers (occluders, moving objects) rejected outright.
+        const float ar = std::abs(r[k]);
+        rho = ar <= huber ? 1.0f : (ar <= gross ? huber / ar : 0.0f);
+        const float y = static_cast<float>(gain * iw[k] + bias) - ref[u] - J * gam[u];
+        psw[u] += rho;
+        psj[u] += rho * J;
+        psjj[u] += rho * J * J;
+        psy[u] += rho * y;
+        psjy[u] += rho * J * y;
+        jraw[k] = J;
+      }
+      pr[u] = rho;  // kept for the post-update residual below
+      const double sw = psw[u];
+      pa[u] = static_cast<float>(psjj[u] - static_cast<double>(psj[u]) * psj[u] / sw);
+      pb[u] = static_cast<float>(psjy[u] - static_cast<double>(psj[u]) * psy[u] / sw);
+    }
+  });
+  const int ksize = 2 * options_.window_radius + 1;
+  cv::Mat &box_b = sc.box_b;
+  cv::boxFilter(a, A_, CV_32F, {ksize, ksize}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  cv::boxFilter(b, box_b, CV_32F, {ksize, ksize}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  // Gauss-Newton update gamma = -B / A, and this frame's residual after it.
+  const float prior = static_cast<float>(options_.prior_information);
+  sc.post.create(h, w, CV_32F);
+  cv::Mat& post = sc.post;
+  ParallelFor(0, h, threads, [&](int v) {
+    const float *pA = A_.ptr<float>(v), *pB = box_b.ptr<float>(v), *rho = rj.ptr<float>(v);
+    float* gam = gamma_.ptr<float>(v);
+    float* pp = post.ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      const size_t k = static_cast<size_t>(v) * w + u;
+      const float info = pA[u] + prior;
+      const float g_new = info > 0 ? -pB[u] / info : 0.0f;
+      const float rr = valid[k] ? r[k] + jraw[k] * (g_new - gam[u]) : 0.0f;
+      pp[u] = rho[u] * rr * rr;
+      gam[u] = std::isfinite(g_new) ? g_new : 0.0f;
+    }
+  });
+  sr2_ += post;
+  ++frames_;
+  world_from_last_ = world_from_cam;
+  max_baseline_m_ = std::max(max_baseline_m_, stats.baseline_m);
+  stats.used = true;
+  return stats;
+}
+
+PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
+  const int w = width_, h = height_;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  Estimate est;
+  est.gamma = gamma_.clone();
+  est.depth = cv::Mat(h, w, CV_32F, cv::Scalar(nan));
+  est.depth_sigma = cv::Mat(h, w, CV_32F, cv::Scalar(nan));
+  est.known = cv::Mat::zeros(h, w, CV_8U);
+  if (!have_reference_ || frames_ == 0) return est;
+  const int ksize = 2 * options_.window_radius + 1;
+  // Window mean of the per-pixel mean robust squared residual.
+  cv::Mat mean_r2, res2;
+  cv::divide(sr2_, sw_, mean_r2);
+  cv::boxFilter(mean_r2, res2, CV_32F, {ksize, ksize}, {-1, -1}, true, cv::BORDER_REPLICATE);
+  cv::Mat med;
+  cv::medianBlur(gamma_, med, 3);
+  // Texture gate: the window-mean squared reference gradient must exceed
+  // what noise alone gives (Sobel/8 per axis: 12/64 sigma^2) several times over.
+  cv::Mat g2, texture;
+  cv::magnitude(ref_gx_, ref_gy_, g2);
+  cv::multiply(g2, g2, g2);
+  cv::boxFilter(g2, texture, CV_32F, {ksize, ksize}, {-1, -1}, true, cv::BORDER_REPLICATE);
+  const float min_texture = static_cast<float>(f.min_texture_snr * 2 * (12.0 / 64.0) * noise_sigma() * noise_sigma());
+  // Every sample's noise now enters once: var(gamma) = sigma_s^2 / A with
+  // sigma_s^2 = kInterpolatedNoise sigma^2 the frames' (interpolated) noise.
+  const double sigma_s = noise_sigma() * std::sqrt(kInterpolatedNoise);
+  const double sigma_r = sigma_s * std::sqrt(1 + 1.0 / (frames_ + 1));
+  const double d = plane_.d;
+  const Eigen::Vector3d N = plane_.N;
+  const RelativeMotion last = RelativeMotionBetween(world_from_ref_, world_from_last_);
+  const Eigen::Vector3d c_last = -last.R.transpose() * last.T;  // last camera centre in the reference frame
+  const double cos_min_parallax = std::cos(f.min_parallax_deg * M_PI / 180);
+  const float prior = static_cast<float>(options_.prior_information);
+  for (int v = 0; v < h; ++v) {
+    const float* ptex = texture.ptr<float>(v);
+    const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v), *pm = med.ptr<float>(v),
+                *pr = res2.ptr<float>(v);
+    float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v);
+    uint8_t* pk = est.known.ptr<uint8_t>(v);
+    for (int u = 0; u < w; ++u) {
+      const double info = pA[u] + prior;
+      if (!(pA[u] > 0) || !(info > 0) || ptex[u] < min_texture) continue;
+      const double var_g = sigma_s * sigma_s / info;
+      const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
+      const double denom = N.dot(x) - pg[u];
+      if (!(denom < -1e-6)) continue;  // behind the camera or at infinity
+      const double z = -d / denom;
+      const double sigma_z = z * z / d * std::sqrt(var_g);
+      if (!std::isfinite(z) || !std::isfinite(sigma_z)) continue;
+      if (sigma_z / z > f.max_rel_sigma) continue;                                  // variance gate
+      if (std::sqrt(pr[u]) > f.max_residual_sigmas * sigma_r) continue;            // residual gate
+      if (std::abs(pg[u] - pm[u]) > f.max_median_sigmas * std::sqrt(var_g) + 1e-6 * std::abs(pg[u])) continue;  // spatial
+      const Eigen::Vector3d X = z * x;
+      const Eigen::Vector3d to_last = X - c_last;
+      if (X.dot(to_last) / (X.norm() * to_last.norm()) > cos_min_parallax) continue;  // minimum parallax
+      pd[u] = static_cast<float>(z);
+      ps[u] = static_cast<float>(sigma_z);
+      pk[u] = 255;
+    }
+  }
+  return est;
+}
+
+PointBatch PlanarParallax::Points(const FilterOptions& f) const {
+  PointBatch batch;
+  batch.reference_sequence = sequence_;
+  batch.timestamp = timestamp_;
+  const Estimate est = Current(f);
+  const Eigen::Matrix3d& R = world_from_ref_.R;
+  for (int v = 0; v < height_; ++v) {
+    const uint8_t* pk = est.known.ptr<uint8_t>(v);
+    const float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v), *pi = ref_.ptr<float>(v);
+    for (int u = 0; u < width_; ++u) {
+      if (!pk[u]) continue;
+      const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
+      const Eigen::Vector3d X = world_from_ref_ * (pd[u] * x);
+      // Appendix 3.A: cov(X) = J var J^T with J along the ray; here via sigma_z.
+      const double vz = (R * x).z() * ps[u];
+      TerrainPoint p;
+      p.xyz = X.cast<float>();
+      p.var_z = static_cast<float>(vz * vz);
+      p.appearance = static_cast<float>(std::clamp(pi[u] / full_scale_, 0.0, 1.0));
+      batch.points.push_back(p);
+    }
+  }
+  return batch;
+}
+
+}  // namespace touchdown::depth

@@ -1,0 +1,125 @@
+#pragma once
+// Recursive Multi-Frame Planar Parallax for one reference image (DESIGN §5).
+//
+// For every reference pixel p it estimates gamma = h / z (h: height above
+// the reference plane, z: depth in the reference camera) with the exact warp
+//   p_i = pi(G_i p~ + gamma e_i),  G_i = K (R_i - T_i N^T / d) K^-1,  e_i = K T_i / d,
+// linearised about the current estimate at each new frame, and keeps two
+// numbers per pixel, the information A and linear term B of the quadratic
+// cost A g^2 + 2 B g, summed over a small box window. Work per frame is
+// proportional to its pixel count only.
+//
+// Frames must be distortion-free (undistort real images first); only K is used.
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core/mat.hpp>
+
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+#include "modules/common/terrain_points.h"
+#include "modules/common/time.h"
+#include "modules/depth/reference_plane.h"
+
+namespace touchdown::depth {
+
+class PlanarParallax {
+ public:
+  struct Options {
+    int window_radius = 2;           // box window of (2r+1)^2 pixels over which gamma is locally constant
+    // Image gradient in J = grad I . dw/dgamma: the new frame's at w, the
+    // reference's mapped through the local warp Jacobian, or their mean (ESM).
+    enum class Gradient { kFrame, kReference, kEsm };
+    Gradient gradient = Gradient::kEsm;
+    double huber_k = 2.5;            // Huber threshold [residual sigmas]; larger residuals are down-weighted
+    double gross_outlier_k = 15;     // residuals beyond this [residual sigmas] get no weight at all
+    double noise_sigma = 0;          // image noise [grey levels, 8-bit units]; 0 = estimate from residuals
+    double prior_information = 1.0;  // weak prior pulling gamma to 0 (the plane) [grey^2 per gamma^2]
+    double min_valid_fraction = 0.05;  // a frame overlapping less of the reference is skipped
+    int threads = 1;                 // rows split over threads; 0 = all cores
+    Status Validate() const;
+  };
+
+  // Gates applied when the estimate is turned into points (DESIGN §5 outlier filter).
+  struct FilterOptions {
+    double max_rel_sigma = 0.01;       // variance gate: predicted sigma_z / z
+    double max_residual_sigmas = 2.0;  // residual gate: RMS robust residual over all frames (window mean) / sigma
+    double max_median_sigmas = 4.0;    // spatial consistency: |gamma - median3x3(gamma)| / sigma_gamma
+    double min_parallax_deg = 0.5;     // minimum angle between reference and last ray
+    double min_texture_snr = 4.0;      // texture gate: window gradient energy / noise-only energy
+    Status Validate() const;
+  };
+
+  struct FrameStats {
+    bool used = false;           // false: too little overlap (skipped, nothing accumulated)
+    double valid_fraction = 0;   // reference pixels that warp inside the frame
+    double residual_sigma = 0;   // robust sigma of this frame's residuals [grey levels]
+    double gain = 1, bias = 0;   // photometric compensation I_r ~ gain * I_i + bias
+    double baseline_m = 0;       // distance from the reference camera
+  };
+
+  PlanarParallax(const Eigen::Matrix3d& K, int width, int height, const Options& options);
+
+  // Starts a new reference. Errors: wrong image size/type, non-finite pose, bad plane.
+  Status Reset(const cv::Mat& reference_image, const Rigid3d& world_from_ref, const ReferencePlane& plane,
+               Timestamp timestamp = {}, uint64_t sequence = 0);
+
+  // Folds in one frame. Errors (nothing accumulated): wrong size/type,
+  // non-finite pose, no reference. A frame with too little overlap is
+  // skipped and reported in FrameStats.
+  StatusOr<FrameStats> AddFrame(const cv::Mat& image, const Rigid3d& world_from_cam);
+
+  int frames() const { return frames_; }
+  double noise_sigma() const;  // the image-noise sigma in use [grey levels]
+  double last_valid_fraction() const { return last_valid_fraction_; }
+  double max_baseline_m() const { return max_baseline_m_; }
+  const Rigid3d& world_from_ref() const { return world_from_ref_; }
+  const ReferencePlane& plane() const { return plane_; }
+
+  struct Estimate {
+    cv::Mat gamma;        // CV_32F
+    cv::Mat depth;        // CV_32F [m], NaN where unknown
+    cv::Mat depth_sigma;  // CV_32F [m] predicted 1-sigma, NaN where unknown
+    cv::Mat known;        // CV_8U, 255 where the filter passed
+  };
+  // Depth and its predicted sigma where every gate passes; unknown elsewhere.
+  Estimate Current(const FilterOptions& filter) const;
+  // The known pixels as world points with vertical variance and appearance.
+  PointBatch Points(const FilterOptions& filter) const;
+
+ private:
+  Eigen::Matrix3d K_, K_inv_;
+  int width_, height_;
+  Options options_;
+  cv::Mat ref_;          // CV_32F reference intensities
+  cv::Mat ref_gx_, ref_gy_;  // its gradient
+  // Per-pixel sums over frames (the reference is frame 0 with J = 0) of
+  // rho, rho J, rho J^2, rho y, rho J y with y = gain I_i(w) + bias - I_r - J gamma_bar:
+  // the recursive cost with each pixel's true intensity eliminated.
+  cv::Mat sw_, sj_, sjj_, sy_, sjy_;
+  cv::Mat A_;            // window-summed information (centred), for the variance
+  cv::Mat gamma_;        // current estimate
+  cv::Mat sr2_;          // per-pixel sum over frames of rho * r^2 (after each update)
+  // Per-frame scratch, kept so frames do not allocate (page faults cost more than the maths).
+  struct Scratch {
+    cv::Mat img, gx, gy, a, b, rho, post, box_a, box_b;
+    std::vector<std::array<float, 4>> quad;
+    std::vector<float> iw, jraw, r;
+    std::vector<uint8_t> valid;
+  };
+  Scratch scratch_;
+  Rigid3d world_from_ref_, world_from_last_;
+  ReferencePlane plane_;
+  Timestamp timestamp_;
+  uint64_t sequence_ = 0;
+  int frames_ = 0;
+  double sigma2_sum_ = 0;  // sum over frames of the image-noise variance estimate
+  double full_scale_ = 255;
+  double last_valid_fraction_ = 0, max_baseline_m_ = 0;
+  bool have_reference_ = false;
+};
+
+}  // namespace touchdown::depth
