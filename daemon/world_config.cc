@@ -152,6 +152,7 @@ StatusOr<sim::RenderJob> LoadRenderJob(const std::string& path) {
     i.Get("exposure_period_s", &job.image.exposure_period_s);
     i.Get("vignetting", &job.image.vignetting);
     i.Get("gain", &job.image.gain);
+    i.Get("blur_px", &job.image.blur_px);
     i.Get("bit_depth", &job.image.bit_depth);
     i.Get("threads", &job.image.threads);
     i.RejectUnknownKeys();
@@ -269,7 +270,8 @@ std::string RenderJobToYaml(const sim::RenderJob& job) {
   e << YAML::Key << "image" << YAML::Value << YAML::BeginMap << YAML::Key << "noise_sigma" << YAML::Value
     << i.noise_sigma << YAML::Key << "exposure_drift" << YAML::Value << i.exposure_drift << YAML::Key
     << "exposure_period_s" << YAML::Value << i.exposure_period_s << YAML::Key << "vignetting" << YAML::Value
-    << i.vignetting << YAML::Key << "gain" << YAML::Value << i.gain << YAML::Key << "bit_depth" << YAML::Value
+    << i.vignetting << YAML::Key << "gain" << YAML::Value << i.gain << YAML::Key << "blur_px" << YAML::Value
+    << i.blur_px << YAML::Key << "bit_depth" << YAML::Value
     << i.bit_depth << YAML::Key << "threads" << YAML::Value << i.threads << YAML::EndMap;
   const auto& m = job.safe_mask;
   e << YAML::Key << "safe_mask" << YAML::Value << YAML::BeginMap << YAML::Key << "site_radius_m" << YAML::Value

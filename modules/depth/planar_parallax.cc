@@ -1,5 +1,7 @@
 #include "modules/depth/planar_parallax.h"
 
+#include <emmintrin.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -129,7 +131,7 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   sc.valid.resize(n);
   auto &iw = sc.iw, &jraw = sc.jraw;
   auto& valid = sc.valid;
-  struct RowSums { double n = 0, x = 0, y = 0, xx = 0, xy = 0; };
+  struct RowSums { double n = 0, x = 0, y = 0; };
   std::vector<RowSums> sums(h);
   const int threads = ResolveThreads(options_.threads);
   const float g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1), g12 = G(1, 2),
@@ -154,14 +156,15 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
       if (!(wx >= 0 && wy >= 0 && wx < w - 1 && wy < h - 1)) continue;
       const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
       const float a = wx - x0, b = wy - y0;
-      const auto& p00 = quad[static_cast<size_t>(y0) * w + x0];
-      const auto& p10 = quad[static_cast<size_t>(y0) * w + x0 + 1];
-      const auto& p01 = quad[static_cast<size_t>(y0 + 1) * w + x0];
-      const auto& p11 = quad[static_cast<size_t>(y0 + 1) * w + x0 + 1];
-      float smp[4];
-      for (int c = 0; c < 4; ++c) {
-        smp[c] = (1 - b) * ((1 - a) * p00[c] + a * p10[c]) + b * ((1 - a) * p01[c] + a * p11[c]);
-      }
+      // One 4-wide bilinear interpolation of (I, dI/dx, dI/dy, 0).
+      const float* q00 = quad[static_cast<size_t>(y0) * w + x0].data();
+      const float* q01 = quad[static_cast<size_t>(y0 + 1) * w + x0].data();
+      const __m128 top = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q00), _mm_set1_ps((1 - a) * (1 - b))),
+                                    _mm_mul_ps(_mm_loadu_ps(q00 + 4), _mm_set1_ps(a * (1 - b))));
+      const __m128 bot = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q01), _mm_set1_ps((1 - a) * b)),
+                                    _mm_mul_ps(_mm_loadu_ps(q01 + 4), _mm_set1_ps(a * b)));
+      alignas(16) float smp[4];
+      _mm_store_ps(smp, _mm_add_ps(top, bot));
       // dw/dgamma = (e_xy - w e_z) / q_z (DESIGN §5).
       const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
       iw[k] = smp[0];
@@ -188,14 +191,12 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
       s.n += 1;
       s.x += smp[0];
       s.y += ref[u];
-      s.xx += static_cast<double>(smp[0]) * smp[0];
-      s.xy += static_cast<double>(smp[0]) * ref[u];
     }
     sums[v] = s;
   });
   RowSums tot;
   for (const RowSums& s : sums) {
-    tot.n += s.n; tot.x += s.x; tot.y += s.y; tot.xx += s.xx; tot.xy += s.xy;
+    tot.n += s.n; tot.x += s.x; tot.y += s.y;
   }
   stats.valid_fraction = tot.n / n;
   last_valid_fraction_ = stats.valid_fraction;
@@ -389,10 +390,12 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   cv::multiply(g2, g2, g2);
   cv::boxFilter(g2, texture, CV_32F, {ksize, ksize}, {-1, -1}, true, cv::BORDER_REPLICATE);
   const float min_texture = static_cast<float>(f.min_texture_snr * 2 * (12.0 / 64.0) * noise_sigma() * noise_sigma());
-  // Every sample's noise now enters once: var(gamma) = sigma_s^2 / A with
-  // sigma_s^2 = kInterpolatedNoise sigma^2 the frames' (interpolated) noise.
-  const double sigma_s = noise_sigma() * std::sqrt(kInterpolatedNoise);
-  const double sigma_r = sigma_s * std::sqrt(1 + 1.0 / (frames_ + 1));
+  // Every sample's noise enters once: var(gamma) = sigma_w^2 / A. A single
+  // interpolated sample has kInterpolatedNoise sigma^2, but neighbouring
+  // pixels' interpolations share raw pixels, so over the window sum they add
+  // up to the raw variance: sigma_w = sigma (9/4 times the per-sample value).
+  const double sigma_w = noise_sigma();
+  const double sigma_r = noise_sigma() * std::sqrt(kInterpolatedNoise * (1 + 1.0 / (frames_ + 1)));
   const double d = plane_.d;
   const Eigen::Vector3d N = plane_.N;
   const RelativeMotion last = RelativeMotionBetween(world_from_ref_, world_from_last_);
@@ -408,7 +411,7 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
     for (int u = 0; u < w; ++u) {
       const double info = pA[u] + prior;
       if (!(pA[u] > 0) || !(info > 0) || ptex[u] < min_texture) continue;
-      const double var_g = sigma_s * sigma_s / info;
+      const double var_g = sigma_w * sigma_w / info;
       const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
       const double denom = N.dot(x) - pg[u];
       if (!(denom < -1e-6)) continue;  // behind the camera or at infinity

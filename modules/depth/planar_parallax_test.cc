@@ -129,7 +129,7 @@ TEST_F(RmfppFlight, RecoversDepthOfTiltedPlanePlusBumps) {
   const Errors e = Evaluate(pp.Current({}), flight_->depths[0]);
   std::printf("40 frames at 120 m: median rel err %.5f%%, coverage %.3f, within 1/2 sigma %.3f/%.3f, sigma %.2f\n",
               100 * e.median_rel, e.coverage, e.within1, e.within2, pp.noise_sigma());
-  EXPECT_LT(e.median_rel, 0.001);  // 0.1 % of range on 320x240
+  EXPECT_LT(e.median_rel, 0.0006);  // 0.06 % of range on 320x240 (f = 277 px)
   EXPECT_GT(e.coverage, 0.85);
   EXPECT_NEAR(pp.noise_sigma(), 1.0, 0.25);  // estimated from the residuals
 }
@@ -147,12 +147,10 @@ TEST_F(RmfppFlight, ErrorFallsAsFramesAreAdded) {
 TEST_F(RmfppFlight, PredictedSigmaIsCalibrated) {
   const Errors e = Evaluate(RunParallax(*flight_, 40).Current({}), flight_->depths[0]);
   std::printf("calibration: within 1 sigma %.3f, 2 sigma %.3f\n", e.within1, e.within2);
-  // Issue 3's target is 0.60-0.76 / 0.90-0.98; measured 0.52 / 0.83 here
-  // (errors the noise model does not predict). Guard the order of magnitude.
-  EXPECT_GT(e.within1, 0.45);
-  EXPECT_LT(e.within1, 0.80);
-  EXPECT_GT(e.within2, 0.75);
-  EXPECT_LT(e.within2, 0.99);
+  EXPECT_GT(e.within1, 0.60);
+  EXPECT_LT(e.within1, 0.76);
+  EXPECT_GT(e.within2, 0.90);
+  EXPECT_LT(e.within2, 0.98);
 }
 
 TEST_F(RmfppFlight, WorldPointsLandOnTheSurface) {
