@@ -6,7 +6,7 @@ touchdown_library(td_eval
   SOURCES eval_depth.cc report.cc
   DEPS td_depth td_depth_peers td_capture opencv_imgcodecs opencv_imgproc opencv_calib3d)
 
-add_executable(touchdown touchdown_main.cc)
-target_link_libraries(touchdown PRIVATE td_daemon_config td_eval td_capture td_sim opencv_imgproc opencv_imgcodecs)
+add_executable(touchdown touchdown_main.cc cli_args.cc calib_commands.cc)
+target_link_libraries(touchdown PRIVATE td_daemon_config td_eval td_calib td_capture td_sim opencv_imgproc opencv_imgcodecs)
 
 touchdown_test(td_daemon_test SOURCES world_config_test.cc DEPS td_daemon_config td_eval)

@@ -109,8 +109,8 @@ cv::Mat LinePlot(const std::string& title, const std::string& x_label, const std
       if (std::isfinite(x) && std::isfinite(y) && (!log_y || y > 0)) pts.emplace_back(static_cast<int>(px(x)), static_cast<int>(py(y)));
     for (size_t k = 1; k < pts.size(); ++k) cv::line(img, pts[k - 1], pts[k], s.colour, 2, cv::LINE_AA);
     for (const auto& p : pts) cv::circle(img, p, 3, s.colour, -1, cv::LINE_AA);
-    cv::line(img, {W - r - 190, legend_y - 5}, {W - r - 160, legend_y - 5}, s.colour, 2);
-    cv::putText(img, s.label, {W - r - 150, legend_y}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0});
+    cv::line(img, {W - r - 250, legend_y - 5}, {W - r - 220, legend_y - 5}, s.colour, 2);
+    cv::putText(img, s.label, {W - r - 210, legend_y}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0});
     legend_y += 22;
   }
   return img;

@@ -1,5 +1,5 @@
 touchdown_library(td_sim
-  SOURCES georaster.cc geotiff.cc gpsins.cc grid.cc noise.cc raycaster.cc render_sequence.cc renderer.cc
+  SOURCES calib_scene.cc georaster.cc geotiff.cc gpsins.cc grid.cc noise.cc raycaster.cc render_sequence.cc renderer.cc
           safe_mask.cc trajectory.cc world.cc
   DEPS td_common td_capture GDAL::GDAL opencv_core)
 

@@ -23,3 +23,13 @@ set_tests_properties(cli.unknown_command PROPERTIES PASS_REGULAR_EXPRESSION "unk
 add_test(NAME cli.render_and_contact_sheet
   COMMAND sh -c "$<TARGET_FILE:touchdown> render --world ${PROJECT_SOURCE_DIR}/config/worlds/procedural.yaml --out ${CMAKE_BINARY_DIR}/cli-seq --frames 3 --size-m 400 --width 320 --height 240 --overwrite && $<TARGET_FILE:touchdown> contact-sheet ${CMAKE_BINARY_DIR}/cli-seq --out ${CMAKE_BINARY_DIR}/cli-sheet.png --count 3")
 set_tests_properties(cli.render_and_contact_sheet PROPERTIES PASS_REGULAR_EXPRESSION "wrote .*cli-sheet.png \\(3 frames\\)")
+
+# Calibration commands: bad input is an error naming the problem and writes no output file.
+add_test(NAME cli.calib_malformed_csv_writes_nothing
+  COMMAND sh -c "d=$(mktemp -d) && printf 'timestamp_s,roll_rad,pitch_rad,yaw_rad\\n1,0,0,0\\n2,0,zero,0\\n' > $d/a.csv && cp $d/a.csv $d/b.csv && ! $<TARGET_FILE:touchdown> calib gpsins-gpsins $d/a.csv $d/b.csv --out $d/R.yaml && test ! -e $d/R.yaml && echo no-output-written")
+set_tests_properties(cli.calib_malformed_csv_writes_nothing PROPERTIES PASS_REGULAR_EXPRESSION "a.csv: line 3.*no-output-written")
+add_test(NAME cli.calib_unreadable_images_write_nothing
+  COMMAND sh -c "d=$(mktemp -d) && mkdir $d/img && echo junk > $d/img/000000.png && ! $<TARGET_FILE:touchdown> calib intrinsics --images $d/img --board 9x6 --square-m 0.1 --out $d/cam.yaml && test ! -e $d/cam.yaml && echo no-output-written")
+set_tests_properties(cli.calib_unreadable_images_write_nothing PROPERTIES PASS_REGULAR_EXPRESSION "000000.png: cannot read image.*no-output-written")
+add_test(NAME cli.calib_bad_board COMMAND touchdown calib intrinsics --images /tmp --board 9by6 --square-m 0.1 --out /tmp/x.yaml)
+set_tests_properties(cli.calib_bad_board PROPERTIES PASS_REGULAR_EXPRESSION "--board must be CxR")

@@ -1,0 +1,111 @@
+#include "daemon/cli_args.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+namespace touchdown {
+
+extern const char kUsage[];
+const char kUsage[] =
+    "usage: touchdown <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  render --world WORLD.yaml --out DIR [--frames N] [--seed S] [--dem PATH] [--ortho PATH]\n"
+    "         [--lat DEG --lon DEG] [--altitude-agl M] [--speed MPS] [--width W --height H]\n"
+    "         [--size-m M] [--no-depth] [--threads T] [--overwrite]\n"
+    "      Renders a sequence directory (frames, GPS/INS, truth poses/depth/DEM/safe mask).\n"
+    "  contact-sheet SEQDIR --out PNG [--count N]\n"
+    "      Tiles N frames of a sequence beside their truth depth.\n"
+    "  eval depth SEQDIR [--out DIR] [--frames-per-reference N] [--reference-stride S]\n"
+    "         [--poses truth|FILE.tum] [--sgbm-baseline-m B] [--max-references R] [--threads T]\n"
+    "      RMFPP depth against OpenCV StereoSGBM (fixed and dynamic baseline); writes DIR/report.json.\n"
+    "  calib intrinsics --images DIR --board CxR --square-m S --out camera.yaml\n"
+    "  calib gpsins-gpsins A.csv B.csv [--max-dt-s D] --out R.yaml\n"
+    "  calib camera-gpsins --images DIR --gpsins G.csv --camera camera.yaml --board CxR --square-m S\n"
+    "         [--max-dt-s D] --out cam_from_body.yaml\n"
+    "  calib compose VEHICLE_FROM_PLATFORM.yaml PLATFORM_FROM_CAM.yaml --out VEHICLE_FROM_CAM.yaml\n"
+    "      Camera intrinsics (OpenCV chessboard), GPS/INS-to-GPS/INS and camera-to-GPS/INS rotations (seed 6.4).\n"
+    "  render-calib --out DIR [--seed S] [--views N] [--noise SIGMA]\n"
+    "      Writes a synthetic calibration session with known truth (DIR/truth.yaml).\n";
+
+Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec) {
+    for (int i = first; i < argc; ++i) {
+      std::string a = argv[i];
+      if (a.rfind("--", 0) != 0) {
+        positional_.push_back(a);
+        continue;
+      }
+      const std::string key = a.substr(2);
+      auto it = spec.find(key);
+      if (it == spec.end()) {
+        error_ = "unknown option --" + key;
+        return;
+      }
+      if (it->second) {  // takes a value
+        if (i + 1 >= argc) {
+          error_ = "--" + key + " needs a value";
+          return;
+        }
+        values_[key] = argv[++i];
+      } else {
+        values_[key] = "1";
+      }
+    }
+}
+
+bool Args::Num(const std::string& k, double* out) {
+    if (!Has(k)) return true;
+    char* end = nullptr;
+    const double v = std::strtod(values_[k].c_str(), &end);
+    if (end == values_[k].c_str() || *end != '\0' || !std::isfinite(v)) {
+      error_ = "--" + k + " must be a number, got '" + values_[k] + "'";
+      return false;
+    }
+    *out = v;
+    return true;
+}
+
+bool Args::Int(const std::string& k, int* out) {
+    double v = *out;
+    if (!Num(k, &v)) return false;
+    if (v != std::floor(v) || std::abs(v) > 2e9) {
+      error_ = "--" + k + " must be an integer, got '" + values_[k] + "'";
+      return false;
+    }
+    *out = static_cast<int>(v);
+    return true;
+}
+
+int UsageError(const std::string& msg) {
+  std::cerr << "touchdown: " << msg << "\n\n" << kUsage;
+  return 2;
+}
+
+int Fail(const Status& s) {
+  std::cerr << "touchdown: " << s.message() << "\n";
+  return 1;
+}
+
+// A progress bar on a terminal, a line every 10 % otherwise.
+std::function<void(int, int)> ProgressBar(const std::string& label) {
+  const bool tty = isatty(STDERR_FILENO);
+  return [label, tty, last = -1](int done, int total) mutable {
+    const int pct = total > 0 ? 100 * done / total : 100;
+    if (tty) {
+      const int width = 30, fill = width * done / std::max(total, 1);
+      std::fprintf(stderr, "\r%s [%s%s] %d/%d", label.c_str(), std::string(fill, '#').c_str(),
+                   std::string(width - fill, '.').c_str(), done, total);
+      if (done == total) std::fprintf(stderr, "\n");
+    } else if (pct / 10 != last / 10 || done == total) {
+      std::fprintf(stderr, "%s %d/%d (%d%%)\n", label.c_str(), done, total, pct);
+    }
+    last = pct;
+  };
+}
+
+
+}  // namespace touchdown

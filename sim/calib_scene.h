@@ -1,0 +1,73 @@
+#pragma once
+// Synthetic calibration sessions with known truth (issue 9): chessboard
+// images for intrinsics, a camera+GPS/INS rig rotating in front of a board
+// (camera-to-GPS/INS), and two GPS/INS units on one vehicle.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core/mat.hpp>
+
+#include "modules/common/camera.h"
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+
+namespace touchdown::sim {
+
+struct CalibBoard {
+  int cols = 9, rows = 6;  // inner corners
+  double square_m = 0.1;
+};
+
+// Renders a board (plane z = 0 of the board frame; inner corner (i, j) at
+// (i s, j s)) with a white margin of one square on a grey background,
+// 3x3 supersampled, through `camera` including its distortion.
+class BoardRenderer {
+ public:
+  BoardRenderer(const PinholeCamera& camera, const CalibBoard& board);
+  struct Output {
+    cv::Mat image;                         // CV_8UC1
+    std::vector<Eigen::Vector2d> corners;  // true inner-corner pixels, row-major (i fastest)
+    bool all_in_view = false;              // every corner at least 20 px inside the image
+  };
+  Output Render(const Rigid3d& cam_from_board, double noise_sigma, uint64_t seed) const;
+
+ private:
+  PinholeCamera camera_;
+  CalibBoard board_;
+  std::vector<Eigen::Vector3f> rays_;  // 3x3 subsamples per pixel
+};
+
+struct CalibSessionOptions {
+  uint64_t seed = 1;
+  int width = 640, height = 480;
+  double hfov_deg = 60;
+  Distortion distortion{-0.12, 0.05, 0.0005, -0.0003, 0.0};
+  CalibBoard board;
+  double image_noise_sigma = 1.0;        // grey levels
+  int intrinsics_views = 20;
+  int rotation_views = 40;
+  double rotation_board_distance_m = 2.5;
+  double max_rotation_deg = 9;           // rig rotations about every axis
+  Eigen::Vector3d misalignment_deg{1.5, -0.8, 2.2};  // cam_from_body = nadir mount * this error (x, y, z)
+  double gpsins_attitude_sigma_deg = 0.05;  // rig unit noise per roll/pitch/yaw
+  int unit_samples = 300;                // two-unit session, 10 Hz
+  double unit_attitude_sigma_deg = 0.2;  // per axis, each unit
+  Eigen::Vector3d a_from_b_deg{3.0, -2.0, 90.0};  // roll, pitch, yaw of unit B in unit A
+  Status Validate() const;
+};
+
+struct CalibSessionTruth {
+  PinholeCamera camera;
+  Eigen::Matrix3d cam_from_body;
+  Eigen::Matrix3d a_from_b;
+};
+
+// Writes DIR/intrinsics/NNNNNN.png, DIR/rotation/{frames.csv, NNNNNN.png,
+// gpsins.csv, corners_truth.csv}, DIR/gpsins_a.csv, DIR/gpsins_b.csv,
+// DIR/camera_truth.yaml (sequence camera.yaml format) and DIR/truth.yaml.
+StatusOr<CalibSessionTruth> WriteCalibSession(const CalibSessionOptions& options, const std::string& dir);
+
+}  // namespace touchdown::sim
