@@ -1,5 +1,7 @@
 #include "sim/georaster.h"
 
+#include "sim/grid.h"
+
 #include <gdal_priv.h>
 #include <ogr_spatialref.h>
 
@@ -152,16 +154,9 @@ std::optional<double> GeoRaster::SampleBilinear(double col, double row) const {
 std::optional<double> GeoRaster::SampleBicubic(double col, double row) const {
   const int i = static_cast<int>(std::floor(col)), j = static_cast<int>(std::floor(row));
   if (!IsLoaded(i - 1, j - 1) || !IsLoaded(i + 2, j + 2)) return std::nullopt;
-  auto weights = [](double t, double w[4]) {
-    const double t2 = t * t, t3 = t2 * t;
-    w[0] = 0.5 * (-t3 + 2 * t2 - t);
-    w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
-    w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
-    w[3] = 0.5 * (t3 - t2);
-  };
   double wx[4], wy[4];
-  weights(col - i, wx);
-  weights(row - j, wy);
+  CatmullRomWeights(col - i, wx);
+  CatmullRomWeights(row - j, wy);
   double s = 0;
   for (int b = 0; b < 4; ++b) {
     double r = 0;

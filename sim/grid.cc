@@ -4,15 +4,13 @@
 #include <array>
 
 namespace touchdown::sim {
-namespace {
-inline void CatmullRomWeights(double t, double w[4]) {
+void CatmullRomWeights(double t, double w[4]) {
   const double t2 = t * t, t3 = t2 * t;
   w[0] = 0.5 * (-t3 + 2 * t2 - t);
   w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
   w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
   w[3] = 0.5 * (t3 - t2);
 }
-}  // namespace
 
 double Bicubic(const HeightGrid& g, double x, double y) {
   const double u = (x - g.x0) / g.spacing, v = (y - g.y0) / g.spacing;

@@ -51,6 +51,9 @@ struct Grid {
 
 using HeightGrid = Grid<float>;
 
+// Catmull-Rom weights of the 4 samples around fractional offset t in [0, 1).
+void CatmullRomWeights(double t, double w[4]);
+
 // Catmull-Rom bicubic interpolation of `grid` at (x, y) [m]; clamps at the
 // edges. Reproduces constant and linear fields exactly.
 double Bicubic(const HeightGrid& grid, double x, double y);

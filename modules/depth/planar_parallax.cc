@@ -31,6 +31,39 @@ double RobustSigma(const std::vector<uint32_t>& hist, uint64_t count) {
   return 1.4826 * hist.size() / 16.0;
 }
 
+// One row of the exact warp w = pi(G p + gamma e), its validity (1/0) and
+// J = grad_p I_r (dw/dp)^-1 . dw/dgamma. Straight-line float code over
+// restrict pointers, so the compiler vectorises it.
+void WarpRow(const float* __restrict gam, const float* __restrict rgx, const float* __restrict rgy, int w, float fv,
+             const float* G, const float* e, float wmax, float hmax, float* __restrict wxs, float* __restrict wys,
+             float* __restrict ok_out, float* __restrict j_out) {
+  const float g00 = G[0], g01 = G[1], g02 = G[2], g10 = G[3], g11 = G[4], g12 = G[5], g20 = G[6], g21 = G[7], g22 = G[8];
+  const float ex = e[0], ey = e[1], ez = e[2];
+  const float bx = g01 * fv + g02, by = g11 * fv + g12, bz = g21 * fv + g22;
+  for (int u = 0; u < w; ++u) {
+    const float fu = static_cast<float>(u), g = gam[u];
+    const float qx = g00 * fu + bx + g * ex;
+    const float qy = g10 * fu + by + g * ey;
+    const float qz = g20 * fu + bz + g * ez;
+    const float front = qz > 1e-6f ? 1.0f : 0.0f;
+    const float iz = 1.0f / (front * qz + (1.0f - front));
+    const float wx = qx * iz, wy = qy * iz;
+    const float in = front * (wx >= 0.0f ? 1.0f : 0.0f) * (wy >= 0.0f ? 1.0f : 0.0f) * (wx < wmax ? 1.0f : 0.0f) *
+                     (wy < hmax ? 1.0f : 0.0f);
+    const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
+    const float a11 = (g00 - wx * g20) * iz, a12 = (g01 - wx * g21) * iz;
+    const float a21 = (g10 - wy * g20) * iz, a22 = (g11 - wy * g21) * iz;
+    const float det = a11 * a22 - a12 * a21;
+    const float ok = in * (det * det > 1e-12f ? 1.0f : 0.0f);
+    const float inv = 1.0f / (ok * det + (1.0f - ok));
+    const float rx = (rgx[u] * a22 - rgy[u] * a21) * inv, ry = (rgy[u] * a11 - rgx[u] * a12) * inv;
+    j_out[u] = (rx * dwx + ry * dwy) * ok;
+    wxs[u] = wx * ok;
+    wys[u] = wy * ok;
+    ok_out[u] = ok;
+  }
+}
+
 }  // namespace
 
 Status PlanarParallax::Options::Validate() const {
@@ -114,18 +147,20 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   Scratch& sc = scratch_;
   image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   const cv::Mat& img = sc.img;
-  cv::Sobel(img, sc.gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-  cv::Sobel(img, sc.gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-  const cv::Mat &gx = sc.gx, &gy = sc.gy;
-  sc.quad.resize(n);
+  const bool frame_gradient = options_.gradient != Options::Gradient::kReference;
   auto& quad = sc.quad;
-  for (int v = 0; v < h; ++v) {
-    const float *pi = img.ptr<float>(v), *px = gx.ptr<float>(v), *py = gy.ptr<float>(v);
-    for (int u = 0; u < w; ++u) quad[static_cast<size_t>(v) * w + u] = {pi[u], px[u], py[u], 0.0f};
+  if (frame_gradient) {
+    cv::Sobel(img, sc.gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+    cv::Sobel(img, sc.gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+    quad.resize(n);
+    for (int v = 0; v < h; ++v) {
+      const float *pi = img.ptr<float>(v), *px = sc.gx.ptr<float>(v), *py = sc.gy.ptr<float>(v);
+      for (int u = 0; u < w; ++u) quad[static_cast<size_t>(v) * w + u] = {pi[u], px[u], py[u], 0.0f};
+    }
   }
 
   // Pass 1: warp every reference pixel with the current gamma; sample the
-  // frame and its gradient there; J_raw = grad I(w) . dw/dgamma.
+  // frame (and, for kFrame/kEsm, its gradient) there; J_raw = grad I(w) . dw/dgamma.
   sc.iw.resize(n);
   sc.jraw.resize(n);
   sc.valid.resize(n);
@@ -138,58 +173,63 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
               g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
   const float ex = e.x(), ey = e.y(), ez = e.z();
   const Options::Gradient mode = options_.gradient;
+  const float wmax = static_cast<float>(w - 1), hmax = static_cast<float>(h - 1);
+  const float Gf[9] = {g00, g01, g02, g10, g11, g12, g20, g21, g22}, ef[3] = {ex, ey, ez};
+  sc.okf.resize(n);
+  sc.jrow.resize(n);
+  auto &okf = sc.okf, &jrow = sc.jrow;
   ParallelFor(0, h, threads, [&](int v) {
     const float* gam = gamma_.ptr<float>(v);
     const float* ref = ref_.ptr<float>(v);
     const float *rgx = ref_gx_.ptr<float>(v), *rgy = ref_gy_.ptr<float>(v);
+    float* wxs = &jraw[static_cast<size_t>(v) * w];  // reuse jraw/iw rows as scratch for w
+    float* wys = &iw[static_cast<size_t>(v) * w];
+    uint8_t* val = &valid[static_cast<size_t>(v) * w];
+    // (a) Branch-free arithmetic (vectorises): warp, validity, J from the
+    // reference gradient mapped through dw/dp = (G_xy - w G_z) / q_z.
+    WarpRow(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okf.data() + static_cast<size_t>(v) * w,
+            jrow.data() + static_cast<size_t>(v) * w);
+    const float* jr = jrow.data() + static_cast<size_t>(v) * w;
+    const float* okr = okf.data() + static_cast<size_t>(v) * w;
+    for (int u = 0; u < w; ++u) val[u] = okr[u] != 0.0f;
+    const float fv = static_cast<float>(v);
+    // (b) Gather: bilinear samples of the frame (and its gradient).
     RowSums s;
     for (int u = 0; u < w; ++u) {
-      const size_t k = static_cast<size_t>(v) * w + u;
-      const float g = gam[u];
-      const float qx = g00 * u + g01 * v + g02 + g * ex;
-      const float qy = g10 * u + g11 * v + g12 + g * ey;
-      const float qz = g20 * u + g21 * v + g22 + g * ez;
-      valid[k] = 0;
-      if (!(qz > 1e-6f)) continue;
-      const float iz = 1.0f / qz;
-      const float wx = qx * iz, wy = qy * iz;
-      if (!(wx >= 0 && wy >= 0 && wx < w - 1 && wy < h - 1)) continue;
+      if (!val[u]) {
+        wys[u] = 0;
+        wxs[u] = 0;
+        continue;
+      }
+      const float wx = wxs[u], wy = wys[u];
       const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
       const float a = wx - x0, b = wy - y0;
-      // One 4-wide bilinear interpolation of (I, dI/dx, dI/dy, 0).
-      const float* q00 = quad[static_cast<size_t>(y0) * w + x0].data();
-      const float* q01 = quad[static_cast<size_t>(y0 + 1) * w + x0].data();
-      const __m128 top = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q00), _mm_set1_ps((1 - a) * (1 - b))),
-                                    _mm_mul_ps(_mm_loadu_ps(q00 + 4), _mm_set1_ps(a * (1 - b))));
-      const __m128 bot = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q01), _mm_set1_ps((1 - a) * b)),
-                                    _mm_mul_ps(_mm_loadu_ps(q01 + 4), _mm_set1_ps(a * b)));
-      alignas(16) float smp[4];
-      _mm_store_ps(smp, _mm_add_ps(top, bot));
-      // dw/dgamma = (e_xy - w e_z) / q_z (DESIGN §5).
-      const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
-      iw[k] = smp[0];
-      float gwx = smp[1], gwy = smp[2];
-      if (mode != Options::Gradient::kFrame) {
-        // Reference gradient mapped to the frame: grad_w I = grad_p I_r (dw/dp)^-1,
-        // dw/dp = (G_xy - w G_z) / q_z (columns u, v).
-        const float a11 = (g00 - wx * g20) * iz, a12 = (g01 - wx * g21) * iz;
-        const float a21 = (g10 - wy * g20) * iz, a22 = (g11 - wy * g21) * iz;
-        const float det = a11 * a22 - a12 * a21;
-        if (std::abs(det) > 1e-6f) {
-          const float rx = (rgx[u] * a22 - rgy[u] * a21) / det, ry = (-rgx[u] * a12 + rgy[u] * a11) / det;
-          if (mode == Options::Gradient::kReference) {
-            gwx = rx;
-            gwy = ry;
-          } else {
-            gwx = 0.5f * (gwx + rx);
-            gwy = 0.5f * (gwy + ry);
-          }
-        }
+      float sample, J = jr[u];
+      if (mode == Options::Gradient::kReference) {
+        const float* r0 = img.ptr<float>(y0) + x0;
+        const float* r1 = img.ptr<float>(y0 + 1) + x0;
+        sample = (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
+      } else {
+        // One 4-wide bilinear interpolation of (I, dI/dx, dI/dy, 0).
+        const float* q00 = quad[static_cast<size_t>(y0) * w + x0].data();
+        const float* q01 = quad[static_cast<size_t>(y0 + 1) * w + x0].data();
+        const __m128 top = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q00), _mm_set1_ps((1 - a) * (1 - b))),
+                                      _mm_mul_ps(_mm_loadu_ps(q00 + 4), _mm_set1_ps(a * (1 - b))));
+        const __m128 bot = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q01), _mm_set1_ps((1 - a) * b)),
+                                      _mm_mul_ps(_mm_loadu_ps(q01 + 4), _mm_set1_ps(a * b)));
+        alignas(16) float smp[4];
+        _mm_store_ps(smp, _mm_add_ps(top, bot));
+        sample = smp[0];
+        const float fu = static_cast<float>(u), g = gam[u];
+        const float qz = g20 * fu + g21 * fv + g22 + g * ez, iz = 1.0f / qz;
+        const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
+        const float jf = smp[1] * dwx + smp[2] * dwy;
+        J = mode == Options::Gradient::kFrame ? jf : 0.5f * (jf + J);
       }
-      jraw[k] = gwx * dwx + gwy * dwy;
-      valid[k] = 1;
+      wys[u] = sample;  // iw
+      wxs[u] = J;       // jraw
       s.n += 1;
-      s.x += smp[0];
+      s.x += sample;
       s.y += ref[u];
     }
     sums[v] = s;

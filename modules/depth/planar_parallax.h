@@ -33,7 +33,7 @@ class PlanarParallax {
     // Image gradient in J = grad I . dw/dgamma: the new frame's at w, the
     // reference's mapped through the local warp Jacobian, or their mean (ESM).
     enum class Gradient { kFrame, kReference, kEsm };
-    Gradient gradient = Gradient::kEsm;
+    Gradient gradient = Gradient::kReference;
     double huber_k = 2.5;            // Huber threshold [residual sigmas]; larger residuals are down-weighted
     double gross_outlier_k = 15;     // residuals beyond this [residual sigmas] get no weight at all
     double noise_sigma = 0;          // image noise [grey levels, 8-bit units]; 0 = estimate from residuals
@@ -107,7 +107,7 @@ class PlanarParallax {
   struct Scratch {
     cv::Mat img, gx, gy, a, b, rho, post, box_a, box_b;
     std::vector<std::array<float, 4>> quad;
-    std::vector<float> iw, jraw, r;
+    std::vector<float> iw, jraw, r, okf, jrow;
     std::vector<uint8_t> valid;
   };
   Scratch scratch_;
