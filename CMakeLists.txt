@@ -15,6 +15,14 @@ if(CCACHE_PROGRAM)
 endif()
 
 add_compile_options(-Wall -Wextra)
+# Lets GCC if-convert (and so vectorise) loops with floating-point compares;
+# nothing here relies on FP exceptions, and NaN semantics are kept (unlike -ffast-math).
+add_compile_options(-fno-trapping-math)
+# Portable x86-64 by default; e.g. -DTOUCHDOWN_MARCH=x86-64-v3 (AVX2) for the vision computer.
+set(TOUCHDOWN_MARCH "" CACHE STRING "Target ISA for -march (empty = portable x86-64)")
+if(TOUCHDOWN_MARCH)
+  add_compile_options(-march=${TOUCHDOWN_MARCH})
+endif()
 set(TOUCHDOWN_SANITIZE "" CACHE STRING "Sanitizer build: address (ASan+UBSan) or thread (TSan)")
 if(TOUCHDOWN_SANITIZE STREQUAL "address")
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)

@@ -32,7 +32,9 @@ double RobustSigma(const std::vector<uint32_t>& hist, uint64_t count) {
 }
 
 // One row of the exact warp w = pi(G p + gamma e), its validity (1/0) and
-// J = grad_p I_r (dw/dp)^-1 . dw/dgamma. Straight-line float code over
+// J = grad_p I_r (dw/dp)^-1 . dw/dgamma. The warp Jacobian dw/dp varies
+// slowly, so its inverse is taken once per 16-pixel segment (at the
+// segment's centre); the per-pixel loop is straight-line float code over
 // restrict pointers, so the compiler vectorises it.
 void WarpRow(const float* __restrict gam, const float* __restrict rgx, const float* __restrict rgy, int w, float fv,
              const float* G, const float* e, float wmax, float hmax, float* __restrict wxs, float* __restrict wys,
@@ -40,27 +42,89 @@ void WarpRow(const float* __restrict gam, const float* __restrict rgx, const flo
   const float g00 = G[0], g01 = G[1], g02 = G[2], g10 = G[3], g11 = G[4], g12 = G[5], g20 = G[6], g21 = G[7], g22 = G[8];
   const float ex = e[0], ey = e[1], ez = e[2];
   const float bx = g01 * fv + g02, by = g11 * fv + g12, bz = g21 * fv + g22;
-  for (int u = 0; u < w; ++u) {
-    const float fu = static_cast<float>(u), g = gam[u];
-    const float qx = g00 * fu + bx + g * ex;
-    const float qy = g10 * fu + by + g * ey;
-    const float qz = g20 * fu + bz + g * ez;
-    const float front = qz > 1e-6f ? 1.0f : 0.0f;
-    const float iz = 1.0f / (front * qz + (1.0f - front));
-    const float wx = qx * iz, wy = qy * iz;
-    const float in = front * (wx >= 0.0f ? 1.0f : 0.0f) * (wy >= 0.0f ? 1.0f : 0.0f) * (wx < wmax ? 1.0f : 0.0f) *
-                     (wy < hmax ? 1.0f : 0.0f);
-    const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
-    const float a11 = (g00 - wx * g20) * iz, a12 = (g01 - wx * g21) * iz;
-    const float a21 = (g10 - wy * g20) * iz, a22 = (g11 - wy * g21) * iz;
+  constexpr int kSeg = 16;
+  for (int u0 = 0; u0 < w; u0 += kSeg) {
+    const int u1 = std::min(w, u0 + kSeg);
+    // (dw/dp)^-1 at the segment centre: dw/dp = (G_xy - w G_z) / q_z.
+    const int uc = (u0 + u1) / 2;
+    const float fc = static_cast<float>(uc), gc = gam[uc];
+    const float qzc = g20 * fc + bz + gc * ez;
+    const float izc = 1.0f / (std::abs(qzc) > 1e-6f ? qzc : 1.0f);
+    const float wxc = (g00 * fc + bx + gc * ex) * izc, wyc = (g10 * fc + by + gc * ey) * izc;
+    const float a11 = (g00 - wxc * g20) * izc, a12 = (g01 - wxc * g21) * izc;
+    const float a21 = (g10 - wyc * g20) * izc, a22 = (g11 - wyc * g21) * izc;
     const float det = a11 * a22 - a12 * a21;
-    const float ok = in * (det * det > 1e-12f ? 1.0f : 0.0f);
-    const float inv = 1.0f / (ok * det + (1.0f - ok));
-    const float rx = (rgx[u] * a22 - rgy[u] * a21) * inv, ry = (rgy[u] * a11 - rgx[u] * a12) * inv;
-    j_out[u] = (rx * dwx + ry * dwy) * ok;
-    wxs[u] = wx * ok;
-    wys[u] = wy * ok;
-    ok_out[u] = ok;
+    const float seg_ok = std::abs(det) > 1e-6f ? 1.0f : 0.0f;
+    const float inv = seg_ok / (seg_ok > 0 ? det : 1.0f);
+    const float m11 = a22 * inv, m12 = -a12 * inv, m21 = -a21 * inv, m22 = a11 * inv;  // (dw/dp)^-1
+    for (int u = u0; u < u1; ++u) {
+      const float fu = static_cast<float>(u), g = gam[u];
+      const float qx = g00 * fu + bx + g * ex;
+      const float qy = g10 * fu + by + g * ey;
+      const float qz = g20 * fu + bz + g * ez;
+      const float front = qz > 1e-6f ? 1.0f : 0.0f;
+      const float iz = 1.0f / (front * qz + (1.0f - front));
+      const float wx = qx * iz, wy = qy * iz;
+      const float ok = seg_ok * front * (wx >= 0.0f ? 1.0f : 0.0f) * (wy >= 0.0f ? 1.0f : 0.0f) *
+                       (wx < wmax ? 1.0f : 0.0f) * (wy < hmax ? 1.0f : 0.0f);
+      const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
+      // grad_w I = grad_p I_r (dw/dp)^-1 (row vector times matrix).
+      const float rx = rgx[u] * m11 + rgy[u] * m21, ry = rgx[u] * m12 + rgy[u] * m22;
+      j_out[u] = (rx * dwx + ry * dwy) * ok;
+      wxs[u] = wx * ok;
+      wys[u] = wy * ok;
+      ok_out[u] = ok;
+    }
+  }
+}
+
+// Unnormalised (2r+1)^2 box sums of two images at once, zero outside
+// (vertical sums into a row buffer, then horizontal; vectorises).
+void BoxSum2(const cv::Mat& a, const cv::Mat& b, int r, cv::Mat* out_a, cv::Mat* out_b) {
+  const int w = a.cols, h = a.rows;
+  out_a->create(h, w, CV_32F);
+  out_b->create(h, w, CV_32F);
+  std::vector<float> ca(w + 2 * r, 0.0f), cb(w + 2 * r, 0.0f);
+  float* __restrict pa = ca.data() + r;
+  float* __restrict pb = cb.data() + r;
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) pa[u] = pb[u] = 0.0f;
+    for (int d = -r; d <= r; ++d) {
+      const int vv = v + d;
+      if (vv < 0 || vv >= h) continue;
+      const float* __restrict ra = a.ptr<float>(vv);
+      const float* __restrict rb = b.ptr<float>(vv);
+      for (int u = 0; u < w; ++u) {
+        pa[u] += ra[u];
+        pb[u] += rb[u];
+      }
+    }
+    float* __restrict oa = out_a->ptr<float>(v);
+    float* __restrict ob = out_b->ptr<float>(v);
+    switch (r) {  // fixed radii unrolled so the horizontal pass vectorises
+      case 1:
+        for (int u = 0; u < w; ++u) {
+          oa[u] = pa[u - 1] + pa[u] + pa[u + 1];
+          ob[u] = pb[u - 1] + pb[u] + pb[u + 1];
+        }
+        break;
+      case 2:
+        for (int u = 0; u < w; ++u) {
+          oa[u] = pa[u - 2] + pa[u - 1] + pa[u] + pa[u + 1] + pa[u + 2];
+          ob[u] = pb[u - 2] + pb[u - 1] + pb[u] + pb[u + 1] + pb[u + 2];
+        }
+        break;
+      default:
+        for (int u = 0; u < w; ++u) {
+          float sa = 0, sb = 0;
+          for (int d = -r; d <= r; ++d) {
+            sa += pa[u + d];
+            sb += pb[u + d];
+          }
+          oa[u] = sa;
+          ob[u] = sb;
+        }
+    }
   }
 }
 
@@ -195,21 +259,31 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     const float fv = static_cast<float>(v);
     // (b) Gather: bilinear samples of the frame (and its gradient).
     RowSums s;
-    for (int u = 0; u < w; ++u) {
-      if (!val[u]) {
-        wys[u] = 0;
-        wxs[u] = 0;
-        continue;
+    float sum_x = 0, sum_y = 0;
+    int count = 0;
+    if (mode == Options::Gradient::kReference) {
+      const float* __restrict base = img.ptr<float>(0);
+      const size_t stride = img.step1();
+      for (int u = 0; u < w; ++u) {
+        if (!val[u]) continue;  // wxs/wys/jr are already 0 there
+        const float wx = wxs[u], wy = wys[u];
+        const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
+        const float a = wx - x0, b = wy - y0;
+        const float* r0 = base + y0 * stride + x0;
+        const float* r1 = r0 + stride;
+        const float sample = (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
+        wys[u] = sample;  // iw
+        wxs[u] = jr[u];   // jraw
+        sum_x += sample;
+        sum_y += ref[u];
+        ++count;
       }
-      const float wx = wxs[u], wy = wys[u];
-      const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
-      const float a = wx - x0, b = wy - y0;
-      float sample, J = jr[u];
-      if (mode == Options::Gradient::kReference) {
-        const float* r0 = img.ptr<float>(y0) + x0;
-        const float* r1 = img.ptr<float>(y0 + 1) + x0;
-        sample = (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
-      } else {
+    } else {
+      for (int u = 0; u < w; ++u) {
+        if (!val[u]) continue;
+        const float wx = wxs[u], wy = wys[u];
+        const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
+        const float a = wx - x0, b = wy - y0;
         // One 4-wide bilinear interpolation of (I, dI/dx, dI/dy, 0).
         const float* q00 = quad[static_cast<size_t>(y0) * w + x0].data();
         const float* q01 = quad[static_cast<size_t>(y0 + 1) * w + x0].data();
@@ -219,19 +293,20 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
                                       _mm_mul_ps(_mm_loadu_ps(q01 + 4), _mm_set1_ps(a * b)));
         alignas(16) float smp[4];
         _mm_store_ps(smp, _mm_add_ps(top, bot));
-        sample = smp[0];
         const float fu = static_cast<float>(u), g = gam[u];
         const float qz = g20 * fu + g21 * fv + g22 + g * ez, iz = 1.0f / qz;
         const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
         const float jf = smp[1] * dwx + smp[2] * dwy;
-        J = mode == Options::Gradient::kFrame ? jf : 0.5f * (jf + J);
+        wys[u] = smp[0];
+        wxs[u] = mode == Options::Gradient::kFrame ? jf : 0.5f * (jf + jr[u]);
+        sum_x += smp[0];
+        sum_y += ref[u];
+        ++count;
       }
-      wys[u] = sample;  // iw
-      wxs[u] = J;       // jraw
-      s.n += 1;
-      s.x += sample;
-      s.y += ref[u];
     }
+    s.n = count;
+    s.x = sum_x;
+    s.y = sum_y;
     sums[v] = s;
   });
   RowSums tot;
@@ -311,28 +386,38 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
 
   // Residual sigma of this frame (robust, from a histogram of |r|).
   std::vector<std::vector<uint32_t>> hists(threads, std::vector<uint32_t>(16 * 64, 0));
-  sc.r.assign(n, 0.0f);
+  sc.r.resize(n);
   auto& r = sc.r;
   const int chunk = (h + threads - 1) / threads;
+  const float fgain = static_cast<float>(gain), fbias = static_cast<float>(bias);
   ParallelFor(0, threads, threads, [&](int t) {
     auto& hist = hists[t];
     for (int v = t * chunk; v < std::min(h, (t + 1) * chunk); ++v) {
-      const float* ref = ref_.ptr<float>(v);
-      const float *psw = sw_.ptr<float>(v), *psj = sj_.ptr<float>(v), *psy = sy_.ptr<float>(v), *gam = gamma_.ptr<float>(v);
+      const float* __restrict ref = ref_.ptr<float>(v);
+      const float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v),
+                  *__restrict psy = sy_.ptr<float>(v), *__restrict gam = gamma_.ptr<float>(v);
+      const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
+      const float* __restrict okr = &sc.okf[static_cast<size_t>(v) * w];
+      float* __restrict rr = &r[static_cast<size_t>(v) * w];
       for (int u = 0; u < w; ++u) {
-        const size_t k = static_cast<size_t>(v) * w + u;
-        if (!valid[k]) continue;
         // Residual against the current estimate of the pixel's intensity.
         const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
-        r[k] = static_cast<float>(gain * iw[k] + bias) - mu;
-        const int bin = std::min(static_cast<int>(std::abs(r[k]) * 16), 16 * 64 - 1);
-        ++hist[bin];
+        rr[u] = (fgain * iwr[u] + fbias - mu) * okr[u];
+      }
+      // Every other pixel of every other row is plenty for a robust sigma.
+      if (v % 2) continue;
+      const uint8_t* val = &valid[static_cast<size_t>(v) * w];
+      for (int u = 0; u < w; u += 2) {
+        if (!val[u]) continue;
+        ++hist[std::min(static_cast<int>(std::abs(rr[u]) * 16), 16 * 64 - 1)];
       }
     }
   });
   for (int t = 1; t < threads; ++t)
     for (size_t b = 0; b < hists[0].size(); ++b) hists[0][b] += hists[t][b];
-  const double sigma_r = std::max(RobustSigma(hists[0], static_cast<uint64_t>(tot.n)), 0.05);
+  uint64_t hist_count = 0;
+  for (uint32_t c : hists[0]) hist_count += c;
+  const double sigma_r = std::max(RobustSigma(hists[0], hist_count), 0.05);
   stats.residual_sigma = sigma_r;
   // Residual = interpolated frame noise (kInterpolatedNoise sigma^2) plus
   // the intensity estimate's (about that over the samples so far).
@@ -345,58 +430,57 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   const float gross = static_cast<float>(options_.gross_outlier_k * sigma_use);
 
   // Pass 2: fold the frame into the per-pixel sums and form the centred
-  // information a = Sjj - Sj^2/Sw and linear term b = Sjy - Sj Sy / Sw.
+  // information a = Sjj - Sj^2/Sw and linear term b = Sjy - Sj Sy / Sw
+  // (branch-free: invalid pixels carry rho = 0).
   sc.a.create(h, w, CV_32F);
   sc.b.create(h, w, CV_32F);
   sc.rho.create(h, w, CV_32F);
   cv::Mat &a = sc.a, &b = sc.b, &rj = sc.rho;
   ParallelFor(0, h, threads, [&](int v) {
-    float *pa = a.ptr<float>(v), *pb = b.ptr<float>(v), *pr = rj.ptr<float>(v);
-    float *psw = sw_.ptr<float>(v), *psj = sj_.ptr<float>(v), *psjj = sjj_.ptr<float>(v), *psy = sy_.ptr<float>(v),
-          *psjy = sjy_.ptr<float>(v);
-    const float* gam = gamma_.ptr<float>(v);
-    const float* ref = ref_.ptr<float>(v);
+    float *__restrict pa = a.ptr<float>(v), *__restrict pb = b.ptr<float>(v), *__restrict pr = rj.ptr<float>(v);
+    float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v), *__restrict psjj = sjj_.ptr<float>(v),
+          *__restrict psy = sy_.ptr<float>(v), *__restrict psjy = sjy_.ptr<float>(v);
+    const float *__restrict gam = gamma_.ptr<float>(v), *__restrict ref = ref_.ptr<float>(v);
+    float* __restrict jr = &jraw[static_cast<size_t>(v) * w];
+    const float *__restrict iwr = &iw[static_cast<size_t>(v) * w], *__restrict rr = &r[static_cast<size_t>(v) * w],
+                *__restrict okr = &sc.okf[static_cast<size_t>(v) * w];
     for (int u = 0; u < w; ++u) {
-      const size_t k = static_cast<size_t>(v) * w + u;
-      float rho = 0;
-      if (valid[k]) {
-        const float J = static_cast<float>(gain) * jraw[k];
-        // Huber, and gross outliers (occluders, moving objects) rejected outright.
-        const float ar = std::abs(r[k]);
-        rho = ar <= huber ? 1.0f : (ar <= gross ? huber / ar : 0.0f);
-        const float y = static_cast<float>(gain * iw[k] + bias) - ref[u] - J * gam[u];
-        psw[u] += rho;
-        psj[u] += rho * J;
-        psjj[u] += rho * J * J;
-        psy[u] += rho * y;
-        psjy[u] += rho * J * y;
-        jraw[k] = J;
-      }
+      const float J = fgain * jr[u];
+      // Huber, and gross outliers (occluders, moving objects) rejected outright.
+      const float ar = std::abs(rr[u]);
+      const float hw = huber / std::max(ar, huber);  // 1 inside the Huber threshold, huber/|r| beyond
+      const float rho = okr[u] * (ar <= gross ? hw : 0.0f);
+      const float y = fgain * iwr[u] + fbias - ref[u] - J * gam[u];
+      psw[u] += rho;
+      psj[u] += rho * J;
+      psjj[u] += rho * J * J;
+      psy[u] += rho * y;
+      psjy[u] += rho * J * y;
+      jr[u] = J;
       pr[u] = rho;  // kept for the post-update residual below
-      const double sw = psw[u];
-      pa[u] = static_cast<float>(psjj[u] - static_cast<double>(psj[u]) * psj[u] / sw);
-      pb[u] = static_cast<float>(psjy[u] - static_cast<double>(psj[u]) * psy[u] / sw);
+      const float inv_sw = 1.0f / psw[u];
+      pa[u] = psjj[u] - psj[u] * psj[u] * inv_sw;
+      pb[u] = psjy[u] - psj[u] * psy[u] * inv_sw;
     }
   });
-  const int ksize = 2 * options_.window_radius + 1;
-  cv::Mat &box_b = sc.box_b;
-  cv::boxFilter(a, A_, CV_32F, {ksize, ksize}, {-1, -1}, false, cv::BORDER_CONSTANT);
-  cv::boxFilter(b, box_b, CV_32F, {ksize, ksize}, {-1, -1}, false, cv::BORDER_CONSTANT);
+  cv::Mat& box_b = sc.box_b;
+  BoxSum2(a, b, options_.window_radius, &A_, &box_b);
   // Gauss-Newton update gamma = -B / A, and this frame's residual after it.
   const float prior = static_cast<float>(options_.prior_information);
   sc.post.create(h, w, CV_32F);
   cv::Mat& post = sc.post;
   ParallelFor(0, h, threads, [&](int v) {
-    const float *pA = A_.ptr<float>(v), *pB = box_b.ptr<float>(v), *rho = rj.ptr<float>(v);
-    float* gam = gamma_.ptr<float>(v);
-    float* pp = post.ptr<float>(v);
+    const float *__restrict pA = A_.ptr<float>(v), *__restrict pB = box_b.ptr<float>(v), *__restrict rho = rj.ptr<float>(v);
+    float* __restrict gam = gamma_.ptr<float>(v);
+    float* __restrict pp = post.ptr<float>(v);
+    const float *__restrict rr = &r[static_cast<size_t>(v) * w], *__restrict jr = &jraw[static_cast<size_t>(v) * w];
     for (int u = 0; u < w; ++u) {
-      const size_t k = static_cast<size_t>(v) * w + u;
       const float info = pA[u] + prior;
-      const float g_new = info > 0 ? -pB[u] / info : 0.0f;
-      const float rr = valid[k] ? r[k] + jraw[k] * (g_new - gam[u]) : 0.0f;
-      pp[u] = rho[u] * rr * rr;
-      gam[u] = std::isfinite(g_new) ? g_new : 0.0f;
+      const float q = -pB[u] / std::max(info, 1e-30f);
+      const float g_new = (info > 0.0f) & (std::abs(q) < 1e30f) ? q : 0.0f;  // NaN fails the compare
+      const float res = rr[u] + jr[u] * (g_new - gam[u]);  // r = 0 and J = 0 where invalid
+      pp[u] = rho[u] * res * res;
+      gam[u] = g_new;
     }
   });
   sr2_ += post;
