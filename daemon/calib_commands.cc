@@ -141,29 +141,16 @@ int CameraGpsIns(int argc, char** argv) {
   if (!cam.ok()) return Fail(cam.status());
   auto att = calib::ReadAttitudeCsv(args.Str("gpsins"));
   if (!att.ok()) return Fail(att.status());
-  // frames.csv: index,timestamp_s,file
-  const std::string dir = args.Str("images"), fpath = dir + "/frames.csv";
-  std::ifstream in(fpath);
-  if (!in) return Fail(Status::Error(fpath + ": cannot open"));
-  std::string line;
-  std::getline(in, line);
+  const std::string dir = args.Str("images");
+  auto frames = ReadFramesCsv(dir + "/frames.csv", dir);
+  if (!frames.ok()) return Fail(frames.status());
   std::vector<calib::BoardView> views;
   int with_board = 0;
-  for (int ln = 2; std::getline(in, line); ++ln) {
-    if (line.find_first_not_of(" \r") == std::string::npos) continue;
-    const size_t c1 = line.find(','), c2 = line.find(',', c1 + 1);
-    char* end = nullptr;
-    const std::string ts = c1 == std::string::npos || c2 == std::string::npos ? "" : line.substr(c1 + 1, c2 - c1 - 1);
-    const double t = std::strtod(ts.c_str(), &end);
-    if (ts.empty() || *end != '\0' || !std::isfinite(t)) {
-      return Fail(Status::Error(fpath + ": line " + std::to_string(ln) + ": expected 'index,timestamp_s,file'"));
-    }
-    std::string file = line.substr(c2 + 1);
-    while (!file.empty() && (file.back() == '\r' || file.back() == ' ')) file.pop_back();
-    const cv::Mat img = cv::imread(dir + "/" + file, cv::IMREAD_UNCHANGED);
-    if (img.empty()) return Fail(Status::Error(dir + "/" + file + ": cannot read image"));
+  for (const FrameRecord& f : *frames) {
+    const cv::Mat img = cv::imread(dir + "/" + f.file, cv::IMREAD_UNCHANGED);
+    if (img.empty()) return Fail(Status::Error(dir + "/" + f.file + ": cannot read image"));
     calib::BoardView v;
-    v.t_s = t;
+    v.t_s = f.timestamp.seconds();
     if (auto c = calib::DetectBoard(img, *board)) {
       v.corners_px = std::move(*c);
       ++with_board;

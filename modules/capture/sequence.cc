@@ -205,31 +205,14 @@ StatusOr<std::vector<StampedPose>> ReadTum(const std::string& path) {
   return out;
 }
 
-StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
-  SequenceReader r;
-  r.dir_ = dir;
-  if (!fs::is_directory(dir)) return Status::Error(dir + ": not a directory");
-  auto cam = ReadCameraYaml(dir + "/camera.yaml");
-  if (!cam.ok()) return cam.status();
-  r.camera_ = *cam;
-  // world.yaml: only the origin is needed here.
-  try {
-    const YAML::Node world = YAML::LoadFile(dir + "/world.yaml");
-    const YAML::Node o = world["origin"];
-    if (!o || !o.IsMap()) return Status::Error(dir + "/world.yaml: missing origin {lat_deg, lon_deg, height_m}");
-    r.origin_ = {o["lat_deg"].as<double>(), o["lon_deg"].as<double>(), o["height_m"].as<double>()};
-  } catch (const YAML::Exception& ex) {
-    return Status::Error(dir + "/world.yaml: " + ex.what());
-  }
-  TD_RETURN_IF_ERROR(ValidateGeodetic(r.origin_, "origin").WithContext(dir + "/world.yaml"));
-  // frames.csv
-  const std::string fpath = dir + "/frames.csv";
+StatusOr<std::vector<FrameRecord>> ReadFramesCsv(const std::string& fpath, const std::string& dir) {
   std::ifstream in(fpath);
   if (!in) return Status::Error(fpath + ": cannot open");
   std::string line;
   if (!std::getline(in, line) || Trim(line) != kFramesHeader) {
     return Status::Error(fpath + ": line 1: header must be '" + std::string(kFramesHeader) + "'");
   }
+  std::vector<FrameRecord> frames;
   for (int ln = 2; std::getline(in, line); ++ln) {
     if (Trim(line).empty()) continue;
     const size_t a = line.find(','), b = line.find(',', a + 1);
@@ -247,15 +230,38 @@ StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
     }
     f.timestamp = Timestamp::FromSeconds(t);
     f.file = Trim(line.substr(b + 1));
-    if (!r.frames_.empty() && (f.index <= r.frames_.back().index || f.timestamp <= r.frames_.back().timestamp)) {
+    if (!frames.empty() && (f.index <= frames.back().index || f.timestamp <= frames.back().timestamp)) {
       return Status::Error(fpath + ": line " + std::to_string(ln) + ": index and timestamp must increase");
     }
-    if (!fs::exists(dir + "/" + f.file)) {
+    if (!dir.empty() && !fs::exists(dir + "/" + f.file)) {
       return Status::Error(fpath + ": line " + std::to_string(ln) + ": missing frame file " + f.file);
     }
-    r.frames_.push_back(f);
+    frames.push_back(f);
   }
-  if (r.frames_.empty()) return Status::Error(fpath + ": no frames");
+  if (frames.empty()) return Status::Error(fpath + ": no frames");
+  return frames;
+}
+
+StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
+  SequenceReader r;
+  r.dir_ = dir;
+  if (!fs::is_directory(dir)) return Status::Error(dir + ": not a directory");
+  auto cam = ReadCameraYaml(dir + "/camera.yaml");
+  if (!cam.ok()) return cam.status();
+  r.camera_ = *cam;
+  // world.yaml: only the origin is needed here.
+  try {
+    const YAML::Node world = YAML::LoadFile(dir + "/world.yaml");
+    const YAML::Node o = world["origin"];
+    if (!o || !o.IsMap()) return Status::Error(dir + "/world.yaml: missing origin {lat_deg, lon_deg, height_m}");
+    r.origin_ = {o["lat_deg"].as<double>(), o["lon_deg"].as<double>(), o["height_m"].as<double>()};
+  } catch (const YAML::Exception& ex) {
+    return Status::Error(dir + "/world.yaml: " + ex.what());
+  }
+  TD_RETURN_IF_ERROR(ValidateGeodetic(r.origin_, "origin").WithContext(dir + "/world.yaml"));
+  auto frames = ReadFramesCsv(dir + "/frames.csv", dir);
+  if (!frames.ok()) return frames.status();
+  r.frames_ = std::move(*frames);
   auto g = ReadGpsInsCsv(dir + "/gpsins.csv");
   if (!g.ok()) return g.status();
   r.gpsins_ = std::move(*g);

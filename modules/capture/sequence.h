@@ -48,6 +48,10 @@ Status WriteGpsInsCsv(const std::string& path, const std::vector<GpsInsSample>& 
 // handle); a malformed line is an error naming its line number.
 StatusOr<std::vector<GpsInsSample>> ReadGpsInsCsv(const std::string& path);
 
+// frames.csv: index,timestamp_s,file with index and time strictly increasing;
+// when `dir` is given every file must exist under it. Errors name the line.
+StatusOr<std::vector<FrameRecord>> ReadFramesCsv(const std::string& path, const std::string& dir = "");
+
 // TUM trajectory: "t tx ty tz qx qy qz qw" per line, world_from_cam.
 Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses);
 StatusOr<std::vector<StampedPose>> ReadTum(const std::string& path);
