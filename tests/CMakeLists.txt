@@ -1,5 +1,5 @@
 touchdown_test(td_integration_test
-  SOURCES sim_integration_test.cc eval_depth_test.cc
+  SOURCES sim_integration_test.cc eval_depth_test.cc gdal_inputs_test.cc
   DEPS td_sim td_capture td_eval GDAL::GDAL opencv_imgproc)
 
 # Command-line bad input: clear message naming the problem, non-zero exit.
