@@ -1,0 +1,400 @@
+#include "map/elevation_map.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace touchdown::map {
+namespace {
+constexpr int kDx[8] = {1, 1, 0, -1, -1, -1, 0, 1};
+constexpr int kDy[8] = {0, 1, 1, 1, 0, -1, -1, -1};
+}  // namespace
+
+LevelStats& LevelStats::operator+=(const LevelStats& o) {
+  known += o.known; total += o.total; target_count += o.target_count; target_quality += o.target_quality;
+  w += o.w; wx += o.wx; wy += o.wy; wz += o.wz; wxx += o.wxx; wxy += o.wxy; wxz += o.wxz; wyy += o.wyy; wyz += o.wyz;
+  wzz += o.wzz; a += o.a; aa += o.aa;
+  return *this;
+}
+LevelStats& LevelStats::operator-=(const LevelStats& o) {
+  known -= o.known; total -= o.total; target_count -= o.target_count; target_quality -= o.target_quality;
+  w -= o.w; wx -= o.wx; wy -= o.wy; wz -= o.wz; wxx -= o.wxx; wxy -= o.wxy; wxz -= o.wxz; wyy -= o.wyy; wyz -= o.wyz;
+  wzz -= o.wzz; a -= o.a; aa -= o.aa;
+  return *this;
+}
+
+PlaneFit FitPlane(const LevelStats& s, const Eigen::Vector2d& c) {
+  PlaneFit f;
+  if (s.known < 3 || s.w <= 0) return f;
+  // Moments about the centre: X = x - cx, Y = y - cy.
+  const double cx = c.x(), cy = c.y();
+  const double W = s.w, X = s.wx - cx * W, Y = s.wy - cy * W, Z = s.wz;
+  const double XX = s.wxx - 2 * cx * s.wx + cx * cx * W, YY = s.wyy - 2 * cy * s.wy + cy * cy * W;
+  const double XY = s.wxy - cx * s.wy - cy * s.wx + cx * cy * W;
+  const double XZ = s.wxz - cx * s.wz, YZ = s.wyz - cy * s.wz;
+  Eigen::Matrix3d A;
+  A << XX, XY, X, XY, YY, Y, X, Y, W;
+  const Eigen::Vector3d rhs(XZ, YZ, Z);
+  Eigen::FullPivLU<Eigen::Matrix3d> lu(A);
+  if (lu.rank() < 3) return f;
+  const Eigen::Vector3d p = lu.solve(rhs);
+  f.a = p.x();
+  f.b = p.y();
+  f.c = p.z();
+  const double sse = std::max(0.0, s.wzz - p.dot(rhs));
+  f.rms_m = std::sqrt(sse / W);
+  f.slope_deg = std::atan(std::hypot(f.a, f.b)) * 180 / M_PI;
+  f.ok = std::isfinite(f.slope_deg) && std::isfinite(f.rms_m);
+  return f;
+}
+
+Status MapOptions::Validate() const {
+  std::ostringstream e;
+  if (!(block_size_m > 0 && block_size_m <= 1000)) e << "map.block_size_m must be in (0, 1000], got " << block_size_m;
+  for (int l = 0; l < kLevels && e.str().empty(); ++l) {
+    const double n = block_size_m / cell_size_m[l];
+    if (!(cell_size_m[l] > 0) || std::abs(n - std::round(n)) > 1e-6 || n > 512) {
+      e << "map.cell_size_m[" << l << "] must divide map.block_size_m into at most 512 cells, got " << cell_size_m[l];
+    } else if (l > 0 && !(cell_size_m[l] > cell_size_m[l - 1])) {
+      e << "map.cell_size_m must increase (finest first)";
+    }
+  }
+  if (!e.str().empty()) return Status::Error(e.str());
+  if (max_blocks < 9 || max_blocks > 10000000) e << "map.max_blocks must be in [9, 1e7], got " << max_blocks;
+  else if (!(stale_after_s > 0)) e << "map.stale_after_s must be > 0, got " << stale_after_s;
+  else if (min_points_per_block < 1) e << "map.min_points_per_block must be >= 1, got " << min_points_per_block;
+  else if (!(gate_sigmas > 0)) e << "map.gate_sigmas must be > 0, got " << gate_sigmas;
+  else if (!(min_evidence_sigma_m > 0)) e << "map.min_evidence_sigma_m must be > 0, got " << min_evidence_sigma_m;
+  else if (!(known_fraction_for_level > 0 && known_fraction_for_level <= 1)) e << "map.known_fraction_for_level must be in (0, 1], got " << known_fraction_for_level;
+  else if (!(max_abs_coordinate_m > 0)) e << "map.max_abs_coordinate_m must be > 0";
+  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+ElevationMap::ElevationMap(const MapOptions& o)
+    : options_(o), w_min_(static_cast<float>(1.0 / (o.min_evidence_sigma_m * o.min_evidence_sigma_m))) {}
+
+BlockKey ElevationMap::KeyOf(double x, double y) const {
+  return {static_cast<int32_t>(std::floor(x / options_.block_size_m)), static_cast<int32_t>(std::floor(y / options_.block_size_m))};
+}
+Eigen::Vector2d ElevationMap::BlockOrigin(const BlockKey& k) const {
+  return {k.x * options_.block_size_m, k.y * options_.block_size_m};
+}
+Eigen::Vector2d ElevationMap::BlockCentre(const BlockKey& k) const {
+  return BlockOrigin(k) + Eigen::Vector2d::Constant(0.5 * options_.block_size_m);
+}
+
+const Block* ElevationMap::Find(const BlockKey& k) const {
+  const auto it = blocks_.find(k);
+  return it == blocks_.end() ? nullptr : it->second.get();
+}
+
+std::vector<const Block*> ElevationMap::Blocks() const {
+  std::vector<const Block*> out;
+  out.reserve(blocks_.size());
+  for (const auto& [k, b] : blocks_) out.push_back(b.get());
+  return out;
+}
+
+size_t ElevationMap::bytes_per_block() const {
+  size_t cells = 0;
+  for (int l = 0; l < kLevels; ++l) {
+    const int n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
+    cells += static_cast<size_t>(n) * n;
+  }
+  return sizeof(Block) + cells * (3 * sizeof(float) + sizeof(uint8_t) + sizeof(float));
+}
+
+void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, LevelStats* s) const {
+  const Level& L = b.levels[level];
+  if (L.targets[idx]) {
+    s->target_count += sign * L.targets[idx];
+    s->target_quality += sign * L.target_quality[idx];
+  }
+  const float w = L.w[idx];
+  if (w < w_min_) return;  // unknown or too little evidence
+  const double cs = options_.cell_size_m[level];
+  const Eigen::Vector2d o = BlockOrigin(b.key);
+  const double x = o.x() + (idx % L.n + 0.5) * cs, y = o.y() + (idx / L.n + 0.5) * cs;
+  const double z = L.z[idx], a = L.a[idx], sw = sign * w;
+  s->known += sign;
+  s->w += sw; s->wx += sw * x; s->wy += sw * y; s->wz += sw * z;
+  s->wxx += sw * x * x; s->wxy += sw * x * y; s->wxz += sw * x * z; s->wyy += sw * y * y; s->wyz += sw * y * z; s->wzz += sw * z * z;
+  s->a += sign * a; s->aa += sign * a * a;
+}
+
+LevelStats ElevationMap::RecomputeStats(const Block& b, int level) const {
+  LevelStats s;
+  const Level& L = b.levels[level];
+  s.total = static_cast<double>(L.n) * L.n;
+  for (int i = 0; i < L.n * L.n; ++i) AddCell(b, level, i, 1.0, &s);
+  return s;
+}
+
+void ElevationMap::ResetBlock(Block* b) {
+  for (int l = 0; l < kLevels; ++l) {
+    Level& L = b->levels[l];
+    L.n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
+    const size_t n2 = static_cast<size_t>(L.n) * L.n;
+    L.z.assign(n2, 0.0f);
+    L.w.assign(n2, 0.0f);
+    L.a.assign(n2, 0.0f);
+    L.targets.assign(n2, 0);
+    L.target_quality.assign(n2, 0.0f);
+    L.stats = LevelStats();
+    L.stats.total = static_cast<double>(n2);
+  }
+  b->chosen_level = kLevels - 1;
+  b->max_residual_m = 0;
+}
+
+void ElevationMap::Link(Block* b) {
+  for (int d = 0; d < 8; ++d) {
+    const auto it = blocks_.find({b->key.x + kDx[d], b->key.y + kDy[d]});
+    Block* nb = it == blocks_.end() ? nullptr : it->second.get();
+    b->neighbours[d] = nb;
+    if (nb) nb->neighbours[(d + 4) % 8] = b;
+  }
+}
+
+void ElevationMap::Unlink(Block* b) {
+  for (int d = 0; d < 8; ++d) {
+    if (b->neighbours[d]) b->neighbours[d]->neighbours[(d + 4) % 8] = nullptr;
+    b->neighbours[d] = nullptr;
+  }
+}
+
+Block* ElevationMap::Touch(Block* b) {
+  b->last_access = ++clock_;
+  lru_.splice(lru_.begin(), lru_, b->lru);
+  return b;
+}
+
+Block* ElevationMap::Create(const BlockKey& k, double now_s, InsertStats* stats) {
+  std::unique_ptr<Block> blk;
+  if (static_cast<int>(blocks_.size()) >= options_.max_blocks) {
+    // Recycle the least recently accessed block, unless this batch uses it.
+    const BlockKey victim = lru_.back();
+    auto it = blocks_.find(victim);
+    if (it->second->last_access >= stats_batch_start_) return nullptr;
+    blk = std::move(it->second);
+    Unlink(blk.get());
+    lru_.pop_back();
+    blocks_.erase(it);
+    if (stats) {
+      ++stats->blocks_recycled;
+      stats->recycled.push_back(victim);
+    }
+  } else {
+    blk = std::make_unique<Block>();
+  }
+  blk->key = k;
+  ResetBlock(blk.get());
+  blk->last_update_s = now_s;
+  lru_.push_front(k);
+  blk->lru = lru_.begin();
+  Block* raw = blk.get();
+  blocks_.emplace(k, std::move(blk));
+  Link(raw);
+  if (stats) ++stats->blocks_created;
+  return Touch(raw);
+}
+
+void ElevationMap::UpdateChosenLevel(Block* b) {
+  int chosen = kLevels - 1;
+  for (int l = 0; l < kLevels; ++l) {
+    const LevelStats& s = b->levels[l].stats;
+    if (s.known >= options_.known_fraction_for_level * s.total) {
+      chosen = l;
+      break;
+    }
+  }
+  b->chosen_level = chosen;
+  // Obstacle height: the highest known cell above the block's own plane.
+  const Level& L = b->levels[chosen];
+  const Eigen::Vector2d c = BlockCentre(b->key);
+  const PlaneFit f = FitPlane(L.stats, c);
+  float mr = 0;
+  if (f.ok) {
+    const double cs = options_.cell_size_m[chosen];
+    const Eigen::Vector2d o = BlockOrigin(b->key);
+    for (int i = 0; i < L.n * L.n; ++i) {
+      if (L.w[i] < w_min_) continue;
+      const double x = o.x() + (i % L.n + 0.5) * cs - c.x(), y = o.y() + (i / L.n + 0.5) * cs - c.y();
+      mr = std::max(mr, static_cast<float>(L.z[i] - (f.a * x + f.b * y + f.c)));
+    }
+  }
+  b->max_residual_m = mr;
+}
+
+StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s) {
+  TD_RETURN_IF_ERROR(options_.Validate());
+  InsertStats st;
+  st.points_in = batch.points.size();
+  stats_batch_start_ = clock_ + 1;
+  // 1. Screen points and find the bounding box.
+  std::vector<uint32_t> good;
+  good.reserve(batch.points.size());
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  const double lim = options_.max_abs_coordinate_m;
+  for (size_t k = 0; k < batch.points.size(); ++k) {
+    const TerrainPoint& p = batch.points[k];
+    if (!p.xyz.allFinite() || !std::isfinite(p.appearance)) {
+      ++st.rejected_nonfinite;
+      continue;
+    }
+    if (!(p.var_z > 0) || !std::isfinite(p.var_z)) {
+      ++st.rejected_variance;
+      continue;
+    }
+    if (std::abs(p.xyz.x()) > lim || std::abs(p.xyz.y()) > lim || std::abs(p.xyz.z()) > 1e5) {
+      ++st.rejected_far;
+      continue;
+    }
+    good.push_back(static_cast<uint32_t>(k));
+    x0 = std::min<double>(x0, p.xyz.x()); x1 = std::max<double>(x1, p.xyz.x());
+    y0 = std::min<double>(y0, p.xyz.y()); y1 = std::max<double>(y1, p.xyz.y());
+  }
+  if (good.empty()) return st;
+  const BlockKey k0 = KeyOf(x0, y0), k1 = KeyOf(x1, y1);
+  const int gw = k1.x - k0.x + 1, gh = k1.y - k0.y + 1;
+  if (static_cast<double>(gw) * gh > 4e6) {
+    return Status::Error("point batch spans " + std::to_string(gw) + " x " + std::to_string(gh) +
+                         " blocks (over 4e6): points far apart in one batch");
+  }
+  // 2. Points per block of the bounding box; prefetch or create the blocks
+  // that have enough (the minimum-points rule).
+  std::vector<uint32_t> count(static_cast<size_t>(gw) * gh, 0);
+  std::vector<uint32_t> cell_of(good.size());
+  const double bs = options_.block_size_m;
+  for (size_t g = 0; g < good.size(); ++g) {
+    const auto& p = batch.points[good[g]].xyz;
+    const int bx = std::clamp(static_cast<int>(std::floor(p.x() / bs)) - k0.x, 0, gw - 1);
+    const int by = std::clamp(static_cast<int>(std::floor(p.y() / bs)) - k0.y, 0, gh - 1);
+    cell_of[g] = static_cast<uint32_t>(by * gw + bx);
+    ++count[cell_of[g]];
+  }
+  std::vector<Block*> grid(count.size(), nullptr);
+  for (int by = 0; by < gh; ++by)
+    for (int bx = 0; bx < gw; ++bx) {
+      const size_t gi = static_cast<size_t>(by) * gw + bx;
+      if (count[gi] < static_cast<uint32_t>(options_.min_points_per_block)) continue;
+      const BlockKey key{k0.x + bx, k0.y + by};
+      auto it = blocks_.find(key);
+      Block* b = nullptr;
+      if (it != blocks_.end()) {
+        b = Touch(it->second.get());
+        if (now_s - b->last_update_s > options_.stale_after_s) {  // the scene may have changed
+          ResetBlock(b);
+          ++st.blocks_reset_stale;
+        }
+      } else {
+        b = Create(key, now_s, &st);
+      }
+      grid[gi] = b;
+      if (b) st.modified.push_back(key);
+    }
+  // 3. Fuse every point into the nearest cell of every level.
+  const float gate2 = static_cast<float>(options_.gate_sigmas * options_.gate_sigmas);
+  for (size_t g = 0; g < good.size(); ++g) {
+    Block* b = grid[cell_of[g]];
+    if (!b) {
+      if (count[cell_of[g]] < static_cast<uint32_t>(options_.min_points_per_block)) ++st.rejected_sparse_block;
+      else ++st.rejected_cap;
+      continue;
+    }
+    const TerrainPoint& p = batch.points[good[g]];
+    const Eigen::Vector2d o = BlockOrigin(b->key);
+    const float wp = 1.0f / p.var_z;
+    for (int l = 0; l < kLevels; ++l) {
+      Level& L = b->levels[l];
+      const double cs = options_.cell_size_m[l];
+      const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) / cs), 0, L.n - 1);
+      const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) / cs), 0, L.n - 1);
+      const int idx = j * L.n + i;
+      AddCell(*b, l, idx, -1.0, &L.stats);  // old value out
+      float& z = L.z[idx];
+      float& w = L.w[idx];
+      float& a = L.a[idx];
+      if (w <= 0) {
+        z = p.xyz.z(); w = wp; a = p.appearance;
+      } else {
+        const float dz = p.xyz.z() - z;
+        if (dz * dz > gate2 * (1.0f / w + 1.0f / wp)) {  // gross conflict: the scene changed
+          z = p.xyz.z(); w = wp; a = p.appearance;
+          if (l == 0) ++st.cells_reset;
+        } else {  // inverse-variance fusion
+          const float wn = w + wp;
+          z = (w * z + wp * p.xyz.z()) / wn;
+          a = (w * a + wp * p.appearance) / wn;
+          w = wn;
+        }
+      }
+      AddCell(*b, l, idx, 1.0, &L.stats);  // new value in
+    }
+    ++st.points_used;
+  }
+  for (const BlockKey& k : st.modified) {
+    Block* b = blocks_.find(k)->second.get();
+    b->last_update_s = now_s;
+    UpdateChosenLevel(b);
+  }
+  return st;
+}
+
+void ElevationMap::AddTargetDetection(const Eigen::Vector2d& xy, float quality) {
+  auto it = blocks_.find(KeyOf(xy.x(), xy.y()));
+  if (it == blocks_.end() || !std::isfinite(quality)) return;
+  Block* b = Touch(it->second.get());
+  const Eigen::Vector2d o = BlockOrigin(b->key);
+  for (int l = 0; l < kLevels; ++l) {
+    Level& L = b->levels[l];
+    const double cs = options_.cell_size_m[l];
+    const int idx = std::clamp(static_cast<int>((xy.y() - o.y()) / cs), 0, L.n - 1) * L.n +
+                    std::clamp(static_cast<int>((xy.x() - o.x()) / cs), 0, L.n - 1);
+    AddCell(*b, l, idx, -1.0, &L.stats);
+    if (L.targets[idx] < 255) {
+      ++L.targets[idx];
+      L.target_quality[idx] += quality;
+    }
+    AddCell(*b, l, idx, 1.0, &L.stats);
+  }
+}
+
+ElevationMap::CellValue ElevationMap::Cell(double x, double y, int level) const {
+  CellValue v;
+  const Block* b = Find(KeyOf(x, y));
+  if (!b) return v;
+  const Level& L = b->levels[level];
+  const Eigen::Vector2d o = BlockOrigin(b->key);
+  const double cs = options_.cell_size_m[level];
+  const int idx = std::clamp(static_cast<int>((y - o.y()) / cs), 0, L.n - 1) * L.n +
+                  std::clamp(static_cast<int>((x - o.x()) / cs), 0, L.n - 1);
+  v.known = L.w[idx] >= w_min_;
+  v.z = L.z[idx];
+  v.var = L.w[idx] > 0 ? 1.0f / L.w[idx] : std::numeric_limits<float>::infinity();
+  v.a = L.a[idx];
+  return v;
+}
+
+void ElevationMap::Clear() {
+  blocks_.clear();
+  lru_.clear();
+  clock_ = 0;
+}
+
+Block* ElevationMap::CreateBlockForLoad(const BlockKey& k, double last_update_s) {
+  stats_batch_start_ = clock_ + 1;
+  Block* b = Create(k, last_update_s, nullptr);
+  return b;
+}
+
+void ElevationMap::FinishLoad() {
+  for (auto& [k, b] : blocks_) {
+    for (int l = 0; l < kLevels; ++l) b->levels[l].stats = RecomputeStats(*b, l);
+    UpdateChosenLevel(b.get());
+  }
+}
+
+}  // namespace touchdown::map

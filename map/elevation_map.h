@@ -1,0 +1,153 @@
+#pragma once
+// Modular elevation and appearance map (seed §2.4, DESIGN §7): fixed-size
+// square blocks in a hash table over integer block coordinates, only
+// observed blocks present, each holding every resolution with elevation z,
+// information w (= 1 / variance) and appearance a per cell, neighbour links
+// both ways, a hard block cap with least-recently-accessed recycling,
+// staleness, and incrementally maintained per-level statistics from which
+// landing quality is scored (map/landing.h).
+
+#include <array>
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "modules/common/status.h"
+#include "modules/common/terrain_points.h"
+
+namespace touchdown::map {
+
+constexpr int kLevels = 3;
+
+struct MapOptions {
+  double block_size_m = 5.0;                             // side of a block
+  std::array<double, kLevels> cell_size_m = {0.25, 0.5, 1.0};  // finest first; each divides the block
+  int max_blocks = 50000;                                // memory bound (~9 KB each); least recently accessed recycled
+  double stale_after_s = 1800;                           // a block not updated this long is reset on revisit
+  int min_points_per_block = 20;                         // a batch creates/updates a block only with this many points in it
+  double gate_sigmas = 5.0;                              // Mahalanobis gate: larger conflicts reset the cell
+  double min_evidence_sigma_m = 0.5;                     // cells with sigma_z above this count as unknown
+  double known_fraction_for_level = 0.8;                 // a block uses its finest level with this known fraction
+  double max_abs_coordinate_m = 1e6;                     // points beyond are rejected (insane)
+  Status Validate() const;
+};
+
+// Per block and level, maintained incrementally: counts and the weighted
+// sums for the plane fit (coordinates relative to the map origin) and the
+// appearance moments, over known cells.
+struct LevelStats {
+  double known = 0, total = 0;
+  double target_count = 0, target_quality = 0;
+  double w = 0, wx = 0, wy = 0, wz = 0, wxx = 0, wxy = 0, wxz = 0, wyy = 0, wyz = 0, wzz = 0;
+  double a = 0, aa = 0;
+  LevelStats& operator+=(const LevelStats& o);
+  LevelStats& operator-=(const LevelStats& o);
+};
+
+struct BlockKey {
+  int32_t x = 0, y = 0;
+  bool operator==(const BlockKey& o) const { return x == o.x && y == o.y; }
+};
+struct BlockKeyHash {
+  size_t operator()(const BlockKey& k) const {
+    return std::hash<uint64_t>()((static_cast<uint64_t>(static_cast<uint32_t>(k.x)) << 32) | static_cast<uint32_t>(k.y));
+  }
+};
+
+struct Level {
+  int n = 0;                 // cells per side
+  std::vector<float> z, w, a;  // elevation [m], information [1/m^2], appearance [0, 1]
+  std::vector<uint8_t> targets;  // target detections per cell (count, saturating)
+  std::vector<float> target_quality;
+  LevelStats stats;
+};
+
+struct Block {
+  BlockKey key;
+  std::array<Level, kLevels> levels;
+  std::array<Block*, 8> neighbours{};  // E, NE, N, NW, W, SW, S, SE
+  double last_update_s = 0;
+  uint64_t last_access = 0;
+  std::list<BlockKey>::iterator lru;
+  int chosen_level = kLevels - 1;
+  float max_residual_m = 0;  // highest cell above the block's own plane (chosen level)
+};
+
+struct InsertStats {
+  size_t points_in = 0, points_used = 0;
+  size_t rejected_nonfinite = 0, rejected_variance = 0, rejected_far = 0, rejected_sparse_block = 0;
+  size_t cells_reset = 0;  // gross conflicts
+  size_t blocks_created = 0, blocks_recycled = 0, blocks_reset_stale = 0;
+  size_t rejected_cap = 0;  // points in blocks the cap could not make room for
+  std::vector<BlockKey> modified;  // blocks this batch touched
+  std::vector<BlockKey> recycled;  // blocks removed to make room
+};
+
+// Weighted least-squares plane z = a x + b y + c through a level's known
+// cells (coordinates relative to `centre`).
+struct PlaneFit {
+  bool ok = false;
+  double a = 0, b = 0, c = 0;  // c = height at `centre`
+  double slope_deg = 90, rms_m = 0;
+};
+PlaneFit FitPlane(const LevelStats& s, const Eigen::Vector2d& centre);
+
+class ElevationMap {
+ public:
+  explicit ElevationMap(const MapOptions& options);
+  const MapOptions& options() const { return options_; }
+
+  // Fuses one batch (world xyz, vertical variance, appearance). `now_s`
+  // drives staleness. Bad points are skipped and counted; an empty batch is fine.
+  StatusOr<InsertStats> Insert(const PointBatch& batch, double now_s);
+  // Target detections at world positions with quality (lower = more confident).
+  void AddTargetDetection(const Eigen::Vector2d& xy, float quality);
+
+  size_t block_count() const { return blocks_.size(); }
+  const Block* Find(const BlockKey& k) const;
+  BlockKey KeyOf(double x, double y) const;
+  Eigen::Vector2d BlockOrigin(const BlockKey& k) const;  // south-west corner
+  Eigen::Vector2d BlockCentre(const BlockKey& k) const;
+  // Every block (unordered).
+  std::vector<const Block*> Blocks() const;
+
+  // Cell lookup at a level: elevation, variance (inf when unknown), appearance.
+  struct CellValue {
+    bool known = false;
+    float z = 0, var = 0, a = 0;
+  };
+  CellValue Cell(double x, double y, int level) const;
+
+  // Statistics of a block's level recomputed from its cells (for tests).
+  LevelStats RecomputeStats(const Block& b, int level) const;
+  // Bytes of cell storage per block.
+  size_t bytes_per_block() const;
+
+  // Replaces the whole content (persistence).
+  void Clear();
+  Block* CreateBlockForLoad(const BlockKey& k, double last_update_s);
+  void FinishLoad();  // recompute stats and chosen levels
+
+ private:
+  Block* Touch(Block* b);
+  Block* Create(const BlockKey& k, double now_s, InsertStats* stats);
+  void ResetBlock(Block* b);
+  void Link(Block* b);
+  void Unlink(Block* b);
+  void UpdateChosenLevel(Block* b);
+  // Contribution of one cell to its level's statistics.
+  void AddCell(const Block& b, int level, int idx, double sign, LevelStats* s) const;
+
+  MapOptions options_;
+  std::unordered_map<BlockKey, std::unique_ptr<Block>, BlockKeyHash> blocks_;
+  std::list<BlockKey> lru_;  // front = most recently accessed
+  uint64_t clock_ = 0;
+  uint64_t stats_batch_start_ = 0;  // blocks accessed at or after this belong to the current batch
+  float w_min_;
+};
+
+}  // namespace touchdown::map

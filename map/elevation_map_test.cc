@@ -1,0 +1,214 @@
+#include "map/elevation_map.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace touchdown::map {
+namespace {
+
+// Points on z = f(x, y) with vertical sigma, every `step` metres over a rectangle.
+template <typename F>
+PointBatch Grid(double x0, double y0, double x1, double y1, double step, double sigma, F f, uint64_t seed = 1) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0, sigma);
+  PointBatch b;
+  for (double y = y0; y < y1; y += step)
+    for (double x = x0; x < x1; x += step) {
+      TerrainPoint p;
+      p.xyz = Eigen::Vector3f(x, y, f(x, y) + n(rng));
+      p.var_z = static_cast<float>(sigma * sigma);
+      p.appearance = 0.5f + 0.1f * std::sin(x);
+      b.points.push_back(p);
+    }
+  return b;
+}
+
+void ExpectStatsNear(const LevelStats& a, const LevelStats& b) {
+  auto near = [](double x, double y) { return std::abs(x - y) <= 1e-6 * std::max({1.0, std::abs(x), std::abs(y)}); };
+  EXPECT_TRUE(near(a.known, b.known)) << a.known << " vs " << b.known;
+  EXPECT_TRUE(near(a.w, b.w)) << a.w << " vs " << b.w;
+  EXPECT_TRUE(near(a.wx, b.wx) && near(a.wy, b.wy) && near(a.wz, b.wz));
+  EXPECT_TRUE(near(a.wxx, b.wxx) && near(a.wxy, b.wxy) && near(a.wxz, b.wxz));
+  EXPECT_TRUE(near(a.wyy, b.wyy) && near(a.wyz, b.wyz) && near(a.wzz, b.wzz)) << a.wzz << " vs " << b.wzz;
+  EXPECT_TRUE(near(a.a, b.a) && near(a.aa, b.aa));
+  EXPECT_TRUE(near(a.target_count, b.target_count) && near(a.target_quality, b.target_quality));
+}
+
+TEST(ElevationMap, IncrementalStatisticsEqualBruteForceAfterRandomInserts) {
+  MapOptions o;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int batch = 0; batch < 30; ++batch) {
+    PointBatch b;
+    const double cx = 20 * u(rng), cy = 20 * u(rng);
+    for (int k = 0; k < 2000; ++k) {
+      TerrainPoint p;
+      p.xyz = Eigen::Vector3f(cx + 8 * u(rng), cy + 8 * u(rng), 100 + 0.3 * cx + (u(rng) < 0.02 ? 5.0 : 0.0) + 0.05 * u(rng));
+      p.var_z = static_cast<float>(0.001 + 0.05 * u(rng));
+      p.appearance = static_cast<float>(u(rng));
+      b.points.push_back(p);
+    }
+    auto st = map.Insert(b, batch);
+    ASSERT_TRUE(st.ok()) << st.status().message();
+    if (batch % 5 == 0) map.AddTargetDetection({cx + 2, cy + 2}, 0.3f);
+  }
+  ASSERT_GT(map.block_count(), 10u);
+  for (const Block* b : map.Blocks())
+    for (int l = 0; l < kLevels; ++l) ExpectStatsNear(b->levels[l].stats, map.RecomputeStats(*b, l));
+}
+
+TEST(ElevationMap, FusesByInverseVarianceAndResetsOnGrossConflict) {
+  MapOptions o;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  PointBatch b;
+  TerrainPoint p;
+  p.xyz = Eigen::Vector3f(1.1f, 1.1f, 10.0f);
+  p.var_z = 0.04f;
+  p.appearance = 0.2f;
+  b.points = {p};
+  p.xyz.z() = 10.2f;
+  p.var_z = 0.01f;
+  p.appearance = 0.6f;
+  b.points.push_back(p);
+  ASSERT_TRUE(map.Insert(b, 0).ok());
+  auto c = map.Cell(1.1, 1.1, 0);
+  EXPECT_TRUE(c.known);
+  EXPECT_NEAR(c.z, (10.0 / 0.04 + 10.2 / 0.01) / (1 / 0.04 + 1 / 0.01), 1e-5);
+  EXPECT_NEAR(c.var, 1 / (1 / 0.04 + 1 / 0.01), 1e-6);
+  EXPECT_NEAR(c.a, (0.2 / 0.04 + 0.6 / 0.01) / (1 / 0.04 + 1 / 0.01), 1e-5);
+  // 30 sigma away: the scene changed, the cell starts again.
+  b.points = {p};
+  b.points[0].xyz.z() = 13.0f;
+  auto st = map.Insert(b, 1);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->cells_reset, 1u);
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 0).z, 13.0, 1e-6);
+}
+
+TEST(ElevationMap, MinimumPointsRuleAndBadPoints) {
+  MapOptions o;
+  o.min_points_per_block = 20;
+  ElevationMap map(o);
+  PointBatch b = Grid(0, 0, 5, 5, 0.25, 0.05, [](double, double) { return 0.0; });  // 400 points, one block
+  for (int k = 0; k < 5; ++k) {  // a sparse outlier cluster in another block
+    TerrainPoint p;
+    p.xyz = Eigen::Vector3f(52 + k * 0.1f, 52, 30);
+    p.var_z = 0.01f;
+    b.points.push_back(p);
+  }
+  TerrainPoint bad;
+  bad.xyz = Eigen::Vector3f(NAN, 0, 0);
+  bad.var_z = 1;
+  b.points.push_back(bad);
+  bad.xyz = Eigen::Vector3f(1, 1, 1);
+  bad.var_z = -1;
+  b.points.push_back(bad);
+  bad.var_z = INFINITY;
+  b.points.push_back(bad);
+  bad.var_z = 1;
+  bad.xyz = Eigen::Vector3f(1e8, 0, 0);
+  b.points.push_back(bad);
+  auto st = map.Insert(b, 0);
+  ASSERT_TRUE(st.ok()) << st.status().message();
+  EXPECT_EQ(map.block_count(), 1u);
+  EXPECT_EQ(st->rejected_sparse_block, 5u);
+  EXPECT_EQ(st->rejected_nonfinite, 1u);
+  EXPECT_EQ(st->rejected_variance, 2u);
+  EXPECT_EQ(st->rejected_far, 1u);
+  EXPECT_EQ(st->points_used, 400u);
+  EXPECT_TRUE(map.Insert(PointBatch(), 1).ok());  // empty batch
+  PointBatch wide;
+  for (double x : {-400000.0, 400000.0})
+    for (int k = 0; k < 30; ++k) {
+      TerrainPoint p;
+      p.xyz = Eigen::Vector3f(x, x, 0);
+      p.var_z = 1;
+      wide.points.push_back(p);
+    }
+  EXPECT_NE(map.Insert(wide, 2).status().message().find("spans"), std::string::npos);
+}
+
+TEST(ElevationMap, BlockCapRecyclesLeastRecentlyAccessed) {
+  MapOptions o;
+  o.max_blocks = 9;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  for (int k = 0; k < 20; ++k) {
+    auto st = map.Insert(Grid(100.0 * k, 0, 100.0 * k + 5, 5, 0.5, 0.05, [](double, double) { return 1.0; }), k);
+    ASSERT_TRUE(st.ok());
+    EXPECT_LE(map.block_count(), 9u);
+    if (k >= 9) {
+      EXPECT_EQ(st->blocks_recycled, 1u);
+      ASSERT_EQ(st->recycled.size(), 1u);
+      EXPECT_EQ(st->recycled[0].x, map.KeyOf(100.0 * (k - 9), 0).x);  // the oldest
+    }
+  }
+  EXPECT_EQ(map.block_count(), 9u);
+  EXPECT_EQ(map.Find(map.KeyOf(0, 0)), nullptr);
+  EXPECT_NE(map.Find(map.KeyOf(1900, 0)), nullptr);
+  std::printf("%zu bytes per block\n", map.bytes_per_block());
+}
+
+TEST(ElevationMap, StaleBlocksAreReinitialisedOnRevisit) {
+  MapOptions o;
+  o.stale_after_s = 100;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  ASSERT_TRUE(map.Insert(Grid(0, 0, 5, 5, 0.25, 0.02, [](double, double) { return 10.0; }), 0).ok());
+  ASSERT_TRUE(map.Insert(Grid(0, 0, 1, 1, 0.25, 0.02, [](double, double) { return 10.0; }), 50).ok());  // fresh: fused
+  EXPECT_NEAR(map.Find(map.KeyOf(1, 1))->levels[0].stats.known, 400, 1e-9);
+  auto st = map.Insert(Grid(0, 0, 1, 1, 0.25, 0.02, [](double, double) { return 12.0; }), 300);  // stale
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->blocks_reset_stale, 1u);
+  EXPECT_NEAR(map.Find(map.KeyOf(1, 1))->levels[0].stats.known, 16, 1e-9);
+  EXPECT_NEAR(map.Cell(0.5, 0.5, 0).z, 12.0, 0.1);
+}
+
+TEST(ElevationMap, EachBlockChoosesItsFinestWellKnownLevel) {
+  MapOptions o;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  ASSERT_TRUE(map.Insert(Grid(0.1, 0.1, 5, 5, 0.25, 0.02, [](double, double) { return 0.0; }), 0).ok());  // dense
+  ASSERT_TRUE(map.Insert(Grid(10.4, 0.4, 15, 5, 1.0, 0.02, [](double, double) { return 0.0; }), 0).ok());  // 1 per m^2
+  ASSERT_TRUE(map.Insert(Grid(20.2, 0.2, 25, 5, 0.5, 0.02, [](double, double) { return 0.0; }), 0).ok());
+  EXPECT_EQ(map.Find(map.KeyOf(1, 1))->chosen_level, 0);
+  EXPECT_EQ(map.Find(map.KeyOf(11, 1))->chosen_level, 2);
+  EXPECT_EQ(map.Find(map.KeyOf(21, 1))->chosen_level, 1);
+}
+
+TEST(ElevationMap, LowEvidenceCellsCountAsUnknown) {
+  MapOptions o;
+  o.min_points_per_block = 1;
+  o.min_evidence_sigma_m = 0.2;
+  ElevationMap map(o);
+  ASSERT_TRUE(map.Insert(Grid(0.1, 0.1, 5, 5, 0.25, 0.5, [](double, double) { return 0.0; }), 0).ok());
+  EXPECT_EQ(map.Find(map.KeyOf(1, 1))->levels[0].stats.known, 0);
+  EXPECT_FALSE(map.Cell(1, 1, 0).known);
+}
+
+TEST(MapOptions, Validation) {
+  EXPECT_TRUE(MapOptions().Validate().ok());
+  MapOptions o;
+  o.block_size_m = 0;
+  EXPECT_NE(o.Validate().message().find("map.block_size_m"), std::string::npos);
+  o = {};
+  o.cell_size_m = {0.3, 0.5, 1.0};
+  EXPECT_NE(o.Validate().message().find("map.cell_size_m[0]"), std::string::npos);
+  o = {};
+  o.cell_size_m = {1.0, 0.5, 0.25};
+  EXPECT_FALSE(o.Validate().ok());
+  o = {};
+  o.max_blocks = 1;
+  EXPECT_NE(o.Validate().message().find("map.max_blocks"), std::string::npos);
+  o = {};
+  o.gate_sigmas = 0;
+  EXPECT_NE(o.Validate().message().find("map.gate_sigmas"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace touchdown::map

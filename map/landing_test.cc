@@ -1,0 +1,126 @@
+#include "map/landing.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace touchdown::map {
+namespace {
+
+template <typename F>
+PointBatch Surface(double x0, double y0, double x1, double y1, double step, double sigma, F f, uint64_t seed = 1) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0, sigma);
+  PointBatch b;
+  for (double y = y0 + step / 2; y < y1; y += step)
+    for (double x = x0 + step / 2; x < x1; x += step) {
+      TerrainPoint p;
+      p.xyz = Eigen::Vector3f(x, y, f(x, y) + n(rng));
+      p.var_z = static_cast<float>(sigma * sigma);
+      p.appearance = 0.5f;
+      b.points.push_back(p);
+    }
+  return b;
+}
+
+TEST(Landing, IntegralImageSitesEqualBruteForceForRadius0To3) {
+  MapOptions mo;
+  mo.min_points_per_block = 1;
+  ElevationMap map(mo);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  // Patchy coverage so some sites are incomplete.
+  for (int k = 0; k < 12; ++k) {
+    const double cx = 60 * u(rng), cy = 60 * u(rng);
+    ASSERT_TRUE(map.Insert(Surface(cx, cy, cx + 12, cy + 9, 0.25, 0.03, [](double x, double y) { return 0.02 * x + 0.1 * std::sin(y); }, k), 0).ok());
+  }
+  for (int r = 0; r <= 3; ++r) {
+    LandingCriteria c;
+    c.site_radius_blocks = r;
+    LandingScorer scorer(map, c);
+    scorer.UpdateAll();
+    int checked = 0;
+    for (const Block* b : map.Blocks()) {
+      const SiteQuality* q = scorer.Quality(b->key);
+      ASSERT_NE(q, nullptr);
+      const LevelStats s = scorer.SiteStatsBruteForce(b->key);
+      EXPECT_NEAR(q->unknown_fraction, 1 - s.known / s.total, 1e-9);
+      const PlaneFit f = FitPlane(s, map.BlockCentre(b->key));
+      if (f.ok) {
+        EXPECT_NEAR(q->slope_deg, f.slope_deg, 1e-6);
+        EXPECT_NEAR(q->rms_m, f.rms_m, 1e-6);
+      }
+      ++checked;
+    }
+    EXPECT_GT(checked, 20);
+  }
+}
+
+TEST(Landing, SlopeOfATiltedPlaneWithin0p1Deg) {
+  MapOptions mo;
+  ElevationMap map(mo);
+  const double slope_deg = 3.0, k = std::tan(slope_deg * M_PI / 180);
+  ASSERT_TRUE(map.Insert(Surface(0, 0, 30, 30, 0.2, 0.02, [&](double x, double y) { return 50 + k * (0.8 * x + 0.6 * y); }), 0).ok());
+  LandingCriteria c;
+  LandingScorer scorer(map, c);
+  scorer.UpdateAll();
+  const SiteQuality* q = scorer.Quality(map.KeyOf(15, 15));
+  ASSERT_NE(q, nullptr);
+  EXPECT_NEAR(q->slope_deg, slope_deg, 0.1);
+  EXPECT_TRUE(q->candidate);  // 3 deg < 4 deg, smooth, complete
+}
+
+TEST(Landing, CandidatesRespectEveryThresholdAndUpdateInPlace) {
+  MapOptions mo;
+  ElevationMap map(mo);
+  // Flat ground 40 x 20 m with a 0.5 m rock at (32, 10) and a 10 deg slope beyond x = 40.
+  auto ground = [](double x, double y) {
+    double z = x < 40 ? 20.0 : 20.0 + std::tan(10 * M_PI / 180) * (x - 40);
+    if (std::hypot(x - 32, y - 10) < 0.4) z += 0.5;
+    return z;
+  };
+  auto st = map.Insert(Surface(0, 0, 60, 20, 0.2, 0.02, ground), 0);
+  ASSERT_TRUE(st.ok());
+  LandingCriteria c;
+  LandingScorer scorer(map, c);
+  scorer.Update(*st);
+  const auto cands = scorer.Candidates();
+  ASSERT_FALSE(cands.empty());
+  for (size_t i = 1; i < cands.size(); ++i) EXPECT_LE(cands[i - 1].score, cands[i].score);  // best first
+  for (const auto& cand : cands) {
+    const Eigen::Vector2d centre = map.BlockCentre(cand.key);
+    EXPECT_GT(std::abs(centre.x() - 32), 5.0) << "a site holding the rock is not a candidate";
+    EXPECT_LT(centre.x(), 40.0) << "no candidate on the 10 deg slope";
+    EXPECT_GE(centre.x(), 5.0) << "edge sites are incomplete";
+  }
+  ASSERT_TRUE(scorer.Quality(map.KeyOf(32, 10)) != nullptr);
+  EXPECT_GT(scorer.Quality(map.KeyOf(32, 10))->obstacle_m, 0.3);
+  EXPECT_GT(scorer.Quality(map.KeyOf(50, 10))->slope_deg, 8.0);
+  const size_t before = scorer.candidate_count();
+  // New data: a 1 m box appears at (12, 10) — its sites drop out, in place.
+  PointBatch box = Surface(11, 9, 13, 11, 0.2, 0.02, [](double, double) { return 21.0; }, 9);
+  st = map.Insert(box, 5000);  // stale blocks are reset: the scene changed
+  ASSERT_TRUE(st.ok());
+  scorer.Update(*st);
+  EXPECT_LT(scorer.candidate_count(), before);
+  const auto best = scorer.BestNear({20, 10}, 30);
+  ASSERT_TRUE(best.has_value());
+  EXPECT_GE(best->score, cands.front().score - 1e-12);
+}
+
+TEST(Landing, CriteriaValidation) {
+  EXPECT_TRUE(LandingCriteria().Validate().ok());
+  LandingCriteria c;
+  c.site_radius_blocks = -1;
+  EXPECT_NE(c.Validate().message().find("landing.site_radius_blocks"), std::string::npos);
+  c = {};
+  c.max_slope_deg = 0;
+  EXPECT_NE(c.Validate().message().find("landing.max_slope_deg"), std::string::npos);
+  c = {};
+  c.w_rms = -1;
+  EXPECT_FALSE(c.Validate().ok());
+}
+
+}  // namespace
+}  // namespace touchdown::map
