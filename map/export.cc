@@ -1,0 +1,154 @@
+#include "map/export.h"
+
+#include <gdal_priv.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace touchdown::map {
+
+Status ExportOptions::Validate() const {
+  if (!(resolution_m >= 0 && resolution_m <= 100)) return Status::Error("--resolution must be in [0, 100] m");
+  return Status::Ok();
+}
+
+MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& o) {
+  MapRaster r;
+  const auto& mo = map.options();
+  r.level = 0;
+  for (int l = 0; l < kLevels; ++l)
+    if (o.resolution_m > 0 && mo.cell_size_m[l] <= o.resolution_m + 1e-9) r.level = l;
+  r.cell_m = mo.cell_size_m[r.level];
+  const auto blocks = map.Blocks();
+  if (blocks.empty()) return r;
+  int kx0 = blocks[0]->key.x, kx1 = kx0, ky0 = blocks[0]->key.y, ky1 = ky0;
+  for (const Block* b : blocks) {
+    kx0 = std::min(kx0, b->key.x); kx1 = std::max(kx1, b->key.x);
+    ky0 = std::min(ky0, b->key.y); ky1 = std::max(ky1, b->key.y);
+  }
+  const int n = static_cast<int>(std::lround(mo.block_size_m / r.cell_m));
+  r.width = (kx1 - kx0 + 1) * n;
+  r.height = (ky1 - ky0 + 1) * n;
+  r.x0 = kx0 * mo.block_size_m;
+  r.y_top = (ky1 + 1) * mo.block_size_m;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const size_t cells = static_cast<size_t>(r.width) * r.height;
+  r.elevation.assign(cells, nan);
+  r.variance.assign(cells, nan);
+  r.appearance.assign(cells, nan);
+  r.score.assign(cells, nan);
+  r.candidate.assign(cells, 0.0f);
+  const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+  for (const Block* b : blocks) {
+    const Level& L = b->levels[r.level];
+    const SiteQuality* q = scorer.Quality(b->key);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const int col = (b->key.x - kx0) * n + i;
+        const int row = (ky1 - b->key.y) * n + (n - 1 - j);
+        const size_t k = static_cast<size_t>(row) * r.width + col;
+        const int idx = j * L.n + i;
+        if (q) {
+          r.score[k] = static_cast<float>(q->score);
+          r.candidate[k] = q->candidate ? 1.0f : 0.0f;
+        }
+        if (L.w[idx] < w_min) continue;
+        r.elevation[k] = L.z[idx];
+        r.variance[k] = 1.0f / L.w[idx];
+        r.appearance[k] = L.a[idx];
+      }
+  }
+  return r;
+}
+
+Status WriteMapGeoTiff(const std::string& path, const MapRaster& r, const LocalFrame& frame) {
+  if (r.width == 0) return Status::Error(path + ": the map is empty");
+  static std::once_flag once;
+  std::call_once(once, [] { GDALAllRegister(); });
+  char** opts = nullptr;
+  opts = CSLSetNameValue(opts, "COMPRESS", "DEFLATE");
+  opts = CSLSetNameValue(opts, "TILED", "YES");
+  opts = CSLSetNameValue(opts, "PREDICTOR", "3");
+  const std::string tmp = path + ".tmp.tif";
+  GDALDataset* ds = GetGDALDriverManager()->GetDriverByName("GTiff")->Create(tmp.c_str(), r.width, r.height, 5, GDT_Float32, opts);
+  CSLDestroy(opts);
+  if (!ds) return Status::Error(path + ": cannot create GeoTIFF");
+  double gt[6] = {r.x0, r.cell_m, 0, r.y_top, 0, -r.cell_m};
+  ds->SetGeoTransform(gt);
+  ds->SetProjection(frame.TmercWkt().c_str());
+  std::vector<float> elev = r.elevation;
+  for (float& v : elev) v += static_cast<float>(frame.origin().height_m);
+  const std::vector<float>* bands[5] = {&elev, &r.variance, &r.appearance, &r.score, &r.candidate};
+  const char* names[5] = {"elevation [m]", "variance [m^2]", "appearance", "landing score", "candidate"};
+  CPLErr err = CE_None;
+  for (int b = 0; b < 5 && err == CE_None; ++b) {
+    GDALRasterBand* band = ds->GetRasterBand(b + 1);
+    band->SetDescription(names[b]);
+    if (b < 4) band->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
+    err = band->RasterIO(GF_Write, 0, 0, r.width, r.height, const_cast<float*>(bands[b]->data()), r.width, r.height, GDT_Float32, 0, 0);
+  }
+  GDALClose(ds);
+  if (err != CE_None || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return Status::Error(path + ": cannot write GeoTIFF");
+  }
+  return Status::Ok();
+}
+
+Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
+                   const std::vector<Eigen::Vector2d>& overlay) {
+  if (r.width == 0) return Status::Error(path + ": the map is empty");
+  cv::Mat img(r.height, r.width, CV_8UC3, cv::Scalar(40, 40, 40));
+  const double az = 315 * M_PI / 180, el = 45 * M_PI / 180;
+  const Eigen::Vector3d sun(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
+  auto z = [&](int x, int y) { return r.elevation[static_cast<size_t>(y) * r.width + x]; };
+  for (int y = 1; y + 1 < r.height; ++y)
+    for (int x = 1; x + 1 < r.width; ++x) {
+      const float c = z(x, y);
+      if (!std::isfinite(c)) continue;
+      float gx = (z(x + 1, y) - z(x - 1, y)) / (2 * r.cell_m), gy = (z(x, y - 1) - z(x, y + 1)) / (2 * r.cell_m);
+      if (!std::isfinite(gx)) gx = 0;
+      if (!std::isfinite(gy)) gy = 0;
+      const double shade = std::max(0.0, Eigen::Vector3d(-gx, -gy, 1).normalized().dot(sun));
+      const double a = r.appearance[static_cast<size_t>(y) * r.width + x];
+      const int v = static_cast<int>(std::clamp(255.0 * (0.25 + 0.75 * shade) * (0.3 + 0.7 * a / 0.6), 0.0, 255.0));
+      img.at<cv::Vec3b>(y, x) = cv::Vec3b(v, v, v);
+    }
+  auto to_px = [&](const Eigen::Vector2d& p) {
+    return cv::Point(static_cast<int>((p.x() - r.x0) / r.cell_m), static_cast<int>((r.y_top - p.y()) / r.cell_m));
+  };
+  const double half = 0.5 * map.options().block_size_m;
+  const auto cands = scorer.Candidates();
+  for (size_t i = 0; i < cands.size(); ++i) {
+    const Eigen::Vector2d c = map.BlockCentre(cands[i].key);
+    cv::rectangle(img, to_px(c + Eigen::Vector2d(-half, half)), to_px(c + Eigen::Vector2d(half, -half)),
+                  i == 0 ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 200, 0), i == 0 ? 2 : 1);
+  }
+  for (size_t i = 1; i < overlay.size(); ++i) cv::line(img, to_px(overlay[i - 1]), to_px(overlay[i]), {0, 220, 255}, 1);
+  if (!cv::imwrite(path, img)) return Status::Error(path + ": cannot write PNG");
+  return Status::Ok();
+}
+
+Status WriteMapPly(const std::string& path, const MapRaster& r) {
+  size_t n = 0;
+  for (float e : r.elevation) n += std::isfinite(e);
+  std::ofstream out(path);
+  out << "ply\nformat ascii 1.0\ncomment touchdown map, ENU metres\nelement vertex " << n
+      << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  for (int y = 0; y < r.height; ++y)
+    for (int x = 0; x < r.width; ++x) {
+      const size_t k = static_cast<size_t>(y) * r.width + x;
+      if (!std::isfinite(r.elevation[k])) continue;
+      const int g = static_cast<int>(std::clamp(255.0f * r.appearance[k], 0.0f, 255.0f));
+      out << r.x0 + (x + 0.5) * r.cell_m << " " << r.y_top - (y + 0.5) * r.cell_m << " " << r.elevation[k] << " " << g
+          << " " << g << " " << g << "\n";
+    }
+  out.close();
+  return out ? Status::Ok() : Status::Error(path + ": cannot write PLY");
+}
+
+}  // namespace touchdown::map

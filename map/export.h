@@ -1,0 +1,40 @@
+#pragma once
+// Map export for GIS tools (DESIGN §7): a multi-band GeoTIFF (elevation,
+// variance, appearance, landing score, candidate mask; NaN nodata where
+// unknown; local tmerc CRS of DESIGN §3), a PNG hillshade with appearance
+// and candidates drawn, and a PLY point cloud.
+
+#include <string>
+
+#include "map/elevation_map.h"
+#include "map/landing.h"
+#include "modules/common/geodesy.h"
+#include "modules/common/status.h"
+
+namespace touchdown::map {
+
+struct ExportOptions {
+  double resolution_m = 0;  // 0 = the finest cell size; otherwise the level nearest at or below
+  Status Validate() const;
+};
+
+// A raster of the whole map (all blocks' bounding box) at one level.
+struct MapRaster {
+  int width = 0, height = 0;
+  double x0 = 0, y_top = 0, cell_m = 1;  // west edge, north edge [m, ENU], cell size
+  int level = 0;
+  std::vector<float> elevation, variance, appearance, score, candidate;  // row 0 = north; NaN = unknown
+};
+MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& options);
+
+// Bands: 1 elevation [m] (ENU up + origin height), 2 variance [m^2],
+// 3 appearance [0, 1], 4 landing score (lower is better), 5 candidate (0/1).
+Status WriteMapGeoTiff(const std::string& path, const MapRaster& raster, const LocalFrame& frame);
+// Hillshade x appearance, candidate sites outlined in green, the best in red;
+// `overlay_xy` (e.g. a trajectory) drawn in yellow.
+Status WriteMapPng(const std::string& path, const MapRaster& raster, const ElevationMap& map, const LandingScorer& scorer,
+                   const std::vector<Eigen::Vector2d>& overlay_xy = {});
+// ASCII PLY: one vertex per known cell, grey from appearance.
+Status WriteMapPly(const std::string& path, const MapRaster& raster);
+
+}  // namespace touchdown::map

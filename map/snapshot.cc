@@ -1,0 +1,196 @@
+#include "map/snapshot.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <vector>
+
+namespace touchdown::map {
+namespace {
+constexpr char kMagic[8] = {'T', 'D', 'M', 'A', 'P', 'S', 'N', 'P'};
+
+uint64_t Fnv1a(const char* data, size_t n) {
+  uint64_t h = 1469598103934665603ull;
+  for (size_t i = 0; i < n; ++i) {
+    h ^= static_cast<uint8_t>(data[i]);
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+class Writer {
+ public:
+  template <typename T>
+  void Put(const T& v) {
+    const char* p = reinterpret_cast<const char*>(&v);
+    buf.insert(buf.end(), p, p + sizeof(T));
+  }
+  template <typename T>
+  void PutArray(const std::vector<T>& v) {
+    const char* p = reinterpret_cast<const char*>(v.data());
+    buf.insert(buf.end(), p, p + v.size() * sizeof(T));
+  }
+  std::vector<char> buf;
+};
+
+class Reader {
+ public:
+  Reader(const char* d, size_t n) : d_(d), n_(n) {}
+  template <typename T>
+  bool Get(T* v) {
+    if (pos_ + sizeof(T) > n_) return false;
+    std::memcpy(v, d_ + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return true;
+  }
+  template <typename T>
+  bool GetArray(std::vector<T>* v, size_t count) {
+    if (pos_ + count * sizeof(T) > n_) return false;
+    v->resize(count);
+    std::memcpy(v->data(), d_ + pos_, count * sizeof(T));
+    pos_ += count * sizeof(T);
+    return true;
+  }
+  size_t pos() const { return pos_; }
+
+ private:
+  const char* d_;
+  size_t n_, pos_ = 0;
+};
+}  // namespace
+
+Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geodetic& origin) {
+  Writer w;
+  for (char c : kMagic) w.Put(c);
+  w.Put(kSnapshotVersion);
+  w.Put(origin.lat_deg);
+  w.Put(origin.lon_deg);
+  w.Put(origin.height_m);
+  w.Put(map.options().block_size_m);
+  for (double cs : map.options().cell_size_m) w.Put(cs);
+  auto blocks = map.Blocks();
+  std::sort(blocks.begin(), blocks.end(), [](const Block* a, const Block* b) {
+    return a->key.y != b->key.y ? a->key.y < b->key.y : a->key.x < b->key.x;
+  });
+  w.Put(static_cast<uint64_t>(blocks.size()));
+  for (const Block* b : blocks) {
+    w.Put(b->key.x);
+    w.Put(b->key.y);
+    w.Put(b->last_update_s);
+    for (const Level& L : b->levels) {
+      w.Put(static_cast<int32_t>(L.n));
+      w.PutArray(L.z);
+      w.PutArray(L.w);
+      w.PutArray(L.a);
+      w.PutArray(L.targets);
+      w.PutArray(L.target_quality);
+    }
+  }
+  w.Put(Fnv1a(w.buf.data(), w.buf.size()));
+  // Atomic replace: temporary file in the same folder, fsync, rename, fsync folder.
+  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) return Status::Error(path + ": cannot write snapshot (" + std::strerror(errno) + ")");
+  size_t done = 0;
+  while (done < w.buf.size()) {
+    const ssize_t n = ::write(fd, w.buf.data() + done, w.buf.size() - done);
+    if (n <= 0) {
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      return Status::Error(path + ": cannot write snapshot (" + std::strerror(errno) + ")");
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+    ::unlink(tmp.c_str());
+    return Status::Error(path + ": cannot flush snapshot");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    ::unlink(tmp.c_str());
+    return Status::Error(path + ": cannot move snapshot into place (" + std::strerror(errno) + ")");
+  }
+  const std::string dir = std::filesystem::path(path).parent_path().empty() ? "." : std::filesystem::path(path).parent_path().string();
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+  return Status::Ok();
+}
+
+StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map, const Geodetic* expected_origin) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::Error(path + ": cannot open snapshot");
+  std::vector<char> data((std::istreambuf_iterator<char>(in)), {});
+  const size_t header = sizeof(kMagic) + sizeof(uint32_t) + 3 * sizeof(double) + (1 + kLevels) * sizeof(double) + sizeof(uint64_t);
+  if (data.size() < sizeof(kMagic) || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
+    return Status::Error(path + ": not a touchdown map snapshot");
+  }
+  if (data.size() < header + sizeof(uint64_t)) return Status::Error(path + ": snapshot is truncated");
+  uint64_t stored;
+  std::memcpy(&stored, data.data() + data.size() - sizeof(uint64_t), sizeof(uint64_t));
+  Reader r(data.data(), data.size() - sizeof(uint64_t));
+  char magic[8];
+  for (char& c : magic) r.Get(&c);
+  uint32_t version = 0;
+  r.Get(&version);
+  if (version != kSnapshotVersion) {
+    return Status::Error(path + ": snapshot version " + std::to_string(version) + ", this build reads version " + std::to_string(kSnapshotVersion));
+  }
+  if (Fnv1a(data.data(), data.size() - sizeof(uint64_t)) != stored) return Status::Error(path + ": snapshot checksum mismatch (corrupt or truncated)");
+  LoadedSnapshot out;
+  r.Get(&out.origin.lat_deg);
+  r.Get(&out.origin.lon_deg);
+  r.Get(&out.origin.height_m);
+  if (expected_origin && (std::abs(expected_origin->lat_deg - out.origin.lat_deg) > 1e-9 ||
+                          std::abs(expected_origin->lon_deg - out.origin.lon_deg) > 1e-9 ||
+                          std::abs(expected_origin->height_m - out.origin.height_m) > 1e-6)) {
+    return Status::Error(path + ": snapshot is from another origin (" + std::to_string(out.origin.lat_deg) + ", " +
+                         std::to_string(out.origin.lon_deg) + ")");
+  }
+  double bs;
+  r.Get(&bs);
+  std::array<double, kLevels> cs;
+  for (double& c : cs) r.Get(&c);
+  if (std::abs(bs - map->options().block_size_m) > 1e-9 || cs != map->options().cell_size_m) {
+    return Status::Error(path + ": snapshot block/cell sizes differ from the configured map");
+  }
+  uint64_t count = 0;
+  r.Get(&count);
+  if (count > static_cast<uint64_t>(map->options().max_blocks)) {
+    return Status::Error(path + ": snapshot holds " + std::to_string(count) + " blocks, more than map.max_blocks");
+  }
+  // Into a fresh map, swapped in only when everything read.
+  ElevationMap fresh(map->options());
+  for (uint64_t k = 0; k < count; ++k) {
+    BlockKey key;
+    double last;
+    if (!r.Get(&key.x) || !r.Get(&key.y) || !r.Get(&last)) return Status::Error(path + ": snapshot is truncated");
+    Block* b = fresh.CreateBlockForLoad(key, last);
+    for (Level& L : b->levels) {
+      int32_t n = 0;
+      if (!r.Get(&n) || n != L.n) return Status::Error(path + ": snapshot block geometry is inconsistent");
+      const size_t n2 = static_cast<size_t>(n) * n;
+      if (!r.GetArray(&L.z, n2) || !r.GetArray(&L.w, n2) || !r.GetArray(&L.a, n2) || !r.GetArray(&L.targets, n2) ||
+          !r.GetArray(&L.target_quality, n2)) {
+        return Status::Error(path + ": snapshot is truncated");
+      }
+      for (size_t i = 0; i < n2; ++i) {
+        if (!std::isfinite(L.z[i]) || !(L.w[i] >= 0) || !std::isfinite(L.w[i]) || !std::isfinite(L.a[i])) {
+          return Status::Error(path + ": snapshot has invalid cell values");
+        }
+      }
+    }
+  }
+  fresh.FinishLoad();
+  *map = std::move(fresh);
+  out.blocks = count;
+  return out;
+}
+
+}  // namespace touchdown::map

@@ -1,0 +1,194 @@
+#include "map/snapshot.h"
+
+#include <gdal_priv.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "map/export.h"
+
+namespace touchdown::map {
+namespace {
+namespace fs = std::filesystem;
+
+const Geodetic kOrigin{37.5, -122.25, 12.0};
+
+PointBatch Surface(double x0, double y0, double x1, double y1, double step, double sigma, double slope_x, uint64_t seed = 1) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0, sigma);
+  PointBatch b;
+  for (double y = y0 + step / 2; y < y1; y += step)
+    for (double x = x0 + step / 2; x < x1; x += step) {
+      TerrainPoint p;
+      p.xyz = Eigen::Vector3f(x, y, 30 + slope_x * x + n(rng));
+      p.var_z = static_cast<float>(sigma * sigma);
+      p.appearance = static_cast<float>(0.4 + 0.2 * std::sin(0.3 * x));
+      b.points.push_back(p);
+    }
+  return b;
+}
+
+std::string Tmp(const std::string& name) {
+  return (fs::temp_directory_path() / ("td_map_" + std::to_string(::getpid()) + "_" + name)).string();
+}
+
+std::string Bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+TEST(Snapshot, RoundTripIsBitIdentical) {
+  ElevationMap map({});
+  ASSERT_TRUE(map.Insert(Surface(0, 0, 40, 30, 0.2, 0.03, 0.02), 5).ok());
+  map.AddTargetDetection({10, 10}, 0.25f);
+  const std::string a = Tmp("a.tdmap"), b = Tmp("b.tdmap");
+  ASSERT_TRUE(SaveSnapshot(a, map, kOrigin).ok());
+  ElevationMap loaded({});
+  auto info = LoadSnapshot(a, &loaded, &kOrigin);
+  ASSERT_TRUE(info.ok()) << info.status().message();
+  EXPECT_EQ(info->blocks, map.block_count());
+  ASSERT_TRUE(SaveSnapshot(b, loaded, kOrigin).ok());
+  EXPECT_EQ(Bytes(a), Bytes(b));
+  EXPECT_NEAR(loaded.Cell(12.3, 7.7, 0).z, map.Cell(12.3, 7.7, 0).z, 0);
+  for (const Block* blk : loaded.Blocks()) {
+    const Block* orig = map.Find(blk->key);
+    ASSERT_NE(orig, nullptr);
+    EXPECT_EQ(blk->chosen_level, orig->chosen_level);
+    EXPECT_NEAR(blk->levels[0].stats.wzz, orig->levels[0].stats.wzz, 1e-6 * orig->levels[0].stats.wzz);
+  }
+  fs::remove(a);
+  fs::remove(b);
+}
+
+TEST(Snapshot, BadSnapshotsAreRejectedAndLeaveTheMapUntouched) {
+  ElevationMap map({});
+  ASSERT_TRUE(map.Insert(Surface(0, 0, 20, 20, 0.25, 0.03, 0.0), 0).ok());
+  const std::string good = Tmp("good.tdmap");
+  ASSERT_TRUE(SaveSnapshot(good, map, kOrigin).ok());
+  const std::string bytes = Bytes(good);
+  ElevationMap target({});
+  ASSERT_TRUE(target.Insert(Surface(100, 100, 110, 110, 0.25, 0.03, 0.0), 0).ok());
+  const size_t before = target.block_count();
+  auto try_load = [&](const std::string& content, const std::string& expect) {
+    const std::string p = Tmp("bad.tdmap");
+    std::ofstream(p, std::ios::binary) << content;
+    auto r = LoadSnapshot(p, &target, &kOrigin);
+    EXPECT_FALSE(r.ok());
+    EXPECT_NE(r.status().message().find(expect), std::string::npos) << r.status().message();
+    EXPECT_EQ(target.block_count(), before);
+    fs::remove(p);
+  };
+  try_load(bytes.substr(0, bytes.size() / 2), "checksum");
+  try_load(bytes.substr(0, 20), "truncated");
+  std::string corrupt = bytes;
+  corrupt[corrupt.size() / 2] ^= 0x40;
+  try_load(corrupt, "checksum");
+  std::string version = bytes;
+  version[8] = 9;
+  try_load(version, "version 9");
+  try_load("hello world, this is not a map at all........................................", "not a touchdown map");
+  const Geodetic other{10, 10, 0};
+  auto r = LoadSnapshot(good, &target, &other);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("another origin"), std::string::npos);
+  EXPECT_EQ(target.block_count(), before);
+  EXPECT_FALSE(LoadSnapshot(Tmp("missing.tdmap"), &target).ok());
+  fs::remove(good);
+}
+
+// A save killed part way (SIGKILL of a child process) never corrupts the
+// last good snapshot: the new one is written beside it and renamed.
+TEST(Snapshot, CrashDuringSaveKeepsTheLastGoodSnapshot) {
+  const std::string path = Tmp("crash.tdmap");
+  ElevationMap small({});
+  ASSERT_TRUE(small.Insert(Surface(0, 0, 10, 10, 0.25, 0.03, 0.0), 0).ok());
+  ASSERT_TRUE(SaveSnapshot(path, small, kOrigin).ok());
+  const std::string good = Bytes(path);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    MapOptions o;
+    o.max_blocks = 200000;
+    ElevationMap big(o);
+    for (int k = 0; k < 12; ++k) (void)big.Insert(Surface(0, 300.0 * k, 500, 300.0 * k + 300, 1.0, 0.03, 0.0, k), 0);
+    (void)SaveSnapshot(path, big, kOrigin);  // ~500 MB: killed long before it is done
+    ::_exit(0);
+  }
+  // Wait (without sleeping) until the child's temporary file is being written, then kill it.
+  const std::string tmp = path + ".tmp-" + std::to_string(child);
+  for (long spins = 0; spins < 4000000000L; ++spins) {
+    std::error_code ec;
+    if (fs::exists(tmp, ec) && fs::file_size(tmp, ec) > (1u << 20)) break;
+    int status;
+    if (::waitpid(child, &status, WNOHANG) == child) break;
+  }
+  ::kill(child, SIGKILL);
+  ::waitpid(child, nullptr, 0);
+  EXPECT_EQ(Bytes(path), good);
+  ElevationMap loaded({});
+  EXPECT_TRUE(LoadSnapshot(path, &loaded, &kOrigin).ok());
+  EXPECT_EQ(loaded.block_count(), small.block_count());
+  fs::remove(path);
+  fs::remove(tmp);
+}
+
+TEST(Export, GeoTiffHasTheGeoreferenceAndBandsAndAgreesWithGdaldem) {
+  ElevationMap map({});
+  const double slope = std::tan(2.5 * M_PI / 180);
+  auto st = map.Insert(Surface(0, 0, 60, 40, 0.2, 0.002, slope), 0);
+  ASSERT_TRUE(st.ok());
+  LandingScorer scorer(map, {});
+  scorer.Update(*st);
+  const MapRaster r = Rasterise(map, scorer, {});
+  const std::string tif = Tmp("map.tif"), png = Tmp("map.png"), ply = Tmp("map.ply"), slope_tif = Tmp("slope.tif");
+  const LocalFrame frame(kOrigin);
+  ASSERT_TRUE(WriteMapGeoTiff(tif, r, frame).ok());
+  ASSERT_TRUE(WriteMapPng(png, r, map, scorer).ok());
+  ASSERT_TRUE(WriteMapPly(ply, r).ok());
+  GDALAllRegister();
+  GDALDataset* ds = static_cast<GDALDataset*>(GDALOpen(tif.c_str(), GA_ReadOnly));
+  ASSERT_NE(ds, nullptr);
+  EXPECT_EQ(ds->GetRasterCount(), 5);
+  EXPECT_EQ(ds->GetRasterXSize(), 240);
+  EXPECT_EQ(ds->GetRasterYSize(), 160);
+  double gt[6];
+  ASSERT_EQ(ds->GetGeoTransform(gt), CE_None);
+  EXPECT_DOUBLE_EQ(gt[0], 0.0);
+  EXPECT_DOUBLE_EQ(gt[3], 40.0);
+  EXPECT_DOUBLE_EQ(gt[1], 0.25);
+  EXPECT_NE(std::string(ds->GetProjectionRef()).find("Transverse_Mercator"), std::string::npos);
+  float z;
+  ASSERT_EQ(ds->GetRasterBand(1)->RasterIO(GF_Read, 120, 80, 1, 1, &z, 1, 1, GDT_Float32, 0, 0), CE_None);
+  EXPECT_NEAR(z, 30 + slope * 30.125 + kOrigin.height_m, 0.05);  // pixel (120, 80) centre: x = 30.125, y = 19.875
+  int has = 0;
+  EXPECT_TRUE(std::isnan(ds->GetRasterBand(1)->GetNoDataValue(&has)));
+  EXPECT_TRUE(has);
+  GDALClose(ds);
+  // gdaldem slope on the elevation band agrees with the map's plane fit.
+  const std::string cmd = "gdaldem slope -q -b 1 " + tif + " " + slope_tif;
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  GDALDataset* sd = static_cast<GDALDataset*>(GDALOpen(slope_tif.c_str(), GA_ReadOnly));
+  ASSERT_NE(sd, nullptr);
+  // Median over the site (the 15 m square around the block at (30, 20)).
+  std::vector<float> win(60 * 60);
+  ASSERT_EQ(sd->GetRasterBand(1)->RasterIO(GF_Read, 90, 50, 60, 60, win.data(), 60, 60, GDT_Float32, 0, 0), CE_None);
+  GDALClose(sd);
+  std::nth_element(win.begin(), win.begin() + win.size() / 2, win.end());
+  const float gd = win[win.size() / 2];
+  const SiteQuality* q = scorer.Quality(map.KeyOf(30, 20));
+  ASSERT_NE(q, nullptr);
+  std::printf("slope: map %.3f deg, gdaldem %.3f deg\n", q->slope_deg, gd);
+  EXPECT_NEAR(q->slope_deg, gd, 0.5);
+  EXPECT_NE(Bytes(ply).find("element vertex 38400"), std::string::npos);
+  if (!std::getenv("TD_KEEP")) for (const auto& p : {tif, png, ply, slope_tif}) fs::remove(p);
+}
+
+}  // namespace
+}  // namespace touchdown::map
