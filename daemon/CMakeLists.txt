@@ -3,8 +3,8 @@ touchdown_library(td_daemon_config
   DEPS td_sim yaml-cpp)
 
 touchdown_library(td_eval
-  SOURCES eval_depth.cc report.cc
-  DEPS td_depth td_depth_peers td_capture opencv_imgcodecs opencv_imgproc opencv_calib3d)
+  SOURCES eval_common.cc eval_depth.cc eval_landing.cc report.cc
+  DEPS td_depth td_depth_peers td_capture td_map td_map_export td_sim opencv_imgcodecs opencv_imgproc opencv_calib3d)
 
 add_executable(touchdown touchdown_main.cc cli_args.cc calib_commands.cc)
 target_link_libraries(touchdown PRIVATE td_daemon_config td_eval td_calib td_capture td_sim opencv_imgproc opencv_imgcodecs)

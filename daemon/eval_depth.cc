@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 
+#include "daemon/eval_common.h"
 #include "daemon/report.h"
 #include "modules/capture/sequence.h"
 #include "modules/depth/reference_plane.h"
@@ -139,25 +140,9 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
   const SequenceReader& seq = *seq_or;
   const PinholeCamera& cam = seq.camera().camera;
   const int F = static_cast<int>(seq.frames().size());
-  // Poses per frame.
-  std::vector<Rigid3d> poses(F);
-  if (o.poses == "truth") {
-    if (!seq.has_truth()) return Status::Error(o.sequence_dir + ": --poses truth needs truth/poses.tum");
-    for (int k = 0; k < F; ++k) poses[k] = seq.truth_poses()[k].world_from_cam;
-  } else {
-    auto tum = ReadTum(o.poses);
-    if (!tum.ok()) return tum.status();
-    for (int k = 0; k < F; ++k) {
-      const Timestamp t = seq.frames()[k].timestamp;
-      const auto it = std::min_element(tum->begin(), tum->end(), [&](const StampedPose& a, const StampedPose& b) {
-        return std::abs(a.timestamp - t) < std::abs(b.timestamp - t);
-      });
-      if (it == tum->end() || std::abs(it->timestamp - t) > 1e-3) {
-        return Status::Error(o.poses + ": no pose within 1 ms of frame " + std::to_string(seq.frames()[k].index));
-      }
-      poses[k] = it->world_from_cam;
-    }
-  }
+  auto poses_or = LoadPoses(seq, o.poses);
+  if (!poses_or.ok()) return poses_or.status();
+  const std::vector<Rigid3d>& poses = *poses_or;
   const bool truth = seq.has_truth();
   const int N = o.frames_per_reference;
   const int stride = o.reference_stride > 0 ? o.reference_stride : std::max(1, N / 2);
@@ -171,17 +156,7 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
   std::error_code ec;
   fs::create_directories(o.out_dir + "/depth", ec);
   if (ec) return Status::Error(o.out_dir + ": cannot create: " + ec.message());
-  auto load = [&](int k) -> StatusOr<cv::Mat> {
-    auto f = seq.ReadFrame(k);
-    if (!f.ok()) return f.status();
-    if (cam.distortion().IsZero()) return f->image;
-    cv::Mat Kc(3, 3, CV_64F), und;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) Kc.at<double>(r, c) = cam.K()(r, c);
-    const Distortion& d = cam.distortion();
-    cv::undistort(f->image, und, Kc, cv::Mat(std::vector<double>{d.k1, d.k2, d.p1, d.p2, d.k3}));
-    return und;
-  };
+  auto load = [&](int k) { return LoadUndistortedFrame(seq, k); };
 
   MethodStats rmfpp, fixed, dynamic;
   rmfpp.has_sigma = true;

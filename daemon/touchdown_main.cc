@@ -18,6 +18,7 @@
 #include "daemon/calib_commands.h"
 #include "daemon/cli_args.h"
 #include "daemon/eval_depth.h"
+#include "daemon/eval_landing.h"
 #include "daemon/world_config.h"
 #include "modules/capture/sequence.h"
 #include "sim/render_sequence.h"
@@ -144,10 +145,42 @@ int EvalDepth(int argc, char** argv) {
   return 0;
 }
 
+int EvalLanding(int argc, char** argv) {
+  Args args(argc, argv, 3, {{"out", true}, {"poses", true}, {"points", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (args.positional().size() != 1) return UsageError("eval landing needs exactly one SEQDIR");
+  EvalLandingOptions o;
+  o.sequence_dir = args.positional()[0];
+  if (args.Has("out")) o.out_dir = args.Str("out");
+  if (args.Has("poses")) o.poses = args.Str("poses");
+  if (args.Has("points")) o.points = args.Str("points");
+  const Status s = RunEvalLanding(o, ProgressBar("eval landing: frames"));
+  if (!s.ok()) return Fail(s);
+  std::printf("wrote %s/report.json, candidates.json, map.tif, map.png, map.tdmap\n", o.out_dir.c_str());
+  return 0;
+}
+
+int Export(int argc, char** argv) {
+  Args args(argc, argv, 2, {{"geotiff", true}, {"png", true}, {"ply", true}, {"resolution", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (args.positional().size() != 1 || !args.Has("geotiff")) return UsageError("export needs MAP.tdmap --geotiff OUT.tif");
+  ExportCommandOptions o;
+  o.snapshot = args.positional()[0];
+  o.geotiff = args.Str("geotiff");
+  o.png = args.Str("png");
+  o.ply = args.Str("ply");
+  if (!args.Num("resolution", &o.resolution_m)) return UsageError(args.error());
+  const Status s = RunExport(o);
+  if (!s.ok()) return Fail(s);
+  std::printf("wrote %s\n", o.geotiff.c_str());
+  return 0;
+}
+
 int Eval(int argc, char** argv) {
-  if (argc < 3) return UsageError("eval needs a kind: depth");
+  if (argc < 3) return UsageError("eval needs a kind: depth | landing");
   const std::string kind = argv[2];
   if (kind == "depth") return EvalDepth(argc, argv);
+  if (kind == "landing") return EvalLanding(argc, argv);
   return UsageError("unknown eval kind '" + kind + "'");
 }
 
@@ -164,6 +197,7 @@ int main(int argc, char** argv) {
     if (cmd == "render") return touchdown::Render(argc, argv);
     if (cmd == "contact-sheet") return touchdown::ContactSheet(argc, argv);
     if (cmd == "eval") return touchdown::Eval(argc, argv);
+    if (cmd == "export") return touchdown::Export(argc, argv);
     if (cmd == "calib") return touchdown::CalibCommand(argc, argv);
     if (cmd == "render-calib") return touchdown::RenderCalibCommand(argc, argv);
   } catch (const std::exception& e) {

@@ -211,18 +211,22 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
     }
   }
   b->chosen_level = chosen;
-  // Obstacle height: the highest known cell above the block's own plane.
-  const Level& L = b->levels[chosen];
+  // Obstacle height: the highest known cell above the block's own plane,
+  // over every level from the finest (small rocks survive there; coarser
+  // cells average them away) to the chosen one.
   const Eigen::Vector2d c = BlockCentre(b->key);
-  const PlaneFit f = FitPlane(L.stats, c);
+  const PlaneFit f = FitPlane(b->levels[chosen].stats, c);
   float mr = 0;
   if (f.ok) {
-    const double cs = options_.cell_size_m[chosen];
     const Eigen::Vector2d o = BlockOrigin(b->key);
-    for (int i = 0; i < L.n * L.n; ++i) {
-      if (L.w[i] < w_min_) continue;
-      const double x = o.x() + (i % L.n + 0.5) * cs - c.x(), y = o.y() + (i / L.n + 0.5) * cs - c.y();
-      mr = std::max(mr, static_cast<float>(L.z[i] - (f.a * x + f.b * y + f.c)));
+    for (int l = 0; l <= chosen; ++l) {
+      const Level& L = b->levels[l];
+      const double cs = options_.cell_size_m[l];
+      for (int i = 0; i < L.n * L.n; ++i) {
+        if (L.w[i] < w_min_) continue;
+        const double x = o.x() + (i % L.n + 0.5) * cs - c.x(), y = o.y() + (i / L.n + 0.5) * cs - c.y();
+        mr = std::max(mr, static_cast<float>(L.z[i] - (f.a * x + f.b * y + f.c)));
+      }
     }
   }
   b->max_residual_m = mr;

@@ -40,15 +40,25 @@ Status LandingCriteria::Validate() const {
 
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
 
-SiteQuality LandingScorer::Score(const LevelStats& s, double obstacle, const Eigen::Vector2d& centre, bool complete) const {
+SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* quadrants, int n_quadrants, double obstacle,
+                                 const Eigen::Vector2d& centre, bool complete) const {
   SiteQuality q;
   q.complete = complete;
   q.unknown_fraction = s.total > 0 ? 1.0 - s.known / s.total : 1.0;
-  const PlaneFit f = FitPlane(s, centre);
+  PlaneFit f = FitPlane(s, centre);
   if (f.ok) {
-    q.slope_deg = f.slope_deg;
-    q.rms_m = f.rms_m;
+    q.site_slope_deg = q.slope_deg = f.slope_deg;
+    q.site_rms_m = q.rms_m = f.rms_m;
     q.elevation_m = f.c;
+    for (int k = 0; k < n_quadrants; ++k) {
+      const PlaneFit fq = FitPlane(quadrants[k], centre);
+      if (!fq.ok) {
+        f.ok = false;
+        break;
+      }
+      q.slope_deg = std::max(q.slope_deg, fq.slope_deg);
+      q.rms_m = std::max(q.rms_m, fq.rms_m);
+    }
   }
   if (s.known > 0) {
     q.appearance_mean = s.a / s.known;
@@ -114,12 +124,26 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       if (!map_.Find(k)) continue;
       // Site rectangle in region coordinates: [x - r, x + r].
       const int xa = kx - ox - r, xb = kx - ox + r + 1, ya = ky - oy - r, yb = ky - oy + r + 1;
-      LevelStats s = ii[at(xb, yb)];
-      s -= ii[at(xa, yb)];
-      s -= ii[at(xb, ya)];
-      s += ii[at(xa, ya)];
+      auto rect = [&](int a0, int a1, int b0, int b1) {  // [a0, a1) x [b0, b1)
+        LevelStats s = ii[at(a1, b1)];
+        s -= ii[at(a0, b1)];
+        s -= ii[at(a1, b0)];
+        s += ii[at(a0, b0)];
+        return s;
+      };
+      const LevelStats s = rect(xa, xb, ya, yb);
       const int n = present[at(xb, yb)] - present[at(xa, yb)] - present[at(xb, ya)] + present[at(xa, ya)];
-      const SiteQuality q = Score(s, rmax[static_cast<size_t>(ky - oy) * w + (kx - ox)], map_.BlockCentre(k), n == site_blocks);
+      // Quadrant windows of 2x2 blocks holding this block (r >= 1).
+      LevelStats quad[4];
+      int nq = 0;
+      if (r >= 1) {
+        const int cx = kx - ox, cy = ky - oy;
+        quad[nq++] = rect(cx - 1, cx + 1, cy - 1, cy + 1);
+        quad[nq++] = rect(cx, cx + 2, cy - 1, cy + 1);
+        quad[nq++] = rect(cx - 1, cx + 1, cy, cy + 2);
+        quad[nq++] = rect(cx, cx + 2, cy, cy + 2);
+      }
+      const SiteQuality q = Score(s, quad, nq, rmax[static_cast<size_t>(ky - oy) * w + (kx - ox)], map_.BlockCentre(k), n == site_blocks);
       quality_[k] = q;
       SetCandidate(k, q);
     }

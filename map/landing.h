@@ -36,7 +36,12 @@ struct LandingCriteria {
 };
 
 struct SiteQuality {
-  double slope_deg = 90, rms_m = 0, unknown_fraction = 1, appearance_mean = 0, appearance_var = 0;
+  // slope_deg / rms_m: the worst of the whole site and its four 2x2-block
+  // quadrant windows (each holding the site's block; together they cover a
+  // disc of one block radius, which a plane over the whole site can smooth
+  // over); site_*: the whole site's plane alone.
+  double slope_deg = 90, rms_m = 0, site_slope_deg = 90, site_rms_m = 0;
+  double unknown_fraction = 1, appearance_mean = 0, appearance_var = 0;
   double target_quality = 1;  // mean detection quality (lower = more confident); 1 without detections
   double target_count = 0;
   double obstacle_m = 0, elevation_m = 0;
@@ -71,7 +76,8 @@ class LandingScorer {
 
  private:
   void Rescore(int kx0, int ky0, int kx1, int ky1);
-  SiteQuality Score(const LevelStats& s, double obstacle, const Eigen::Vector2d& centre, bool complete) const;
+  SiteQuality Score(const LevelStats& s, const LevelStats* quadrants, int n_quadrants, double obstacle,
+                    const Eigen::Vector2d& centre, bool complete) const;
   void SetCandidate(const BlockKey& k, const SiteQuality& q);
 
   const ElevationMap& map_;

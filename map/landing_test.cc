@@ -48,8 +48,9 @@ TEST(Landing, IntegralImageSitesEqualBruteForceForRadius0To3) {
       EXPECT_NEAR(q->unknown_fraction, 1 - s.known / s.total, 1e-9);
       const PlaneFit f = FitPlane(s, map.BlockCentre(b->key));
       if (f.ok) {
-        EXPECT_NEAR(q->slope_deg, f.slope_deg, 1e-6);
-        EXPECT_NEAR(q->rms_m, f.rms_m, 1e-6);
+        EXPECT_NEAR(q->site_slope_deg, f.slope_deg, 1e-6);
+        EXPECT_NEAR(q->site_rms_m, f.rms_m, 1e-6);
+        EXPECT_GE(q->slope_deg, q->site_slope_deg);
       }
       ++checked;
     }

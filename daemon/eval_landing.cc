@@ -1,0 +1,244 @@
+#include "daemon/eval_landing.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "daemon/eval_common.h"
+#include "daemon/report.h"
+#include "map/export.h"
+#include "map/snapshot.h"
+#include "modules/capture/sequence.h"
+#include "modules/depth/depth_mapper.h"
+#include "sim/georaster.h"
+
+namespace touchdown {
+namespace fs = std::filesystem;
+
+Status EvalLandingOptions::Validate() const {
+  TD_RETURN_IF_ERROR(map.Validate());
+  TD_RETURN_IF_ERROR(landing.Validate());
+  if (points != "depth" && points != "truth") return Status::Error("--points must be depth or truth, got '" + points + "'");
+  if (!(truth_rel_sigma > 0)) return Status::Error("truth_rel_sigma must be > 0");
+  if (frames_per_reference < 2 || reference_stride < 1) return Status::Error("bad reference schedule");
+  return Status::Ok();
+}
+
+namespace {
+
+void WriteCandidates(const std::string& path, const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame) {
+  Json j;
+  j.BeginArray();
+  for (const auto& c : scorer.Candidates()) {
+    const map::SiteQuality* q = scorer.Quality(c.key);
+    const Eigen::Vector2d xy = m.BlockCentre(c.key);
+    const Geodetic g = frame.ToGeodetic({xy.x(), xy.y(), q->elevation_m});
+    j.BeginObject();
+    j.Key("east_m").Value(xy.x()).Key("north_m").Value(xy.y());
+    j.Key("lat_deg").Value(g.lat_deg).Key("lon_deg").Value(g.lon_deg);
+    j.Key("elevation_m").Value(q->elevation_m + frame.origin().height_m);
+    j.Key("score").Value(q->score);
+    j.Key("slope_deg").Value(q->slope_deg).Key("plane_rms_m").Value(q->rms_m).Key("unknown_fraction").Value(q->unknown_fraction);
+    j.Key("obstacle_m").Value(q->obstacle_m).Key("appearance_mean").Value(q->appearance_mean);
+    j.Key("appearance_var").Value(q->appearance_var).Key("target_quality").Value(q->target_quality);
+    j.EndObject();
+  }
+  j.EndArray();
+  std::ofstream(path) << j.str() << "\n";
+}
+
+}  // namespace
+
+Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int, int)>& progress) {
+  TD_RETURN_IF_ERROR(o.Validate());
+  auto seq_or = SequenceReader::Open(o.sequence_dir);
+  if (!seq_or.ok()) return seq_or.status();
+  const SequenceReader& seq = *seq_or;
+  auto poses_or = LoadPoses(seq, o.poses);
+  if (!poses_or.ok()) return poses_or.status();
+  const std::vector<Rigid3d>& poses = *poses_or;
+  const PinholeCamera& cam = seq.camera().camera;
+  const int F = static_cast<int>(seq.frames().size());
+  std::error_code ec;
+  fs::create_directories(o.out_dir, ec);
+  if (ec) return Status::Error(o.out_dir + ": cannot create: " + ec.message());
+  const LocalFrame frame(seq.origin());
+
+  map::ElevationMap m(o.map);
+  map::LandingScorer scorer(m, o.landing);
+  double insert_s = 0;
+  size_t points = 0;
+  auto insert = [&](const PointBatch& b, double t) -> Status {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto st = m.Insert(b, t);
+    if (!st.ok()) return st.status();
+    scorer.Update(*st);
+    insert_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    points += st->points_used;
+    return Status::Ok();
+  };
+  std::vector<Eigen::Vector2d> track;
+  for (const Rigid3d& p : poses) track.emplace_back(p.t.head<2>());
+
+  if (o.points == "truth") {
+    if (!seq.has_truth()) return Status::Error(o.sequence_dir + ": --points truth needs truth/depth");
+    std::mt19937_64 rng(1);
+    std::normal_distribution<double> n01(0, 1);
+    for (int k = 0; k < F; k += 10) {
+      auto d = seq.ReadTruthDepth(k);
+      if (!d.ok()) return d.status();
+      auto img = LoadUndistortedFrame(seq, k);
+      if (!img.ok()) return img.status();
+      PointBatch b;
+      for (int v = 0; v < d->rows; v += 2)
+        for (int u = 0; u < d->cols; u += 2) {
+          const float z = d->at<float>(v, u);
+          if (!std::isfinite(z)) continue;
+          const double sz = o.truth_rel_sigma * z;
+          const Eigen::Vector3d X = poses[k] * (cam.Unproject({double(u), double(v)}) * z);
+          TerrainPoint p;
+          p.xyz = Eigen::Vector3d(X.x(), X.y(), X.z() + sz * n01(rng)).cast<float>();
+          p.var_z = static_cast<float>(sz * sz);
+          p.appearance = static_cast<float>(img->at<uint8_t>(v, u) / 255.0);
+          b.points.push_back(p);
+        }
+      TD_RETURN_IF_ERROR(insert(b, seq.frames()[k].timestamp.seconds()));
+      if (progress) progress(k + 1, F);
+    }
+  } else {
+    depth::DepthMapper::Options dopt;
+    dopt.max_frames_per_reference = o.frames_per_reference;
+    dopt.reference_stride = o.reference_stride;
+    depth::DepthMapper mapper(cam.K(), cam.width(), cam.height(), dopt);
+    std::optional<double> ground;
+    for (int k = 0; k < F; ++k) {
+      auto img = LoadUndistortedFrame(seq, k);
+      if (!img.ok()) return img.status();
+      if (k == 0) {  // first reference plane: a plane sweep against a later frame
+        const int j = std::min(F - 1, std::max(1, o.frames_per_reference / 4));
+        auto other = LoadUndistortedFrame(seq, j);
+        if (!other.ok()) return other.status();
+        auto gz = depth::GroundHeightByPlaneSweep(*img, poses[0], *other, poses[j], cam.K());
+        if (!gz.ok()) return gz.status();
+        ground = *gz;
+      }
+      Frame f;
+      f.sequence = static_cast<uint64_t>(seq.frames()[k].index);
+      f.timestamp = seq.frames()[k].timestamp;
+      f.image = *img;
+      auto r = mapper.AddFrame(f, poses[k], {}, k == 0 ? ground : std::nullopt);
+      if (!r.ok()) return r.status();
+      for (const auto& b : r->batches) TD_RETURN_IF_ERROR(insert(b, f.timestamp.seconds()));
+      if (progress) progress(k + 1, F);
+    }
+    for (const auto& b : mapper.Flush()) TD_RETURN_IF_ERROR(insert(b, seq.frames().back().timestamp.seconds()));
+  }
+
+  // Outputs.
+  TD_RETURN_IF_ERROR(map::SaveSnapshot(o.out_dir + "/map.tdmap", m, seq.origin()));
+  const map::MapRaster raster = map::Rasterise(m, scorer, {});
+  TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.out_dir + "/map.tif", raster, frame));
+  TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, m, scorer, track));
+  WriteCandidates(o.out_dir + "/candidates.json", m, scorer, frame);
+
+  Json j;
+  j.BeginObject();
+  j.Key("points").Value(o.points).Key("poses").Value(o.poses);
+  j.Key("blocks").Value(static_cast<int>(m.block_count()));
+  j.Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
+  j.Key("insert_points_per_s").Value(insert_s > 0 ? points / insert_s : NAN);
+  j.Key("points_inserted").Value(static_cast<double>(points));
+  // Coverage: known cells over the cells of the blocks that exist (chosen level).
+  double known = 0, total = 0;
+  for (const map::Block* b : m.Blocks()) {
+    known += b->levels[b->chosen_level].stats.known;
+    total += b->levels[b->chosen_level].stats.total;
+  }
+  j.Key("coverage").Value(total > 0 ? known / total : 0.0);
+  if (seq.has_truth()) {
+    auto dem = sim::GeoRaster::Open(seq.TruthPath("dem.tif"));
+    auto mask = sim::GeoRaster::Open(seq.TruthPath("safe_mask.tif"));
+    if (!dem.ok()) return dem.status();
+    if (!mask.ok()) return mask.status();
+    TD_RETURN_IF_ERROR(dem->LoadAll());
+    TD_RETURN_IF_ERROR(mask->LoadAll());
+    auto sample = [](const sim::GeoRaster& r, double x, double y, bool nearest) -> std::optional<double> {
+      const double* gt = r.info().geotransform;
+      const double col = (x - gt[0]) / gt[1] - 0.5, row = (y - gt[3]) / gt[5] - 0.5;
+      if (nearest) {
+        const int c = static_cast<int>(std::lround(col)), rr = static_cast<int>(std::lround(row));
+        if (!r.IsLoaded(c, rr)) return std::nullopt;
+        return r.Pixel(c, rr);
+      }
+      return r.SampleBilinear(col, row);
+    };
+    std::vector<double> abs_err;
+    double sq = 0;
+    for (const map::Block* b : m.Blocks()) {
+      const map::Level& L = b->levels[b->chosen_level];
+      const double cs = o.map.cell_size_m[b->chosen_level];
+      const Eigen::Vector2d org = m.BlockOrigin(b->key);
+      const float w_min = static_cast<float>(1.0 / (o.map.min_evidence_sigma_m * o.map.min_evidence_sigma_m));
+      for (int i = 0; i < L.n * L.n; ++i) {
+        if (L.w[i] < w_min) continue;
+        const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;
+        const auto h = sample(*dem, x, y, false);
+        if (!h) continue;
+        const double e = L.z[i] + seq.origin().height_m - *h;
+        abs_err.push_back(std::abs(e));
+        sq += e * e;
+      }
+    }
+    // Candidates whose site is unsafe in truth; truth-safe sites (complete,
+    // mapped) that became candidates.
+    int false_safe = 0, safe_sites = 0, safe_found = 0;
+    for (const auto& c : scorer.Candidates()) {
+      const Eigen::Vector2d xy = m.BlockCentre(c.key);
+      const auto v = sample(*mask, xy.x(), xy.y(), true);
+      false_safe += !v || *v < 0.5;
+    }
+    for (const map::Block* b : m.Blocks()) {
+      const map::SiteQuality* q = scorer.Quality(b->key);
+      if (!q || !q->complete || q->unknown_fraction > o.landing.max_unknown_fraction) continue;
+      const Eigen::Vector2d xy = m.BlockCentre(b->key);
+      const auto v = sample(*mask, xy.x(), xy.y(), true);
+      if (!v || *v < 0.5) continue;
+      ++safe_sites;
+      safe_found += q->candidate;
+    }
+    std::sort(abs_err.begin(), abs_err.end());
+    j.Key("false_safe").Value(false_safe);
+    j.Key("truth_safe_sites").Value(safe_sites);
+    j.Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
+    j.Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
+    j.Key("elev_median_abs_m").Value(abs_err.empty() ? NAN : abs_err[abs_err.size() / 2]);
+    j.Key("known_cells_compared").Value(static_cast<double>(abs_err.size()));
+  } else {
+    j.Key("note").Value(std::string("sequence has no truth/: landing metrics not computed"));
+  }
+  j.EndObject();
+  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+  return Status::Ok();
+}
+
+Status RunExport(const ExportCommandOptions& o) {
+  map::ElevationMap m({});
+  auto snap = map::LoadSnapshot(o.snapshot, &m);
+  if (!snap.ok()) return snap.status();
+  map::LandingScorer scorer(m, {});
+  scorer.UpdateAll();
+  map::ExportOptions eo;
+  eo.resolution_m = o.resolution_m;
+  TD_RETURN_IF_ERROR(eo.Validate());
+  const map::MapRaster raster = map::Rasterise(m, scorer, eo);
+  const LocalFrame frame(snap->origin);
+  TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.geotiff, raster, frame));
+  if (!o.png.empty()) TD_RETURN_IF_ERROR(map::WriteMapPng(o.png, raster, m, scorer));
+  if (!o.ply.empty()) TD_RETURN_IF_ERROR(map::WriteMapPly(o.ply, raster));
+  return Status::Ok();
+}
+
+}  // namespace touchdown
