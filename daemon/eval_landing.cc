@@ -112,6 +112,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
     depth::DepthMapper::Options dopt;
     dopt.max_frames_per_reference = o.frames_per_reference;
     dopt.reference_stride = o.reference_stride;
+    dopt.filter.max_rel_sigma = o.depth_max_rel_sigma;
     depth::DepthMapper mapper(cam.K(), cam.width(), cam.height(), dopt);
     std::optional<double> ground;
     for (int k = 0; k < F; ++k) {
@@ -195,6 +196,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
     // Candidates whose site is unsafe in truth; truth-safe sites (complete,
     // mapped) that became candidates.
     int false_safe = 0, safe_sites = 0, safe_found = 0;
+    int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0;
     for (const auto& c : scorer.Candidates()) {
       const Eigen::Vector2d xy = m.BlockCentre(c.key);
       const auto v = sample(*mask, xy.x(), xy.y(), true);
@@ -208,11 +210,19 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
       if (!v || *v < 0.5) continue;
       ++safe_sites;
       safe_found += q->candidate;
+      if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
+        miss_slope += q->slope_deg > o.landing.max_slope_deg;
+        miss_rms += q->rms_m > o.landing.max_rms_m;
+        miss_obstacle += q->obstacle_m > o.landing.max_obstacle_m;
+        miss_unknown += q->unknown_fraction > o.landing.max_unknown_fraction;
+      }
     }
     std::sort(abs_err.begin(), abs_err.end());
     j.Key("false_safe").Value(false_safe);
     j.Key("truth_safe_sites").Value(safe_sites);
     j.Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
+    j.Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
+    j.Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
     j.Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
     j.Key("elev_median_abs_m").Value(abs_err.empty() ? NAN : abs_err[abs_err.size() / 2]);
     j.Key("known_cells_compared").Value(static_cast<double>(abs_err.size()));

@@ -16,6 +16,7 @@ struct EvalLandingOptions {
   std::string poses = "truth";      // truth or FILE.tum
   std::string points = "depth";     // depth: RMFPP batches; truth: truth depth sampled with noise
   double truth_rel_sigma = 5e-4;    // --points truth: vertical sigma = this x depth
+  double depth_max_rel_sigma = 1e-3;  // --points depth: emit only points with sigma_z / z below this
   int frames_per_reference = 40;
   int reference_stride = 20;
   map::MapOptions map;

@@ -317,10 +317,10 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) / cs), 0, L.n - 1);
       const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) / cs), 0, L.n - 1);
       const int idx = j * L.n + i;
-      AddCell(*b, l, idx, -1.0, &L.stats);  // old value out
       float& z = L.z[idx];
       float& w = L.w[idx];
       float& a = L.a[idx];
+      const float z0 = z, w0 = w, a0 = a;
       if (w <= 0) {
         z = p.xyz.z(); w = wp; a = p.appearance;
       } else {
@@ -335,7 +335,21 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
           w = wn;
         }
       }
-      AddCell(*b, l, idx, 1.0, &L.stats);  // new value in
+      // Statistics: the cell's old contribution out, the new one in (known cells only).
+      LevelStats& S = L.stats;
+      const double x = o.x() + (i + 0.5) * cs, y = o.y() + (j + 0.5) * cs;
+      if (w0 >= w_min_) {
+        const double sw = w0, zz = z0;
+        S.known -= 1; S.w -= sw; S.wx -= sw * x; S.wy -= sw * y; S.wz -= sw * zz;
+        S.wxx -= sw * x * x; S.wxy -= sw * x * y; S.wxz -= sw * x * zz; S.wyy -= sw * y * y; S.wyz -= sw * y * zz;
+        S.wzz -= sw * zz * zz; S.a -= a0; S.aa -= static_cast<double>(a0) * a0;
+      }
+      if (w >= w_min_) {
+        const double sw = w, zz = z;
+        S.known += 1; S.w += sw; S.wx += sw * x; S.wy += sw * y; S.wz += sw * zz;
+        S.wxx += sw * x * x; S.wxy += sw * x * y; S.wxz += sw * x * zz; S.wyy += sw * y * y; S.wyz += sw * y * zz;
+        S.wzz += sw * zz * zz; S.a += a; S.aa += static_cast<double>(a) * a;
+      }
     }
     ++st.points_used;
   }
