@@ -69,9 +69,14 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
 
   map::ElevationMap m(o.map);
   map::LandingScorer scorer(m, o.landing);
-  double insert_s = 0;
-  size_t points = 0;
+  double insert_s = 0, sigma_sum = 0;
+  size_t points = 0, sigma_n = 0;
   auto insert = [&](const PointBatch& b, double t) -> Status {
+    for (const TerrainPoint& p : b.points)
+      if (p.var_z > 0 && std::isfinite(p.var_z)) {
+        sigma_sum += std::sqrt(p.var_z);
+        ++sigma_n;
+      }
     const auto t0 = std::chrono::steady_clock::now();
     auto st = m.Insert(b, t);
     if (!st.ok()) return st.status();
@@ -152,6 +157,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   j.Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
   j.Key("insert_points_per_s").Value(insert_s > 0 ? points / insert_s : NAN);
   j.Key("points_inserted").Value(static_cast<double>(points));
+  j.Key("input_mean_sigma_z_m").Value(sigma_n ? sigma_sum / sigma_n : NAN);
   // Coverage: known cells over the cells of the blocks that exist (chosen level).
   double known = 0, total = 0;
   for (const map::Block* b : m.Blocks()) {
