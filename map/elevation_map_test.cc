@@ -1,5 +1,7 @@
 #include "map/elevation_map.h"
 
+#include "map/test_points.h"
+
 #include <cmath>
 #include <random>
 
@@ -8,21 +10,10 @@
 namespace touchdown::map {
 namespace {
 
-// Points on z = f(x, y) with vertical sigma, every `step` metres over a rectangle.
+// Points every `step` from the rectangle's corner (not centred).
 template <typename F>
 PointBatch Grid(double x0, double y0, double x1, double y1, double step, double sigma, F f, uint64_t seed = 1) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> n(0, sigma);
-  PointBatch b;
-  for (double y = y0; y < y1; y += step)
-    for (double x = x0; x < x1; x += step) {
-      TerrainPoint p;
-      p.xyz = Eigen::Vector3f(x, y, f(x, y) + n(rng));
-      p.var_z = static_cast<float>(sigma * sigma);
-      p.appearance = 0.5f + 0.1f * std::sin(x);
-      b.points.push_back(p);
-    }
-  return b;
+  return testing::SurfacePoints(x0, y0, x1, y1, step, sigma, f, seed, /*centred=*/false);
 }
 
 void ExpectStatsNear(const LevelStats& a, const LevelStats& b) {

@@ -1,5 +1,7 @@
 #include "map/landing.h"
 
+#include "map/test_points.h"
+
 #include <cmath>
 #include <random>
 
@@ -8,21 +10,8 @@
 namespace touchdown::map {
 namespace {
 
-template <typename F>
-PointBatch Surface(double x0, double y0, double x1, double y1, double step, double sigma, F f, uint64_t seed = 1) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> n(0, sigma);
-  PointBatch b;
-  for (double y = y0 + step / 2; y < y1; y += step)
-    for (double x = x0 + step / 2; x < x1; x += step) {
-      TerrainPoint p;
-      p.xyz = Eigen::Vector3f(x, y, f(x, y) + n(rng));
-      p.var_z = static_cast<float>(sigma * sigma);
-      p.appearance = 0.5f;
-      b.points.push_back(p);
-    }
-  return b;
-}
+using testing::SurfacePoints;
+
 
 TEST(Landing, IntegralImageSitesEqualBruteForceForRadius0To3) {
   MapOptions mo;
@@ -33,7 +22,7 @@ TEST(Landing, IntegralImageSitesEqualBruteForceForRadius0To3) {
   // Patchy coverage so some sites are incomplete.
   for (int k = 0; k < 12; ++k) {
     const double cx = 60 * u(rng), cy = 60 * u(rng);
-    ASSERT_TRUE(map.Insert(Surface(cx, cy, cx + 12, cy + 9, 0.25, 0.03, [](double x, double y) { return 0.02 * x + 0.1 * std::sin(y); }, k), 0).ok());
+    ASSERT_TRUE(map.Insert(SurfacePoints(cx, cy, cx + 12, cy + 9, 0.25, 0.03, [](double x, double y) { return 0.02 * x + 0.1 * std::sin(y); }, k), 0).ok());
   }
   for (int r = 0; r <= 3; ++r) {
     LandingCriteria c;
@@ -62,7 +51,7 @@ TEST(Landing, SlopeOfATiltedPlaneWithin0p1Deg) {
   MapOptions mo;
   ElevationMap map(mo);
   const double slope_deg = 3.0, k = std::tan(slope_deg * M_PI / 180);
-  ASSERT_TRUE(map.Insert(Surface(0, 0, 30, 30, 0.2, 0.02, [&](double x, double y) { return 50 + k * (0.8 * x + 0.6 * y); }), 0).ok());
+  ASSERT_TRUE(map.Insert(SurfacePoints(0, 0, 30, 30, 0.2, 0.02, [&](double x, double y) { return 50 + k * (0.8 * x + 0.6 * y); }), 0).ok());
   LandingCriteria c;
   LandingScorer scorer(map, c);
   scorer.UpdateAll();
@@ -81,7 +70,7 @@ TEST(Landing, CandidatesRespectEveryThresholdAndUpdateInPlace) {
     if (std::hypot(x - 32, y - 10) < 0.4) z += 0.5;
     return z;
   };
-  auto st = map.Insert(Surface(0, 0, 60, 20, 0.2, 0.02, ground), 0);
+  auto st = map.Insert(SurfacePoints(0, 0, 60, 20, 0.2, 0.02, ground), 0);
   ASSERT_TRUE(st.ok());
   LandingCriteria c;
   LandingScorer scorer(map, c);
@@ -100,7 +89,7 @@ TEST(Landing, CandidatesRespectEveryThresholdAndUpdateInPlace) {
   EXPECT_GT(scorer.Quality(map.KeyOf(50, 10))->slope_deg, 8.0);
   const size_t before = scorer.candidate_count();
   // New data: a 1 m box appears at (12, 10) — its sites drop out, in place.
-  PointBatch box = Surface(11, 9, 13, 11, 0.2, 0.02, [](double, double) { return 21.0; }, 9);
+  PointBatch box = SurfacePoints(11, 9, 13, 11, 0.2, 0.02, [](double, double) { return 21.0; }, 9);
   st = map.Insert(box, 5000);  // stale blocks are reset: the scene changed
   ASSERT_TRUE(st.ok());
   scorer.Update(*st);

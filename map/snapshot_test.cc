@@ -13,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "map/export.h"
+#include "map/test_points.h"
 
 namespace touchdown::map {
 namespace {
@@ -21,18 +22,7 @@ namespace fs = std::filesystem;
 const Geodetic kOrigin{37.5, -122.25, 12.0};
 
 PointBatch Surface(double x0, double y0, double x1, double y1, double step, double sigma, double slope_x, uint64_t seed = 1) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> n(0, sigma);
-  PointBatch b;
-  for (double y = y0 + step / 2; y < y1; y += step)
-    for (double x = x0 + step / 2; x < x1; x += step) {
-      TerrainPoint p;
-      p.xyz = Eigen::Vector3f(x, y, 30 + slope_x * x + n(rng));
-      p.var_z = static_cast<float>(sigma * sigma);
-      p.appearance = static_cast<float>(0.4 + 0.2 * std::sin(0.3 * x));
-      b.points.push_back(p);
-    }
-  return b;
+  return testing::SurfacePoints(x0, y0, x1, y1, step, sigma, [&](double x, double) { return 30 + slope_x * x; }, seed);
 }
 
 std::string Tmp(const std::string& name) {
