@@ -397,19 +397,15 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
       const float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v),
                   *__restrict psy = sy_.ptr<float>(v), *__restrict gam = gamma_.ptr<float>(v);
       const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
-      const float* __restrict okr = &sc.okf[static_cast<size_t>(v) * w];
-      float* __restrict rr = &r[static_cast<size_t>(v) * w];
-      for (int u = 0; u < w; ++u) {
-        // Residual against the current estimate of the pixel's intensity.
-        const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
-        rr[u] = (fgain * iwr[u] + fbias - mu) * okr[u];
-      }
-      // Every other pixel of every other row is plenty for a robust sigma.
+      // Every other pixel of every other row is plenty for a robust sigma;
+      // pass 2 computes every pixel's residual itself.
       if (v % 2) continue;
       const uint8_t* val = &valid[static_cast<size_t>(v) * w];
       for (int u = 0; u < w; u += 2) {
         if (!val[u]) continue;
-        ++hist[std::min(static_cast<int>(std::abs(rr[u]) * 16), 16 * 64 - 1)];
+        // Residual against the current estimate of the pixel's intensity.
+        const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
+        ++hist[std::min(static_cast<int>(std::abs(fgain * iwr[u] + fbias - mu) * 16), 16 * 64 - 1)];
       }
     }
   });
@@ -442,14 +438,19 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
           *__restrict psy = sy_.ptr<float>(v), *__restrict psjy = sjy_.ptr<float>(v);
     const float *__restrict gam = gamma_.ptr<float>(v), *__restrict ref = ref_.ptr<float>(v);
     float* __restrict jr = &jraw[static_cast<size_t>(v) * w];
-    const float *__restrict iwr = &iw[static_cast<size_t>(v) * w], *__restrict rr = &r[static_cast<size_t>(v) * w],
-                *__restrict okr = &sc.okf[static_cast<size_t>(v) * w];
+    const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
+    float* __restrict rr = &r[static_cast<size_t>(v) * w];
+    const uint8_t* __restrict val = &valid[static_cast<size_t>(v) * w];
     for (int u = 0; u < w; ++u) {
+      const float ok = static_cast<float>(val[u]);
+      // Residual against the current estimate of the pixel's intensity (before this frame).
+      const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
+      rr[u] = (fgain * iwr[u] + fbias - mu) * ok;
       const float J = fgain * jr[u];
       // Huber, and gross outliers (occluders, moving objects) rejected outright.
       const float ar = std::abs(rr[u]);
       const float hw = huber / std::max(ar, huber);  // 1 inside the Huber threshold, huber/|r| beyond
-      const float rho = okr[u] * (ar <= gross ? hw : 0.0f);
+      const float rho = ok * (ar <= gross ? hw : 0.0f);
       const float y = fgain * iwr[u] + fbias - ref[u] - J * gam[u];
       psw[u] += rho;
       psj[u] += rho * J;
@@ -467,23 +468,20 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   BoxSum2(a, b, options_.window_radius, &A_, &box_b);
   // Gauss-Newton update gamma = -B / A, and this frame's residual after it.
   const float prior = static_cast<float>(options_.prior_information);
-  sc.post.create(h, w, CV_32F);
-  cv::Mat& post = sc.post;
   ParallelFor(0, h, threads, [&](int v) {
     const float *__restrict pA = A_.ptr<float>(v), *__restrict pB = box_b.ptr<float>(v), *__restrict rho = rj.ptr<float>(v);
     float* __restrict gam = gamma_.ptr<float>(v);
-    float* __restrict pp = post.ptr<float>(v);
+    float* __restrict pp = sr2_.ptr<float>(v);
     const float *__restrict rr = &r[static_cast<size_t>(v) * w], *__restrict jr = &jraw[static_cast<size_t>(v) * w];
     for (int u = 0; u < w; ++u) {
       const float info = pA[u] + prior;
       const float q = -pB[u] / std::max(info, 1e-30f);
       const float g_new = (info > 0.0f) & (std::abs(q) < 1e30f) ? q : 0.0f;  // NaN fails the compare
       const float res = rr[u] + jr[u] * (g_new - gam[u]);  // r = 0 and J = 0 where invalid
-      pp[u] = rho[u] * res * res;
+      pp[u] += rho[u] * res * res;  // accumulated robust squared residual
       gam[u] = g_new;
     }
   });
-  sr2_ += post;
   ++frames_;
   world_from_last_ = world_from_cam;
   max_baseline_m_ = std::max(max_baseline_m_, stats.baseline_m);

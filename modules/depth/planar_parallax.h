@@ -105,7 +105,7 @@ class PlanarParallax {
   cv::Mat sr2_;          // per-pixel sum over frames of rho * r^2 (after each update)
   // Per-frame scratch, kept so frames do not allocate (page faults cost more than the maths).
   struct Scratch {
-    cv::Mat img, gx, gy, a, b, rho, post, box_b;
+    cv::Mat img, gx, gy, a, b, rho, box_b;
     std::vector<std::array<float, 4>> quad;
     std::vector<float> iw, jraw, r, okf, jrow;
     std::vector<uint8_t> valid;
