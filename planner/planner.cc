@@ -1,0 +1,291 @@
+#include "planner/planner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+namespace touchdown::planner {
+
+std::string PhaseName(Phase p) {
+  switch (p) {
+    case Phase::kDisabled: return "disabled";
+    case Phase::kBoxSearch: return "box-search";
+    case Phase::kSpiral: return "spiral";
+    case Phase::kHoldForApproval: return "hold-for-approval";
+    case Phase::kDescent: return "descent";
+    case Phase::kFinalDescent: return "final-descent";
+    case Phase::kLanded: return "landed";
+    case Phase::kStateLossHold: return "state-loss-hold";
+    case Phase::kAbort: return "abort";
+  }
+  return "?";
+}
+
+Status PlannerOptions::Validate() const {
+  std::ostringstream e;
+  auto pos = [&](double v, const char* name) {
+    if (e.str().empty() && !(v > 0 && std::isfinite(v))) e << "planner." << name << " must be > 0, got " << v;
+  };
+  pos(leg_spacing_m, "leg_spacing_m");
+  pos(cruise_speed_mps, "cruise_speed_mps");
+  pos(spiral_speed_mps, "spiral_speed_mps");
+  pos(spiral_radius_m, "spiral_radius_m");
+  pos(hover_height_m, "hover_height_m");
+  pos(slow_descent_agl_m, "slow_descent_agl_m");
+  pos(descent_speed_mps, "descent_speed_mps");
+  pos(final_descent_speed_mps, "final_descent_speed_mps");
+  pos(yaw_rate_rps, "yaw_rate_rps");
+  pos(max_candidate_distance_m, "max_candidate_distance_m");
+  pos(waypoint_reached_m, "waypoint_reached_m");
+  pos(state_hold_timeout_s, "state_hold_timeout_s");
+  pos(geofence_radius_m, "geofence_radius_m");
+  pos(max_speed_mps, "max_speed_mps");
+  pos(max_vertical_speed_mps, "max_vertical_speed_mps");
+  pos(max_yaw_rate_rps, "max_yaw_rate_rps");
+  if (e.str().empty()) {
+    if (spiral_turns < 1 || spiral_points_per_turn < 4) e << "planner.spiral_turns >= 1 and spiral_points_per_turn >= 4";
+    else if (!(reject_score_factor >= 1)) e << "planner.reject_score_factor must be >= 1";
+    else if (!(state_abort_timeout_s > state_hold_timeout_s)) e << "planner.state_abort_timeout_s must exceed state_hold_timeout_s";
+    else if (!(min_agl_m >= 0 && max_agl_m > min_agl_m)) e << "planner.min_agl_m / max_agl_m must satisfy 0 <= min < max";
+    else if (!(hover_height_m >= min_agl_m && hover_height_m <= max_agl_m)) e << "planner.hover_height_m must lie within the AGL bounds";
+    else if (!(slow_descent_agl_m < hover_height_m)) e << "planner.slow_descent_agl_m must be below hover_height_m";
+    else if (cruise_speed_mps > max_speed_mps || spiral_speed_mps > max_speed_mps) e << "planner speeds must not exceed planner.max_speed_mps";
+  }
+  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+Planner::Planner(const PlannerOptions& options) : o_(options) {}
+
+Status Planner::Enable(const VehicleFix& fix, double ground_z_m) {
+  TD_RETURN_IF_ERROR(o_.Validate());
+  if (!fix.enu.allFinite() || !std::isfinite(ground_z_m)) return Status::Error("planner: enable position is not finite");
+  const double agl = fix.enu.z() - ground_z_m;
+  if (agl < o_.min_agl_m || agl > o_.max_agl_m) {
+    return Status::Error("planner: enable altitude " + std::to_string(agl) + " m AGL is outside the envelope");
+  }
+  centre_ = fix.enu;
+  ground_z_ = ground_z_m;
+  altitude_ = fix.enu.z();
+  last_position_ = fix.enu;
+  // Outward square spiral of vertices: legs d, d, 2d, 2d, 3d, ... (seed fig. 2.4), inside the geofence.
+  box_.clear();
+  const Eigen::Vector2d dirs[4] = {{1, 0}, {0, 1}, {-1, 0}, {0, -1}};
+  Eigen::Vector2d p = fix.enu.head<2>();
+  for (int leg = 0;; ++leg) {
+    const Eigen::Vector2d q = p + dirs[leg % 4] * (o_.leg_spacing_m * (leg / 2 + 1));
+    if ((q - centre_.head<2>()).norm() > o_.geofence_radius_m * 0.95) break;
+    box_.push_back(q);
+    p = q;
+  }
+  if (box_.empty()) return Status::Error("planner: geofence too small for one box-search leg");
+  box_index_ = 0;
+  rejected_.clear();
+  site_.reset();
+  phase_ = Phase::kBoxSearch;
+  return Status::Ok();
+}
+
+bool Planner::OnOperator(OperatorCommand command, uint32_t sequence) {
+  if (last_sequence_ && sequence <= *last_sequence_) return false;  // duplicate or out of order
+  last_sequence_ = sequence;
+  switch (command) {
+    case OperatorCommand::kAbort:
+      hold_point_ = last_position_;
+      phase_ = Phase::kAbort;
+      break;
+    case OperatorCommand::kApproveLanding:
+      if (phase_ == Phase::kHoldForApproval) approved_ = true;
+      break;
+    case OperatorCommand::kRejectSite:
+      if (phase_ == Phase::kSpiral || phase_ == Phase::kHoldForApproval) RejectSite();
+      break;
+    case OperatorCommand::kResumeSearch:
+      if (phase_ != Phase::kDisabled && phase_ != Phase::kLanded) {
+        site_.reset();
+        phase_ = Phase::kBoxSearch;
+      }
+      break;
+  }
+  return true;
+}
+
+void Planner::RejectSite() {
+  if (site_) rejected_.push_back(site_->id);
+  site_.reset();
+  approved_ = false;
+  phase_ = Phase::kBoxSearch;  // the next Step picks another candidate, if any
+}
+
+bool Planner::PickCandidate(const CandidateSource& candidates, const Eigen::Vector3d& at) {
+  for (const Candidate& c : candidates.Candidates()) {
+    if (std::find(rejected_.begin(), rejected_.end(), c.id) != rejected_.end()) continue;
+    if (!c.en.allFinite() || !std::isfinite(c.ground_z_m) || !std::isfinite(c.score)) continue;
+    if ((c.en - at.head<2>()).norm() > o_.max_candidate_distance_m) continue;
+    if ((c.en - centre_.head<2>()).norm() > o_.geofence_radius_m * 0.95) continue;
+    EnterSpiral(c, at);
+    return true;
+  }
+  return false;
+}
+
+void Planner::EnterSpiral(const Candidate& c, const Eigen::Vector3d& from) {
+  site_ = c;
+  site_score_at_choice_ = c.score;
+  approved_ = false;
+  path_.clear();
+  const Eigen::Vector3d hover(c.en.x(), c.en.y(), c.ground_z_m + o_.hover_height_m);
+  const int n = o_.spiral_turns * o_.spiral_points_per_turn;
+  const double a0 = std::atan2(from.y() - c.en.y(), from.x() - c.en.x());
+  for (int k = 1; k <= n; ++k) {
+    const double f = static_cast<double>(k) / n;  // 0 -> 1 along the spiral
+    const double r = o_.spiral_radius_m * (1 - f);
+    const double a = a0 + 2 * M_PI * o_.spiral_turns * f;
+    const double z = from.z() + f * (hover.z() - from.z());
+    path_.emplace_back(c.en.x() + r * std::cos(a), c.en.y() + r * std::sin(a), z);
+  }
+  path_.back() = hover;
+  path_index_ = 0;
+  phase_ = Phase::kSpiral;
+}
+
+WaypointCommand Planner::Command(const Eigen::Vector3d& from, const std::vector<Eigen::Vector3d>& path, size_t i,
+                                 double speed, FlightMode mode) const {
+  WaypointCommand c;
+  c.past = i == 0 ? from : path[i - 1];
+  c.current = path[i];
+  c.next = i + 1 < path.size() ? path[i + 1] : path[i];
+  c.v_cruise1 = c.v_cruise2 = static_cast<float>(speed);
+  c.v_vert = static_cast<float>(std::min(o_.max_vertical_speed_mps, std::max(0.5, speed * 0.25)));
+  c.yaw_rate = static_cast<float>(o_.yaw_rate_rps);
+  c.mode = mode;
+  return c;
+}
+
+WaypointCommand Planner::ApplyEnvelope(WaypointCommand c) const {
+  const bool landing = phase_ == Phase::kDescent || phase_ == Phase::kFinalDescent || phase_ == Phase::kLanded;
+  auto clamp_point = [&](Eigen::Vector3d p) {
+    Eigen::Vector2d d = p.head<2>() - centre_.head<2>();
+    const double r = d.norm(), lim = o_.geofence_radius_m;
+    if (r > lim) p.head<2>() = centre_.head<2>() + d * (lim / r);
+    const double lo = (landing ? 0.0 : o_.min_agl_m) + ground_z_, hi = o_.max_agl_m + ground_z_;
+    const double lo_site = landing && site_ ? site_->ground_z_m : lo;  // landing: down to the site's ground
+    p.z() = std::clamp(p.z(), std::min(lo, lo_site), hi);
+    return p;
+  };
+  c.past = clamp_point(c.past);
+  c.current = clamp_point(c.current);
+  c.next = clamp_point(c.next);
+  c.v_cruise1 = std::clamp(c.v_cruise1, 0.0f, static_cast<float>(o_.max_speed_mps));
+  c.v_cruise2 = std::clamp(c.v_cruise2, 0.0f, static_cast<float>(o_.max_speed_mps));
+  c.v_vert = std::clamp(c.v_vert, 0.0f, static_cast<float>(o_.max_vertical_speed_mps));
+  c.yaw_rate = std::clamp(c.yaw_rate, 0.0f, static_cast<float>(o_.max_yaw_rate_rps));
+  return c;
+}
+
+bool Planner::InEnvelope(const WaypointCommand& c) const {
+  const bool landing = c.mode == FlightMode::kLanding;
+  const double lo = std::min((landing ? 0.0 : o_.min_agl_m) + ground_z_, site_ && landing ? site_->ground_z_m : 1e300);
+  for (const Eigen::Vector3d& p : {c.past, c.current, c.next}) {
+    if (!p.allFinite()) return false;
+    if ((p.head<2>() - centre_.head<2>()).norm() > o_.geofence_radius_m + 1e-6) return false;
+    if (p.z() < lo - 1e-6 || p.z() > o_.max_agl_m + ground_z_ + 1e-6) return false;
+  }
+  return c.v_cruise1 >= 0 && c.v_cruise1 <= o_.max_speed_mps && c.v_cruise2 >= 0 && c.v_cruise2 <= o_.max_speed_mps &&
+         c.v_vert >= 0 && c.v_vert <= o_.max_vertical_speed_mps && c.yaw_rate >= 0 && c.yaw_rate <= o_.max_yaw_rate_rps;
+}
+
+std::optional<WaypointCommand> Planner::Step(double now, const std::optional<VehicleFix>& fix, const CandidateSource& cands) {
+  if (phase_ == Phase::kDisabled) return std::nullopt;
+  auto hold_here = [&](FlightMode mode) {
+    WaypointCommand c;
+    c.past = c.current = c.next = hold_point_;
+    c.v_cruise1 = c.v_cruise2 = 0;
+    c.v_vert = static_cast<float>(std::min(1.0, o_.max_vertical_speed_mps));
+    c.yaw_rate = static_cast<float>(std::min(o_.yaw_rate_rps, o_.max_yaw_rate_rps));
+    c.mode = mode;
+    return ApplyEnvelope(c);
+  };
+  // Loss of vehicle state: hold after a short gap, abort after a long one.
+  const bool fresh = fix && fix->enu.allFinite() && now - fix->t_s <= o_.state_hold_timeout_s;
+  if (phase_ != Phase::kAbort && phase_ != Phase::kLanded) {
+    const double age = fix ? now - fix->t_s : 1e300;
+    if (age > o_.state_abort_timeout_s) {
+      hold_point_ = last_position_;
+      phase_ = Phase::kAbort;
+    } else if (!fresh) {
+      if (phase_ != Phase::kStateLossHold) {
+        before_loss_ = phase_;
+        hold_point_ = last_position_;
+        phase_ = Phase::kStateLossHold;
+      }
+      return hold_here(FlightMode::kHold);
+    } else if (phase_ == Phase::kStateLossHold) {
+      phase_ = before_loss_;
+    }
+  }
+  if (fresh) last_position_ = fix->enu;
+  const Eigen::Vector3d at = last_position_;
+  // Envelope breach: the vehicle itself outside the geofence.
+  if (phase_ != Phase::kAbort && (at.head<2>() - centre_.head<2>()).norm() > o_.geofence_radius_m) {
+    hold_point_ = at;
+    phase_ = Phase::kAbort;
+  }
+  auto reached = [&](const Eigen::Vector3d& p) { return (p - at).norm() <= o_.waypoint_reached_m; };
+  // Vision may reject the site while we approach it.
+  if ((phase_ == Phase::kSpiral || phase_ == Phase::kHoldForApproval) && site_) {
+    const auto list = cands.Candidates();
+    const auto it = std::find_if(list.begin(), list.end(), [&](const Candidate& c) { return c.id == site_->id; });
+    if (it == list.end() || it->score > o_.reject_score_factor * std::max(site_score_at_choice_, 1e-9)) RejectSite();
+  }
+  switch (phase_) {
+    case Phase::kBoxSearch: {
+      if (PickCandidate(cands, at)) return Step(now, fix, cands);
+      if (box_index_ < box_.size() && (Eigen::Vector2d(box_[box_index_]) - at.head<2>()).norm() <= o_.waypoint_reached_m) ++box_index_;
+      if (box_index_ >= box_.size()) box_index_ = 0;  // start the pattern over
+      std::vector<Eigen::Vector3d> path;
+      for (const auto& v : box_) path.emplace_back(v.x(), v.y(), altitude_);
+      return ApplyEnvelope(Command(at, path, box_index_, o_.cruise_speed_mps, FlightMode::kBoxSearch));
+    }
+    case Phase::kSpiral: {
+      while (path_index_ + 1 < path_.size() && reached(path_[path_index_])) ++path_index_;
+      if (path_index_ + 1 == path_.size() && reached(path_.back())) {
+        phase_ = Phase::kHoldForApproval;
+        hold_point_ = path_.back();
+        return hold_here(FlightMode::kHold);
+      }
+      return ApplyEnvelope(Command(at, path_, path_index_, o_.spiral_speed_mps, FlightMode::kSpiralSearch));
+    }
+    case Phase::kHoldForApproval: {
+      if (!approved_) return hold_here(FlightMode::kHold);
+      phase_ = Phase::kDescent;
+      path_ = {Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m + o_.slow_descent_agl_m),
+               Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m)};
+      path_index_ = 0;
+      return Step(now, fix, cands);
+    }
+    case Phase::kDescent:
+    case Phase::kFinalDescent: {
+      if (phase_ == Phase::kDescent && reached(path_[0])) phase_ = Phase::kFinalDescent;
+      if (phase_ == Phase::kFinalDescent && at.z() - site_->ground_z_m <= 0.3) {
+        phase_ = Phase::kLanded;
+        hold_point_ = path_[1];
+        return hold_here(FlightMode::kLanding);
+      }
+      const size_t i = phase_ == Phase::kDescent ? 0 : 1;
+      WaypointCommand c = Command(hold_point_, path_, i, 0.0, FlightMode::kLanding);
+      c.past = Eigen::Vector3d(site_->en.x(), site_->en.y(), at.z());  // approach straight down
+      c.v_vert = static_cast<float>(phase_ == Phase::kDescent ? o_.descent_speed_mps : o_.final_descent_speed_mps);
+      return ApplyEnvelope(c);
+    }
+    case Phase::kLanded:
+      return hold_here(FlightMode::kLanding);
+    case Phase::kAbort:
+      return hold_here(FlightMode::kAbort);
+    case Phase::kStateLossHold:
+    case Phase::kDisabled:
+      break;
+  }
+  return hold_here(FlightMode::kHold);
+}
+
+}  // namespace touchdown::planner

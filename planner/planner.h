@@ -1,0 +1,124 @@
+#pragma once
+// High-level planner (seed §2.6, §6.3.2; DESIGN §9): outward box search
+// from the enable point, a descending spiral to a hover point above a
+// landing candidate (re-examined all the way), hold for the operator's
+// approval, constant-speed vertical descent then a slower final descent.
+// Abort at any time; loss of vehicle state holds, then aborts. Every command
+// passes the safety envelope before it is returned. Pure logic: the vehicle
+// link turns commands into WAYPOINT packets.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "modules/common/status.h"
+
+namespace touchdown::planner {
+
+// Wire values of the WAYPOINT FlightMode field (DESIGN §10).
+enum class FlightMode : uint16_t { kAbort = 0, kBoxSearch = 1, kSpiralSearch = 2, kLanding = 3, kHold = 4 };
+
+enum class Phase { kDisabled, kBoxSearch, kSpiral, kHoldForApproval, kDescent, kFinalDescent, kLanded, kStateLossHold, kAbort };
+std::string PhaseName(Phase p);
+
+struct PlannerOptions {
+  double leg_spacing_m = 80;           // box-search leg increment (about the camera footprint width)
+  double cruise_speed_mps = 8;
+  double spiral_speed_mps = 4;
+  double spiral_radius_m = 60;         // first turn's radius around the candidate
+  int spiral_turns = 2;
+  int spiral_points_per_turn = 12;     // finer waypoints than the box search
+  double hover_height_m = 25;          // hover point above the candidate's ground
+  double slow_descent_agl_m = 5;       // constant-speed descent to here, then slower to the ground
+  double descent_speed_mps = 1.0;
+  double final_descent_speed_mps = 0.3;
+  double yaw_rate_rps = 0.35;
+  double max_candidate_distance_m = 400;
+  double reject_score_factor = 1.5;    // vision rejects a site whose score worsens past this x its score when chosen
+  double waypoint_reached_m = 4;
+  double state_hold_timeout_s = 0.5;   // no STATE for this long: HOLD
+  double state_abort_timeout_s = 15;   // ... for this long: ABORT
+  // Safety envelope.
+  double geofence_radius_m = 1500;     // around the enable point
+  double min_agl_m = 10;               // except descending to land
+  double max_agl_m = 500;
+  double max_speed_mps = 12;
+  double max_vertical_speed_mps = 3;
+  double max_yaw_rate_rps = 1.0;
+  Status Validate() const;
+};
+
+struct Candidate {
+  uint64_t id = 0;
+  Eigen::Vector2d en = Eigen::Vector2d::Zero();  // [m] world east, north
+  double ground_z_m = 0;
+  double score = 0;  // lower is better
+};
+
+// The map's candidate queue, best first (map::LandingScorer through an adapter).
+class CandidateSource {
+ public:
+  virtual ~CandidateSource() = default;
+  virtual std::vector<Candidate> Candidates() const = 0;
+};
+
+struct VehicleFix {
+  double t_s = 0;
+  Eigen::Vector3d enu = Eigen::Vector3d::Zero();
+};
+
+struct WaypointCommand {
+  Eigen::Vector3d past, current, next;  // [m] world ENU
+  float v_cruise1 = 0, v_cruise2 = 0, v_vert = 0, yaw_rate = 0;
+  FlightMode mode = FlightMode::kHold;
+};
+
+enum class OperatorCommand : uint8_t { kApproveLanding = 1, kRejectSite = 2, kAbort = 3, kResumeSearch = 4 };
+
+class Planner {
+ public:
+  explicit Planner(const PlannerOptions& options);
+
+  // Enables at the vehicle's position and altitude; `ground_z_m` is the
+  // ground height there (AGL bounds are taken from it).
+  Status Enable(const VehicleFix& fix, double ground_z_m);
+  // Operator commands; duplicate or out-of-order sequence numbers are ignored (returns false).
+  bool OnOperator(OperatorCommand command, uint32_t sequence);
+  // One planning step with the latest vehicle fix (nullopt: none yet).
+  std::optional<WaypointCommand> Step(double now_s, const std::optional<VehicleFix>& latest, const CandidateSource& candidates);
+
+  Phase phase() const { return phase_; }
+  std::optional<Candidate> site() const { return site_; }
+  const std::vector<Eigen::Vector2d>& box_vertices() const { return box_; }
+  // True when `cmd` satisfies the envelope (used by tests and the link).
+  bool InEnvelope(const WaypointCommand& cmd) const;
+
+ private:
+  void EnterSpiral(const Candidate& c, const Eigen::Vector3d& from);
+  bool PickCandidate(const CandidateSource& candidates, const Eigen::Vector3d& at);
+  void RejectSite();
+  WaypointCommand Command(const Eigen::Vector3d& from, const std::vector<Eigen::Vector3d>& path, size_t index,
+                          double speed, FlightMode mode) const;
+  WaypointCommand ApplyEnvelope(WaypointCommand cmd) const;
+
+  PlannerOptions o_;
+  Phase phase_ = Phase::kDisabled, before_loss_ = Phase::kDisabled;
+  Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
+  double ground_z_ = 0, altitude_ = 0;
+  std::vector<Eigen::Vector2d> box_;
+  size_t box_index_ = 0;
+  std::vector<Eigen::Vector3d> path_;  // spiral, hover, descents
+  size_t path_index_ = 0;
+  std::optional<Candidate> site_;
+  double site_score_at_choice_ = 0;
+  std::vector<uint64_t> rejected_;
+  std::optional<uint32_t> last_sequence_;
+  bool approved_ = false;
+  Eigen::Vector3d last_position_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d hold_point_ = Eigen::Vector3d::Zero();
+};
+
+}  // namespace touchdown::planner

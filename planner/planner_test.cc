@@ -1,0 +1,198 @@
+#include "planner/planner.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace touchdown::planner {
+namespace {
+
+class FakeCandidates : public CandidateSource {
+ public:
+  std::vector<Candidate> Candidates() const override { return list; }
+  std::vector<Candidate> list;
+};
+
+// Kinematic vehicle: flies toward the current waypoint at the commanded
+// horizontal and vertical speeds.
+struct Vehicle {
+  Eigen::Vector3d p;
+  void Fly(const WaypointCommand& c, double dt) {
+    Eigen::Vector3d d = c.current - p;
+    const Eigen::Vector2d h = d.head<2>();
+    const double hs = std::max<double>(c.v_cruise1, 0.0) * dt, vs = std::max<double>(c.v_vert, 0.2) * dt;
+    if (h.norm() > hs) p.head<2>() += h.normalized() * hs;
+    else p.head<2>() = c.current.head<2>();
+    p.z() += std::clamp(d.z(), -vs, vs);
+  }
+};
+
+PlannerOptions Options() {
+  PlannerOptions o;
+  o.leg_spacing_m = 50;
+  return o;
+}
+
+TEST(Planner, BoxSearchExpandsOutwardWithSquareLegsAtConstantAltitude) {
+  Planner pl(Options());
+  ASSERT_TRUE(pl.Enable({0, {100, 200, 150}}, 30).ok());
+  const auto& v = pl.box_vertices();
+  ASSERT_GT(v.size(), 10u);
+  Eigen::Vector2d prev(100, 200);
+  double last_r = 0;
+  for (size_t k = 0; k < v.size(); ++k) {
+    const Eigen::Vector2d leg = v[k] - prev;
+    EXPECT_NEAR(leg.norm(), 50.0 * (k / 2 + 1), 1e-9) << k;
+    EXPECT_TRUE(std::abs(leg.x()) < 1e-9 || std::abs(leg.y()) < 1e-9);  // axis-aligned
+    if (k % 4 == 3) {
+      const double r = (v[k] - Eigen::Vector2d(100, 200)).norm();
+      EXPECT_GT(r, last_r);  // each loop ends farther out
+      last_r = r;
+    }
+    prev = v[k];
+  }
+  FakeCandidates none;
+  const auto c = pl.Step(0, VehicleFix{0, {100, 200, 150}}, none);
+  ASSERT_TRUE(c.has_value());
+  EXPECT_EQ(c->mode, FlightMode::kBoxSearch);
+  EXPECT_DOUBLE_EQ(c->current.z(), 150);
+  EXPECT_DOUBLE_EQ(c->next.z(), 150);
+  EXPECT_FLOAT_EQ(c->v_cruise1, 8.0f);
+}
+
+// Box search, candidate, spiral, hold, approval, descent, landing.
+TEST(Planner, FullMissionLandsOnTheCandidate) {
+  Planner pl(Options());
+  Vehicle veh{{0, 0, 130}};
+  ASSERT_TRUE(pl.Enable({0, veh.p}, 10).ok());
+  FakeCandidates cands;
+  const double dt = 0.1;
+  std::vector<Phase> seen;
+  for (int k = 0; k < 20000 && pl.phase() != Phase::kLanded; ++k) {
+    const double t = k * dt;
+    if (t > 30 && cands.list.empty()) cands.list.push_back({7, {60, -40}, 12.0, 1.0});
+    const auto c = pl.Step(t, VehicleFix{t, veh.p}, cands);
+    ASSERT_TRUE(c.has_value());
+    ASSERT_TRUE(pl.InEnvelope(*c));
+    if (seen.empty() || seen.back() != pl.phase()) seen.push_back(pl.phase());
+    if (pl.phase() == Phase::kHoldForApproval && t > 0) pl.OnOperator(OperatorCommand::kApproveLanding, static_cast<uint32_t>(k));
+    veh.Fly(*c, dt);
+  }
+  ASSERT_EQ(pl.phase(), Phase::kLanded);
+  EXPECT_LT((veh.p.head<2>() - Eigen::Vector2d(60, -40)).norm(), 1.0);
+  EXPECT_NEAR(veh.p.z(), 12.0, 0.35);
+  const std::vector<Phase> expected = {Phase::kBoxSearch, Phase::kSpiral, Phase::kHoldForApproval, Phase::kDescent,
+                                       Phase::kFinalDescent, Phase::kLanded};
+  EXPECT_EQ(seen, expected);
+}
+
+TEST(Planner, VisionOrOperatorRejectionMovesOnAndAbortHolds) {
+  Planner pl(Options());
+  Vehicle veh{{0, 0, 130}};
+  ASSERT_TRUE(pl.Enable({0, veh.p}, 10).ok());
+  FakeCandidates cands;
+  cands.list = {{1, {80, 0}, 10, 1.0}, {2, {-80, 0}, 10, 2.0}};
+  auto step = [&](double t) {
+    const auto c = pl.Step(t, VehicleFix{t, veh.p}, cands);
+    veh.Fly(*c, 0.1);
+    return *c;
+  };
+  step(0);
+  ASSERT_EQ(pl.phase(), Phase::kSpiral);
+  EXPECT_EQ(pl.site()->id, 1u);
+  cands.list[0].score = 5.0;  // the map now rates site 1 much worse
+  step(0.1);
+  ASSERT_EQ(pl.phase(), Phase::kSpiral);
+  EXPECT_EQ(pl.site()->id, 2u);
+  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kRejectSite, 1));
+  const auto c = step(0.2);
+  EXPECT_EQ(pl.phase(), Phase::kBoxSearch);  // no candidate left
+  EXPECT_EQ(c.mode, FlightMode::kBoxSearch);
+  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kAbort, 2));
+  const auto a = step(0.3);
+  EXPECT_EQ(pl.phase(), Phase::kAbort);
+  EXPECT_EQ(a.mode, FlightMode::kAbort);
+  EXPECT_LT((a.current - veh.p).norm(), 2.0);  // holds where it is
+}
+
+TEST(Planner, StateLossHoldsThenAbortsAndRecovers) {
+  Planner pl(Options());
+  ASSERT_TRUE(pl.Enable({0, {0, 0, 100}}, 0).ok());
+  FakeCandidates none;
+  ASSERT_EQ(pl.Step(0, VehicleFix{0, {0, 0, 100}}, none)->mode, FlightMode::kBoxSearch);
+  const auto hold = pl.Step(1.0, VehicleFix{0, {0, 0, 100}}, none);  // fix is 1 s old
+  EXPECT_EQ(pl.phase(), Phase::kStateLossHold);
+  EXPECT_EQ(hold->mode, FlightMode::kHold);
+  EXPECT_EQ(pl.Step(1.1, VehicleFix{1.1, {1, 0, 100}}, none)->mode, FlightMode::kBoxSearch);  // back
+  pl.Step(5.0, VehicleFix{1.1, {1, 0, 100}}, none);
+  EXPECT_EQ(pl.phase(), Phase::kStateLossHold);
+  EXPECT_EQ(pl.Step(17.0, VehicleFix{1.1, {1, 0, 100}}, none)->mode, FlightMode::kAbort);
+  EXPECT_EQ(pl.phase(), Phase::kAbort);
+  // NaN fixes count as missing.
+  Planner p2(Options());
+  ASSERT_TRUE(p2.Enable({0, {0, 0, 100}}, 0).ok());
+  p2.Step(0.2, VehicleFix{0.2, {NAN, 0, 100}}, none);
+  EXPECT_EQ(p2.phase(), Phase::kStateLossHold);
+}
+
+TEST(Planner, DuplicateOrOutOfOrderOperatorSequencesAreIgnored) {
+  Planner pl(Options());
+  ASSERT_TRUE(pl.Enable({0, {0, 0, 100}}, 0).ok());
+  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kResumeSearch, 10));
+  EXPECT_FALSE(pl.OnOperator(OperatorCommand::kAbort, 10));
+  EXPECT_FALSE(pl.OnOperator(OperatorCommand::kAbort, 3));
+  EXPECT_EQ(pl.phase(), Phase::kBoxSearch);
+  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kAbort, 11));
+  EXPECT_EQ(pl.phase(), Phase::kAbort);
+}
+
+// Randomised candidate lists and operator commands: no command ever leaves the envelope.
+TEST(Planner, EnvelopeNeverViolatedUnderRandomisedInputs) {
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int run = 0; run < 40; ++run) {
+    PlannerOptions o = Options();
+    o.geofence_radius_m = 400;
+    Planner pl(o);
+    Vehicle veh{{0, 0, 120}};
+    ASSERT_TRUE(pl.Enable({0, veh.p}, 0).ok());
+    FakeCandidates cands;
+    uint32_t seq = 0;
+    for (int k = 0; k < 3000; ++k) {
+      const double t = 0.1 * k;
+      if (k % 200 == 0) {
+        cands.list.clear();
+        for (int c = 0; c < 3; ++c)  // some far outside the geofence, some with absurd heights
+          cands.list.push_back({static_cast<uint64_t>(k + c), {900 * u(rng), 900 * u(rng)}, 50 * u(rng), 1 + u(rng)});
+      }
+      if (k % 97 == 0) pl.OnOperator(static_cast<OperatorCommand>(1 + rng() % 4), ++seq);
+      const bool drop = k % 500 > 490;  // short state gaps
+      const auto c = pl.Step(t, drop ? std::optional<VehicleFix>(VehicleFix{t - 2, veh.p}) : VehicleFix{t, veh.p}, cands);
+      ASSERT_TRUE(c.has_value());
+      ASSERT_TRUE(pl.InEnvelope(*c)) << "run " << run << " step " << k << " phase " << PhaseName(pl.phase());
+      veh.Fly(*c, 0.1);
+    }
+  }
+}
+
+TEST(PlannerOptions, ValidationAndEnableChecks) {
+  EXPECT_TRUE(PlannerOptions().Validate().ok());
+  PlannerOptions o;
+  o.leg_spacing_m = 0;
+  EXPECT_NE(o.Validate().message().find("planner.leg_spacing_m"), std::string::npos);
+  o = {};
+  o.state_abort_timeout_s = 0.1;
+  EXPECT_NE(o.Validate().message().find("state_abort_timeout_s"), std::string::npos);
+  o = {};
+  o.cruise_speed_mps = 50;
+  EXPECT_FALSE(o.Validate().ok());
+  Planner pl(PlannerOptions{});
+  EXPECT_FALSE(pl.Enable({0, {0, 0, 5}}, 0).ok());     // 5 m AGL: below the envelope
+  EXPECT_FALSE(pl.Enable({0, {NAN, 0, 100}}, 0).ok());
+  FakeCandidates none;
+  EXPECT_FALSE(pl.Step(0, VehicleFix{0, {0, 0, 100}}, none).has_value());  // disabled
+}
+
+}  // namespace
+}  // namespace touchdown::planner
