@@ -161,15 +161,20 @@ WaypointCommand Planner::Command(const Eigen::Vector3d& from, const std::vector<
   return c;
 }
 
+std::pair<double, double> Planner::AltitudeBounds(bool landing) const {
+  double lo = (landing ? 0.0 : o_.min_agl_m) + ground_z_;
+  if (landing && site_) lo = std::min(lo, site_->ground_z_m);  // landing: down to the site's ground
+  return {lo, o_.max_agl_m + ground_z_};
+}
+
 WaypointCommand Planner::ApplyEnvelope(WaypointCommand c) const {
   const bool landing = phase_ == Phase::kDescent || phase_ == Phase::kFinalDescent || phase_ == Phase::kLanded;
+  const auto [lo, hi] = AltitudeBounds(landing);
   auto clamp_point = [&](Eigen::Vector3d p) {
     Eigen::Vector2d d = p.head<2>() - centre_.head<2>();
     const double r = d.norm(), lim = o_.geofence_radius_m;
     if (r > lim) p.head<2>() = centre_.head<2>() + d * (lim / r);
-    const double lo = (landing ? 0.0 : o_.min_agl_m) + ground_z_, hi = o_.max_agl_m + ground_z_;
-    const double lo_site = landing && site_ ? site_->ground_z_m : lo;  // landing: down to the site's ground
-    p.z() = std::clamp(p.z(), std::min(lo, lo_site), hi);
+    p.z() = std::clamp(p.z(), lo, hi);
     return p;
   };
   c.past = clamp_point(c.past);
@@ -183,12 +188,11 @@ WaypointCommand Planner::ApplyEnvelope(WaypointCommand c) const {
 }
 
 bool Planner::InEnvelope(const WaypointCommand& c) const {
-  const bool landing = c.mode == FlightMode::kLanding;
-  const double lo = std::min((landing ? 0.0 : o_.min_agl_m) + ground_z_, site_ && landing ? site_->ground_z_m : 1e300);
+  const auto [lo, hi] = AltitudeBounds(c.mode == FlightMode::kLanding);
   for (const Eigen::Vector3d& p : {c.past, c.current, c.next}) {
     if (!p.allFinite()) return false;
     if ((p.head<2>() - centre_.head<2>()).norm() > o_.geofence_radius_m + 1e-6) return false;
-    if (p.z() < lo - 1e-6 || p.z() > o_.max_agl_m + ground_z_ + 1e-6) return false;
+    if (p.z() < lo - 1e-6 || p.z() > hi + 1e-6) return false;
   }
   return c.v_cruise1 >= 0 && c.v_cruise1 <= o_.max_speed_mps && c.v_cruise2 >= 0 && c.v_cruise2 <= o_.max_speed_mps &&
          c.v_vert >= 0 && c.v_vert <= o_.max_vertical_speed_mps && c.yaw_rate >= 0 && c.yaw_rate <= o_.max_yaw_rate_rps;

@@ -103,6 +103,9 @@ class Planner {
   WaypointCommand Command(const Eigen::Vector3d& from, const std::vector<Eigen::Vector3d>& path, size_t index,
                           double speed, FlightMode mode) const;
   WaypointCommand ApplyEnvelope(WaypointCommand cmd) const;
+  // Allowed world-z range for a command: [min AGL, max AGL] over the enable
+  // point's ground, down to the site's ground when landing.
+  std::pair<double, double> AltitudeBounds(bool landing) const;
 
   PlannerOptions o_;
   Phase phase_ = Phase::kDisabled, before_loss_ = Phase::kDisabled;
