@@ -34,6 +34,8 @@ elseif(NOT TOUCHDOWN_SANITIZE STREQUAL "")
   message(FATAL_ERROR "TOUCHDOWN_SANITIZE must be 'address' or 'thread', not '${TOUCHDOWN_SANITIZE}'")
 endif()
 
+option(TOUCHDOWN_FUZZ "Build the libFuzzer targets (clang; see make fuzz)" OFF)
+
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -43,6 +45,7 @@ list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Boost 1.74 REQUIRED)  # header-only: Asio (serial link)
 find_package(glog REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)

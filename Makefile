@@ -6,7 +6,7 @@ BUILD_TYPE ?= Release
 JOBS       ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build test demo bench clean
+.PHONY: all deps configure build test demo bench fuzz clean
 
 all: build
 
@@ -31,5 +31,15 @@ demo: build
 bench: build
 	@for b in $(BUILD_DIR)/bin/*_benchmark; do echo "== $$b"; $$b; done
 
+# libFuzzer on the link decoder (clang, ASan+UBSan) for FUZZ_SECONDS; the
+# corpus persists in $(FUZZ_DIR)/corpus between runs.
+FUZZ_DIR     ?= build-fuzz
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	cmake -S . -B $(FUZZ_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DTOUCHDOWN_FUZZ=ON > /dev/null
+	cmake --build $(FUZZ_DIR) -j$(JOBS) --target td_link_decoder_fuzzer
+	mkdir -p $(FUZZ_DIR)/corpus
+	$(FUZZ_DIR)/bin/td_link_decoder_fuzzer -max_total_time=$(FUZZ_SECONDS) -dict=modules/link/decoder_fuzzer.dict -print_final_stats=1 $(FUZZ_DIR)/corpus
+
 clean:
-	rm -rf $(BUILD_DIR)
+	rm -rf $(BUILD_DIR) $(FUZZ_DIR)

@@ -10,9 +10,9 @@ class Out {
  public:
   template <typename T>
   void Put(T v) {  // x86-64 and ARM (the targets) are little-endian; guarded below
-    uint8_t b[sizeof(T)];
-    std::memcpy(b, &v, sizeof(T));
-    bytes.insert(bytes.end(), b, b + sizeof(T));
+    const size_t at = bytes.size();
+    bytes.resize(at + sizeof(T));
+    std::memcpy(bytes.data() + at, &v, sizeof(T));
   }
   std::vector<uint8_t> bytes;
 };
@@ -126,8 +126,14 @@ std::vector<uint8_t> Encode(const Message& msg) {
     p.Put(static_cast<uint8_t>(op->command));
     p.Put(op->sequence);
   }
-  std::vector<uint8_t> f = {0x55, 0xAA, id, static_cast<uint8_t>(p.bytes.size() & 0xFF), static_cast<uint8_t>(p.bytes.size() >> 8)};
-  f.insert(f.end(), p.bytes.begin(), p.bytes.end());
+  const size_t n = p.bytes.size();
+  std::vector<uint8_t> f(5 + n);
+  f[0] = 0x55;
+  f[1] = 0xAA;
+  f[2] = id;
+  f[3] = static_cast<uint8_t>(n & 0xFF);
+  f[4] = static_cast<uint8_t>(n >> 8);
+  if (n > 0) std::memcpy(f.data() + 5, p.bytes.data(), n);
   const uint16_t crc = Crc16CcittFalse(f.data() + 2, f.size() - 2);
   f.push_back(static_cast<uint8_t>(crc & 0xFF));
   f.push_back(static_cast<uint8_t>(crc >> 8));

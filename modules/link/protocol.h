@@ -75,6 +75,8 @@ class Decoder {
   };
   void Feed(const uint8_t* data, size_t n);
   std::optional<Message> Next();
+  // Drops buffered bytes (a partial frame from before a reconnect); keeps the counters.
+  void Reset() { buf_.clear(); pos_ = 0; }
   const Counters& counters() const { return counters_; }
   size_t buffered() const { return buf_.size() - pos_; }
 
