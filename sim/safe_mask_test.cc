@@ -68,7 +68,9 @@ TEST(SafeMask, PrefixSumStatisticsMatchBruteForce) {
     for (int i = 6; i < m.nx - 6; ++i) {
       const SiteStats s = EvaluateSite(g, m.x(i), m.y(j), o.site_radius_m);
       const bool brute = s.slope_deg <= o.max_slope_deg && s.rms_m <= o.max_rms_m && s.max_residual_m <= o.max_obstacle_m;
-      if (std::abs(s.rms_m - o.max_rms_m) > 1e-4) EXPECT_EQ(m.at(i, j), brute ? 1 : 0) << i << "," << j << " rms " << s.rms_m;
+      if (std::abs(s.rms_m - o.max_rms_m) > 1e-4) {
+        EXPECT_EQ(m.at(i, j), brute ? 1 : 0) << i << "," << j << " rms " << s.rms_m;
+      }
     }
 }
 

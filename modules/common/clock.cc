@@ -11,16 +11,19 @@ int64_t SteadyNs() {
 }
 }  // namespace
 
-WallClock::WallClock(Timestamp epoch) : epoch_(epoch), start_ns_(SteadyNs()) {}
+WallClock::WallClock(Timestamp epoch, double rate) : epoch_(epoch), rate_(rate > 0 ? rate : 1.0), start_ns_(SteadyNs()) {}
 
-Timestamp WallClock::Now() const { return Timestamp{epoch_.ns + (SteadyNs() - start_ns_)}; }
+Timestamp WallClock::Now() const {
+  const int64_t real = SteadyNs() - start_ns_;
+  return Timestamp{epoch_.ns + (rate_ == 1.0 ? real : static_cast<int64_t>(static_cast<double>(real) * rate_))};
+}
 
 bool WallClock::SleepUntil(Timestamp t) {
   std::unique_lock lock(mutex_);
   while (!shutdown_) {
     const int64_t remaining = t.ns - Now().ns;
     if (remaining <= 0) return true;
-    cv_.wait_for(lock, std::chrono::nanoseconds(remaining));
+    cv_.wait_for(lock, std::chrono::nanoseconds(static_cast<int64_t>(static_cast<double>(remaining) / rate_) + 1));
   }
   return false;
 }

@@ -20,16 +20,19 @@ class Clock {
 };
 
 // Monotonic wall time (steady_clock), in seconds since the clock was created
-// plus `epoch`, so timestamps look like sensor times.
+// plus `epoch`, so timestamps look like sensor times. `rate` > 1 runs it
+// faster than real time (a closed-loop simulation shared by several threads
+// or processes that each sleep on it), 1 in flight.
 class WallClock final : public Clock {
  public:
-  explicit WallClock(Timestamp epoch = {});
+  explicit WallClock(Timestamp epoch = {}, double rate = 1.0);
   Timestamp Now() const override;
   bool SleepUntil(Timestamp t) override;
   void Shutdown() override;
 
  private:
   Timestamp epoch_;
+  double rate_;
   int64_t start_ns_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;

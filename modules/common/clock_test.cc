@@ -1,5 +1,6 @@
 #include "modules/common/clock.h"
 
+#include <chrono>
 #include <future>
 
 #include <gtest/gtest.h>
@@ -55,6 +56,14 @@ TEST(WallClock, IsMonotonicAndShutdownWakesSleepers) {
   auto sleeper = std::async(std::launch::async, [&] { return clock.SleepUntil(a + 3600.0); });
   clock.Shutdown();
   EXPECT_FALSE(sleeper.get());
+}
+
+TEST(WallClock, RateRunsItFasterThanRealTime) {
+  WallClock clock({}, 50.0);
+  const auto real0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(clock.SleepUntil(clock.Now() + 2.0));  // 2 s of clock time ...
+  const double real = std::chrono::duration<double>(std::chrono::steady_clock::now() - real0).count();
+  EXPECT_GE(real, 2.0 / 50 * 0.9);  // ... is 40 ms of real time (upper bound left to the scheduler)
 }
 
 }  // namespace
