@@ -10,3 +10,5 @@ add_executable(touchdown touchdown_main.cc cli_args.cc calib_commands.cc)
 target_link_libraries(touchdown PRIVATE td_daemon_config td_eval td_calib td_capture td_sim opencv_imgproc opencv_imgcodecs)
 
 touchdown_test(td_daemon_test SOURCES world_config_test.cc DEPS td_daemon_config td_eval)
+
+touchdown_library(td_planner_stage SOURCES planner_stage.cc DEPS td_planner td_link td_common)

@@ -78,7 +78,7 @@ Status Planner::Enable(const VehicleFix& fix, double ground_z_m) {
     p = q;
   }
   if (box_.empty()) return Status::Error("planner: geofence too small for one box-search leg");
-  box_index_ = 0;
+  box_index_ = box_reached_ = 0;
   rejected_.clear();
   site_.reset();
   phase_ = Phase::kBoxSearch;
@@ -155,7 +155,10 @@ WaypointCommand Planner::Command(const Eigen::Vector3d& from, const std::vector<
   c.current = path[i];
   c.next = i + 1 < path.size() ? path[i + 1] : path[i];
   c.v_cruise1 = c.v_cruise2 = static_cast<float>(speed);
-  c.v_vert = static_cast<float>(std::min(o_.max_vertical_speed_mps, std::max(0.5, speed * 0.25)));
+  // Vertical speed that keeps the leg a straight 3-D line at the cruise speed.
+  const double run = (c.current - c.past).head<2>().norm(), rise = std::abs(c.current.z() - c.past.z());
+  const double needed = run > 1 ? speed * rise / run : speed * 0.25;
+  c.v_vert = static_cast<float>(std::min(o_.max_vertical_speed_mps, std::max({0.5, speed * 0.25, needed})));
   c.yaw_rate = static_cast<float>(o_.yaw_rate_rps);
   c.mode = mode;
   return c;
@@ -244,14 +247,23 @@ std::optional<WaypointCommand> Planner::Step(double now, const std::optional<Veh
   switch (phase_) {
     case Phase::kBoxSearch: {
       if (PickCandidate(cands, at)) return Step(now, fix, cands);
-      if (box_index_ < box_.size() && (Eigen::Vector2d(box_[box_index_]) - at.head<2>()).norm() <= o_.waypoint_reached_m) ++box_index_;
+      // Reached the vertex — or already at the one after it (the flight computer carried on to NextWP).
+      auto near = [&](size_t k) { return (box_[k % box_.size()] - at.head<2>()).norm() <= o_.waypoint_reached_m; };
+      if (box_index_ < box_.size() && near(box_index_ + 1)) {
+        ++box_index_;
+        ++box_reached_;
+      }
+      if (box_index_ < box_.size() && near(box_index_)) {
+        ++box_index_;
+        ++box_reached_;
+      }
       if (box_index_ >= box_.size()) box_index_ = 0;  // start the pattern over
       std::vector<Eigen::Vector3d> path;
       for (const auto& v : box_) path.emplace_back(v.x(), v.y(), altitude_);
       return ApplyEnvelope(Command(at, path, box_index_, o_.cruise_speed_mps, FlightMode::kBoxSearch));
     }
     case Phase::kSpiral: {
-      while (path_index_ + 1 < path_.size() && reached(path_[path_index_])) ++path_index_;
+      while (path_index_ + 1 < path_.size() && (reached(path_[path_index_]) || reached(path_[path_index_ + 1]))) ++path_index_;
       if (path_index_ + 1 == path_.size() && reached(path_.back())) {
         phase_ = Phase::kHoldForApproval;
         hold_point_ = path_.back();

@@ -93,6 +93,8 @@ class Planner {
   Phase phase() const { return phase_; }
   std::optional<Candidate> site() const { return site_; }
   const std::vector<Eigen::Vector2d>& box_vertices() const { return box_; }
+  // Box-search vertices reached since Enable (keeps counting when the pattern starts over).
+  size_t box_vertices_reached() const { return box_reached_; }
   // True when `cmd` satisfies the envelope (used by tests and the link).
   bool InEnvelope(const WaypointCommand& cmd) const;
 
@@ -112,7 +114,7 @@ class Planner {
   Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
   double ground_z_ = 0, altitude_ = 0;
   std::vector<Eigen::Vector2d> box_;
-  size_t box_index_ = 0;
+  size_t box_index_ = 0, box_reached_ = 0;
   std::vector<Eigen::Vector3d> path_;  // spiral, hover, descents
   size_t path_index_ = 0;
   std::optional<Candidate> site_;

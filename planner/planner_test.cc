@@ -194,5 +194,33 @@ TEST(PlannerOptions, ValidationAndEnableChecks) {
   EXPECT_FALSE(pl.Step(0, VehicleFix{0, {0, 0, 100}}, none).has_value());  // disabled
 }
 
+TEST(Planner, AVehicleThatCarriedOnToTheNextVertexDoesNotDeadlockTheSearch) {
+  Planner pl(Options());
+  ASSERT_TRUE(pl.Enable({0, {0, 0, 100}}, 0).ok());
+  FakeCandidates none;
+  const auto& v = pl.box_vertices();
+  // The flight computer missed vertex 0 by more than the reached radius and flew on to vertex 1.
+  const auto c = pl.Step(0.1, VehicleFix{0.1, {v[1].x(), v[1].y(), 100}}, none);
+  ASSERT_TRUE(c.has_value());
+  EXPECT_EQ(pl.box_vertices_reached(), 2u);
+  EXPECT_NEAR((c->current.head<2>() - v[2]).norm(), 0.0, 1e-9);
+}
+
+TEST(Planner, SpiralVerticalSpeedKeepsEachLegAStraightLine) {
+  PlannerOptions o = Options();
+  o.spiral_radius_m = 20;
+  o.spiral_turns = 1;
+  o.spiral_points_per_turn = 8;
+  Planner pl(o);
+  ASSERT_TRUE(pl.Enable({0, {0, 0, 100}}, 0).ok());
+  FakeCandidates cands;
+  cands.list = {Candidate{1, {30, 0}, 0, 0.1}};
+  const auto c = pl.Step(0.1, VehicleFix{0.1, {0, 0, 100}}, cands);
+  ASSERT_EQ(pl.phase(), Phase::kSpiral);
+  const double run = (c->current - c->past).head<2>().norm(), rise = std::abs(c->current.z() - c->past.z());
+  EXPECT_GE(c->v_vert + 1e-6, std::min(o.max_vertical_speed_mps, c->v_cruise1 * rise / run));
+  EXPECT_TRUE(pl.InEnvelope(*c));
+}
+
 }  // namespace
 }  // namespace touchdown::planner

@@ -39,7 +39,10 @@ FlightModel::FlightModel(const FlightModelOptions& options, const Eigen::Vector3
 
 void FlightModel::SetCommand(const FlightCommand& c) {
   // A new leg starts when CurrentWP changes; ABORT freezes the point where it was received.
-  if ((c.current - cmd_.current).norm() > 1e-3 || c.mode != cmd_.mode) on_next_leg_ = false;
+  if ((c.current - cmd_.current).norm() > 1e-3 || c.mode != cmd_.mode) {
+    on_next_leg_ = false;
+    closest_to_current_ = std::numeric_limits<double>::infinity();
+  }
   if (c.mode == link::FlightMode::kAbort && cmd_.mode != link::FlightMode::kAbort) hold_point_ = p_;
   cmd_ = c;
 }
@@ -52,6 +55,7 @@ void FlightModel::HoldHere() {
   c.yaw_rate = cmd_.yaw_rate;
   cmd_ = c;
   on_next_leg_ = false;
+  closest_to_current_ = std::numeric_limits<double>::infinity();
 }
 
 void FlightModel::Step(double dt) {
@@ -101,7 +105,10 @@ void FlightModel::SubStep(double h) {
       Eigen::Vector2d B = (on_next_leg_ ? cmd_.next : cmd_.current).head<2>();
       double v_seg = std::min(static_cast<double>(on_next_leg_ ? cmd_.v_cruise2 : cmd_.v_cruise1), o_.max_speed_mps);
       Eigen::Vector2d seg = B - A;
-      if (!on_next_leg_ && has_next && seg.norm() > 0.5 && (p2 - A).dot(seg) >= seg.squaredNorm()) {
+      closest_to_current_ = std::min(closest_to_current_, (p2 - cmd_.current.head<2>()).norm());
+      // Passed CurrentWP closely (a wide miss turns back to it instead).
+      const bool passed_close = closest_to_current_ <= std::max(4.0, 3 * o_.corner_pass_m);
+      if (!on_next_leg_ && has_next && passed_close && seg.norm() > 0.5 && (p2 - A).dot(seg) >= seg.squaredNorm()) {
         on_next_leg_ = true;  // passed CurrentWP with no new packet: carry on towards NextWP
         A = cmd_.current.head<2>();
         B = cmd_.next.head<2>();
@@ -129,7 +136,15 @@ void FlightModel::SubStep(double h) {
       const Eigen::Vector2d carrot = A + u * std::clamp(s + look, 0.0, len);
       const Eigen::Vector2d to = carrot - p2;
       const double psi_des = to.norm() > 1e-6 ? std::atan2(to.y(), to.x()) : std::atan2(u.y(), u.x());
-      const double sp_des = std::min(v_seg, std::sqrt(v_corner * v_corner + 2 * 0.7 * a * d_end));
+      // Fly the leg as a 3-D line: no faster horizontally than the vertical channel can follow.
+      const double rise = std::abs((on_next_leg_ ? cmd_.next.z() - cmd_.current.z() : cmd_.current.z() - cmd_.past.z()));
+      const double vz_cap = cmd_.v_vert > 0 ? std::min(static_cast<double>(cmd_.v_vert), o_.max_vertical_speed_mps) : 0.5;
+      if (rise > 0.1 && len > 0.5) v_seg = std::min(v_seg, std::max(0.5, vz_cap * len / rise));
+      double sp_des = std::min(v_seg, std::sqrt(v_corner * v_corner + 2 * 0.7 * a * d_end));
+      // Pointing the wrong way (after a vertex, or off the track): slow down to turn tightly rather than swing wide.
+      const double psi_now = sp > 1e-6 ? std::atan2(vh_.y(), vh_.x()) : psi_des;
+      const double c_err = std::cos(std::min(std::abs(WrapPi(psi_des - psi_now)), M_PI / 2));
+      sp_des = std::min(sp_des, std::max(0.8, v_seg * c_err * c_err));
       const double sp_new = std::max(0.0, sp + std::clamp(sp_des - sp, -a * h, a * h));
       double psi = sp > 1e-6 ? std::atan2(vh_.y(), vh_.x()) : psi_des;
       double psi_new = psi_des;

@@ -83,6 +83,7 @@ class FlightModel {
   Eigen::Vector2d vh_ = Eigen::Vector2d::Zero();
   double vz_ = 0, yaw_, roll_ = 0, pitch_ = 0, yaw_rate_ = 0, ground_z_;
   bool landed_ = false, on_next_leg_ = false;
+  double closest_to_current_ = 1e300;  // [m] closest approach to CurrentWP on this leg
   Eigen::Vector3d hold_point_;
 };
 

@@ -33,3 +33,6 @@ add_test(NAME cli.calib_unreadable_images_write_nothing
 set_tests_properties(cli.calib_unreadable_images_write_nothing PROPERTIES PASS_REGULAR_EXPRESSION "000000.png: cannot read image.*no-output-written")
 add_test(NAME cli.calib_bad_board COMMAND touchdown calib intrinsics --images /tmp --board 9by6 --square-m 0.1 --out /tmp/x.yaml)
 set_tests_properties(cli.calib_bad_board PROPERTIES PASS_REGULAR_EXPRESSION "--board must be CxR")
+
+# Planner + flight-computer simulator over a pty pair (timing-sensitive: not alongside other tests).
+touchdown_test(td_closed_loop_test SOURCES closed_loop_test.cc DEPS td_planner_stage td_sim)

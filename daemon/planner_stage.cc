@@ -1,0 +1,125 @@
+#include "daemon/planner_stage.h"
+
+#include <cmath>
+#include <sstream>
+
+namespace touchdown {
+namespace {
+
+struct NoCandidates final : planner::CandidateSource {
+  std::vector<planner::Candidate> Candidates() const override { return {}; }
+};
+
+}  // namespace
+
+Status PlannerStageOptions::Validate() const {
+  TD_RETURN_IF_ERROR(planner.Validate());
+  TD_RETURN_IF_ERROR(serial.Validate());
+  if (!(step_hz > 0 && step_hz <= 100)) return Status::Error("planner.step_hz must be in (0, 100]");
+  if (!(heartbeat_hz > 0 && heartbeat_hz <= 10)) return Status::Error("link.heartbeat_hz must be in (0, 10]");
+  if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "world origin"));
+  if (!std::isfinite(enable_ground_height_m)) return Status::Error("planner.ground_height_m must be finite");
+  return Status::Ok();
+}
+
+PlannerStage::PlannerStage(const PlannerStageOptions& options, Clock* clock, const planner::CandidateSource* candidates)
+    : o_(options), clock_(clock), candidates_(candidates), link_(options.serial), planner_(options.planner) {}
+
+Status PlannerStage::Open() {
+  TD_RETURN_IF_ERROR(o_.Validate());
+  const Status s = link_.port().Open();
+  if (!s.ok()) Log(s.message() + " (retrying every " + std::to_string(o_.serial.reopen_interval_s) + " s)");
+  return Status::Ok();
+}
+
+void PlannerStage::Log(const std::string& s) const {
+  if (log_) log_(s);
+}
+
+link::GeoPoint PlannerStage::ToGeo(const Eigen::Vector3d& enu) const {
+  const Geodetic g = frame_->ToGeodetic(enu);
+  return {g.lat_deg * M_PI / 180, g.lon_deg * M_PI / 180, g.height_m};
+}
+
+void PlannerStage::Handle(const link::Message& m, double now) {
+  if (const auto* s = std::get_if<link::StateMsg>(&m)) {
+    if (!(s->status & 0x2)) {  // GPS not valid: not a fix
+      ++counters_.states_rejected;
+      return;
+    }
+    const Geodetic g{s->lat_rad * 180 / M_PI, s->lon_rad * 180 / M_PI, s->height_m};
+    ++counters_.states;
+    if (!frame_) {
+      frame_ = std::make_unique<LocalFrame>(o_.origin ? *o_.origin : g);
+      const Eigen::Vector3d enu = frame_->ToEnu(g);
+      const double ground_z = frame_->ToEnu(Geodetic{g.lat_deg, g.lon_deg, o_.enable_ground_height_m}).z();
+      const Status st = planner_.Enable(planner::VehicleFix{now, enu}, ground_z);
+      if (!st.ok()) {
+        Log("cannot enable: " + st.message());
+        frame_.reset();
+        return;
+      }
+      std::ostringstream os;
+      os.precision(9);
+      os << "enabled at lat " << g.lat_deg << " lon " << g.lon_deg << " height " << g.height_m << " m ("
+         << (s->height_m - o_.enable_ground_height_m) << " m AGL); box search with "
+         << planner_.box_vertices().size() << " vertices";
+      Log(os.str());
+    }
+    fix_ = planner::VehicleFix{now, frame_->ToEnu(g)};
+  } else if (const auto* op = std::get_if<link::OperatorMsg>(&m)) {
+    ++counters_.operator_commands;
+    const bool acted = planner_.OnOperator(static_cast<planner::OperatorCommand>(op->command), op->sequence);
+    if (!acted) ++counters_.operator_ignored;
+    Log(std::string("operator command ") + std::to_string(static_cast<int>(op->command)) + " seq " +
+        std::to_string(op->sequence) + (acted ? "" : " ignored (duplicate or out of order)"));
+  } else if (std::holds_alternative<link::HeartbeatMsg>(m)) {
+    ++counters_.heartbeats_in;
+  }
+}
+
+void PlannerStage::RunOnce(double poll_s) {
+  for (const link::Message& m : link_.Poll(poll_s)) Handle(m, clock_->Now().seconds());
+  const double now = clock_->Now().seconds();
+  if (now >= next_heartbeat_) {
+    (void)link_.Send(link::HeartbeatMsg{now, 0, 0});
+    next_heartbeat_ = now + 1 / o_.heartbeat_hz;
+  }
+  if (!frame_ || now < next_step_) return;
+  next_step_ = std::max(next_step_ + 1 / o_.step_hz, now);
+  static const NoCandidates kNone;
+  const auto cmd = planner_.Step(now, fix_, candidates_ ? *candidates_ : kNone);
+  if (planner_.phase() != last_phase_) {
+    std::string extra;
+    if (const auto site = planner_.site(); site && (planner_.phase() == planner::Phase::kSpiral)) {
+      std::ostringstream os;
+      os << " towards candidate " << site->id << " at E " << site->en.x() << " N " << site->en.y() << " m";
+      extra = os.str();
+    }
+    Log("phase " + planner::PhaseName(last_phase_) + " -> " + planner::PhaseName(planner_.phase()) + extra);
+    last_phase_ = planner_.phase();
+  }
+  if (!cmd) return;
+  if (!planner_.InEnvelope(*cmd)) {  // belt and braces: the planner clamps already
+    ++counters_.envelope_blocked;
+    return;
+  }
+  link::WaypointMsg w;
+  w.gps_time = now;
+  w.past = ToGeo(cmd->past);
+  w.current = ToGeo(cmd->current);
+  w.next = ToGeo(cmd->next);
+  w.v_cruise1 = cmd->v_cruise1;
+  w.v_cruise2 = cmd->v_cruise2;
+  w.v_vert = cmd->v_vert;
+  w.yaw_rate = cmd->yaw_rate;
+  w.mode = static_cast<link::FlightMode>(cmd->mode);
+  if (link_.Send(w).ok()) ++counters_.waypoints_sent;
+  else ++counters_.send_failures;
+}
+
+void PlannerStage::Run(const std::atomic<bool>& stop) {
+  while (!stop) RunOnce();
+}
+
+}  // namespace touchdown

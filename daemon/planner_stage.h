@@ -1,0 +1,78 @@
+#pragma once
+// The planner stage (DESIGN §1): the planner thread and the vehicle link in
+// one loop. Reads STATE / HEARTBEAT / OPERATOR from the serial link, enables
+// the planner at the first valid STATE (GPS valid), steps it at `step_hz`
+// and sends every command — already through the safety envelope — as a
+// WAYPOINT packet, plus a 1 Hz HEARTBEAT. Each command is checked against
+// the envelope once more right before it is encoded; one outside it is not
+// sent (counted). The world frame is `origin` if given, else the enable point.
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "modules/common/clock.h"
+#include "modules/common/geodesy.h"
+#include "modules/link/serial_port.h"
+#include "planner/planner.h"
+
+namespace touchdown {
+
+struct PlannerStageOptions {
+  planner::PlannerOptions planner;
+  link::SerialOptions serial;
+  double step_hz = 10;
+  double heartbeat_hz = 1;
+  std::optional<Geodetic> origin;     // world frame; default: the enable point
+  double enable_ground_height_m = 0;  // WGS84 ground height under the enable point (AGL bounds)
+  Status Validate() const;
+};
+
+class PlannerStage {
+ public:
+  struct Counters {
+    uint64_t states = 0, states_rejected = 0, operator_commands = 0, operator_ignored = 0, heartbeats_in = 0;
+    uint64_t waypoints_sent = 0, send_failures = 0, envelope_blocked = 0;
+  };
+
+  // `candidates` are in the world frame (see frame()); they may be asked for
+  // only after enable.
+  PlannerStage(const PlannerStageOptions& options, Clock* clock, const planner::CandidateSource* candidates);
+
+  // Validates, opens the port (a missing device is retried).
+  Status Open();
+  // One iteration: read the link for up to `poll_s`, step and send if due.
+  void RunOnce(double poll_s = 0.005);
+  // Loops until `stop` becomes true.
+  void Run(const std::atomic<bool>& stop);
+
+  planner::Phase phase() const { return planner_.phase(); }
+  const planner::Planner& planner() const { return planner_; }
+  bool enabled() const { return frame_ != nullptr; }
+  const LocalFrame* frame() const { return frame_.get(); }  // null until enabled
+  const Counters& counters() const { return counters_; }
+  const link::SerialLink& link() const { return link_; }
+  // Every phase change and notable event, as a log line.
+  void SetLogger(std::function<void(const std::string&)> log) { log_ = std::move(log); }
+
+ private:
+  void Handle(const link::Message& m, double now);
+  void Log(const std::string& s) const;
+  link::GeoPoint ToGeo(const Eigen::Vector3d& enu) const;
+
+  PlannerStageOptions o_;
+  Clock* clock_;
+  const planner::CandidateSource* candidates_;
+  link::SerialLink link_;
+  planner::Planner planner_;
+  std::unique_ptr<LocalFrame> frame_;
+  std::optional<planner::VehicleFix> fix_;
+  planner::Phase last_phase_ = planner::Phase::kDisabled;
+  double next_step_ = 0, next_heartbeat_ = 0;
+  Counters counters_;
+  std::function<void(const std::string&)> log_;
+};
+
+}  // namespace touchdown

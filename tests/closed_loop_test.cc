@@ -1,0 +1,201 @@
+// The planner and the flight-computer simulator over a real pseudo-terminal
+// pair, on a clock running faster than real time: a whole mission (box
+// search, spiral, hold, approval, descent, landing on the candidate), loss
+// of STATE (hold, then abort), and the serial device vanishing mid-flight.
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+
+#include <gtest/gtest.h>
+
+#include "daemon/planner_stage.h"
+#include "modules/link/pty_bridge.h"
+#include "sim/flight_sim.h"
+
+namespace touchdown {
+namespace {
+
+using planner::Phase;
+
+constexpr double kRate = 10;  // clock seconds per real second
+
+// The candidate, given in the simulator's frame, offered once the planner has
+// flown the first box-search square (as the map would find it).
+class LateCandidate final : public planner::CandidateSource {
+ public:
+  LateCandidate(const LocalFrame& sim_frame, Eigen::Vector3d site) : sim_frame_(sim_frame), site_(std::move(site)) {}
+  void Watch(const PlannerStage* stage) { stage_ = stage; }
+  std::vector<planner::Candidate> Candidates() const override {
+    if (!stage_ || !stage_->frame() || stage_->planner().box_vertices_reached() < 4) return {};
+    const Eigen::Vector3d w = stage_->frame()->ToEnu(sim_frame_.ToGeodetic(site_));
+    planner::Candidate c;
+    c.id = 7;
+    c.en = w.head<2>();
+    c.ground_z_m = w.z();
+    c.score = 0.1;
+    return {c};
+  }
+
+ private:
+  const PlannerStage* stage_ = nullptr;
+  const LocalFrame& sim_frame_;
+  Eigen::Vector3d site_;
+};
+
+struct ClosedLoop : ::testing::Test {
+  void SetUp() override {
+    char tmpl[] = "/tmp/td-loop-XXXXXX";
+    ASSERT_NE(mkdtemp(tmpl), nullptr);
+    dir = tmpl;
+    bridge = std::make_unique<link::PtyBridge>(dir + "/fc", dir + "/vision");
+    ASSERT_TRUE(bridge->Start().ok());
+    fso.start = Geodetic{0.33, 6.73, 160};
+    fso.ground_height_m = 100;  // 60 m AGL
+    fso.seed = 5;
+    pso.serial.device = dir + "/vision";
+    pso.serial.reopen_interval_s = 0.02;
+    pso.enable_ground_height_m = 100;
+    auto& p = pso.planner;
+    p.leg_spacing_m = 30;
+    p.spiral_radius_m = 20;
+    p.spiral_turns = 1;
+    p.spiral_points_per_turn = 8;
+    p.hover_height_m = 20;
+    p.descent_speed_mps = 1.5;
+    p.final_descent_speed_mps = 0.5;
+    p.state_hold_timeout_s = 3;  // 0.3 s real at kRate
+    p.state_abort_timeout_s = 30;
+  }
+  void TearDown() override {
+    bridge.reset();
+    std::filesystem::remove_all(dir);
+  }
+  link::SerialOptions FcSerial() const {
+    link::SerialOptions s;
+    s.device = dir + "/fc";
+    s.reopen_interval_s = 0.02;
+    return s;
+  }
+  // Steps the stage until `done` or `real_s` seconds of real time passed.
+  template <typename F>
+  bool RunUntil(PlannerStage& stage, F done, double real_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(real_s);
+    while (std::chrono::steady_clock::now() < end) {
+      stage.RunOnce(0.002);
+      if (done()) return true;
+    }
+    return false;
+  }
+
+  std::string dir;
+  std::unique_ptr<link::PtyBridge> bridge;
+  sim::FlightSimOptions fso;
+  PlannerStageOptions pso;
+};
+
+TEST_F(ClosedLoop, BoxSearchThenSpiralApprovalAndLandingOnTheCandidateWithinOneMetre) {
+  WallClock clock({}, kRate);
+  sim::FlightComputerSim fc(fso, FcSerial(), &clock);
+  ASSERT_TRUE(fc.Start().ok());
+  const Eigen::Vector3d site(45, 25, fso.ground_height_m - fso.start.height_m);  // sim frame
+  LateCandidate source(fc.frame(), site);
+  PlannerStage stage(pso, &clock, &source);
+  source.Watch(&stage);
+  std::vector<std::string> log;
+  stage.SetLogger([&](const std::string& s) { log.push_back(s); });
+  ASSERT_TRUE(stage.Open().ok());
+
+  // Fly, recording the phases in order and the true track during the box search.
+  std::vector<Phase> phases;
+  std::vector<Eigen::Vector3d> box_track;
+  bool approved = false;
+  const bool landed = RunUntil(stage, [&] {
+    if (phases.empty() || phases.back() != stage.phase()) phases.push_back(stage.phase());
+    const auto snap = fc.snapshot();
+    if (stage.phase() == Phase::kBoxSearch) box_track.push_back(snap.enu);
+    if (stage.phase() == Phase::kHoldForApproval && !approved) {
+      fc.RelayOperator(link::OperatorCommand::kApproveLanding);  // the ground station, relayed by the flight computer
+      approved = true;
+    }
+    return snap.landed && stage.phase() == Phase::kLanded;
+  }, 60.0);
+  const auto snap = fc.snapshot();
+  fc.Stop();
+  std::string joined;
+  for (const auto& l : log) joined += l + "\n";
+  ASSERT_TRUE(landed) << "phase " << planner::PhaseName(stage.phase()) << " at t " << snap.t_s << "\n" << joined;
+
+  const std::vector<Phase> want = {Phase::kBoxSearch, Phase::kSpiral, Phase::kHoldForApproval, Phase::kDescent,
+                                   Phase::kFinalDescent, Phase::kLanded};
+  std::vector<Phase> seen;
+  for (Phase p : phases) if (p != Phase::kDisabled) seen.push_back(p);
+  EXPECT_EQ(seen, want) << joined;
+
+  // Box search: the first square's vertices were flown through, at the enable altitude.
+  const auto& verts = stage.planner().box_vertices();
+  ASSERT_GE(verts.size(), 4u);
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d v = fc.frame().ToEnu(stage.frame()->ToGeodetic(Eigen::Vector3d(verts[k].x(), verts[k].y(), 0)));
+    double closest = 1e9;
+    for (const auto& p : box_track) closest = std::min(closest, (p.head<2>() - v.head<2>()).norm());
+    EXPECT_LT(closest, 5.0) << "box vertex " << k;
+  }
+  double max_dz = 0;
+  for (const auto& p : box_track) max_dz = std::max(max_dz, std::abs(p.z()));
+  EXPECT_LT(max_dz, 2.0) << "box search altitude not constant";
+
+  // Landed on the candidate.
+  EXPECT_LT((snap.enu.head<2>() - site.head<2>()).norm(), 1.0) << snap.enu.transpose();
+  EXPECT_NEAR(snap.enu.z(), site.z(), 1e-6);
+  EXPECT_EQ(stage.counters().envelope_blocked, 0u);
+  EXPECT_GT(stage.counters().waypoints_sent, 100u);
+  EXPECT_EQ(snap.waypoints_rejected, 0u);
+  EXPECT_EQ(stage.counters().operator_commands, 1u);
+  EXPECT_EQ(stage.link().decoder_counters().bad_crc, 0u);
+  std::cout << "closed loop: landed " << (snap.enu.head<2>() - site.head<2>()).norm() << " m from the candidate after "
+            << snap.t_s << " s of flight; " << stage.counters().waypoints_sent << " waypoints, "
+            << stage.counters().states << " states\n";
+}
+
+TEST_F(ClosedLoop, StateStoppingHoldsThenAbortsAndTheFlightComputerObeys) {
+  pso.planner.state_abort_timeout_s = 8;
+  WallClock clock({}, kRate);
+  sim::FlightComputerSim fc(fso, FcSerial(), &clock);
+  ASSERT_TRUE(fc.Start().ok());
+  PlannerStage stage(pso, &clock, nullptr);
+  ASSERT_TRUE(stage.Open().ok());
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kBoxSearch && fc.snapshot().waypoints > 10; }, 10.0));
+  fc.SetStateOutput(false);
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kStateLossHold; }, 5.0));
+  ASSERT_TRUE(RunUntil(stage, [&] { return fc.snapshot().mode == link::FlightMode::kHold; }, 2.0));
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kAbort; }, 5.0));
+  ASSERT_TRUE(RunUntil(stage, [&] { return fc.snapshot().mode == link::FlightMode::kAbort; }, 2.0));
+  fc.SetStateOutput(true);  // abort is final: state returning does not resume the mission
+  RunUntil(stage, [] { return false; }, 0.3);
+  EXPECT_EQ(stage.phase(), Phase::kAbort);
+  fc.Stop();
+}
+
+TEST_F(ClosedLoop, SerialDeviceVanishingMidFlightHoldsThenResumesTheSearch) {
+  WallClock clock({}, kRate);
+  sim::FlightComputerSim fc(fso, FcSerial(), &clock);
+  ASSERT_TRUE(fc.Start().ok());
+  PlannerStage stage(pso, &clock, nullptr);
+  ASSERT_TRUE(stage.Open().ok());
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kBoxSearch && fc.snapshot().waypoints > 10; }, 10.0));
+  bridge->Stop();  // cable unplugged
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kStateLossHold; }, 5.0));
+  EXPECT_FALSE(stage.link().port().is_open());
+  // The flight computer, with no waypoints, hovers on its own.
+  ASSERT_TRUE(RunUntil(stage, [&] { return fc.snapshot().link_lost; }, 5.0));
+  ASSERT_TRUE(bridge->Start().ok());  // plugged back in
+  const uint64_t before = fc.snapshot().waypoints;
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kBoxSearch && fc.snapshot().waypoints > before + 5; }, 10.0));
+  EXPECT_EQ(fc.snapshot().mode, link::FlightMode::kBoxSearch);
+  EXPECT_GE(stage.link().port().counters().opens, 2u);
+  fc.Stop();
+}
+
+}  // namespace
+}  // namespace touchdown
