@@ -34,7 +34,16 @@ const char kUsage[] =
     "  calib compose VEHICLE_FROM_PLATFORM.yaml PLATFORM_FROM_CAM.yaml --out VEHICLE_FROM_CAM.yaml\n"
     "      Camera intrinsics (OpenCV chessboard), GPS/INS-to-GPS/INS and camera-to-GPS/INS rotations (seed 6.4).\n"
     "  render-calib --out DIR [--seed S] [--views N] [--noise SIGMA]\n"
-    "      Writes a synthetic calibration session with known truth (DIR/truth.yaml).\n";
+    "      Writes a synthetic calibration session with known truth (DIR/truth.yaml).\n"
+    "  planner --serial DEVICE [--baud B] [--config FILE] [--candidate EAST_M,NORTH_M,GROUND_HEIGHT_M]\n"
+    "         [--ground-height M]\n"
+    "      Planner and vehicle link alone: enables at the first valid STATE, box search; with --candidate\n"
+    "      spirals there after the first square, holds for approval, lands on OPERATOR approve.\n"
+    "  flightsim --serial DEVICE [--baud B] [--lat DEG --lon DEG --height M] [--ground-height M] [--yaw-deg D]\n"
+    "         [--seed S] [--position-sigma M] [--auto-approve S] [--exit-on-landed]\n"
+    "      Flight-computer simulator speaking the link protocol on DEVICE.\n"
+    "  pty-bridge PATH_A PATH_B\n"
+    "      Two linked pseudo-terminals (a software null-modem cable) until Ctrl-C.\n";
 
 Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec) {
     for (int i = first; i < argc; ++i) {
@@ -56,7 +65,7 @@ Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& 
         }
         values_[key] = argv[++i];
       } else {
-        values_[key] = "1";
+        values_[key] = std::string(1, '1');  // (not = "1": GCC 12 -Wrestrict false positive)
       }
     }
 }

@@ -18,7 +18,7 @@ Status PlannerStageOptions::Validate() const {
   if (!(step_hz > 0 && step_hz <= 100)) return Status::Error("planner.step_hz must be in (0, 100]");
   if (!(heartbeat_hz > 0 && heartbeat_hz <= 10)) return Status::Error("link.heartbeat_hz must be in (0, 10]");
   if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "world origin"));
-  if (!std::isfinite(enable_ground_height_m)) return Status::Error("planner.ground_height_m must be finite");
+  if (enable_ground_height_m && !std::isfinite(*enable_ground_height_m)) return Status::Error("planner.ground_height_m must be finite");
   return Status::Ok();
 }
 
@@ -52,7 +52,9 @@ void PlannerStage::Handle(const link::Message& m, double now) {
     if (!frame_) {
       frame_ = std::make_unique<LocalFrame>(o_.origin ? *o_.origin : g);
       const Eigen::Vector3d enu = frame_->ToEnu(g);
-      const double ground_z = frame_->ToEnu(Geodetic{g.lat_deg, g.lon_deg, o_.enable_ground_height_m}).z();
+      const double ground_h = o_.enable_ground_height_m.value_or(0.0);
+      if (!o_.enable_ground_height_m) Log("no ground height configured: assuming 0 m WGS84 under the enable point");
+      const double ground_z = frame_->ToEnu(Geodetic{g.lat_deg, g.lon_deg, ground_h}).z();
       const Status st = planner_.Enable(planner::VehicleFix{now, enu}, ground_z);
       if (!st.ok()) {
         Log("cannot enable: " + st.message());
@@ -62,7 +64,7 @@ void PlannerStage::Handle(const link::Message& m, double now) {
       std::ostringstream os;
       os.precision(9);
       os << "enabled at lat " << g.lat_deg << " lon " << g.lon_deg << " height " << g.height_m << " m ("
-         << (s->height_m - o_.enable_ground_height_m) << " m AGL); box search with "
+         << (s->height_m - ground_h) << " m AGL); box search with "
          << planner_.box_vertices().size() << " vertices";
       Log(os.str());
     }

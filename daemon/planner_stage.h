@@ -26,7 +26,8 @@ struct PlannerStageOptions {
   double step_hz = 10;
   double heartbeat_hz = 1;
   std::optional<Geodetic> origin;     // world frame; default: the enable point
-  double enable_ground_height_m = 0;  // WGS84 ground height under the enable point (AGL bounds)
+  // WGS84 ground height under the enable point (AGL bounds); unset: 0 m (sea level), logged.
+  std::optional<double> enable_ground_height_m;
   Status Validate() const;
 };
 

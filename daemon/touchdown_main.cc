@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "daemon/calib_commands.h"
+#include "daemon/link_commands.h"
 #include "daemon/cli_args.h"
 #include "daemon/eval_depth.h"
 #include "daemon/eval_landing.h"
@@ -200,6 +201,9 @@ int main(int argc, char** argv) {
     if (cmd == "export") return touchdown::Export(argc, argv);
     if (cmd == "calib") return touchdown::CalibCommand(argc, argv);
     if (cmd == "render-calib") return touchdown::RenderCalibCommand(argc, argv);
+    if (cmd == "planner") return touchdown::PlannerCommand(argc, argv);
+    if (cmd == "flightsim") return touchdown::FlightSimCommand(argc, argv);
+    if (cmd == "pty-bridge") return touchdown::PtyBridgeCommand(argc, argv);
   } catch (const std::exception& e) {
     std::cerr << "touchdown: " << cmd << ": " << e.what() << "\n";
     return 1;

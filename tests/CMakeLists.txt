@@ -36,3 +36,12 @@ set_tests_properties(cli.calib_bad_board PROPERTIES PASS_REGULAR_EXPRESSION "--b
 
 # Planner + flight-computer simulator over a pty pair (timing-sensitive: not alongside other tests).
 touchdown_test(td_closed_loop_test SOURCES closed_loop_test.cc DEPS td_planner_stage td_sim)
+# The three link commands as separate processes over a pty bridge; clean exits on signals.
+add_test(NAME cli.planner_flightsim_link_check COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cli_link_check.sh $<TARGET_FILE:touchdown>)
+set_tests_properties(cli.planner_flightsim_link_check PROPERTIES PASS_REGULAR_EXPRESSION "link-check-ok")
+add_test(NAME cli.planner_bad_candidate COMMAND touchdown planner --serial /tmp/td-never --candidate 1,2)
+set_tests_properties(cli.planner_bad_candidate PROPERTIES PASS_REGULAR_EXPRESSION "--candidate must be EAST_M,NORTH_M,GROUND_HEIGHT_M")
+add_test(NAME cli.planner_bad_config COMMAND sh -c "d=$(mktemp -d) && printf 'planner:\\n  leg_spacing: 5\\n' > $d/p.yaml && $<TARGET_FILE:touchdown> planner --serial /tmp/td-never --config $d/p.yaml")
+set_tests_properties(cli.planner_bad_config PROPERTIES PASS_REGULAR_EXPRESSION "planner.leg_spacing")
+add_test(NAME cli.flightsim_bad_baud COMMAND touchdown flightsim --serial /tmp/td-never --baud 1234)
+set_tests_properties(cli.flightsim_bad_baud PROPERTIES PASS_REGULAR_EXPRESSION "link.baud 1234 is not a standard rate")
