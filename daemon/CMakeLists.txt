@@ -1,12 +1,12 @@
+touchdown_library(td_planner_stage SOURCES planner_stage.cc DEPS td_planner td_link td_common)
+
 touchdown_library(td_daemon_config
-  SOURCES config_node.cc world_config.cc
-  DEPS td_sim yaml-cpp)
+  SOURCES config_node.cc planner_config.cc world_config.cc
+  DEPS td_sim td_planner_stage yaml-cpp)
 
 touchdown_library(td_eval
   SOURCES eval_common.cc eval_depth.cc eval_landing.cc report.cc
   DEPS td_depth td_depth_peers td_capture td_map td_map_export td_sim opencv_imgcodecs opencv_imgproc opencv_calib3d)
-
-touchdown_library(td_planner_stage SOURCES planner_stage.cc DEPS td_planner td_link td_common)
 
 add_executable(touchdown touchdown_main.cc cli_args.cc calib_commands.cc link_commands.cc)
 target_link_libraries(touchdown PRIVATE td_daemon_config td_planner_stage td_eval td_calib td_capture td_sim opencv_imgproc opencv_imgcodecs)

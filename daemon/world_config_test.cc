@@ -1,5 +1,7 @@
 #include "daemon/world_config.h"
 
+#include "daemon/planner_config.h"
+
 #include <unistd.h>
 
 #include <filesystem>
@@ -72,6 +74,38 @@ TEST(WorldConfig, RelativeDemPathIsResolvedAgainstTheYamlFolder) {
   ASSERT_TRUE(j.ok());
   EXPECT_EQ(j->world.dem_path, (dir / "data/x.dt1").string());
   fs::remove_all(dir);
+}
+
+TEST(PlannerConfig, ShippedFileHoldsExactlyTheDefaults) {
+  auto o = LoadPlannerStageConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/planner.yaml");
+  ASSERT_TRUE(o.ok()) << o.status().message();
+  const PlannerStageOptions d;
+  const planner::PlannerOptions& p = o->planner;
+  EXPECT_EQ(p.leg_spacing_m, d.planner.leg_spacing_m);
+  EXPECT_EQ(p.spiral_points_per_turn, d.planner.spiral_points_per_turn);
+  EXPECT_EQ(p.state_hold_timeout_s, d.planner.state_hold_timeout_s);
+  EXPECT_EQ(p.state_abort_timeout_s, d.planner.state_abort_timeout_s);
+  EXPECT_EQ(p.geofence_radius_m, d.planner.geofence_radius_m);
+  EXPECT_EQ(p.max_yaw_rate_rps, d.planner.max_yaw_rate_rps);
+  EXPECT_EQ(o->serial.baud, d.serial.baud);
+  EXPECT_EQ(o->serial.device, "/dev/ttyS1");
+  EXPECT_FALSE(o->enable_ground_height_m.has_value());
+  EXPECT_TRUE(o->Validate().ok()) << o->Validate().message();
+}
+
+TEST(PlannerConfig, BadKeysAndValuesNameTheKey) {
+  auto o = LoadPlannerStageConfig(Write("planner:\n  cruise_speed_mps: fast\n"));
+  ASSERT_FALSE(o.ok());
+  EXPECT_NE(o.status().message().find("planner.cruise_speed_mps"), std::string::npos) << o.status().message();
+  o = LoadPlannerStageConfig(Write("link:\n  parity: even\n"));
+  ASSERT_FALSE(o.ok());
+  EXPECT_NE(o.status().message().find("link.parity"), std::string::npos) << o.status().message();
+  o = LoadPlannerStageConfig(Write("planner:\n  cruise_speed_mps: 30\nlink:\n  device: /dev/ttyS0\n"));
+  ASSERT_TRUE(o.ok());
+  EXPECT_NE(o->Validate().message().find("max_speed_mps"), std::string::npos) << o->Validate().message();
+  o = LoadPlannerStageConfig(Write("planner:\n  ground_height_m: 312.5\nother_section: {a: 1}\n"));
+  ASSERT_TRUE(o.ok()) << o.status().message();  // other sections belong to other readers
+  EXPECT_DOUBLE_EQ(o->enable_ground_height_m.value_or(-1), 312.5);
 }
 
 }  // namespace
