@@ -116,7 +116,7 @@ TEST(GdalInputs, RgbOrthoimageInGeographicCrsIsDrapedAsGrey) {
     std::vector<uint8_t> v(size * size);
     for (int r = 0; r < size; ++r)
       for (int c = 0; c < size; ++c) v[r * size + c] = c < size / 2 ? (b == 1 ? 120 : 0) : 200;
-    ds->GetRasterBand(b)->RasterIO(GF_Write, 0, 0, size, size, v.data(), size, size, GDT_Byte, 0, 0);
+    ASSERT_EQ(ds->GetRasterBand(b)->RasterIO(GF_Write, 0, 0, size, size, v.data(), size, size, GDT_Byte, 0, 0), CE_None);
   }
   GDALClose(ds);
   sim::WorldOptions o;
