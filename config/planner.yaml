@@ -18,6 +18,8 @@ planner:
   state_hold_timeout_s: 0.5    # no STATE for this long: HOLD
   state_abort_timeout_s: 15    # ... for this long: ABORT
   step_hz: 10                  # planner steps = WAYPOINT packets per second
+  max_plausible_speed_mps: 60  # a STATE implying a faster move is a GPS jump: rejected ...
+  jump_accept_count: 10        # ... unless this many consecutive fixes agree on the new position
   # ground_height_m: 0         # WGS84 ground under the enable point (default: --candidate's, else 0)
   # Safety envelope, checked for every packet.
   geofence_radius_m: 1500      # around the enable point

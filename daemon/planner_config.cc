@@ -29,6 +29,8 @@ void ReadPlannerStageConfig(ConfigNode& root, PlannerStageOptions* o) {
     p.Get("max_vertical_speed_mps", &q.max_vertical_speed_mps);
     p.Get("max_yaw_rate_rps", &q.max_yaw_rate_rps);
     p.Get("step_hz", &o->step_hz);
+    p.Get("max_plausible_speed_mps", &o->max_plausible_speed_mps);
+    p.Get("jump_accept_count", &o->jump_accept_count);
     if (p.Has("ground_height_m")) {
       double h = 0;
       p.Get("ground_height_m", &h);

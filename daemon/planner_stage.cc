@@ -17,6 +17,10 @@ Status PlannerStageOptions::Validate() const {
   TD_RETURN_IF_ERROR(serial.Validate());
   if (!(step_hz > 0 && step_hz <= 100)) return Status::Error("planner.step_hz must be in (0, 100]");
   if (!(heartbeat_hz > 0 && heartbeat_hz <= 10)) return Status::Error("link.heartbeat_hz must be in (0, 10]");
+  if (!(max_plausible_speed_mps > planner.max_speed_mps)) {
+    return Status::Error("planner.max_plausible_speed_mps must exceed planner.max_speed_mps");
+  }
+  if (jump_accept_count < 1) return Status::Error("planner.jump_accept_count must be >= 1");
   if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "world origin"));
   if (enable_ground_height_m && !std::isfinite(*enable_ground_height_m)) return Status::Error("planner.ground_height_m must be finite");
   return Status::Ok();
@@ -48,7 +52,6 @@ void PlannerStage::Handle(const link::Message& m, double now) {
       return;
     }
     const Geodetic g{s->lat_rad * 180 / M_PI, s->lon_rad * 180 / M_PI, s->height_m};
-    ++counters_.states;
     if (!frame_) {
       frame_ = std::make_unique<LocalFrame>(o_.origin ? *o_.origin : g);
       const Eigen::Vector3d enu = frame_->ToEnu(g);
@@ -68,7 +71,30 @@ void PlannerStage::Handle(const link::Message& m, double now) {
          << planner_.box_vertices().size() << " vertices";
       Log(os.str());
     }
-    fix_ = planner::VehicleFix{now, frame_->ToEnu(g)};
+    const planner::VehicleFix f{now, frame_->ToEnu(g)};
+    auto plausible = [&](const planner::VehicleFix& from) {
+      const double dt = std::max(f.t_s - from.t_s, 0.05);  // arrival jitter: never less than half a STATE period
+      return (f.enu - from.enu).norm() <= o_.max_plausible_speed_mps * dt + 5.0;
+    };
+    if (fix_ && !plausible(*fix_)) {
+      jump_run_ = jump_ && plausible(*jump_) ? jump_run_ + 1 : 1;
+      jump_ = f;
+      if (jump_run_ < o_.jump_accept_count) {
+        ++counters_.state_jumps_rejected;
+        if (jump_run_ == 1) {
+          std::ostringstream os;
+          os << "STATE jumped " << (f.enu - fix_->enu).norm() << " m: rejected until it is confirmed";
+          Log(os.str());
+        }
+        return;
+      }
+      ++counters_.state_jumps_accepted;
+      Log("STATE jump confirmed by " + std::to_string(jump_run_) + " consecutive fixes: accepted");
+    }
+    jump_.reset();
+    jump_run_ = 0;
+    fix_ = f;
+    ++counters_.states;  // accepted
   } else if (const auto* op = std::get_if<link::OperatorMsg>(&m)) {
     ++counters_.operator_commands;
     const bool acted = planner_.OnOperator(static_cast<planner::OperatorCommand>(op->command), op->sequence);

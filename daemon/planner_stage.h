@@ -25,6 +25,11 @@ struct PlannerStageOptions {
   link::SerialOptions serial;
   double step_hz = 10;
   double heartbeat_hz = 1;
+  // A STATE implying a faster move than this since the last accepted one is
+  // a GPS jump: rejected, unless `jump_accept_count` consecutive fixes agree
+  // with each other on the new position (the solution re-converged there).
+  double max_plausible_speed_mps = 60;
+  int jump_accept_count = 10;
   std::optional<Geodetic> origin;     // world frame; default: the enable point
   // WGS84 ground height under the enable point (AGL bounds); unset: 0 m (sea level), logged.
   std::optional<double> enable_ground_height_m;
@@ -34,7 +39,8 @@ struct PlannerStageOptions {
 class PlannerStage {
  public:
   struct Counters {
-    uint64_t states = 0, states_rejected = 0, operator_commands = 0, operator_ignored = 0, heartbeats_in = 0;
+    // states: accepted fixes; states_rejected: GPS not valid.
+    uint64_t states = 0, states_rejected = 0, state_jumps_rejected = 0, state_jumps_accepted = 0, operator_commands = 0, operator_ignored = 0, heartbeats_in = 0;
     uint64_t waypoints_sent = 0, send_failures = 0, envelope_blocked = 0;
   };
 
@@ -70,6 +76,8 @@ class PlannerStage {
   planner::Planner planner_;
   std::unique_ptr<LocalFrame> frame_;
   std::optional<planner::VehicleFix> fix_;
+  std::optional<planner::VehicleFix> jump_;  // last of the consecutive rejected fixes
+  int jump_run_ = 0;
   planner::Phase last_phase_ = planner::Phase::kDisabled;
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;

@@ -197,5 +197,43 @@ TEST_F(ClosedLoop, SerialDeviceVanishingMidFlightHoldsThenResumesTheSearch) {
   fc.Stop();
 }
 
+TEST_F(ClosedLoop, NanAndJumpingStateAreRejectedAndAConfirmedJumpIsAccepted) {
+  WallClock clock;
+  PlannerStage stage(pso, &clock, nullptr);
+  ASSERT_TRUE(stage.Open().ok());
+  link::SerialLink fc(FcSerial());  // a hand-driven flight computer
+  ASSERT_TRUE(fc.port().Open().ok());
+  const LocalFrame frame(fso.start);
+  auto state_at = [&](const Eigen::Vector3d& enu) {
+    const Geodetic g = frame.ToGeodetic(enu);
+    link::StateMsg m;
+    m.gps_time = clock.Now().seconds();
+    m.lat_rad = g.lat_deg * M_PI / 180;
+    m.lon_rad = g.lon_deg * M_PI / 180;
+    m.height_m = g.height_m;
+    m.status = 3;
+    return m;
+  };
+  ASSERT_TRUE(fc.Send(state_at({0, 0, 0})).ok());
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.enabled(); }, 2.0));
+  link::StateMsg nan = state_at({0, 0, 0});
+  nan.height_m = std::nan("");
+  ASSERT_TRUE(fc.Send(nan).ok());
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.link().decoder_counters().bad_value == 1; }, 2.0));
+  ASSERT_TRUE(fc.Send(state_at({5000, 0, 0})).ok());  // 5 km in one STATE period
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.counters().state_jumps_rejected == 1; }, 2.0));
+  EXPECT_EQ(stage.counters().states, 1u);
+  // The solution stays at the new place: after jump_accept_count agreeing fixes it is accepted.
+  for (int k = 1; k < pso.jump_accept_count; ++k) {  // the first was sent above
+    ASSERT_TRUE(fc.Send(state_at({5000, 0, 0})).ok());
+    RunUntil(stage, [] { return false; }, 0.02);
+  }
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.counters().state_jumps_accepted == 1; }, 2.0));
+  EXPECT_EQ(stage.counters().state_jumps_rejected, static_cast<uint64_t>(pso.jump_accept_count - 1));
+  EXPECT_EQ(stage.counters().states, 2u);
+  // Out beyond the geofence now: the planner aborts.
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kAbort; }, 2.0));
+}
+
 }  // namespace
 }  // namespace touchdown
