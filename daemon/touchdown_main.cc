@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "daemon/calib_commands.h"
+#include "daemon/detect_commands.h"
 #include "daemon/link_commands.h"
 #include "daemon/cli_args.h"
 #include "daemon/eval_depth.h"
@@ -178,10 +179,11 @@ int Export(int argc, char** argv) {
 }
 
 int Eval(int argc, char** argv) {
-  if (argc < 3) return UsageError("eval needs a kind: depth | landing");
+  if (argc < 3) return UsageError("eval needs a kind: depth | landing | target");
   const std::string kind = argv[2];
   if (kind == "depth") return EvalDepth(argc, argv);
   if (kind == "landing") return EvalLanding(argc, argv);
+  if (kind == "target") return EvalTargetCommand(argc, argv);
   return UsageError("unknown eval kind '" + kind + "'");
 }
 
@@ -201,6 +203,7 @@ int main(int argc, char** argv) {
     if (cmd == "export") return touchdown::Export(argc, argv);
     if (cmd == "calib") return touchdown::CalibCommand(argc, argv);
     if (cmd == "render-calib") return touchdown::RenderCalibCommand(argc, argv);
+    if (cmd == "detect") return touchdown::DetectCommand(argc, argv);
     if (cmd == "planner") return touchdown::PlannerCommand(argc, argv);
     if (cmd == "flightsim") return touchdown::FlightSimCommand(argc, argv);
     if (cmd == "pty-bridge") return touchdown::PtyBridgeCommand(argc, argv);

@@ -1,5 +1,5 @@
 touchdown_library(td_sim
-  SOURCES calib_scene.cc flight_sim.cc georaster.cc geotiff.cc gpsins.cc grid.cc noise.cc raycaster.cc render_sequence.cc renderer.cc
+  SOURCES calib_scene.cc flight_sim.cc georaster.cc geotiff.cc gpsins.cc grid.cc noise.cc raycaster.cc render_sequence.cc renderer.cc target_paste.cc
           safe_mask.cc trajectory.cc world.cc
   DEPS td_common td_capture td_link GDAL::GDAL opencv_core)
 

@@ -1,0 +1,5 @@
+touchdown_library(td_detection SOURCES target_detector.cc DEPS td_common opencv_imgproc)
+
+
+touchdown_test(td_detection_test SOURCES target_detector_test.cc DEPS td_detection td_sim)
+touchdown_benchmark(td_detection_benchmark SOURCES target_detector_benchmark.cc DEPS td_detection td_sim opencv_calib3d)
