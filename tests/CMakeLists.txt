@@ -1,6 +1,6 @@
 touchdown_test(td_integration_test
-  SOURCES sim_integration_test.cc eval_depth_test.cc gdal_inputs_test.cc
-  DEPS td_sim td_capture td_eval GDAL::GDAL opencv_imgproc)
+  SOURCES sim_integration_test.cc eval_depth_test.cc gdal_inputs_test.cc detection_map_test.cc
+  DEPS td_sim td_capture td_eval td_detection td_map GDAL::GDAL opencv_imgproc)
 
 # Command-line bad input: clear message naming the problem, non-zero exit.
 add_test(NAME cli.render_missing_world
@@ -45,3 +45,11 @@ add_test(NAME cli.planner_bad_config COMMAND sh -c "d=$(mktemp -d) && printf 'pl
 set_tests_properties(cli.planner_bad_config PROPERTIES PASS_REGULAR_EXPRESSION "planner.leg_spacing")
 add_test(NAME cli.flightsim_bad_baud COMMAND touchdown flightsim --serial /tmp/td-never --baud 1234)
 set_tests_properties(cli.flightsim_bad_baud PROPERTIES PASS_REGULAR_EXPRESSION "link.baud 1234 is not a standard rate")
+# Target detection through the CLI: a short eval, then `detect` on its sample images.
+add_test(NAME cli.eval_target_then_detect
+  COMMAND sh -c "$<TARGET_FILE:touchdown> eval target --synthetic 20 --world-views 2 --out ${CMAKE_BINARY_DIR}/cli-eval-target && $<TARGET_FILE:touchdown> detect ${CMAKE_BINARY_DIR}/cli-eval-target/sample_0_target.png ${CMAKE_BINARY_DIR}/cli-eval-target/sample_1_none.png && $<TARGET_FILE:touchdown> detect --json ${CMAKE_BINARY_DIR}/cli-eval-target/sample_0_target.png")
+set_tests_properties(cli.eval_target_then_detect PROPERTIES PASS_REGULAR_EXPRESSION "sample_0_target.png: found at .*sample_1_none.png: not found.*\"found\":true,\"x_px\"")
+add_test(NAME cli.detect_unreadable COMMAND touchdown detect /nonexistent/img.png)
+set_tests_properties(cli.detect_unreadable PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/img.png: error: cannot read image")
+add_test(NAME cli.detect_bad_range COMMAND touchdown detect x.png --square-px 6-40)
+set_tests_properties(cli.detect_bad_range PROPERTIES PASS_REGULAR_EXPRESSION "--square-px must be MIN:MAX")
