@@ -32,30 +32,6 @@ void LogLine(const Clock& clock, const std::string& who, const std::string& s) {
   std::cerr << "[" << t << " s] " << who << ": " << s << "\n";
 }
 
-// The `--candidate` site, `en` metres east/north of the enable point on
-// ground `height_m` WGS84, offered once the first box-search square is flown.
-class CommandLineCandidate final : public planner::CandidateSource {
- public:
-  CommandLineCandidate(double east, double north, double height) : east_(east), north_(north), height_(height) {}
-  void Watch(const PlannerStage* stage) { stage_ = stage; }
-  std::vector<planner::Candidate> Candidates() const override {
-    if (!stage_ || !stage_->frame() || stage_->planner().box_vertices_reached() < 4) return {};
-    Geodetic g = stage_->frame()->ToGeodetic(Eigen::Vector3d(east_, north_, 0));
-    g.height_m = height_;
-    const Eigen::Vector3d w = stage_->frame()->ToEnu(g);
-    planner::Candidate c;
-    c.id = 1;
-    c.en = w.head<2>();
-    c.ground_z_m = w.z();
-    c.score = 0;
-    return {c};
-  }
-
- private:
-  double east_, north_, height_;
-  const PlannerStage* stage_ = nullptr;
-};
-
 bool ParseTriple(const std::string& s, double v[3]) {
   std::istringstream in(s);
   char c1 = 0, c2 = 0;
@@ -96,7 +72,12 @@ int PlannerCommand(int argc, char** argv) {
 
   InstallSignalHandlers();
   WallClock clock;
-  CommandLineCandidate candidate(cand[0], cand[1], cand[2]);
+  // The --candidate site: metres east/north of the enable point (the world origin), ground height WGS84.
+  SiteCandidate candidate([&](const LocalFrame& world) {
+    Geodetic g = world.ToGeodetic(Eigen::Vector3d(cand[0], cand[1], 0));
+    g.height_m = cand[2];
+    return world.ToEnu(g);
+  });
   PlannerStage stage(o, &clock, has_candidate ? &candidate : nullptr);
   candidate.Watch(&stage);
   stage.SetLogger([&](const std::string& s) { LogLine(clock, "planner", s); });

@@ -150,4 +150,15 @@ void PlannerStage::Run(const std::atomic<bool>& stop) {
   while (!stop) RunOnce();
 }
 
+std::vector<planner::Candidate> SiteCandidate::Candidates() const {
+  if (!stage_ || !stage_->frame() || stage_->planner().box_vertices_reached() < after_) return {};
+  const Eigen::Vector3d w = site_(*stage_->frame());
+  planner::Candidate c;
+  c.id = id_;
+  c.en = w.head<2>();
+  c.ground_z_m = w.z();
+  c.score = 0;
+  return {c};
+}
+
 }  // namespace touchdown

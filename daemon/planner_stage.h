@@ -84,4 +84,23 @@ class PlannerStage {
   std::function<void(const std::string&)> log_;
 };
 
+// One known landing site (link checks, closed-loop tests), offered once the
+// planner has flown `after_box_vertices` box-search vertices — as the map
+// would find a site during the search. `site` maps the stage's world frame
+// (known from enable) to the site's world ENU (east, north, ground height).
+class SiteCandidate final : public planner::CandidateSource {
+ public:
+  using Site = std::function<Eigen::Vector3d(const LocalFrame& world)>;
+  SiteCandidate(Site site, size_t after_box_vertices = 4, uint64_t id = 1)
+      : site_(std::move(site)), after_(after_box_vertices), id_(id) {}
+  void Watch(const PlannerStage* stage) { stage_ = stage; }
+  std::vector<planner::Candidate> Candidates() const override;
+
+ private:
+  Site site_;
+  size_t after_;
+  uint64_t id_;
+  const PlannerStage* stage_ = nullptr;
+};
+
 }  // namespace touchdown

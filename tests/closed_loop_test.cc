@@ -20,29 +20,6 @@ using planner::Phase;
 
 constexpr double kRate = 10;  // clock seconds per real second
 
-// The candidate, given in the simulator's frame, offered once the planner has
-// flown the first box-search square (as the map would find it).
-class LateCandidate final : public planner::CandidateSource {
- public:
-  LateCandidate(const LocalFrame& sim_frame, Eigen::Vector3d site) : sim_frame_(sim_frame), site_(std::move(site)) {}
-  void Watch(const PlannerStage* stage) { stage_ = stage; }
-  std::vector<planner::Candidate> Candidates() const override {
-    if (!stage_ || !stage_->frame() || stage_->planner().box_vertices_reached() < 4) return {};
-    const Eigen::Vector3d w = stage_->frame()->ToEnu(sim_frame_.ToGeodetic(site_));
-    planner::Candidate c;
-    c.id = 7;
-    c.en = w.head<2>();
-    c.ground_z_m = w.z();
-    c.score = 0.1;
-    return {c};
-  }
-
- private:
-  const PlannerStage* stage_ = nullptr;
-  const LocalFrame& sim_frame_;
-  Eigen::Vector3d site_;
-};
-
 struct ClosedLoop : ::testing::Test {
   void SetUp() override {
     char tmpl[] = "/tmp/td-loop-XXXXXX";
@@ -99,7 +76,8 @@ TEST_F(ClosedLoop, BoxSearchThenSpiralApprovalAndLandingOnTheCandidateWithinOneM
   sim::FlightComputerSim fc(fso, FcSerial(), &clock);
   ASSERT_TRUE(fc.Start().ok());
   const Eigen::Vector3d site(45, 25, fso.ground_height_m - fso.start.height_m);  // sim frame
-  LateCandidate source(fc.frame(), site);
+  // The site, given in the simulator's frame, offered after the first box square.
+  SiteCandidate source([&](const LocalFrame& world) { return world.ToEnu(fc.frame().ToGeodetic(site)); }, 4, 7);
   PlannerStage stage(pso, &clock, &source);
   source.Watch(&stage);
   std::vector<std::string> log;
