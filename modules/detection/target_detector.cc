@@ -169,6 +169,8 @@ std::vector<Corner> SaddleCorners(const cv::Mat& level_img, int level, const Det
     };
     const double dx = peak(s.at<float>(y, x - 1), s.at<float>(y, x), s.at<float>(y, x + 1));
     const double dy = peak(s.at<float>(y - 1, x), s.at<float>(y, x), s.at<float>(y + 1, x));
+    const Eigen::Vector2f pol(xy.at<float>(y, x), 0.5f * (yy.at<float>(y, x) - xx.at<float>(y, x)));
+    c.polarity = pol.norm() > 0 ? Eigen::Vector2f(pol / pol.norm()) : Eigen::Vector2f::Zero();
     const double lx = x + dx, ly = y + dy;
     c.px = Eigen::Vector2d(lx * scale, ly * scale);  // pyrDown keeps pixel 2x at level-1 pixel x
     // Ring test on the blurred level image, radius 2.5 level px (squares span 6-12 there).
@@ -230,7 +232,8 @@ struct Search {
   const DetectorOptions& o;
   Scorer& scorer;
   const std::vector<Eigen::Vector2d>& pts;
-  const std::vector<float>& weights;  // corner responses
+  const std::vector<float>& weights;  // corner ring responses
+  const std::vector<Eigen::Vector2f>& polarity;
   std::vector<std::vector<int>> local;  // per seed: other points by distance
   std::vector<std::vector<double>> local_d;
   int64_t hypotheses = 0, pruned = 0;
@@ -242,8 +245,8 @@ struct Search {
   bool best_t = false;
 
   Search(const DetectorOptions& options, Scorer& s, const std::vector<Eigen::Vector2d>& points,
-         const std::vector<float>& responses, double max_radius)
-      : o(options), scorer(s), pts(points), weights(responses) {
+         const std::vector<float>& responses, const std::vector<Eigen::Vector2f>& polarities, double max_radius)
+      : o(options), scorer(s), pts(points), weights(responses), polarity(polarities) {
     const size_t n = pts.size();
     local.resize(n);
     local_d.resize(n);
@@ -277,8 +280,13 @@ struct Search {
     const double f = scorer.Score(
         m,
         [&](int j) {
-          const Eigen::Vector3d l = Hinv * pts[static_cast<size_t>(loc[static_cast<size_t>(j)])].homogeneous();
-          return Eigen::Vector2d(l.head<2>() / l.z());
+          const size_t k = static_cast<size_t>(loc[static_cast<size_t>(j)]);
+          const Eigen::Vector3d l3 = Hinv * pts[k].homogeneous();
+          const Eigen::Vector2d l = l3.head<2>() / l3.z();
+          // Polarity must alternate with the lattice parity, as on a checkerboard.
+          const bool even = ((std::lround(l.x()) + std::lround(l.y())) & 1) == 0;
+          const bool same = polarity[k].dot(polarity[static_cast<size_t>(seed)]) > 0;
+          return same == even ? l : Eigen::Vector2d(1e9, 1e9);
         },
         [&](int j) { return weights[static_cast<size_t>(loc[static_cast<size_t>(j)])]; }, o.tau, prune ? best : -1, prune, &pl);
     if (f < 0) {
@@ -307,6 +315,8 @@ struct Search {
       const int iu = static_cast<int>(std::lround(l.x())), iv = static_cast<int>(std::lround(l.y()));
       if (!scorer.InPlacement(best_pl, iu, iv, best_t)) continue;
       if ((l - Eigen::Vector2d(iu, iv)).norm() > q) continue;
+      const bool even = ((iu + iv) & 1) == 0;
+      if ((polarity[static_cast<size_t>(j)].dot(polarity[static_cast<size_t>(best_seed)]) > 0) != even) continue;
       // One corner per lattice point: keep the nearest.
       bool dup = false;
       for (size_t k = 0; k < lattice->size(); ++k) {
@@ -452,10 +462,12 @@ StatusOr<Detection> TargetDetector::Detect(const cv::Mat& image, const GroundSta
       det.corners += static_cast<int>(corners.size());
       std::vector<Eigen::Vector2d> px;
       std::vector<float> resp;
+      std::vector<Eigen::Vector2f> pol;
       for (const Corner& c : corners) {
         if (!(c.ring > 0)) continue;  // not an X-junction (edge, T-junction, blob)
         px.push_back(c.px);
         resp.push_back(c.ring);
+        pol.push_back(c.polarity);
       }
       std::vector<Eigen::Vector2d> plane = px;  // search plane: pixels, or ground metres
       std::vector<bool> on_ground(px.size(), true);
@@ -469,7 +481,7 @@ StatusOr<Detection> TargetDetector::Detect(const cv::Mat& image, const GroundSta
       }
       const double s_max = stamp ? o_.target.square_m : top;
       const double radius = (R + 0.5) * 2 * s_max * 1.5;
-      Search search(o_, scorer, plane, resp, radius);
+      Search search(o_, scorer, plane, resp, pol, radius);
       if (stamp) {
         const double s = o_.target.square_m;
         const double rho = (R + 0.5) * std::sqrt(2.0) * s * 1.05;

@@ -17,7 +17,9 @@
 //     `rotation_step_deg`) and offsets.
 //  3. Score f(h) = sum_i exp(-d_i^2 / (2 sigma^2)) over the corners inside the
 //     board's extent under h (d_i = distance to the nearest lattice point,
-//     one corner per lattice point), maximised over the board's placement.
+//     one corner per lattice point, and only corners whose saddle polarity
+//     alternates with the lattice parity as a checkerboard's do), maximised
+//     over the board's placement.
 //     Branch and bound (seed): corners are added nearest the seed first, each
 //     adds at most 1, so a hypothesis stops as soon as its sum plus the corners
 //     left cannot reach tau, or cannot beat the best so far.
@@ -69,6 +71,10 @@ struct Corner {
   // turn; a T-junction on the board's border is not. sum - difference
   // response, >= 0.
   float ring = 0;
+  // Saddle orientation and polarity (Ixy, (Iyy - Ixx) / 2), unit length: an
+  // X-corner rotated by t is c (cos 2t, sin 2t), and c changes sign from one
+  // inner corner of a checkerboard to the next, so neighbours point opposite.
+  Eigen::Vector2f polarity = Eigen::Vector2f::Zero();
   int level = 0;
 };
 

@@ -136,7 +136,9 @@ TEST(TargetDetector, PruningReturnsTheSameBestHomographyAsExhaustiveSearch) {
     EXPECT_DOUBLE_EQ(a->score, b->score) << i;
     EXPECT_LT((a->lattice_to_image - b->lattice_to_image).norm(), 1e-9) << i;
     EXPECT_EQ(a->hypotheses, b->hypotheses);
-    if (i < 2) EXPECT_GT(a->pruned, a->hypotheses / 2) << i;  // with a board, most hypotheses stop early
+    if (i < 2) {
+      EXPECT_GT(a->pruned, a->hypotheses / 2) << i;  // with a board, most hypotheses stop early
+    }
     EXPECT_EQ(b->pruned, 0);
   }
   // And with the acceptance threshold pruning too: the same answer whenever one is accepted.
