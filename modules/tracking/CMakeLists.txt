@@ -1,0 +1,2 @@
+touchdown_library(td_tracking SOURCES feature_tracker.cc DEPS td_common opencv_imgproc opencv_video)
+touchdown_test(td_tracking_test SOURCES feature_tracker_test.cc DEPS td_tracking td_sim td_capture)
