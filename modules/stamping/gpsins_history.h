@@ -1,0 +1,49 @@
+#pragma once
+// GPS/INS samples as motion-stamping input: validated, ordered, and
+// interpolated to frame times (DESIGN §6). The "gpsins" method — raw GPS/INS
+// through cam_from_body — is the baseline every stamping method must beat.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "modules/common/geodesy.h"
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+#include "modules/common/vehicle_state.h"
+
+namespace touchdown::stamping {
+
+// World (ENU) pose of the body (FRD) from one sample.
+Rigid3d WorldFromBody(const GpsInsSample& s, const LocalFrame& frame);
+
+class GpsInsHistory {
+ public:
+  struct Entry {
+    double t = 0;
+    Rigid3d world_from_body;
+  };
+  struct Counters {
+    uint64_t accepted = 0, rejected_nonfinite = 0, rejected_out_of_order = 0, rejected_duplicate = 0;
+  };
+
+  explicit GpsInsHistory(const LocalFrame& frame) : frame_(frame) {}
+  // Policy: a sample with a non-finite field, or stamped at or before the
+  // last one (duplicate / out of order), is rejected and counted; the error names why.
+  Status Add(const GpsInsSample& s);
+
+  // Linear position / slerp attitude between the samples around t; nullopt
+  // outside the samples or across a gap longer than `max_gap_s`.
+  std::optional<Rigid3d> WorldFromBodyAt(double t, double max_gap_s = 0.5) const;
+  // Samples with t in [t0, t1].
+  std::vector<Entry> Between(double t0, double t1) const;
+  const std::vector<Entry>& entries() const { return entries_; }
+  const Counters& counters() const { return counters_; }
+
+ private:
+  LocalFrame frame_;
+  std::vector<Entry> entries_;
+  Counters counters_;
+};
+
+}  // namespace touchdown::stamping

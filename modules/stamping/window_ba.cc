@@ -1,0 +1,372 @@
+#include "modules/stamping/window_ba.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <set>
+
+#include <ceres/ceres.h>
+#include <ceres/manifold.h>
+
+namespace touchdown::stamping {
+namespace {
+
+template <typename T>
+using Vec3 = Eigen::Matrix<T, 3, 1>;
+
+// Normalised-coordinate reprojection of landmark X in camera (q, p) = world_from_cam.
+struct Reprojection {
+  Eigen::Vector2d xy;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* q, const T* p, const T* X, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> qwc(q);
+    const Vec3<T> d(X[0] - p[0], X[1] - p[1], X[2] - p[2]);
+    const Vec3<T> c = qwc.conjugate() * d;
+    // Never fail an evaluation (Ceres gives up at a failing initial point): a
+    // point that crosses behind the camera gets a large, smooth residual.
+    const T z = c.z() > T(1e-3) ? c.z() : T(1e-3);
+    r[0] = (c.x() / z - T(xy.x())) * T(inv_sigma);
+    r[1] = (c.y() / z - T(xy.y())) * T(inv_sigma);
+    return true;
+  }
+};
+
+// GPS/INS body position: p + R_wc t_cb = measured.
+struct PositionPrior {
+  Eigen::Vector3d meas, t_cb;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* q, const T* p, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> qwc(q);
+    const Vec3<T> b = Vec3<T>(p[0], p[1], p[2]) + qwc * t_cb.cast<T>();
+    for (int i = 0; i < 3; ++i) r[i] = (b[i] - T(meas[i])) * T(inv_sigma);
+    return true;
+  }
+};
+
+// GPS/INS attitude: R_wc R_cb = measured world_from_body.
+struct AttitudePrior {
+  Eigen::Quaterniond meas_inv, q_cb;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* q, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> qwc(q);
+    Eigen::Quaternion<T> e = meas_inv.cast<T>() * qwc * q_cb.cast<T>();
+    const T s = e.w() < T(0) ? T(-2) : T(2);
+    r[0] = s * e.x() * T(inv_sigma);
+    r[1] = s * e.y() * T(inv_sigma);
+    r[2] = s * e.z() * T(inv_sigma);
+    return true;
+  }
+};
+
+// An anchor held at its final pose.
+struct PosePrior {
+  Eigen::Quaterniond q0_inv;
+  Eigen::Vector3d p0;
+  double inv_p, inv_r;
+  template <typename T>
+  bool operator()(const T* q, const T* p, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> qwc(q);
+    const Eigen::Quaternion<T> e = q0_inv.cast<T>() * qwc;
+    const T s = e.w() < T(0) ? T(-2) : T(2);
+    for (int i = 0; i < 3; ++i) r[i] = (p[i] - T(p0[i])) * T(inv_p);
+    r[3] = s * e.x() * T(inv_r);
+    r[4] = s * e.y() * T(inv_r);
+    r[5] = s * e.z() * T(inv_r);
+    return true;
+  }
+};
+
+// White acceleration / angular acceleration over three consecutive frames.
+struct SmoothMotion {
+  double dt1, dt2, inv_pos, inv_rot;
+  template <typename T>
+  bool operator()(const T* q1, const T* p1, const T* q2, const T* p2, const T* q3, const T* p3, T* r) const {
+    const double mid = 0.5 * (dt1 + dt2);
+    for (int i = 0; i < 3; ++i) {
+      const T a = ((p3[i] - p2[i]) / T(dt2) - (p2[i] - p1[i]) / T(dt1)) / T(mid);
+      r[i] = a * T(std::sqrt(mid) * inv_pos);
+    }
+    const Eigen::Map<const Eigen::Quaternion<T>> a(q1), b(q2), c(q3);
+    auto omega = [](const Eigen::Quaternion<T>& x, const Eigen::Quaternion<T>& y, double dt) {
+      Eigen::Quaternion<T> d = x.conjugate() * y;
+      const T s = d.w() < T(0) ? T(-2) : T(2);
+      return Vec3<T>(s * d.x() / T(dt), s * d.y() / T(dt), s * d.z() / T(dt));
+    };
+    const Vec3<T> w1 = omega(a, b, dt1), w2 = omega(b, c, dt2);
+    for (int i = 0; i < 3; ++i) r[3 + i] = (w2[i] - w1[i]) / T(mid) * T(std::sqrt(mid) * inv_rot);
+    return true;
+  }
+};
+
+}  // namespace
+
+Status WindowOptions::Validate() const {
+  if (window_frames < 3 || window_frames > 200) return Status::Error("window.window_frames must be in [3, 200]");
+  if (fixed_frames < 1 || fixed_frames > 20) return Status::Error("window.fixed_frames must be in [1, 20]");
+  for (double v : {pixel_sigma, huber_sigmas, gps_position_sigma_m, gps_attitude_sigma_rad, gps_window_s, accel_sigma,
+                   angular_accel_sigma}) {
+    if (!(v > 0 && std::isfinite(v))) return Status::Error("window: sigmas and windows must be > 0");
+  }
+  if (!(anchor_position_sigma_m > 0 && anchor_rotation_sigma_rad > 0)) return Status::Error("window anchor sigmas must be > 0");
+  if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)");
+  if (max_iterations < 1 || max_iterations > 100) return Status::Error("window.max_iterations must be in [1, 100]");
+  return Status::Ok();
+}
+
+WindowStamper::WindowStamper(const WindowOptions& options, const PinholeCamera& camera, const Rigid3d& cam_from_body,
+                             const LocalFrame& frame)
+    : o_(options), camera_(camera), cam_from_body_(cam_from_body), gps_(frame) {}
+
+Rigid3d WindowStamper::Pose(const FrameState& f) {
+  const Eigen::Quaterniond q(f.q[3], f.q[0], f.q[1], f.q[2]);
+  return Rigid3d(q.normalized().toRotationMatrix(), Eigen::Vector3d(f.p[0], f.p[1], f.p[2]));
+}
+
+std::optional<Rigid3d> WindowStamper::Latest() const {
+  if (frames_.empty() || !frames_.back().estimated) return std::nullopt;
+  return Pose(frames_.back());
+}
+
+std::vector<Eigen::Vector3d> WindowStamper::Landmarks() const {
+  std::vector<Eigen::Vector3d> out;
+  for (const auto& [id, l] : landmarks_)
+    if (l.initialised) out.emplace_back(l.X[0], l.X[1], l.X[2]);
+  return out;
+}
+
+// The frame's GPS/INS prior: a local linear fit of the body positions and the
+// mean attitude of the samples within gps_window_s, sigma / sqrt(n).
+void WindowStamper::GpsPrior(FrameState* f) const {
+  const auto s = gps_.Between(f->t - o_.gps_window_s, f->t + o_.gps_window_s);
+  f->has_gps = !s.empty();
+  if (s.empty()) return;
+  const double n = static_cast<double>(s.size());
+  // Position: least squares p(tau) = a + b (tau - t), evaluated at t.
+  double st = 0, stt = 0;
+  Eigen::Vector3d sp = Eigen::Vector3d::Zero(), stp = Eigen::Vector3d::Zero();
+  for (const auto& e : s) {
+    const double d = e.t - f->t;
+    st += d;
+    stt += d * d;
+    sp += e.world_from_body.t;
+    stp += d * e.world_from_body.t;
+  }
+  const double det = n * stt - st * st;
+  f->gps_p = det > 1e-12 ? Eigen::Vector3d((stt * sp - st * stp) / det) : Eigen::Vector3d(sp / n);
+  f->gps_p_sigma = o_.gps_position_sigma_m / std::sqrt(n);
+  // Attitude: sign-aligned quaternion mean.
+  const Eigen::Quaterniond q0(s[s.size() / 2].world_from_body.R);
+  Eigen::Vector4d acc = Eigen::Vector4d::Zero();
+  for (const auto& e : s) {
+    Eigen::Quaterniond q(e.world_from_body.R);
+    if (q.coeffs().dot(q0.coeffs()) < 0) q.coeffs() *= -1;
+    acc += q.coeffs();
+  }
+  f->gps_q = Eigen::Quaterniond(acc.normalized());
+  f->gps_q_sigma = o_.gps_attitude_sigma_rad / std::sqrt(n);
+}
+
+void WindowStamper::Triangulate() {
+  // First and last observation of every track in the window.
+  std::map<uint64_t, std::pair<const FrameState*, Eigen::Vector2d>> first, last;
+  for (const FrameState& f : frames_) {
+    if (!f.estimated) continue;
+    for (const auto& [id, xy] : f.obs) {
+      if (!first.count(id)) first[id] = {&f, xy};
+      last[id] = {&f, xy};
+    }
+  }
+  const double min_cos = std::cos(o_.min_parallax_deg * M_PI / 180);
+  for (const auto& [id, a] : first) {
+    Landmark& l = landmarks_[id];
+    if (l.initialised) continue;
+    const auto& b = last[id];
+    if (a.first == b.first) continue;
+    const Rigid3d pa = Pose(*a.first), pb = Pose(*b.first);
+    const Eigen::Vector3d da = pa.R * a.second.homogeneous(), db = pb.R * b.second.homogeneous();
+    if (da.normalized().dot(db.normalized()) > min_cos) continue;  // too little parallax yet
+    // Midpoint of the closest approach of the two rays.
+    const Eigen::Vector3d w = pa.t - pb.t;
+    const double A = da.dot(da), B = da.dot(db), C = db.dot(db), D = da.dot(w), E = db.dot(w);
+    const double den = A * C - B * B;
+    if (den < 1e-12) continue;
+    const double sa = (B * E - C * D) / den, sb = (A * E - B * D) / den;
+    if (sa <= 0 || sb <= 0) continue;
+    const Eigen::Vector3d X = 0.5 * (pa.t + sa * da + pb.t + sb * db);
+    l.X[0] = X.x();
+    l.X[1] = X.y();
+    l.X[2] = X.z();
+    l.initialised = true;
+  }
+}
+
+void WindowStamper::Solve() {
+  const auto t0 = std::chrono::steady_clock::now();
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  ceres::EigenQuaternionManifold quat;
+  ceres::HuberLoss huber(o_.huber_sigmas);
+  const double inv_px = camera_.fx() / o_.pixel_sigma;
+  const Eigen::Quaterniond q_cb(cam_from_body_.R);
+  // cam_from_body maps body to camera; world_from_body = world_from_cam * cam_from_body.
+  const Eigen::Vector3d t_cb = cam_from_body_.t;
+  std::vector<FrameState*> active;
+  for (FrameState& f : frames_)
+    if (f.estimated) active.push_back(&f);
+  if (active.size() < 2) return;
+  for (FrameState* f : active) {
+    problem.AddParameterBlock(f->q, 4, &quat);
+    problem.AddParameterBlock(f->p, 3);
+    if (f->fixed) {
+      const Eigen::Quaterniond q0(f->anchor_q[3], f->anchor_q[0], f->anchor_q[1], f->anchor_q[2]);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PosePrior, 6, 4, 3>(new PosePrior{
+                                   q0.conjugate(), Eigen::Vector3d(f->anchor_p[0], f->anchor_p[1], f->anchor_p[2]),
+                                   1 / o_.anchor_position_sigma_m, 1 / o_.anchor_rotation_sigma_rad}),
+                               nullptr, f->q, f->p);
+      continue;
+    }
+    if (f->has_gps) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(
+                                   new PositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}),
+                               &huber, f->q, f->p);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(
+                                   new AttitudePrior{f->gps_q.conjugate(), q_cb, 1 / f->gps_q_sigma}),
+                               nullptr, f->q);
+    }
+  }
+  // Landmarks observed at least twice among the active frames.
+  std::map<uint64_t, int> count;
+  for (FrameState* f : active)
+    for (const auto& [id, xy] : f->obs) ++count[id];
+  for (FrameState* f : active) {
+    for (const auto& [id, xy] : f->obs) {
+      auto it = landmarks_.find(id);
+      if (it == landmarks_.end() || !it->second.initialised || count[id] < 2) continue;
+      const Eigen::Vector3d X(it->second.X[0], it->second.X[1], it->second.X[2]);
+      if ((Pose(*f).Inverse() * X).z() < 1.0) continue;  // behind this camera at the current estimate
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{xy, inv_px}),
+                               &huber, f->q, f->p, it->second.X);
+    }
+  }
+  for (size_t i = 2; i < active.size(); ++i) {
+    FrameState *a = active[i - 2], *b = active[i - 1], *c = active[i];
+    const double dt1 = std::max(b->t - a->t, 1e-3), dt2 = std::max(c->t - b->t, 1e-3);
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<SmoothMotion, 6, 4, 3, 4, 3, 4, 3>(
+                                 new SmoothMotion{dt1, dt2, 1 / o_.accel_sigma, 1 / o_.angular_accel_sigma}),
+                             nullptr, a->q, a->p, b->q, b->p, c->q, c->p);
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = o_.sparse_schur && ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
+                              ? ceres::SPARSE_SCHUR
+                              : ceres::DENSE_SCHUR;
+  so.max_num_iterations = o_.max_iterations;
+  so.num_threads = 1;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  last_solve_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+StampResult WindowStamper::Result(const FrameState& f) const {
+  StampResult r;
+  r.frame_index = f.index;
+  r.t_s = f.t;
+  r.ok = f.estimated;
+  if (f.estimated) r.world_from_cam = Pose(f);
+  r.status = f.status.empty() ? "ok" : f.status;
+  if (f.estimated && f.has_gps) {
+    const Rigid3d wb = r.world_from_cam * cam_from_body_;
+    if ((wb.t - f.gps_p).norm() > 5 * std::sqrt(3.0) * f.gps_p_sigma + 3 * o_.gps_position_sigma_m) r.status = "GPS outlier";
+  }
+  return r;
+}
+
+std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& tf) {
+  FrameState f;
+  f.index = tf.frame_index;
+  f.t = tf.timestamp.seconds();
+  f.features = static_cast<int>(tf.features.size());
+  for (const auto& o : tf.features) f.obs.emplace_back(o.track_id, o.xy);
+  GpsPrior(&f);
+  // Initial pose: constant velocity from the last two estimates, else GPS/INS.
+  std::vector<const FrameState*> est;
+  for (const FrameState& g : frames_)
+    if (g.estimated) est.push_back(&g);
+  if (est.size() >= 2) {
+    const FrameState& a = *est[est.size() - 2];
+    const FrameState& b = *est.back();
+    const double k = (f.t - b.t) / std::max(b.t - a.t, 1e-3);
+    const Rigid3d pa = Pose(a), pb = Pose(b);
+    const Eigen::Vector3d p = pb.t + k * (pb.t - pa.t);
+    const Eigen::Quaterniond qa(pa.R), qb(pb.R);
+    const Eigen::Quaterniond dq = qa.conjugate() * qb;
+    const Eigen::AngleAxisd aa(dq);
+    const Eigen::Quaterniond q = qb * Eigen::Quaterniond(Eigen::AngleAxisd(aa.angle() * k, aa.axis()));
+    Eigen::Map<Eigen::Vector4d>(f.q) = q.normalized().coeffs();
+    Eigen::Map<Eigen::Vector3d>(f.p) = p;
+    f.estimated = true;
+  } else if (f.has_gps) {
+    const Rigid3d wb(f.gps_q.toRotationMatrix(), f.gps_p);
+    const Rigid3d wc = wb * cam_from_body_.Inverse();
+    Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(wc.R).coeffs();
+    Eigen::Map<Eigen::Vector3d>(f.p) = wc.t;
+    f.estimated = true;
+  } else {
+    f.status = "no GPS/INS yet";
+  }
+  if (!f.has_gps && f.estimated) f.status = "no GPS/INS (predicted)";
+  if (f.features < 10 && f.estimated && f.status.empty()) f.status = "few features";
+  frames_.push_back(std::move(f));
+  Triangulate();
+  Solve();
+  // Slide: the oldest free frames become fixed (final), the oldest fixed ones leave.
+  std::vector<StampResult> out;
+  int free_frames = 0;
+  for (const FrameState& g : frames_) free_frames += !g.fixed;
+  for (FrameState& g : frames_) {
+    if (free_frames <= o_.window_frames) break;
+    if (g.fixed) continue;
+    g.fixed = true;
+    std::copy(g.q, g.q + 4, g.anchor_q);
+    std::copy(g.p, g.p + 3, g.anchor_p);
+    --free_frames;
+    out.push_back(Result(g));
+  }
+  int fixed = 0;
+  for (const FrameState& g : frames_) fixed += g.fixed;
+  while (fixed > o_.fixed_frames && !frames_.empty() && frames_.front().fixed) {
+    frames_.pop_front();
+    --fixed;
+  }
+  // Unestimated frames at the front can never be fixed usefully: emit and drop them.
+  while (!frames_.empty() && !frames_.front().estimated && frames_.size() > 1) {
+    out.push_back(Result(frames_.front()));
+    frames_.pop_front();
+  }
+  // Landmarks no frame in the window sees any more.
+  std::set<uint64_t> seen;
+  for (const FrameState& g : frames_)
+    for (const auto& [id, xy] : g.obs) seen.insert(id);
+  for (auto it = landmarks_.begin(); it != landmarks_.end();) {
+    if (!seen.count(it->first)) it = landmarks_.erase(it);
+    else ++it;
+  }
+  return out;
+}
+
+std::vector<StampResult> WindowStamper::Flush() {
+  std::vector<StampResult> out;
+  for (FrameState& g : frames_)
+    if (!g.fixed) out.push_back(Result(g));
+  frames_.clear();
+  landmarks_.clear();
+  return out;
+}
+
+}  // namespace touchdown::stamping

@@ -1,0 +1,114 @@
+#pragma once
+// Fixed-lag sliding-window bundle adjustment (DESIGN §6, "beyond the seed"):
+// the online motion stamp meant to be good enough for RMFPP. Over the last
+// `window_frames` frames: feature reprojection (robust), GPS/INS position
+// and attitude priors (each frame's prior is the local fit of the samples
+// around it, with its covariance), and a smooth-motion prior (white
+// acceleration and angular acceleration). Ceres, Schur complement (sparse
+// with SuiteSparse by default), warm started. A frame leaving the window
+// gets its final stamp (a fixed delay of window_frames frames) and stays as
+// one of `fixed_frames` anchors: no longer free, but held by a prior at that
+// final pose (anchor sigmas) in place of its measurements — a cheap stand-in
+// for marginalisation that carries the past's information forward without
+// freezing its errors in; then it is dropped.
+
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "modules/common/camera.h"
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+#include "modules/stamping/gpsins_history.h"
+#include "modules/tracking/feature_tracker.h"
+
+namespace touchdown::stamping {
+
+struct WindowOptions {
+  int window_frames = 12;           // optimised frames
+  int fixed_frames = 3;             // anchors kept fixed behind them
+  double pixel_sigma = 0.5;         // feature noise [px]
+  double huber_sigmas = 3;          // robust loss on reprojection and GPS priors, in sigmas
+  double gps_position_sigma_m = 3.0;  // per sample, per axis
+  double gps_attitude_sigma_rad = 0.02;  // per sample, per axis (quaternion sigma 0.01 ~ 0.02 rad)
+  double gps_window_s = 0.2;        // samples within this of a frame time form its prior
+  double accel_sigma = 0.3;         // [m/s^2 per sqrt(s)] smooth-motion prior
+  double angular_accel_sigma = 0.02;  // [rad/s^2 per sqrt(s)]
+  double anchor_position_sigma_m = 0.3;   // prior on the anchors at their final pose
+  double anchor_rotation_sigma_rad = 0.003;
+  double min_parallax_deg = 1.0;    // to triangulate a new landmark
+  int max_iterations = 6;
+  bool sparse_schur = true;         // SPARSE_SCHUR (SuiteSparse) else DENSE_SCHUR
+  Status Validate() const;
+};
+
+struct StampResult {
+  uint64_t frame_index = 0;
+  double t_s = 0;
+  bool ok = false;
+  Rigid3d world_from_cam;
+  std::string status;  // "ok", or why not / what was unusual (no GPS/INS, few features, GPS outlier)
+};
+
+class WindowStamper {
+ public:
+  WindowStamper(const WindowOptions& options, const PinholeCamera& camera, const Rigid3d& cam_from_body, const LocalFrame& frame);
+
+  // GPS/INS in time order; bad samples are rejected and counted (see GpsInsHistory).
+  Status AddGpsIns(const GpsInsSample& s) { return gps_.Add(s); }
+  // A tracked frame (its GPS/INS around its time should have been added).
+  // Returns the stamps of frames that became final.
+  std::vector<StampResult> AddFrame(const tracking::TrackedFrame& f);
+  // Finalises every frame still in the window.
+  std::vector<StampResult> Flush();
+
+  // Newest frame's current estimate (lag 0), for the tracker's predictions.
+  std::optional<Rigid3d> Latest() const;
+  // Landmarks in the window (sparse 3-D feature points for the depth reference plane).
+  std::vector<Eigen::Vector3d> Landmarks() const;
+  const GpsInsHistory& gps() const { return gps_; }
+  double last_solve_ms() const { return last_solve_ms_; }
+
+ private:
+  struct FrameState {
+    uint64_t index = 0;
+    double t = 0;
+    double q[4] = {0, 0, 0, 1};  // world_from_cam rotation, Eigen order (x, y, z, w)
+    double p[3] = {0, 0, 0};     // camera centre
+    bool fixed = false, has_gps = false, estimated = false;
+    Eigen::Vector3d gps_p = Eigen::Vector3d::Zero();  // body position
+    double gps_p_sigma = 1;
+    Eigen::Quaterniond gps_q = Eigen::Quaterniond::Identity();  // world_from_body
+    double gps_q_sigma = 1;
+    double anchor_q[4] = {0, 0, 0, 1}, anchor_p[3] = {0, 0, 0};  // the final pose, once fixed
+    std::vector<std::pair<uint64_t, Eigen::Vector2d>> obs;  // track id, normalised xy
+    int features = 0;
+    std::string status;
+  };
+  struct Landmark {
+    double X[3] = {0, 0, 0};
+    bool initialised = false;
+  };
+
+  void GpsPrior(FrameState* f) const;
+  void Triangulate();
+  void Solve();
+  StampResult Result(const FrameState& f) const;
+  static Rigid3d Pose(const FrameState& f);
+
+  WindowOptions o_;
+  PinholeCamera camera_;
+  Rigid3d cam_from_body_;
+  GpsInsHistory gps_;
+  std::deque<FrameState> frames_;
+  std::map<uint64_t, Landmark> landmarks_;
+  double last_solve_ms_ = 0;
+};
+
+}  // namespace touchdown::stamping

@@ -1,0 +1,173 @@
+#include "modules/stamping/window_ba.h"
+
+#include <cmath>
+#include <filesystem>
+#include <random>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include "modules/capture/sequence.h"
+#include "sim/render_sequence.h"
+#include "sim/trajectory.h"
+
+namespace touchdown::stamping {
+namespace {
+
+const LocalFrame& Frame() {
+  static const LocalFrame f(Geodetic{0.33, 6.73, 0});
+  return f;
+}
+
+GpsInsSample SampleOf(double t, const Rigid3d& world_from_body) {
+  GpsInsSample s;
+  s.timestamp = Timestamp::FromSeconds(t);
+  s.position = Frame().ToGeodetic(world_from_body.t);
+  RollPitchYawFromNedFromBody(EnuFromNed().transpose() * world_from_body.R, &s.roll_rad, &s.pitch_rad, &s.yaw_rad);
+  return s;
+}
+
+// A synthetic flight over landmarks on the ground: nadir camera, 120 m up,
+// 8 m/s east, 2.5 frames/s, GPS/INS at 33.3 Hz.
+struct Synthetic {
+  PinholeCamera cam = PinholeCamera::FromHorizontalFov(640, 480, 60);
+  Rigid3d cam_from_body = sim::CamFromBodyTilted(0);
+  std::vector<Eigen::Vector3d> landmarks;
+  std::mt19937_64 rng{4};
+  Synthetic() {
+    std::uniform_real_distribution<double> u(-150, 250), h(-2, 2);
+    for (int i = 0; i < 4000; ++i) landmarks.emplace_back(u(rng), u(rng) - 50, h(rng));
+  }
+  Rigid3d WorldFromBody(double t) const {
+    const double yaw = M_PI / 2;  // heading east
+    return Rigid3d(EnuFromNed() * NedFromBody(0.01 * std::sin(0.5 * t), 0.01 * std::cos(0.3 * t), yaw),
+                   Eigen::Vector3d(8 * t, 0.5 * std::sin(0.2 * t), 120));
+  }
+  Rigid3d WorldFromCam(double t) const { return WorldFromBody(t) * cam_from_body.Inverse(); }
+  tracking::TrackedFrame Observe(uint64_t k, double t, double px_sigma) {
+    std::normal_distribution<double> n(0, px_sigma);
+    tracking::TrackedFrame f;
+    f.frame_index = k;
+    f.timestamp = Timestamp::FromSeconds(t);
+    const Rigid3d cw = WorldFromCam(t).Inverse();
+    for (size_t i = 0; i < landmarks.size(); ++i) {
+      const auto px = cam.Project(cw * landmarks[i]);
+      if (!px || !cam.InImage(*px, 5)) continue;
+      if (f.features.size() >= 300 && i % 3) continue;
+      tracking::Observation o;
+      o.track_id = i + 1;
+      o.px = *px + Eigen::Vector2d(n(rng), n(rng));
+      o.xy = cam.Unproject(o.px).head<2>();
+      f.features.push_back(o);
+    }
+    return f;
+  }
+};
+
+double PosErr(const Rigid3d& a, const Rigid3d& b) { return (a.t - b.t).norm(); }
+
+TEST(WindowStamper, NoisyGpsInsAndTracksGiveMetreLevelPosesAndAJumpIsRejectedAndFlagged) {
+  Synthetic s;
+  WindowOptions o;
+  WindowStamper w(o, s.cam, s.cam_from_body, Frame());
+  std::normal_distribution<double> n(0, 1);
+  const double dt_gps = 1 / 33.3, fps = 2.5;
+  double t_gps = 0;
+  std::vector<StampResult> results;
+  const int frames = 40, jump_frame = 25;
+  for (int k = 0; k < frames; ++k) {
+    const double t = k / fps;
+    for (; t_gps <= t + o.gps_window_s; t_gps += dt_gps) {  // GPS/INS arrives ahead of the frame it brackets
+      Rigid3d wb = s.WorldFromBody(t_gps);
+      wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      if (std::abs(t_gps - jump_frame / fps) < 0.25) wb.t.x() += 25;  // a GPS jump around one frame
+      const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
+      ASSERT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb)).ok());
+    }
+    for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
+  }
+  EXPECT_GT(w.Landmarks().size(), 100u);
+  for (auto& r : w.Flush()) results.push_back(r);
+  ASSERT_EQ(results.size(), static_cast<size_t>(frames));
+  double se = 0, rot = 0;
+  for (const auto& r : results) {
+    ASSERT_TRUE(r.ok) << r.frame_index << " " << r.status;
+    const Rigid3d truth = s.WorldFromCam(r.t_s);
+    se += std::pow(PosErr(r.world_from_cam, truth), 2);
+    rot += std::pow(RotationAngleDeg(r.world_from_cam.R, truth.R), 2);
+    if (r.frame_index == jump_frame) {
+      EXPECT_LT(PosErr(r.world_from_cam, truth), 1.5) << "the jump pulled the pose";
+      EXPECT_EQ(r.status, "GPS outlier");
+    }
+  }
+  const double pos_rmse = std::sqrt(se / frames), rot_rmse = std::sqrt(rot / frames);
+  std::cout << "window: pos rmse " << pos_rmse << " m, rot rmse " << rot_rmse << " deg (GPS/INS: 3 m, 1.1 deg per axis)\n";
+  EXPECT_LT(pos_rmse, 1.0);
+  EXPECT_LT(rot_rmse, 0.3);
+}
+
+TEST(WindowStamper, GpsGapIsBridgedByTracksAndNoPoseIsEverNaN) {
+  Synthetic s;
+  WindowOptions o;
+  WindowStamper w(o, s.cam, s.cam_from_body, Frame());
+  std::vector<StampResult> results;
+  double t_gps = 0;
+  for (int k = 0; k < 30; ++k) {
+    const double t = k / 2.5;
+    for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
+      if (t_gps > 4 && t_gps < 8) continue;  // a 4 s dropout
+      ASSERT_TRUE(w.AddGpsIns(SampleOf(t_gps, s.WorldFromBody(t_gps))).ok());
+    }
+    // A textureless frame in the middle of the gap.
+    tracking::TrackedFrame f = s.Observe(static_cast<uint64_t>(k), t, 0.3);
+    if (k == 15) f.features.clear();
+    for (auto& r : w.AddFrame(f)) results.push_back(r);
+  }
+  for (auto& r : w.Flush()) results.push_back(r);
+  ASSERT_EQ(results.size(), 30u);
+  for (const auto& r : results) {
+    ASSERT_TRUE(r.ok);
+    EXPECT_TRUE(r.world_from_cam.IsFinite());
+    EXPECT_LT(PosErr(r.world_from_cam, s.WorldFromCam(r.t_s)), 1.0) << r.frame_index << " " << r.status;
+  }
+  EXPECT_EQ(results[15].status, "no GPS/INS (predicted)");
+  // Bad GPS/INS input is refused by policy and counted.
+  GpsInsSample bad = SampleOf(100, s.WorldFromBody(100));
+  bad.roll_rad = std::nan("");
+  EXPECT_FALSE(w.AddGpsIns(bad).ok());
+  EXPECT_FALSE(w.AddGpsIns(SampleOf(1.0, s.WorldFromBody(1.0))).ok());  // out of order
+  EXPECT_EQ(w.gps().counters().rejected_nonfinite, 1u);
+  EXPECT_EQ(w.gps().counters().rejected_out_of_order, 1u);
+}
+
+TEST(WindowStamper, NoGpsInsAtAllMeansNoPoseRatherThanAGuess) {
+  Synthetic s;
+  WindowStamper w(WindowOptions{}, s.cam, s.cam_from_body, Frame());
+  std::vector<StampResult> results;
+  for (int k = 0; k < 5; ++k)
+    for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), k / 2.5, 0.3))) results.push_back(r);
+  for (auto& r : w.Flush()) results.push_back(r);
+  ASSERT_EQ(results.size(), 5u);
+  for (const auto& r : results) {
+    EXPECT_FALSE(r.ok);
+    EXPECT_EQ(r.status, "no GPS/INS yet");
+  }
+}
+
+TEST(GpsInsHistory, InterpolatesAndRefusesGaps) {
+  GpsInsHistory h(Frame());
+  Synthetic s;
+  for (double t = 0; t < 2; t += 0.1) ASSERT_TRUE(h.Add(SampleOf(t, s.WorldFromBody(t))).ok());
+  const auto p = h.WorldFromBodyAt(0.55);
+  ASSERT_TRUE(p.has_value());
+  EXPECT_LT((p->t - s.WorldFromBody(0.55).t).norm(), 0.01);
+  EXPECT_LT(RotationAngleDeg(p->R, s.WorldFromBody(0.55).R), 0.01);
+  EXPECT_FALSE(h.WorldFromBodyAt(5).has_value());
+  EXPECT_FALSE(h.WorldFromBodyAt(0.55, 0.05).has_value());  // gap longer than allowed
+  EXPECT_FALSE(h.Add(SampleOf(1.9, s.WorldFromBody(1.9))).ok());
+  EXPECT_EQ(h.counters().rejected_duplicate, 1u);
+}
+
+}  // namespace
+}  // namespace touchdown::stamping
