@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon/cli_args.h"
+#include "daemon/eval_motion.h"
 #include "daemon/eval_target.h"
 #include "daemon/report.h"
 #include "modules/detection/target_detector.h"
@@ -93,4 +94,25 @@ int EvalTargetCommand(int argc, char** argv) {
   return s.ok() ? 0 : Fail(s);
 }
 
+int EvalMotionCommand(int argc, char** argv) {
+  Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
+                            {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
+  EvalMotionOptions o;
+  o.sequence_dir = args.positional()[0];
+  if (args.Has("out")) o.out_dir = args.Str("out");
+  const std::string m = args.Has("method") ? args.Str("method") : "all";
+  o.methods = m == "all" ? MotionMethods() : std::vector<std::string>{m};
+  if (!args.Int("window-frames", &o.window.window_frames) || !args.Num("anchor-sigma-m", &o.window.anchor_position_sigma_m) ||
+      !args.Num("anchor-sigma-rad", &o.window.anchor_rotation_sigma_rad) || !args.Int("iterations", &o.window.max_iterations) ||
+      !args.Int("max-landmarks", &o.window.max_landmarks)) {
+    return UsageError(args.error());
+  }
+  if (args.Has("sparse")) o.window.sparse_schur = true;
+  const Status s = RunEvalMotion(o, ProgressBar("eval motion"));
+  return s.ok() ? 0 : Fail(s);
+}
+
 }  // namespace touchdown
+

@@ -179,11 +179,12 @@ int Export(int argc, char** argv) {
 }
 
 int Eval(int argc, char** argv) {
-  if (argc < 3) return UsageError("eval needs a kind: depth | landing | target");
+  if (argc < 3) return UsageError("eval needs a kind: depth | landing | target | motion");
   const std::string kind = argv[2];
   if (kind == "depth") return EvalDepth(argc, argv);
   if (kind == "landing") return EvalLanding(argc, argv);
   if (kind == "target") return EvalTargetCommand(argc, argv);
+  if (kind == "motion") return EvalMotionCommand(argc, argv);
   return UsageError("unknown eval kind '" + kind + "'");
 }
 

@@ -106,13 +106,14 @@ struct SmoothMotion {
 Status WindowOptions::Validate() const {
   if (window_frames < 3 || window_frames > 200) return Status::Error("window.window_frames must be in [3, 200]");
   if (fixed_frames < 1 || fixed_frames > 20) return Status::Error("window.fixed_frames must be in [1, 20]");
-  for (double v : {pixel_sigma, huber_sigmas, gps_position_sigma_m, gps_attitude_sigma_rad, gps_window_s, accel_sigma,
+  for (double v : {pixel_sigma, huber_sigmas, gps_outlier_m, gps_position_sigma_m, gps_attitude_sigma_rad, gps_window_s, accel_sigma,
                    angular_accel_sigma}) {
     if (!(v > 0 && std::isfinite(v))) return Status::Error("window: sigmas and windows must be > 0");
   }
   if (!(anchor_position_sigma_m > 0 && anchor_rotation_sigma_rad > 0)) return Status::Error("window anchor sigmas must be > 0");
   if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)");
   if (max_iterations < 1 || max_iterations > 100) return Status::Error("window.max_iterations must be in [1, 100]");
+  if (max_landmarks < 10) return Status::Error("window.max_landmarks must be >= 10");
   return Status::Ok();
 }
 
@@ -219,6 +220,32 @@ void WindowStamper::Solve() {
   for (FrameState& f : frames_)
     if (f.estimated) active.push_back(&f);
   if (active.size() < 2) return;
+  // GPS/INS outliers (jumps): a frame whose prior disagrees with the window's
+  // consensus offset between priors and estimates (median per axis) by more
+  // than 5 sigma + gps_outlier_m. Relative to the consensus, so a drifted
+  // estimate is pulled back by all priors rather than rejecting them all.
+  {
+    std::vector<double> dx, dy, dz;
+    for (FrameState* f : active) {
+      if (f->fixed || !f->has_gps) continue;
+      const Eigen::Vector3d d = f->gps_p - (Pose(*f) * cam_from_body_).t;
+      dx.push_back(d.x());
+      dy.push_back(d.y());
+      dz.push_back(d.z());
+    }
+    auto median = [](std::vector<double> v) {
+      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+      return v[v.size() / 2];
+    };
+    if (!dx.empty()) {
+      const Eigen::Vector3d c(median(dx), median(dy), median(dz));
+      for (FrameState* f : active) {
+        if (f->fixed || !f->has_gps) continue;
+        const Eigen::Vector3d d = f->gps_p - (Pose(*f) * cam_from_body_).t;
+        f->gps_outlier = (d - c).norm() > 5 * std::sqrt(3.0) * f->gps_p_sigma + o_.gps_outlier_m;
+      }
+    }
+  }
   for (FrameState* f : active) {
     problem.AddParameterBlock(f->q, 4, &quat);
     problem.AddParameterBlock(f->p, 3);
@@ -230,10 +257,10 @@ void WindowStamper::Solve() {
                                nullptr, f->q, f->p);
       continue;
     }
-    if (f->has_gps) {
+    if (f->has_gps && !f->gps_outlier) {
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(
                                    new PositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}),
-                               &huber, f->q, f->p);
+                               nullptr, f->q, f->p);
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(
                                    new AttitudePrior{f->gps_q.conjugate(), q_cb, 1 / f->gps_q_sigma}),
                                nullptr, f->q);
@@ -243,10 +270,21 @@ void WindowStamper::Solve() {
   std::map<uint64_t, int> count;
   for (FrameState* f : active)
     for (const auto& [id, xy] : f->obs) ++count[id];
+  // The best-observed landmarks, at most max_landmarks of them.
+  std::vector<std::pair<int, uint64_t>> ranked;
+  for (const auto& [id, c] : count) {
+    const auto it = landmarks_.find(id);
+    if (c >= 2 && it != landmarks_.end() && it->second.initialised) ranked.emplace_back(c, id);
+  }
+  const size_t keep = std::min(ranked.size(), static_cast<size_t>(o_.max_landmarks));
+  std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(),
+                    [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+  std::set<uint64_t> used;
+  for (size_t i = 0; i < keep; ++i) used.insert(ranked[i].second);
   for (FrameState* f : active) {
     for (const auto& [id, xy] : f->obs) {
+      if (!used.count(id)) continue;
       auto it = landmarks_.find(id);
-      if (it == landmarks_.end() || !it->second.initialised || count[id] < 2) continue;
       const Eigen::Vector3d X(it->second.X[0], it->second.X[1], it->second.X[2]);
       if ((Pose(*f).Inverse() * X).z() < 1.0) continue;  // behind this camera at the current estimate
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{xy, inv_px}),
@@ -261,7 +299,8 @@ void WindowStamper::Solve() {
                              nullptr, a->q, a->p, b->q, b->p, c->q, c->p);
   }
   ceres::Solver::Options so;
-  so.linear_solver_type = o_.sparse_schur && ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
+  so.linear_solver_type = (o_.sparse_schur || o_.window_frames > 30) &&
+                                  ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
                               ? ceres::SPARSE_SCHUR
                               : ceres::DENSE_SCHUR;
   so.max_num_iterations = o_.max_iterations;
@@ -280,10 +319,7 @@ StampResult WindowStamper::Result(const FrameState& f) const {
   r.ok = f.estimated;
   if (f.estimated) r.world_from_cam = Pose(f);
   r.status = f.status.empty() ? "ok" : f.status;
-  if (f.estimated && f.has_gps) {
-    const Rigid3d wb = r.world_from_cam * cam_from_body_;
-    if ((wb.t - f.gps_p).norm() > 5 * std::sqrt(3.0) * f.gps_p_sigma + 3 * o_.gps_position_sigma_m) r.status = "GPS outlier";
-  }
+  if (f.estimated && f.gps_outlier) r.status = "GPS outlier";
   return r;
 }
 

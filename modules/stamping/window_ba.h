@@ -34,17 +34,21 @@ struct WindowOptions {
   int window_frames = 12;           // optimised frames
   int fixed_frames = 3;             // anchors kept fixed behind them
   double pixel_sigma = 0.5;         // feature noise [px]
-  double huber_sigmas = 3;          // robust loss on reprojection and GPS priors, in sigmas
+  double huber_sigmas = 3;          // robust loss on reprojection, in sigmas
+  double gps_outlier_m = 8;         // a frame's GPS/INS prior this far from the window's consensus offset is an outlier
   double gps_position_sigma_m = 3.0;  // per sample, per axis
   double gps_attitude_sigma_rad = 0.02;  // per sample, per axis (quaternion sigma 0.01 ~ 0.02 rad)
   double gps_window_s = 0.2;        // samples within this of a frame time form its prior
   double accel_sigma = 0.3;         // [m/s^2 per sqrt(s)] smooth-motion prior
   double angular_accel_sigma = 0.02;  // [rad/s^2 per sqrt(s)]
-  double anchor_position_sigma_m = 0.3;   // prior on the anchors at their final pose
-  double anchor_rotation_sigma_rad = 0.003;
+  double anchor_position_sigma_m = 0.1;   // prior on the anchors at their final pose
+  double anchor_rotation_sigma_rad = 0.001;
   double min_parallax_deg = 1.0;    // to triangulate a new landmark
-  int max_iterations = 6;
-  bool sparse_schur = true;         // SPARSE_SCHUR (SuiteSparse) else DENSE_SCHUR
+  int max_landmarks = 100;          // per solve: those seen in the most window frames (bounded time)
+  int max_iterations = 15;
+  // SPARSE_SCHUR (SuiteSparse) when set or for windows over 30 frames; else
+  // DENSE_SCHUR, measured faster at these sizes (a 15-pose Schur complement).
+  bool sparse_schur = false;
   Status Validate() const;
 };
 
@@ -81,7 +85,7 @@ class WindowStamper {
     double t = 0;
     double q[4] = {0, 0, 0, 1};  // world_from_cam rotation, Eigen order (x, y, z, w)
     double p[3] = {0, 0, 0};     // camera centre
-    bool fixed = false, has_gps = false, estimated = false;
+    bool fixed = false, has_gps = false, estimated = false, gps_outlier = false;
     Eigen::Vector3d gps_p = Eigen::Vector3d::Zero();  // body position
     double gps_p_sigma = 1;
     Eigen::Quaterniond gps_q = Eigen::Quaterniond::Identity();  // world_from_body

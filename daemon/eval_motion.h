@@ -1,0 +1,29 @@
+#pragma once
+// `touchdown eval motion` (issue 5): motion stamps of a sequence by each
+// method, against the truth poses when the sequence has them.
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "modules/common/status.h"
+#include "modules/stamping/window_ba.h"
+#include "modules/tracking/feature_tracker.h"
+
+namespace touchdown {
+
+struct EvalMotionOptions {
+  std::string sequence_dir;
+  std::string out_dir = "eval-motion";
+  std::vector<std::string> methods = {"gpsins", "window"};
+  tracking::TrackerOptions tracker;
+  stamping::WindowOptions window;
+  Status Validate() const;
+};
+
+// Methods this build implements (the rest of issue 5's list is refused by name).
+const std::vector<std::string>& MotionMethods();
+
+Status RunEvalMotion(const EvalMotionOptions& options, const std::function<void(int, int)>& progress);
+
+}  // namespace touchdown
