@@ -39,7 +39,7 @@ option(TOUCHDOWN_FUZZ "Build the libFuzzer targets (clang; see make fuzz)" OFF)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d video)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d video features2d)
 find_package(GDAL REQUIRED)
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)

@@ -25,7 +25,7 @@ const char kUsage[] =
     "      RMFPP depth against OpenCV StereoSGBM (fixed and dynamic baseline); writes DIR/report.json.\n"
     "  eval landing SEQDIR [--out DIR] [--poses truth|FILE.tum] [--points depth|truth]\n"
     "      Depth (or noisy truth points) into the map; candidates against truth/safe_mask.tif.\n"
-    "  eval motion SEQDIR [--method gpsins|window|all] [--out DIR] [--window-frames N] [--iterations I]\n"
+    "  eval motion SEQDIR [--method gpsins|window|offline|all] [--out DIR] [--window-frames N] [--iterations I]\n"
     "         [--max-landmarks L] [--anchor-sigma-m S] [--anchor-sigma-rad S] [--sparse]\n"
     "      Motion stamps by each method against truth; writes DIR/poses_<method>.tum and DIR/report.json.\n"
     "  eval target [--synthetic N] [--seed S] [--out DIR] [--world-views V] [--tau T] [--no-peer] [--save-images]\n"

@@ -12,12 +12,13 @@
 #include "daemon/report.h"
 #include "modules/capture/sequence.h"
 #include "modules/stamping/gpsins_history.h"
+#include "modules/tracking/sift_tracks.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& MotionMethods() {
-  static const std::vector<std::string> m = {"gpsins", "window"};
+  static const std::vector<std::string> m = {"gpsins", "window", "offline"};
   return m;
 }
 
@@ -25,10 +26,10 @@ Status EvalMotionOptions::Validate() const {
   if (methods.empty()) return Status::Error("eval motion: no method");
   for (const auto& m : methods) {
     if (std::find(MotionMethods().begin(), MotionMethods().end(), m) == MotionMethods().end()) {
-      if (m == "iekf" || m == "analytic" || m == "offline") {
-        return Status::Error("--method " + m + " is not implemented yet (issue 5); available: gpsins, window");
+      if (m == "iekf" || m == "analytic") {
+        return Status::Error("--method " + m + " is not implemented yet (issue 5); available: gpsins, window, offline");
       }
-      return Status::Error("--method must be gpsins|window|all, got '" + m + "'");
+      return Status::Error("--method must be gpsins|window|offline|all, got '" + m + "'");
     }
   }
   TD_RETURN_IF_ERROR(tracker.Validate());
@@ -132,9 +133,13 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         if (progress) progress(++step, total);
       }
       run.total_ms = std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
-    } else {  // window
+    } else {  // window (online KLT tracks, sliding window) or offline (SIFT tracks, one full bundle adjustment)
+      const bool offline = method == "offline";
       tracking::FeatureTracker tracker(o.tracker, cam);
-      stamping::WindowStamper stamper(o.window, cam, cam_from_body, frame);
+      tracking::SiftTracker sift(tracking::SiftOptions{}, cam);
+      stamping::WindowOptions wopt = o.window;
+      wopt.batch = offline;
+      stamping::WindowStamper stamper(wopt, cam, cam_from_body, frame);
       size_t g = 0;
       auto take = [&](const std::vector<stamping::StampResult>& rs) {
         for (const auto& r : rs) {
@@ -149,7 +154,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         const auto t0 = SteadyClock::now();
         // GPS/INS up to just past the frame (the window prior looks gps_window_s ahead: a fixed delay).
         for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + o.window.gps_window_s; ++g) (void)stamper.AddGpsIns(gps[g]);
-        auto tf = tracker.Track(img->image, img->timestamp);
+        auto tf = offline ? sift.Track(img->image, img->timestamp) : tracker.Track(img->image, img->timestamp);
         if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
         tf->frame_index = k;
         take(stamper.AddFrame(*tf));
@@ -188,7 +193,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     j.Key(runs[r].name).BeginObject();
     j.Key("pos_rmse_m").Value(m.pos_rmse).Key("rot_rmse_deg").Value(m.rot_rmse).Key("alt_max_abs_err_m").Value(m.alt_max);
     j.Key("rpe_10s_trans_m").Value(m.rpe_t).Key("rpe_10s_rot_deg").Value(m.rpe_r);
-    j.Key("ms_per_frame").Value(runs[r].total_ms / static_cast<double>(n));
+    j.Key("ms_per_frame").Value(runs[r].total_ms / static_cast<double>(n)).Key("total_s").Value(runs[r].total_ms / 1000);
     j.Key("frames_stamped").Value(m.stamped).Key("frames_failed").Value(m.failed);
     int flagged = 0;
     for (const auto& s : runs[r].status) flagged += !s.empty() && s != "ok";

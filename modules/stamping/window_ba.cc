@@ -276,7 +276,7 @@ void WindowStamper::Solve() {
     const auto it = landmarks_.find(id);
     if (c >= 2 && it != landmarks_.end() && it->second.initialised) ranked.emplace_back(c, id);
   }
-  const size_t keep = std::min(ranked.size(), static_cast<size_t>(o_.max_landmarks));
+  const size_t keep = std::min(ranked.size(), o_.batch ? ranked.size() : static_cast<size_t>(o_.max_landmarks));
   std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(),
                     [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
   std::set<uint64_t> used;
@@ -299,11 +299,11 @@ void WindowStamper::Solve() {
                              nullptr, a->q, a->p, b->q, b->p, c->q, c->p);
   }
   ceres::Solver::Options so;
-  so.linear_solver_type = (o_.sparse_schur || o_.window_frames > 30) &&
+  so.linear_solver_type = (o_.sparse_schur || o_.batch || o_.window_frames > 30) &&
                                   ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
                               ? ceres::SPARSE_SCHUR
                               : ceres::DENSE_SCHUR;
-  so.max_num_iterations = o_.max_iterations;
+  so.max_num_iterations = o_.batch ? std::max(o_.max_iterations, 50) : o_.max_iterations;
   so.num_threads = 1;
   so.logging_type = ceres::SILENT;
   so.minimizer_progress_to_stdout = false;
@@ -334,7 +334,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   std::vector<const FrameState*> est;
   for (const FrameState& g : frames_)
     if (g.estimated) est.push_back(&g);
-  if (est.size() >= 2) {
+  if (est.size() >= 2 && !(o_.batch && f.has_gps)) {
     const FrameState& a = *est[est.size() - 2];
     const FrameState& b = *est.back();
     const double k = (f.t - b.t) / std::max(b.t - a.t, 1e-3);
@@ -359,6 +359,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   if (!f.has_gps && f.estimated) f.status = "no GPS/INS (predicted)";
   if (f.features < 10 && f.estimated && f.status.empty()) f.status = "few features";
   frames_.push_back(std::move(f));
+  if (o_.batch) return {};  // everything happens at Flush
   Triangulate();
   Solve();
   // Slide: the oldest free frames become fixed (final), the oldest fixed ones leave.
@@ -398,6 +399,12 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
 
 std::vector<StampResult> WindowStamper::Flush() {
   std::vector<StampResult> out;
+  if (o_.batch) {
+    Triangulate();
+    Solve();
+    Triangulate();  // tracks that gained parallax once the poses settled
+    Solve();
+  }
   for (FrameState& g : frames_)
     if (!g.fixed) out.push_back(Result(g));
   frames_.clear();

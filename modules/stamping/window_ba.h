@@ -49,6 +49,10 @@ struct WindowOptions {
   // SPARSE_SCHUR (SuiteSparse) when set or for windows over 30 frames; else
   // DENSE_SCHUR, measured faster at these sizes (a 15-pose Schur complement).
   bool sparse_schur = false;
+  // Offline: keep every frame, initialise each from its GPS/INS prior, and
+  // solve once at Flush() — full bundle adjustment over the whole sequence
+  // (sparse Schur), as the seed's offline SBA.
+  bool batch = false;
   Status Validate() const;
 };
 

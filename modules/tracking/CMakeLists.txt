@@ -1,2 +1,2 @@
-touchdown_library(td_tracking SOURCES feature_tracker.cc DEPS td_common opencv_imgproc opencv_video)
+touchdown_library(td_tracking SOURCES feature_tracker.cc sift_tracks.cc DEPS td_common opencv_imgproc opencv_video opencv_features2d opencv_calib3d)
 touchdown_test(td_tracking_test SOURCES feature_tracker_test.cc DEPS td_tracking td_sim td_capture)

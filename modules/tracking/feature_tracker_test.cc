@@ -1,5 +1,7 @@
 #include "modules/tracking/feature_tracker.h"
 
+#include "modules/tracking/sift_tracks.h"
+
 #include <algorithm>
 #include <iostream>
 #include <set>
@@ -138,6 +140,30 @@ TEST(FeatureTracker, PredictionsLetItFollowLargeMotionAndBadFramesAreErrors) {
   auto again = guided.Track(s.frames[1].image, {});
   ASSERT_TRUE(again.ok());
   EXPECT_GT(again->features.size(), 100u);
+}
+
+TEST(SiftTracker, MatchedTracksAgreeWithTruthProjections) {
+  const Seq s = Render(4, 4.0);
+  SiftTracker t(SiftOptions{}, s.cam);
+  std::unordered_map<uint64_t, Eigen::Vector2d> first;
+  std::vector<double> err;
+  for (int k = 0; k < 4; ++k) {
+    auto f = t.Track(s.frames[static_cast<size_t>(k)].image, Timestamp::FromSeconds(k));
+    ASSERT_TRUE(f.ok());
+    for (const auto& o : f->features) {
+      if (k == 0) first[o.track_id] = o.px;
+      const auto it = first.find(o.track_id);
+      if (k == 0 || it == first.end()) continue;
+      const auto truth = TruthProjection(s, it->second, k);
+      if (truth) err.push_back((o.px - *truth).norm());
+    }
+    if (k > 0) {
+      EXPECT_GT(f->tracked, 50) << k;
+    }
+  }
+  ASSERT_GT(err.size(), 50u);
+  std::nth_element(err.begin(), err.begin() + static_cast<std::ptrdiff_t>(err.size() / 2), err.end());
+  EXPECT_LT(err[err.size() / 2], 1.0);  // SIFT keypoints are less precise than KLT, and depth is sampled at the nearest pixel
 }
 
 }  // namespace
