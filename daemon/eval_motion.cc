@@ -154,7 +154,12 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         const auto t0 = SteadyClock::now();
         // GPS/INS up to just past the frame (the window prior looks gps_window_s ahead: a fixed delay).
         for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + o.window.gps_window_s; ++g) (void)stamper.AddGpsIns(gps[g]);
-        auto tf = offline ? sift.Track(img->image, img->timestamp) : tracker.Track(img->image, img->timestamp);
+        // The motion stamp predicts where each track's landmark appears: the KLT search starts there.
+        const std::optional<Rigid3d> pred = stamper.PredictPose(times[k]);
+        auto predict = [&](uint64_t id, const Eigen::Vector2d&) -> std::optional<Eigen::Vector2d> {
+          return pred ? stamper.PredictPixel(id, *pred) : std::nullopt;
+        };
+        auto tf = offline ? sift.Track(img->image, img->timestamp) : tracker.Track(img->image, img->timestamp, predict);
         if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
         tf->frame_index = k;
         take(stamper.AddFrame(*tf));

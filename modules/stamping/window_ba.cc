@@ -131,6 +131,29 @@ std::optional<Rigid3d> WindowStamper::Latest() const {
   return Pose(frames_.back());
 }
 
+std::optional<Rigid3d> WindowStamper::PredictPose(double t) const {
+  const FrameState *a = nullptr, *b = nullptr;
+  for (const FrameState& f : frames_) {
+    if (!f.estimated) continue;
+    a = b;
+    b = &f;
+  }
+  if (!a || !b) return std::nullopt;
+  const double k = (t - b->t) / std::max(b->t - a->t, 1e-3);
+  const Rigid3d pa = Pose(*a), pb = Pose(*b);
+  const Eigen::Quaterniond qa(pa.R), qb(pb.R);
+  const Eigen::AngleAxisd aa(qa.conjugate() * qb);
+  const Eigen::Quaterniond q = qb * Eigen::Quaterniond(Eigen::AngleAxisd(aa.angle() * k, aa.axis()));
+  return Rigid3d(q.normalized().toRotationMatrix(), pb.t + k * (pb.t - pa.t));
+}
+
+std::optional<Eigen::Vector2d> WindowStamper::PredictPixel(uint64_t track_id, const Rigid3d& pose) const {
+  const auto it = landmarks_.find(track_id);
+  if (it == landmarks_.end() || !it->second.initialised) return std::nullopt;
+  const Eigen::Vector3d X(it->second.X[0], it->second.X[1], it->second.X[2]);
+  return camera_.Project(pose.Inverse() * X);
+}
+
 std::vector<Eigen::Vector3d> WindowStamper::Landmarks() const {
   std::vector<Eigen::Vector3d> out;
   for (const auto& [id, l] : landmarks_)
@@ -335,17 +358,9 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   for (const FrameState& g : frames_)
     if (g.estimated) est.push_back(&g);
   if (est.size() >= 2 && !(o_.batch && f.has_gps)) {
-    const FrameState& a = *est[est.size() - 2];
-    const FrameState& b = *est.back();
-    const double k = (f.t - b.t) / std::max(b.t - a.t, 1e-3);
-    const Rigid3d pa = Pose(a), pb = Pose(b);
-    const Eigen::Vector3d p = pb.t + k * (pb.t - pa.t);
-    const Eigen::Quaterniond qa(pa.R), qb(pb.R);
-    const Eigen::Quaterniond dq = qa.conjugate() * qb;
-    const Eigen::AngleAxisd aa(dq);
-    const Eigen::Quaterniond q = qb * Eigen::Quaterniond(Eigen::AngleAxisd(aa.angle() * k, aa.axis()));
-    Eigen::Map<Eigen::Vector4d>(f.q) = q.normalized().coeffs();
-    Eigen::Map<Eigen::Vector3d>(f.p) = p;
+    const Rigid3d pred = *PredictPose(f.t);
+    Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(pred.R).coeffs();
+    Eigen::Map<Eigen::Vector3d>(f.p) = pred.t;
     f.estimated = true;
   } else if (f.has_gps) {
     const Rigid3d wb(f.gps_q.toRotationMatrix(), f.gps_p);

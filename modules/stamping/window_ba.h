@@ -76,8 +76,14 @@ class WindowStamper {
   // Finalises every frame still in the window.
   std::vector<StampResult> Flush();
 
-  // Newest frame's current estimate (lag 0), for the tracker's predictions.
+  // Newest frame's current estimate (lag 0).
   std::optional<Rigid3d> Latest() const;
+  // Camera pose extrapolated to time t (constant velocity from the last two estimates).
+  std::optional<Rigid3d> PredictPose(double t) const;
+  // Where a track's landmark should appear in a camera at `pose`: the
+  // tracker's predicted search start (seed ch. 4). nullopt when the track
+  // has no landmark yet or it is behind the camera.
+  std::optional<Eigen::Vector2d> PredictPixel(uint64_t track_id, const Rigid3d& pose) const;
   // Landmarks in the window (sparse 3-D feature points for the depth reference plane).
   std::vector<Eigen::Vector3d> Landmarks() const;
   const GpsInsHistory& gps() const { return gps_; }
