@@ -96,7 +96,8 @@ int EvalTargetCommand(int argc, char** argv) {
 
 int EvalMotionCommand(int argc, char** argv) {
   Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
-                            {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true}});
+                            {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true},
+                            {"analytic-refine", false}, {"rho", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
   EvalMotionOptions o;
@@ -110,6 +111,8 @@ int EvalMotionCommand(int argc, char** argv) {
     return UsageError(args.error());
   }
   if (args.Has("sparse")) o.window.sparse_schur = true;
+  if (args.Has("analytic-refine")) o.analytic.refine = true;
+  if (!args.Num("rho", &o.analytic.rho)) return UsageError(args.error());
   const Status s = RunEvalMotion(o, ProgressBar("eval motion"));
   return s.ok() ? 0 : Fail(s);
 }

@@ -18,7 +18,7 @@ namespace touchdown {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& MotionMethods() {
-  static const std::vector<std::string> m = {"gpsins", "window", "offline"};
+  static const std::vector<std::string> m = {"gpsins", "analytic", "window", "offline"};
   return m;
 }
 
@@ -26,13 +26,14 @@ Status EvalMotionOptions::Validate() const {
   if (methods.empty()) return Status::Error("eval motion: no method");
   for (const auto& m : methods) {
     if (std::find(MotionMethods().begin(), MotionMethods().end(), m) == MotionMethods().end()) {
-      if (m == "iekf" || m == "analytic") {
-        return Status::Error("--method " + m + " is not implemented yet (issue 5); available: gpsins, window, offline");
+      if (m == "iekf") {
+        return Status::Error("--method " + m + " is not implemented yet (issue 5); available: gpsins, analytic, window, offline");
       }
-      return Status::Error("--method must be gpsins|window|offline|all, got '" + m + "'");
+      return Status::Error("--method must be gpsins|analytic|window|offline|all, got '" + m + "'");
     }
   }
   TD_RETURN_IF_ERROR(tracker.Validate());
+  TD_RETURN_IF_ERROR(analytic.Validate());
   return window.Validate();
 }
 
@@ -133,6 +134,27 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         if (progress) progress(++step, total);
       }
       run.total_ms = std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+    } else if (method == "analytic") {  // seed ch. 5 on the online KLT tracks, a delay of M_f frames
+      tracking::FeatureTracker tracker(o.tracker, cam);
+      stamping::AnalyticStamper stamper(o.analytic, cam, cam_from_body, frame);
+      size_t g = 0;
+      const double dt = n > 1 ? (times[n - 1] - times[0]) / static_cast<double>(n - 1) : 0.4;
+      for (size_t k = 0; k < n; ++k) {
+        auto img = seq.ReadFrame(k);
+        if (!img.ok()) return img.status();
+        const auto t0 = SteadyClock::now();
+        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + o.analytic.future_frames * dt + 1e-6; ++g) {
+          (void)stamper.AddGpsIns(gps[g]);
+        }
+        auto tf = tracker.Track(img->image, img->timestamp);
+        if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
+        tf->frame_index = k;
+        const stamping::StampResult r = stamper.AddFrame(*tf);
+        if (r.ok) run.poses[k] = r.world_from_cam;
+        run.status[k] = r.status;
+        run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+        if (progress) progress(++step, total);
+      }
     } else {  // window (online KLT tracks, sliding window) or offline (SIFT tracks, one full bundle adjustment)
       const bool offline = method == "offline";
       tracking::FeatureTracker tracker(o.tracker, cam);
@@ -201,7 +223,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     j.Key("ms_per_frame").Value(runs[r].total_ms / static_cast<double>(n)).Key("total_s").Value(runs[r].total_ms / 1000);
     j.Key("frames_stamped").Value(m.stamped).Key("frames_failed").Value(m.failed);
     int flagged = 0;
-    for (const auto& s : runs[r].status) flagged += !s.empty() && s != "ok";
+    for (const auto& s : runs[r].status) flagged += !s.empty() && s != "ok" && s.rfind("GPS/INS only (first", 0) != 0;
     j.Key("frames_flagged").Value(flagged);
     j.EndObject();
     std::cerr << "eval motion: " << runs[r].name << ": pos rmse " << m.pos_rmse << " m, rot rmse " << m.rot_rmse

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "modules/common/status.h"
+#include "modules/stamping/analytic.h"
 #include "modules/stamping/window_ba.h"
 #include "modules/tracking/feature_tracker.h"
 
@@ -15,9 +16,10 @@ namespace touchdown {
 struct EvalMotionOptions {
   std::string sequence_dir;
   std::string out_dir = "eval-motion";
-  std::vector<std::string> methods = {"gpsins", "window"};
+  std::vector<std::string> methods = {"gpsins", "analytic", "window", "offline"};
   tracking::TrackerOptions tracker;
   stamping::WindowOptions window;
+  stamping::AnalyticOptions analytic;
   Status Validate() const;
 };
 
