@@ -50,6 +50,9 @@ TEST(EvalMotion, WindowAndOfflineBeatRawGpsInsOnARenderedFlight) {
     std::printf("eval motion (320x240, 40 frames): %s pos %.3f m rot %.3f deg; gpsins %.3f m %.3f deg\n", m,
                 r[m]["pos_rmse_m"].as<double>(), r[m]["rot_rmse_deg"].as<double>(), gps, gps_rot);
   }
+  EXPECT_EQ(r["analytic"]["frames_failed"].as<int>(), 0);
+  EXPECT_LT(r["analytic"]["alt_max_abs_err_m"].as<double>(), 10.0);
+  EXPECT_LT(r["analytic"]["pos_rmse_m"].as<double>(), gps);
   // Methods not built yet are refused by name.
   o.methods = {"iekf"};
   EXPECT_NE(RunEvalMotion(o, {}).message().find("not implemented yet"), std::string::npos);

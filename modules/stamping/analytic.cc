@@ -39,7 +39,7 @@ std::optional<Eigen::Matrix3d> RelativeRotation(const std::vector<cv::Point2d>& 
   const int ne = E.empty() || E.rows != 3 ? 0 : cv::countNonZero(inl_e);
   const int nh = H.empty() ? 0 : cv::countNonZero(inl_h);
   if (std::max(ne, nh) < 12) return std::nullopt;
-  if (nh >= 0.9 * ne && nh > 0) {
+  if (nh >= 0.7 * ne && nh > 0) {  // the epipolar test is 1-D and so more lenient: favour the planar model
     std::vector<cv::Mat> Rs, ts, ns;
     cv::decomposeHomographyMat(H, I, Rs, ts, ns);
     std::optional<Eigen::Matrix3d> best;

@@ -1,5 +1,7 @@
 #include "modules/stamping/window_ba.h"
 
+#include "modules/stamping/analytic.h"
+
 #include <cmath>
 #include <filesystem>
 #include <random>
@@ -167,6 +169,49 @@ TEST(GpsInsHistory, InterpolatesAndRefusesGaps) {
   EXPECT_FALSE(h.WorldFromBodyAt(0.55, 0.05).has_value());  // gap longer than allowed
   EXPECT_FALSE(h.Add(SampleOf(1.9, s.WorldFromBody(1.9))).ok());
   EXPECT_EQ(h.counters().rejected_duplicate, 1u);
+}
+
+TEST(AnalyticStamper, PolarFactorOrientationAndStackedLeastSquaresBeatRawGpsIns) {
+  Synthetic s;
+  AnalyticOptions o;
+  AnalyticStamper a(o, s.cam, s.cam_from_body, Frame());
+  std::normal_distribution<double> n(0, 1);
+  double t_gps = 0, se = 0, se_gps = 0, rot = 0, rot_gps = 0, alt = 0;
+  const int frames = 30;
+  GpsInsHistory raw(Frame());
+  for (int k = 0; k < frames; ++k) {
+    const double t = k / 2.5;
+    for (; t_gps <= t + o.future_frames / 2.5 + 1e-9; t_gps += 1 / 33.3) {
+      Rigid3d wb = s.WorldFromBody(t_gps);
+      wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
+      ASSERT_TRUE(a.AddGpsIns(SampleOf(t_gps, wb)).ok());
+      ASSERT_TRUE(raw.Add(SampleOf(t_gps, wb)).ok());
+    }
+    const StampResult r = a.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.3));
+    ASSERT_TRUE(r.ok) << k << " " << r.status;
+    const Rigid3d truth = s.WorldFromCam(t), g = *raw.WorldFromBodyAt(t) * s.cam_from_body.Inverse();
+    se += std::pow(PosErr(r.world_from_cam, truth), 2);
+    se_gps += std::pow(PosErr(g, truth), 2);
+    rot += std::pow(RotationAngleDeg(r.world_from_cam.R, truth.R), 2);
+    rot_gps += std::pow(RotationAngleDeg(g.R, truth.R), 2);
+    alt = std::max(alt, std::abs(r.world_from_cam.t.z() - truth.t.z()));
+  }
+  std::cout << "analytic: pos rmse " << std::sqrt(se / frames) << " m (GPS/INS " << std::sqrt(se_gps / frames) << "), rot rmse "
+            << std::sqrt(rot / frames) << " deg (GPS/INS " << std::sqrt(rot_gps / frames) << "), alt max " << alt << " m\n";
+  EXPECT_LT(se, 0.5 * se_gps);
+  // Orientation: the E/H rotations over 1.5-degree parallax are about as noisy as the
+  // GPS/INS here (they help on rendered terrain: 0.9 vs 1.7 degrees); the polar
+  // factor must not make it much worse.
+  EXPECT_LT(rot, 2.0 * rot_gps);
+  EXPECT_LT(alt, 10.0);  // the seed's analytic method drifted by up to 100 m
+  EXPECT_GT(a.Points().size(), 10u);  // sparse points for the reference plane
+  // Their heights (single-frame depths over small parallax: noisy) have a robust centre at the ground, z = 0 +- 2 m.
+  std::vector<double> z;
+  for (const auto& p : a.Points()) z.push_back(p.z());
+  std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
+  EXPECT_LT(std::abs(z[z.size() / 2]), 5.0);
 }
 
 }  // namespace
