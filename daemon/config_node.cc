@@ -4,6 +4,17 @@
 
 namespace touchdown {
 
+StatusOr<YAML::Node> LoadYamlMap(const std::string& path) {
+  YAML::Node doc;
+  try {
+    doc = YAML::LoadFile(path);
+  } catch (const YAML::Exception& ex) {
+    return Status::Error(path + ": " + ex.what());
+  }
+  if (!doc.IsMap()) return Status::Error(path + ": not a YAML map");
+  return doc;
+}
+
 ConfigNode::ConfigNode(YAML::Node node, std::string path, std::shared_ptr<std::vector<std::string>> errors)
     : node_(std::move(node)), path_(std::move(path)), errors_(std::move(errors)) {
   if (node_ && !node_.IsNull() && !node_.IsMap()) errors_->push_back(path_ + " must be a map");

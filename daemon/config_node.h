@@ -13,6 +13,9 @@
 
 namespace touchdown {
 
+// Parses `path` as YAML whose top level is a map; errors name the file.
+StatusOr<YAML::Node> LoadYamlMap(const std::string& path);
+
 class ConfigNode {
  public:
   ConfigNode(YAML::Node node, std::string path, std::shared_ptr<std::vector<std::string>> errors);

@@ -52,14 +52,9 @@ void ReadPlannerStageConfig(ConfigNode& root, PlannerStageOptions* o) {
 }
 
 StatusOr<PlannerStageOptions> LoadPlannerStageConfig(const std::string& path) {
-  YAML::Node doc;
-  try {
-    doc = YAML::LoadFile(path);
-  } catch (const YAML::Exception& ex) {
-    return Status::Error(path + ": " + ex.what());
-  }
-  if (!doc.IsMap()) return Status::Error(path + ": not a YAML map");
-  ConfigNode root = ConfigNode::Root(doc, path);
+  auto doc = LoadYamlMap(path);
+  if (!doc.ok()) return doc.status();
+  ConfigNode root = ConfigNode::Root(*doc, path);
   PlannerStageOptions o;
   ReadPlannerStageConfig(root, &o);
   TD_RETURN_IF_ERROR(root.status().WithContext(path));

@@ -8,13 +8,9 @@ namespace touchdown {
 namespace fs = std::filesystem;
 
 StatusOr<sim::RenderJob> LoadRenderJob(const std::string& path) {
-  YAML::Node doc;
-  try {
-    doc = YAML::LoadFile(path);
-  } catch (const YAML::Exception& ex) {
-    return Status::Error(path + ": " + ex.what());
-  }
-  if (!doc.IsMap()) return Status::Error(path + ": not a YAML map");
+  auto doc_or = LoadYamlMap(path);
+  if (!doc_or.ok()) return doc_or.status();
+  const YAML::Node doc = *doc_or;
   sim::RenderJob job;
   sim::WorldOptions& w = job.world;
   ConfigNode root = ConfigNode::Root(doc, path);
