@@ -97,7 +97,8 @@ int EvalTargetCommand(int argc, char** argv) {
 int EvalMotionCommand(int argc, char** argv) {
   Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
                             {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true},
-                            {"analytic-refine", false}, {"rho", true}});
+                            {"analytic-refine", false}, {"rho", true}, {"max-frames", true},
+                            {"accel-sigma", true}, {"angular-accel-sigma", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
   EvalMotionOptions o;
@@ -112,7 +113,10 @@ int EvalMotionCommand(int argc, char** argv) {
   }
   if (args.Has("sparse")) o.window.sparse_schur = true;
   if (args.Has("analytic-refine")) o.analytic.refine = true;
-  if (!args.Num("rho", &o.analytic.rho)) return UsageError(args.error());
+  if (!args.Num("rho", &o.analytic.rho) || !args.Int("max-frames", &o.max_frames) ||
+      !args.Num("accel-sigma", &o.window.accel_sigma) || !args.Num("angular-accel-sigma", &o.window.angular_accel_sigma)) {
+    return UsageError(args.error());
+  }
   const Status s = RunEvalMotion(o, ProgressBar("eval motion"));
   return s.ok() ? 0 : Fail(s);
 }

@@ -107,10 +107,10 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
   const LocalFrame frame(seq.origin());
   const PinholeCamera& cam = seq.camera().camera;
   const Rigid3d cam_from_body = seq.camera().cam_from_body;
-  const size_t n = seq.frames().size();
+  const size_t n = o.max_frames > 0 ? std::min(seq.frames().size(), static_cast<size_t>(o.max_frames)) : seq.frames().size();
   if (n == 0) return Status::Error(o.sequence_dir + ": no frames");
   std::vector<double> times;
-  for (const auto& f : seq.frames()) times.push_back(f.timestamp.seconds());
+  for (size_t k = 0; k < n; ++k) times.push_back(seq.frames()[k].timestamp.seconds());
   // GPS/INS in time order, by policy (bad samples skipped and counted).
   std::vector<GpsInsSample> gps = seq.gpsins();
   std::stable_sort(gps.begin(), gps.end(), [](const GpsInsSample& a, const GpsInsSample& b) { return a.timestamp < b.timestamp; });
@@ -199,7 +199,8 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     runs.push_back(std::move(run));
   }
 
-  const auto& truth = seq.truth_poses();
+  const std::vector<StampedPose> truth(seq.truth_poses().begin(),
+                                       seq.truth_poses().begin() + static_cast<std::ptrdiff_t>(seq.has_truth() ? n : 0));
   Json j;
   j.BeginObject();
   j.Key("frames").Value(static_cast<int>(n)).Key("has_truth").Value(!truth.empty());

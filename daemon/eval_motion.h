@@ -17,6 +17,7 @@ struct EvalMotionOptions {
   std::string sequence_dir;
   std::string out_dir = "eval-motion";
   std::vector<std::string> methods = {"gpsins", "analytic", "window", "offline"};
+  int max_frames = 0;  // evaluate only the first N frames (0 = all)
   tracking::TrackerOptions tracker;
   stamping::WindowOptions window;
   stamping::AnalyticOptions analytic;

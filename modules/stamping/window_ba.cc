@@ -249,7 +249,7 @@ void WindowStamper::Solve() {
   std::vector<std::pair<int, uint64_t>> ranked;
   for (const auto& [id, c] : count) {
     const auto it = landmarks_.find(id);
-    if (c >= 2 && it != landmarks_.end() && it->second.initialised) ranked.emplace_back(c, id);
+    if (c >= o_.min_observations && it != landmarks_.end() && it->second.initialised) ranked.emplace_back(c, id);
   }
   const size_t keep = std::min(ranked.size(), o_.batch ? ranked.size() : static_cast<size_t>(o_.max_landmarks));
   std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(),
@@ -310,7 +310,12 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   for (const FrameState& g : frames_)
     if (g.estimated) est.push_back(&g);
   if (est.size() >= 2 && !(o_.batch && f.has_gps)) {
-    const Rigid3d pred = *PredictPose(f.t);
+    Rigid3d pred = *PredictPose(f.t);
+    if (f.has_gps) {  // a prediction the GPS/INS contradicts (start-up, turns) yields to it
+      const Rigid3d gps = Rigid3d(f.gps_q.toRotationMatrix(), f.gps_p) * cam_from_body_.Inverse();
+      if ((pred.t - gps.t).norm() > 3 * std::sqrt(3.0) * f.gps_p_sigma + 2) pred.t = gps.t;
+      if (RotationAngleDeg(pred.R, gps.R) > 3) pred.R = gps.R;
+    }
     Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(pred.R).coeffs();
     Eigen::Map<Eigen::Vector3d>(f.p) = pred.t;
     f.estimated = true;

@@ -45,6 +45,7 @@ struct WindowOptions {
   double anchor_rotation_sigma_rad = 0.001;
   double min_parallax_deg = 1.0;    // to triangulate a new landmark
   int max_landmarks = 100;          // per solve: those seen in the most window frames (bounded time)
+  int min_observations = 3;         // window frames a landmark must be seen in to enter a solve
   int max_iterations = 15;
   // SPARSE_SCHUR (SuiteSparse) when set or for windows over 30 frames; else
   // DENSE_SCHUR, measured faster at these sizes (a 15-pose Schur complement).
