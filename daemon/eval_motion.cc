@@ -46,6 +46,7 @@ struct MethodRun {
   std::vector<std::optional<Rigid3d>> poses;  // per frame
   std::vector<std::string> status;
   double total_ms = 0;
+  int resets = 0;  // window: times it slid off the GPS/INS and was reset
 };
 
 struct Metrics {
@@ -190,6 +191,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
       }
       const auto t0 = SteadyClock::now();
       take(stamper.Flush());
+      run.resets = stamper.resets();
       run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
     }
     std::vector<StampedPose> tum;
@@ -225,7 +227,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     j.Key("frames_stamped").Value(m.stamped).Key("frames_failed").Value(m.failed);
     int flagged = 0;
     for (const auto& s : runs[r].status) flagged += !s.empty() && s != "ok" && s.rfind("GPS/INS only (first", 0) != 0;
-    j.Key("frames_flagged").Value(flagged);
+    j.Key("frames_flagged").Value(flagged).Key("resets").Value(runs[r].resets);
     j.EndObject();
     std::cerr << "eval motion: " << runs[r].name << ": pos rmse " << m.pos_rmse << " m, rot rmse " << m.rot_rmse
               << " deg, alt max " << m.alt_max << " m, rpe(10 s) " << m.rpe_t << " m / " << m.rpe_r << " deg, "

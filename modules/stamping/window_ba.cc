@@ -213,10 +213,28 @@ void WindowStamper::Solve() {
       return v[v.size() / 2];
     };
     if (!dx.empty()) {
-      const Eigen::Vector3d c(median(dx), median(dy), median(dz));
+      Eigen::Vector3d c(median(dx), median(dy), median(dz));
+      // The whole window has slid away from the GPS/INS (vision pulled it off in
+      // a hard turn or over bad tracks): reset the free frames to their priors
+      // and start the structure again rather than follow it.
+      double sigma = 0;
+      for (FrameState* f : active)
+        if (!f->fixed && f->has_gps) sigma = std::max(sigma, f->gps_p_sigma);
+      if (c.norm() > 3 * std::sqrt(3.0) * sigma + o_.gps_outlier_m) {
+        for (FrameState* f : active) {
+          if (f->fixed || !f->has_gps) continue;
+          const Rigid3d wc = Rigid3d(f->gps_q.toRotationMatrix(), f->gps_p) * cam_from_body_.Inverse();
+          Eigen::Map<Eigen::Vector4d>(f->q) = Eigen::Quaterniond(wc.R).coeffs();
+          Eigen::Map<Eigen::Vector3d>(f->p) = wc.t;
+          f->status = "reset (window diverged from GPS/INS)";
+        }
+        landmarks_.clear();
+        ++resets_;
+        c.setZero();
+      }
       for (FrameState* f : active) {
         if (f->fixed || !f->has_gps) continue;
-        const Eigen::Vector3d d = f->gps_p - (Pose(*f) * cam_from_body_).t;
+        const Eigen::Vector3d d = f->gps_p - (Pose(*f) * cam_from_body_).t;  // after any reset
         f->gps_outlier = (d - c).norm() > 5 * std::sqrt(3.0) * f->gps_p_sigma + o_.gps_outlier_m;
       }
     }

@@ -89,6 +89,8 @@ class WindowStamper {
   std::vector<Eigen::Vector3d> Landmarks() const;
   const GpsInsHistory& gps() const { return gps_; }
   double last_solve_ms() const { return last_solve_ms_; }
+  // Times the window slid away from the GPS/INS and was reset to it.
+  int resets() const { return resets_; }
 
  private:
   struct FrameState {
@@ -124,6 +126,7 @@ class WindowStamper {
   std::deque<FrameState> frames_;
   std::map<uint64_t, Landmark> landmarks_;
   double last_solve_ms_ = 0;
+  int resets_ = 0;
 };
 
 }  // namespace touchdown::stamping
