@@ -208,12 +208,30 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
       const auto v = sample(*mask, xy.x(), xy.y(), true);
       false_safe += !v || *v < 0.5;
     }
+    // A truth-safe site for recall: every truth-mask disc centred in the
+    // block is safe (the union of those 5 m discs is the candidate's own
+    // 15 m footprint, less its corners); `recall_centre` asks only for the
+    // disc at the block centre.
+    int safe_centre = 0, found_centre = 0;
+    auto whole_block_safe = [&](const map::BlockKey& k) {
+      const Eigen::Vector2d org = m.BlockOrigin(k);
+      const double step = std::abs(mask->info().geotransform[1]), bs = o.map.block_size_m;
+      for (double y = org.y() + step / 2; y < org.y() + bs; y += step)
+        for (double x = org.x() + step / 2; x < org.x() + bs; x += step) {
+          const auto v = sample(*mask, x, y, true);
+          if (!v || *v < 0.5) return false;
+        }
+      return true;
+    };
     for (const map::Block* b : m.Blocks()) {
       const map::SiteQuality* q = scorer.Quality(b->key);
       if (!q || !q->complete || q->unknown_fraction > o.landing.max_unknown_fraction) continue;
       const Eigen::Vector2d xy = m.BlockCentre(b->key);
       const auto v = sample(*mask, xy.x(), xy.y(), true);
       if (!v || *v < 0.5) continue;
+      ++safe_centre;
+      found_centre += q->candidate;
+      if (!whole_block_safe(b->key)) continue;
       ++safe_sites;
       safe_found += q->candidate;
       if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
@@ -227,6 +245,8 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
     j.Key("false_safe").Value(false_safe);
     j.Key("truth_safe_sites").Value(safe_sites);
     j.Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
+    j.Key("truth_safe_centres").Value(safe_centre);
+    j.Key("recall_centre").Value(safe_centre ? static_cast<double>(found_centre) / safe_centre : NAN);
     j.Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
     j.Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
     j.Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));

@@ -45,6 +45,7 @@ PlaneFit FitPlane(const LevelStats& s, const Eigen::Vector2d& c) {
   f.c = p.z();
   const double sse = std::max(0.0, s.wzz - p.dot(rhs));
   f.rms_m = std::sqrt(sse / W);
+  f.terrain_rms_m = std::sqrt(std::max(0.0, sse - std::max(0.0, s.known - 3)) / W);
   f.slope_deg = std::atan(std::hypot(f.a, f.b)) * 180 / M_PI;
   f.ok = std::isfinite(f.slope_deg) && std::isfinite(f.rms_m);
   return f;

@@ -93,6 +93,10 @@ struct PlaneFit {
   bool ok = false;
   double a = 0, b = 0, c = 0;  // c = height at `centre`
   double slope_deg = 90, rms_m = 0;
+  // rms_m with the cells' own measurement noise taken out: with weights
+  // w = 1/var, noise alone contributes (known - 3) to the weighted squared
+  // residual sum; what is left is the terrain's departure from the plane.
+  double terrain_rms_m = 0;
 };
 PlaneFit FitPlane(const LevelStats& s, const Eigen::Vector2d& centre);
 

@@ -48,7 +48,7 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* quadrant
   PlaneFit f = FitPlane(s, centre);
   if (f.ok) {
     q.site_slope_deg = q.slope_deg = f.slope_deg;
-    q.site_rms_m = q.rms_m = f.rms_m;
+    q.site_rms_m = q.rms_m = f.terrain_rms_m;
     q.elevation_m = f.c;
     for (int k = 0; k < n_quadrants; ++k) {
       const PlaneFit fq = FitPlane(quadrants[k], centre);
@@ -57,7 +57,7 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* quadrant
         break;
       }
       q.slope_deg = std::max(q.slope_deg, fq.slope_deg);
-      q.rms_m = std::max(q.rms_m, fq.rms_m);
+      q.rms_m = std::max(q.rms_m, fq.terrain_rms_m);
     }
   }
   if (s.known > 0) {

@@ -38,7 +38,7 @@ TEST(Landing, IntegralImageSitesEqualBruteForceForRadius0To3) {
       const PlaneFit f = FitPlane(s, map.BlockCentre(b->key));
       if (f.ok) {
         EXPECT_NEAR(q->site_slope_deg, f.slope_deg, 1e-6);
-        EXPECT_NEAR(q->site_rms_m, f.rms_m, 1e-6);
+        EXPECT_NEAR(q->site_rms_m, f.terrain_rms_m, 1e-6);
         EXPECT_GE(q->slope_deg, q->site_slope_deg);
       }
       ++checked;
@@ -110,6 +110,27 @@ TEST(Landing, CriteriaValidation) {
   c = {};
   c.w_rms = -1;
   EXPECT_FALSE(c.Validate().ok());
+}
+
+TEST(PlaneFit, TerrainRmsTakesOutTheMeasurementNoise) {
+  MapOptions o;
+  ElevationMap map(o);
+  // A flat plane measured with 8 cm noise: the weighted residual is the noise; the terrain's is ~0.
+  ASSERT_TRUE(map.Insert(SurfacePoints(0, 0, 5, 5, 0.25, 0.08, [](double, double) { return 1.0; }, 3), 0).ok());
+  const Block* b = map.Find(map.KeyOf(2.5, 2.5));
+  ASSERT_NE(b, nullptr);
+  const PlaneFit f = FitPlane(b->levels[0].stats, map.BlockCentre(b->key));
+  ASSERT_TRUE(f.ok);
+  EXPECT_GT(f.rms_m, 0.06);
+  EXPECT_LT(f.rms_m, 0.10);
+  EXPECT_LT(f.terrain_rms_m, 0.03);
+  // A real 0.1 m-amplitude undulation survives the correction.
+  ElevationMap wavy(o);
+  ASSERT_TRUE(wavy.Insert(SurfacePoints(0, 0, 5, 5, 0.25, 0.02, [](double x, double) { return 0.14 * std::sin(2 * x); }, 4), 0).ok());
+  const Block* c = wavy.Find(wavy.KeyOf(2.5, 2.5));
+  const PlaneFit g = FitPlane(c->levels[0].stats, wavy.BlockCentre(c->key));
+  EXPECT_NEAR(g.terrain_rms_m, g.rms_m, 0.01);
+  EXPECT_GT(g.terrain_rms_m, 0.05);
 }
 
 }  // namespace
