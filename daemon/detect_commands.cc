@@ -7,7 +7,6 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon/cli_args.h"
-#include "daemon/eval_motion.h"
 #include "daemon/eval_target.h"
 #include "daemon/report.h"
 #include "modules/detection/target_detector.h"
@@ -91,33 +90,6 @@ int EvalTargetCommand(int argc, char** argv) {
   o.peer = !args.Has("no-peer");
   o.save_images = args.Has("save-images");
   const Status s = RunEvalTarget(o, ProgressBar("eval target"));
-  return s.ok() ? 0 : Fail(s);
-}
-
-int EvalMotionCommand(int argc, char** argv) {
-  Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
-                            {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true},
-                            {"analytic-refine", false}, {"rho", true}, {"max-frames", true},
-                            {"accel-sigma", true}, {"angular-accel-sigma", true}});
-  if (!args.error().empty()) return UsageError(args.error());
-  if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
-  EvalMotionOptions o;
-  o.sequence_dir = args.positional()[0];
-  if (args.Has("out")) o.out_dir = args.Str("out");
-  const std::string m = args.Has("method") ? args.Str("method") : "all";
-  o.methods = m == "all" ? MotionMethods() : std::vector<std::string>{m};
-  if (!args.Int("window-frames", &o.window.window_frames) || !args.Num("anchor-sigma-m", &o.window.anchor_position_sigma_m) ||
-      !args.Num("anchor-sigma-rad", &o.window.anchor_rotation_sigma_rad) || !args.Int("iterations", &o.window.max_iterations) ||
-      !args.Int("max-landmarks", &o.window.max_landmarks)) {
-    return UsageError(args.error());
-  }
-  if (args.Has("sparse")) o.window.sparse_schur = true;
-  if (args.Has("analytic-refine")) o.analytic.refine = true;
-  if (!args.Num("rho", &o.analytic.rho) || !args.Int("max-frames", &o.max_frames) ||
-      !args.Num("accel-sigma", &o.window.accel_sigma) || !args.Num("angular-accel-sigma", &o.window.angular_accel_sigma)) {
-    return UsageError(args.error());
-  }
-  const Status s = RunEvalMotion(o, ProgressBar("eval motion"));
   return s.ok() ? 0 : Fail(s);
 }
 

@@ -1,10 +1,9 @@
 #pragma once
-// `touchdown detect`, `touchdown eval target` (issue 6) and `touchdown eval motion` (issue 5).
+// `touchdown detect` and `touchdown eval target` (issue 6).
 
 namespace touchdown {
 
 int DetectCommand(int argc, char** argv);
 int EvalTargetCommand(int argc, char** argv);
-int EvalMotionCommand(int argc, char** argv);
 
 }  // namespace touchdown

@@ -241,15 +241,14 @@ Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, i
   // The world's own target seen from above, located with the truth depth.
   std::vector<double> loc_err;
   int world_found = 0;
+  const detection::TargetDetector world_detector(o.detector);  // the configured tau
   for (int k = 0; k < o.world_views; ++k) {
     const double tx = wo.target.east_m + (2 * u01(rng) - 1) * 12, ty = wo.target.north_m + (2 * u01(rng) - 1) * 12;
     const double gz = world.HeightAt(wo.target.east_m, wo.target.north_m);
     const Rigid3d pose = LookingDown(tx, ty, gz + 30 + 50 * u01(rng), 2 * M_PI * u01(rng), 8 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
     sim::Renderer::Output r = renderer.Render(pose, 0, 1000 + static_cast<uint64_t>(k));
     detection::GroundStamp stamp{camera, pose, gz};
-    detection::DetectorOptions wopt = o.detector;
-    const detection::TargetDetector wdet(wopt);
-    auto d = wdet.Detect(r.image, &stamp);
+    auto d = world_detector.Detect(r.image, &stamp);
     if (!d.ok()) return d.status();
     if (!d->found) continue;
     ++world_found;

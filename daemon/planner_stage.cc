@@ -41,8 +41,7 @@ void PlannerStage::Log(const std::string& s) const {
 }
 
 link::GeoPoint PlannerStage::ToGeo(const Eigen::Vector3d& enu) const {
-  const Geodetic g = frame_->ToGeodetic(enu);
-  return {g.lat_deg * M_PI / 180, g.lon_deg * M_PI / 180, g.height_m};
+  return link::ToGeoPoint(frame_->ToGeodetic(enu));
 }
 
 void PlannerStage::Handle(const link::Message& m, double now) {
@@ -51,7 +50,7 @@ void PlannerStage::Handle(const link::Message& m, double now) {
       ++counters_.states_rejected;
       return;
     }
-    const Geodetic g{s->lat_rad * 180 / M_PI, s->lon_rad * 180 / M_PI, s->height_m};
+    const Geodetic g = link::ToGeodetic(link::GeoPoint{s->lat_rad, s->lon_rad, s->height_m});
     if (!frame_) {
       frame_ = std::make_unique<LocalFrame>(o_.origin ? *o_.origin : g);
       const Eigen::Vector3d enu = frame_->ToEnu(g);

@@ -18,6 +18,7 @@
 #include "daemon/calib_commands.h"
 #include "daemon/detect_commands.h"
 #include "daemon/link_commands.h"
+#include "daemon/motion_commands.h"
 #include "daemon/cli_args.h"
 #include "daemon/eval_depth.h"
 #include "daemon/eval_landing.h"

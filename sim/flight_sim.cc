@@ -243,12 +243,12 @@ link::StateMsg FlightComputerSim::MakeState(double t) {
   auto noise = [&](double s) { return s > 0 ? s * n01(rng_) : 0.0; };
   const Eigen::Vector3d p = model_->position() + Eigen::Vector3d(noise(o_.position_sigma_m), noise(o_.position_sigma_m),
                                                                  noise(o_.position_sigma_m));
-  const Geodetic g = frame_.ToGeodetic(p);
+  const link::GeoPoint g = link::ToGeoPoint(frame_.ToGeodetic(p));
   const Eigen::Vector3d v = model_->velocity();
   link::StateMsg s;
   s.gps_time = t;
-  s.lat_rad = g.lat_deg * M_PI / 180;
-  s.lon_rad = g.lon_deg * M_PI / 180;
+  s.lat_rad = g.lat_rad;
+  s.lon_rad = g.lon_rad;
   s.height_m = g.height_m;
   s.vel_n = static_cast<float>(v.y() + noise(o_.velocity_sigma_mps));
   s.vel_e = static_cast<float>(v.x() + noise(o_.velocity_sigma_mps));
@@ -272,9 +272,7 @@ void FlightComputerSim::Loop() {
     for (const link::Message& m : link.Poll(0.002)) {
       const auto* w = std::get_if<link::WaypointMsg>(&m);
       if (!w) continue;  // heartbeats and anything else from vision: nothing to do
-      auto enu = [&](const link::GeoPoint& g) {
-        return frame_.ToEnu(Geodetic{g.lat_rad * 180 / M_PI, g.lon_rad * 180 / M_PI, g.height_m});
-      };
+      auto enu = [&](const link::GeoPoint& g) { return frame_.ToEnu(link::ToGeodetic(g)); };
       FlightCommand c;
       c.mode = w->mode;
       c.past = enu(w->past);

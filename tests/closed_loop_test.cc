@@ -183,11 +183,11 @@ TEST_F(ClosedLoop, NanAndJumpingStateAreRejectedAndAConfirmedJumpIsAccepted) {
   ASSERT_TRUE(fc.port().Open().ok());
   const LocalFrame frame(fso.start);
   auto state_at = [&](const Eigen::Vector3d& enu) {
-    const Geodetic g = frame.ToGeodetic(enu);
+    const link::GeoPoint g = link::ToGeoPoint(frame.ToGeodetic(enu));
     link::StateMsg m;
     m.gps_time = clock.Now().seconds();
-    m.lat_rad = g.lat_deg * M_PI / 180;
-    m.lon_rad = g.lon_deg * M_PI / 180;
+    m.lat_rad = g.lat_rad;
+    m.lon_rad = g.lon_rad;
     m.height_m = g.height_m;
     m.status = 3;
     return m;

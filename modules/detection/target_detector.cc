@@ -454,7 +454,7 @@ StatusOr<Detection> TargetDetector::Detect(const cv::Mat& image, const GroundSta
   for (int level = 0; level < kMaxLevels; ++level) {
     const double scale = std::ldexp(1.0, level);
     const double lo = level == 0 ? sq_lo : std::max(sq_lo, kLevelSquareLo * scale);
-    const double hi = std::min(sq_hi, kLevelSquareHi * scale * (level == 0 ? 1.0 : 1.0));
+    const double hi = std::min(sq_hi, kLevelSquareHi * scale);
     const bool last = sq_hi <= kLevelSquareHi * scale;
     const double top = last ? sq_hi : hi;
     if (lo <= top) {

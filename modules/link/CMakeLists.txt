@@ -5,6 +5,7 @@ touchdown_test(td_link_test SOURCES protocol_test.cc serial_port_test.cc DEPS td
 if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND TOUCHDOWN_FUZZ)
   add_executable(td_link_decoder_fuzzer decoder_fuzzer.cc protocol.cc)
   target_include_directories(td_link_decoder_fuzzer PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(td_link_decoder_fuzzer PRIVATE Eigen3::Eigen)
   target_compile_options(td_link_decoder_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined -g -O1)
   target_link_options(td_link_decoder_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined)
   set_target_properties(td_link_decoder_fuzzer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)

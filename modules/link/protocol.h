@@ -5,11 +5,14 @@
 // with the CRC (poly 0x1021, init 0xFFFF, no reflection, no xor-out) over
 // id, length and payload. Payloads are packed little-endian.
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <variant>
 #include <vector>
+
+#include "modules/common/geodesy.h"
 
 namespace touchdown::link {
 
@@ -24,6 +27,9 @@ constexpr size_t kWaypointPayload = 100, kStatePayload = 70, kHeartbeatPayload =
 struct GeoPoint {
   double lat_rad = 0, lon_rad = 0, height_m = 0;  // WGS84
 };
+// The wire carries radians, the rest of the system degrees.
+inline GeoPoint ToGeoPoint(const Geodetic& g) { return {g.lat_deg * M_PI / 180, g.lon_deg * M_PI / 180, g.height_m}; }
+inline Geodetic ToGeodetic(const GeoPoint& g) { return {g.lat_rad * 180 / M_PI, g.lon_rad * 180 / M_PI, g.height_m}; }
 
 // 0x01, vision -> flight computer (the seed's MESSAGEBODY).
 struct WaypointMsg {

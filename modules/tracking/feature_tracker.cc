@@ -26,7 +26,6 @@ Status TrackerOptions::Validate() const {
 FeatureTracker::FeatureTracker(const TrackerOptions& options, const PinholeCamera& camera) : o_(options), camera_(camera) {}
 
 void FeatureTracker::Reset() {
-  prev_.release();
   prev_pyramid_.clear();
   prev_features_.clear();
 }
@@ -118,7 +117,6 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
   out.features = kept;
   prev_features_ = std::move(kept);
   prev_pyramid_ = std::move(pyramid);
-  prev_ = grey;
   return out;
 }
 

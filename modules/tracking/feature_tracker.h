@@ -66,7 +66,6 @@ class FeatureTracker {
 
   TrackerOptions o_;
   PinholeCamera camera_;
-  cv::Mat prev_;
   std::vector<cv::Mat> prev_pyramid_;
   std::vector<Observation> prev_features_;
   uint64_t next_id_ = 1, frames_ = 0;

@@ -1,0 +1,8 @@
+#pragma once
+// `touchdown eval motion` (issue 5).
+
+namespace touchdown {
+
+int EvalMotionCommand(int argc, char** argv);
+
+}  // namespace touchdown
