@@ -16,6 +16,7 @@
 #include "daemon/report.h"
 #include "sim/renderer.h"
 #include "sim/target_paste.h"
+#include "sim/trajectory.h"
 #include "sim/world.h"
 
 namespace touchdown {
@@ -77,15 +78,6 @@ Roc MakeRoc(const std::vector<Sample>& s, bool stamped, double tau_max) {
   return r;
 }
 
-Rigid3d LookingDown(double x, double y, double z, double yaw, double tilt, double tilt_axis) {
-  Eigen::Matrix3d nadir;
-  nadir << 1, 0, 0, 0, -1, 0, 0, 0, -1;
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
-                            Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(tilt_axis), std::sin(tilt_axis), 0)).toRotationMatrix() *
-                            nadir;
-  return Rigid3d(R, Eigen::Vector3d(x, y, z));
-}
-
 }  // namespace
 
 Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, int)>& progress) {
@@ -139,7 +131,7 @@ Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, i
     } while (std::hypot(x - wo.target.east_m, y - wo.target.north_m) < 150);
     const double ground = world.HeightAt(x, y);
     const double agl = 40 + 110 * u01(rng);
-    const Rigid3d pose = LookingDown(x, y, ground + agl, 2 * M_PI * u01(rng), 10 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
+    const Rigid3d pose = sim::LookingDown({x, y, ground + agl}, 2 * M_PI * u01(rng), 10 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
     sim::Renderer::Output r = renderer.Render(pose, 0, 0);
     cv::Mat img = r.image;
     Sample s;
@@ -245,7 +237,7 @@ Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, i
   for (int k = 0; k < o.world_views; ++k) {
     const double tx = wo.target.east_m + (2 * u01(rng) - 1) * 12, ty = wo.target.north_m + (2 * u01(rng) - 1) * 12;
     const double gz = world.HeightAt(wo.target.east_m, wo.target.north_m);
-    const Rigid3d pose = LookingDown(tx, ty, gz + 30 + 50 * u01(rng), 2 * M_PI * u01(rng), 8 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
+    const Rigid3d pose = sim::LookingDown({tx, ty, gz + 30 + 50 * u01(rng)}, 2 * M_PI * u01(rng), 8 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
     sim::Renderer::Output r = renderer.Render(pose, 0, 1000 + static_cast<uint64_t>(k));
     detection::GroundStamp stamp{camera, pose, gz};
     auto d = world_detector.Detect(r.image, &stamp);

@@ -5,6 +5,8 @@
 
 #include <Eigen/Geometry>
 
+#include "sim/trajectory.h"
+
 namespace touchdown::sim {
 
 Status TargetViewOptions::Validate() const {
@@ -24,12 +26,7 @@ std::optional<TargetView> RandomTargetView(const PinholeCamera& camera, const Ta
     const double yaw = 2 * M_PI * u01(rng);
     const double tilt = o.max_tilt_deg * M_PI / 180 * std::sqrt(u01(rng));
     const double axis = 2 * M_PI * u01(rng);
-    // Nadir camera: x right = world x, y down = world -y, z forward = world -z.
-    Eigen::Matrix3d nadir;
-    nadir << 1, 0, 0, 0, -1, 0, 0, 0, -1;
-    const Eigen::Matrix3d R = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
-                              Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(axis), std::sin(axis), 0)).toRotationMatrix() *
-                              nadir;  // world_from_cam rotation
+    const Eigen::Matrix3d R = LookingDown(Eigen::Vector3d::Zero(), yaw, tilt, axis).R;  // world_from_cam rotation
     const Eigen::Vector2d c(o.margin_px + u01(rng) * (camera.width() - 2 * o.margin_px),
                             o.margin_px + u01(rng) * (camera.height() - 2 * o.margin_px));
     const Eigen::Vector3d ray = K.inverse() * c.homogeneous();  // z = 1

@@ -86,6 +86,15 @@ std::string PatternName(FlightOptions::Pattern p) {
   return "line";
 }
 
+Rigid3d LookingDown(const Eigen::Vector3d& position, double yaw_rad, double tilt_rad, double tilt_axis_rad) {
+  Eigen::Matrix3d nadir;
+  nadir << 1, 0, 0, 0, -1, 0, 0, 0, -1;
+  const Eigen::Vector3d axis(std::cos(tilt_axis_rad), std::sin(tilt_axis_rad), 0);
+  return Rigid3d(Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+                     Eigen::AngleAxisd(tilt_rad, axis).toRotationMatrix() * nadir,
+                 position);
+}
+
 Rigid3d CamFromBodyTilted(double tilt_deg) {
   const double a = tilt_deg * kDeg;
   Eigen::Matrix3d R;

@@ -39,6 +39,11 @@ std::string PatternName(FlightOptions::Pattern p);
 // (body forward-right-down; image top points forward).
 Rigid3d CamFromBodyTilted(double tilt_deg);
 
+// world_from_cam of a camera at `position` looking straight down (image x
+// east, y south at yaw 0), turned by `yaw_rad` about up, then tilted by
+// `tilt_rad` about the horizontal axis at `tilt_axis_rad` from east.
+Rigid3d LookingDown(const Eigen::Vector3d& position, double yaw_rad, double tilt_rad = 0, double tilt_axis_rad = 0);
+
 struct BodyState {
   Eigen::Vector3d position;           // [m] world (ENU)
   Eigen::Vector3d velocity;           // [m/s] world (ENU)
