@@ -18,7 +18,7 @@ namespace touchdown {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& MotionMethods() {
-  static const std::vector<std::string> m = {"gpsins", "analytic", "window", "offline"};
+  static const std::vector<std::string> m = {"gpsins", "iekf", "analytic", "window", "offline"};
   return m;
 }
 
@@ -26,14 +26,12 @@ Status EvalMotionOptions::Validate() const {
   if (methods.empty()) return Status::Error("eval motion: no method");
   for (const auto& m : methods) {
     if (std::find(MotionMethods().begin(), MotionMethods().end(), m) == MotionMethods().end()) {
-      if (m == "iekf") {
-        return Status::Error("--method " + m + " is not implemented yet (issue 5); available: gpsins, analytic, window, offline");
-      }
-      return Status::Error("--method must be gpsins|analytic|window|offline|all, got '" + m + "'");
+      return Status::Error("--method must be gpsins|iekf|analytic|window|offline|all, got '" + m + "'");
     }
   }
   TD_RETURN_IF_ERROR(tracker.Validate());
   TD_RETURN_IF_ERROR(analytic.Validate());
+  TD_RETURN_IF_ERROR(iekf.Validate());
   return window.Validate();
 }
 
@@ -46,7 +44,7 @@ struct MethodRun {
   std::vector<std::optional<Rigid3d>> poses;  // per frame
   std::vector<std::string> status;
   double total_ms = 0;
-  int resets = 0;  // window: times it slid off the GPS/INS and was reset
+  int resets = 0;  // window: times it slid off the GPS/INS and was reset; iekf: re-initialisations after divergence
 };
 
 struct Metrics {
@@ -135,6 +133,27 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         if (progress) progress(++step, total);
       }
       run.total_ms = std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+    } else if (method == "iekf") {  // seed ch. 4: online, zero delay; the GPS/INS up to each frame, then the frame
+      tracking::FeatureTracker tracker(o.tracker, cam);
+      stamping::IekfStamper stamper(o.iekf, cam, cam_from_body, frame);
+      size_t g = 0;
+      for (size_t k = 0; k < n; ++k) {
+        auto img = seq.ReadFrame(k);
+        if (!img.ok()) return img.status();
+        const auto t0 = SteadyClock::now();
+        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k]; ++g) (void)stamper.AddGpsIns(gps[g]);
+        (void)stamper.EvolveTo(times[k]);  // feature evolution: predicted positions for the tracker
+        auto predict = [&](uint64_t id, const Eigen::Vector2d&) { return stamper.PredictPixel(id); };
+        auto tf = tracker.Track(img->image, img->timestamp, predict);
+        if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
+        tf->frame_index = k;
+        const stamping::StampResult r = stamper.AddFrame(*tf);
+        if (r.ok) run.poses[k] = r.world_from_cam;
+        run.status[k] = r.status;
+        run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+        if (progress) progress(++step, total);
+      }
+      run.resets = static_cast<int>(stamper.counters().reinitialised);
     } else if (method == "analytic") {  // seed ch. 5 on the online KLT tracks, a delay of M_f frames
       tracking::FeatureTracker tracker(o.tracker, cam);
       stamping::AnalyticStamper stamper(o.analytic, cam, cam_from_body, frame);

@@ -9,7 +9,10 @@ int EvalMotionCommand(int argc, char** argv) {
   Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
                             {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true},
                             {"analytic-refine", false}, {"rho", true}, {"max-frames", true},
-                            {"accel-sigma", true}, {"angular-accel-sigma", true}});
+                            {"accel-sigma", true}, {"angular-accel-sigma", true},
+                            {"iekf-features", true}, {"iekf-iterations", true}, {"iekf-accel-sigma", true},
+                            {"iekf-angular-accel-sigma", true}, {"iekf-mount-sigma-rad", true}, {"iekf-seed-promotion", false},
+                            {"iekf-reference-walk-m", true}, {"iekf-reference-walk-rad", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
   EvalMotionOptions o;
@@ -28,6 +31,16 @@ int EvalMotionCommand(int argc, char** argv) {
       !args.Num("accel-sigma", &o.window.accel_sigma) || !args.Num("angular-accel-sigma", &o.window.angular_accel_sigma)) {
     return UsageError(args.error());
   }
+  if (!args.Int("iekf-features", &o.iekf.max_features) || !args.Int("iekf-iterations", &o.iekf.iterations) ||
+      !args.Num("iekf-accel-sigma", &o.iekf.accel_sigma) || !args.Num("iekf-angular-accel-sigma", &o.iekf.angular_accel_sigma) ||
+      !args.Num("iekf-mount-sigma-rad", &o.iekf.mount_rotation_sigma_rad)) {
+    return UsageError(args.error());
+  }
+  if (!args.Num("iekf-reference-walk-m", &o.iekf.reference_walk_sigma_m) ||
+      !args.Num("iekf-reference-walk-rad", &o.iekf.reference_walk_sigma_rad)) {
+    return UsageError(args.error());
+  }
+  if (args.Has("iekf-seed-promotion")) o.iekf.promote_with_pose_uncertainty = false;
   const Status s = RunEvalMotion(o, ProgressBar("eval motion"));
   return s.ok() ? 0 : Fail(s);
 }

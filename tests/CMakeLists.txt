@@ -54,6 +54,6 @@ set_tests_properties(cli.detect_unreadable PROPERTIES PASS_REGULAR_EXPRESSION "/
 add_test(NAME cli.detect_bad_range COMMAND touchdown detect x.png --square-px 6-40)
 set_tests_properties(cli.detect_bad_range PROPERTIES PASS_REGULAR_EXPRESSION "--square-px must be MIN:MAX")
 add_test(NAME cli.eval_motion_bad_method COMMAND touchdown eval motion /tmp --method kalman)
-set_tests_properties(cli.eval_motion_bad_method PROPERTIES PASS_REGULAR_EXPRESSION "--method must be gpsins\\|analytic\\|window\\|offline\\|all, got 'kalman'")
+set_tests_properties(cli.eval_motion_bad_method PROPERTIES PASS_REGULAR_EXPRESSION "--method must be gpsins\\|iekf\\|analytic\\|window\\|offline\\|all, got 'kalman'")
 add_test(NAME cli.eval_motion_missing_sequence COMMAND touchdown eval motion /nonexistent/seq)
 set_tests_properties(cli.eval_motion_missing_sequence PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/seq")

@@ -17,7 +17,7 @@ namespace touchdown {
 namespace {
 namespace fs = std::filesystem;
 
-TEST(EvalMotion, WindowAndOfflineBeatRawGpsInsOnARenderedFlight) {
+TEST(EvalMotion, IekfWindowAndOfflineBeatRawGpsInsOnARenderedFlight) {
   const fs::path root = fs::temp_directory_path() / ("td_evalm_" + std::to_string(::getpid()));
   sim::RenderJob job;
   job.world.size_east_m = job.world.size_north_m = 500;
@@ -37,12 +37,12 @@ TEST(EvalMotion, WindowAndOfflineBeatRawGpsInsOnARenderedFlight) {
   o.tracker.max_features = 200;
   const Status s = RunEvalMotion(o, {});
   ASSERT_TRUE(s.ok()) << s.message();
-  for (const char* f : {"report.json", "poses_gpsins.tum", "poses_window.tum", "poses_offline.tum", "trajectory.png", "altitude.png"}) {
+  for (const char* f : {"report.json", "poses_gpsins.tum", "poses_iekf.tum", "poses_window.tum", "poses_offline.tum", "trajectory.png", "altitude.png"}) {
     EXPECT_TRUE(fs::exists(root / "out" / f)) << f;
   }
   const YAML::Node r = YAML::LoadFile((root / "out/report.json").string())["methods"];
   const double gps = r["gpsins"]["pos_rmse_m"].as<double>(), gps_rot = r["gpsins"]["rot_rmse_deg"].as<double>();
-  for (const char* m : {"window", "offline"}) {
+  for (const char* m : {"iekf", "window", "offline"}) {
     EXPECT_EQ(r[m]["frames_stamped"].as<int>(), 40) << m;
     EXPECT_EQ(r[m]["frames_failed"].as<int>(), 0) << m;
     EXPECT_LT(r[m]["pos_rmse_m"].as<double>(), 0.5 * gps) << m;
@@ -53,9 +53,9 @@ TEST(EvalMotion, WindowAndOfflineBeatRawGpsInsOnARenderedFlight) {
   EXPECT_EQ(r["analytic"]["frames_failed"].as<int>(), 0);
   EXPECT_LT(r["analytic"]["alt_max_abs_err_m"].as<double>(), 10.0);
   EXPECT_LT(r["analytic"]["pos_rmse_m"].as<double>(), gps);
-  // Methods not built yet are refused by name.
-  o.methods = {"iekf"};
-  EXPECT_NE(RunEvalMotion(o, {}).message().find("not implemented yet"), std::string::npos);
+  // A method that does not exist is refused by name.
+  o.methods = {"kalman"};
+  EXPECT_NE(RunEvalMotion(o, {}).message().find("got 'kalman'"), std::string::npos);
   fs::remove_all(root);
 }
 

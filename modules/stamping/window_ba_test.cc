@@ -10,63 +10,12 @@
 #include <gtest/gtest.h>
 
 #include "modules/capture/sequence.h"
+#include "modules/stamping/stamping_test_support.h"
 #include "sim/render_sequence.h"
 #include "sim/trajectory.h"
 
 namespace touchdown::stamping {
 namespace {
-
-const LocalFrame& Frame() {
-  static const LocalFrame f(Geodetic{0.33, 6.73, 0});
-  return f;
-}
-
-GpsInsSample SampleOf(double t, const Rigid3d& world_from_body) {
-  GpsInsSample s;
-  s.timestamp = Timestamp::FromSeconds(t);
-  s.position = Frame().ToGeodetic(world_from_body.t);
-  RollPitchYawFromNedFromBody(EnuFromNed().transpose() * world_from_body.R, &s.roll_rad, &s.pitch_rad, &s.yaw_rad);
-  return s;
-}
-
-// A synthetic flight over landmarks on the ground: nadir camera, 120 m up,
-// 8 m/s east, 2.5 frames/s, GPS/INS at 33.3 Hz.
-struct Synthetic {
-  PinholeCamera cam = PinholeCamera::FromHorizontalFov(640, 480, 60);
-  Rigid3d cam_from_body = sim::CamFromBodyTilted(0);
-  std::vector<Eigen::Vector3d> landmarks;
-  std::mt19937_64 rng{4};
-  Synthetic() {
-    std::uniform_real_distribution<double> u(-150, 250), h(-2, 2);
-    for (int i = 0; i < 4000; ++i) landmarks.emplace_back(u(rng), u(rng) - 50, h(rng));
-  }
-  Rigid3d WorldFromBody(double t) const {
-    const double yaw = M_PI / 2;  // heading east
-    return Rigid3d(EnuFromNed() * NedFromBody(0.01 * std::sin(0.5 * t), 0.01 * std::cos(0.3 * t), yaw),
-                   Eigen::Vector3d(8 * t, 0.5 * std::sin(0.2 * t), 120));
-  }
-  Rigid3d WorldFromCam(double t) const { return WorldFromBody(t) * cam_from_body.Inverse(); }
-  tracking::TrackedFrame Observe(uint64_t k, double t, double px_sigma) {
-    std::normal_distribution<double> n(0, px_sigma);
-    tracking::TrackedFrame f;
-    f.frame_index = k;
-    f.timestamp = Timestamp::FromSeconds(t);
-    const Rigid3d cw = WorldFromCam(t).Inverse();
-    for (size_t i = 0; i < landmarks.size(); ++i) {
-      const auto px = cam.Project(cw * landmarks[i]);
-      if (!px || !cam.InImage(*px, 5)) continue;
-      if (f.features.size() >= 300 && i % 3) continue;
-      tracking::Observation o;
-      o.track_id = i + 1;
-      o.px = *px + Eigen::Vector2d(n(rng), n(rng));
-      o.xy = cam.Unproject(o.px).head<2>();
-      f.features.push_back(o);
-    }
-    return f;
-  }
-};
-
-double PosErr(const Rigid3d& a, const Rigid3d& b) { return (a.t - b.t).norm(); }
 
 TEST(WindowStamper, NoisyGpsInsAndTracksGiveMetreLevelPosesAndAJumpIsRejectedAndFlagged) {
   Synthetic s;
