@@ -334,7 +334,23 @@ void IekfStamper::Initialise(const tracking::TrackedFrame& f) {
   P_.block<3, 3>(b + kTwr, b + kTwr).diagonal().setConstant(o_.gps_position_sigma_m * o_.gps_position_sigma_m);
   P_.block<3, 3>(b + kOrel, b + kOrel).diagonal().setConstant(o_.mount_rotation_sigma_rad * o_.mount_rotation_sigma_rad);
   P_.block<3, 3>(b + kTrel, b + kTrel).diagonal().setConstant(o_.mount_translation_sigma_m * o_.mount_translation_sigma_m);
-  P_(b + kF, b + kF) = o_.estimate_focal ? 0.1 * x_.f : 0.0;  // "a portion such as 0.1 of f(0)"
+  // "a portion such as 0.1 of f(0)": read as a sigma of 10 % (a variance of 0.1 f px^2 is 7 px at 554 px).
+  P_(b + kF, b + kF) = o_.estimate_focal ? std::pow(0.1 * x_.f, 2) : 0.0;
+  if (o_.estimate_focal) {
+    // y0 = y / f: the first measurements fix y0 only together with f.
+    const double vf = P_(b + kF, b + kF);
+    for (int k = 0; k < static_cast<int>(x_.features.size()); ++k) {
+      const Eigen::Vector2d dy0_df = -x_.features[static_cast<size_t>(k)].y0 / x_.f;
+      P_.block<2, 2>(3 * k, 3 * k) += dy0_df * dy0_df.transpose() * vf;
+      for (int j = 0; j < k; ++j) {
+        const Eigen::Vector2d dj = -x_.features[static_cast<size_t>(j)].y0 / x_.f;
+        P_.block<2, 2>(3 * k, 3 * j) = dy0_df * dj.transpose() * vf;
+        P_.block<2, 2>(3 * j, 3 * k) = dj * dy0_df.transpose() * vf;
+      }
+      P_.block<2, 1>(3 * k, b + kF) = dy0_df * vf;
+      P_.block<1, 2>(b + kF, 3 * k) = dy0_df.transpose() * vf;
+    }
+  }
   t_ = f.timestamp.seconds();
   initialised_ = true;
   innovations_since_recenter_ = 0;

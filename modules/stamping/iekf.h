@@ -116,6 +116,7 @@ class IekfStamper {
   int main_features() const { return static_cast<int>(x_.features.size()); }
   int subfilters() const { return static_cast<int>(subs_.size()); }
   double time() const { return t_; }
+  double focal_px() const { return x_.f; }  // the filter's focal length (fx) estimate
   // Recentering (eqs. 4.38-4.45); AddFrame does it when no feature of the
   // reference image is left. Public so its invariance can be checked.
   void Recenter();

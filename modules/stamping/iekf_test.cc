@@ -25,7 +25,9 @@ Rigid3d Noisy(Rigid3d wb, double pos_sigma, double rot_sigma, std::mt19937_64& r
 // GPS/INS measurements interleaved, every input corrupted by noise.
 struct Screw {
   PinholeCamera cam = PinholeCamera::FromHorizontalFov(640, 480, 60);
+  PinholeCamera lens = cam;  // the camera that takes the images (cam is the calibration)
   Rigid3d cam_from_body = sim::CamFromBodyTilted(0);
+  double wobble_rad = 0.02;  // tilt amplitude
   std::vector<Eigen::Vector3d> points;
   std::mt19937_64 rng{11};
   Screw() {
@@ -38,7 +40,7 @@ struct Screw {
   // Radius 15 m around the origin, 100 m up rising 4 m, turning 180 degrees in 20 s (2.4 m/s).
   Rigid3d WorldFromCam(double t) const {
     const double th = 0.5 * M_PI * t / 10;
-    return sim::LookingDown(Eigen::Vector3d(15 * std::cos(th), 15 * std::sin(th), 100 + 0.2 * t), th, 0.02 * std::sin(0.7 * t));
+    return sim::LookingDown(Eigen::Vector3d(15 * std::cos(th), 15 * std::sin(th), 100 + 0.2 * t), th, wobble_rad * std::sin(0.7 * t));
   }
   Rigid3d WorldFromBody(double t) const { return WorldFromCam(t) * cam_from_body; }
   tracking::TrackedFrame Observe(uint64_t k, double t, double px_sigma, std::vector<Eigen::Vector2d>* clean = nullptr) {
@@ -49,7 +51,7 @@ struct Screw {
     const Rigid3d cw = WorldFromCam(t).Inverse();
     if (clean) clean->clear();
     for (size_t i = 0; i < points.size(); ++i) {
-      const auto px = cam.Project(cw * points[i]);
+      const auto px = lens.Project(cw * points[i]);
       if (!px || !cam.InImage(*px)) continue;
       tracking::Observation o;
       o.track_id = i + 1;
@@ -249,6 +251,33 @@ TEST(Iekf, RecenteringLeavesTheWorldPoseAndPointsWhereTheyWere) {
             << RotationAngleDeg(r.world_from_cam.R, r2.world_from_cam.R) << " deg (pose error " << (r2.world_from_cam.t - s.WorldFromCam(t).t).norm() << " m)\n";
   EXPECT_LT((r.world_from_cam.t - r2.world_from_cam.t).norm(), 0.02);
   EXPECT_LT(RotationAngleDeg(r.world_from_cam.R, r2.world_from_cam.R), 0.01);
+}
+
+TEST(Iekf, FocalLengthRandomWalkRecoversAMiscalibratedFocalLength) {
+  Screw s;
+  Eigen::Matrix3d K = s.cam.K();
+  K(0, 0) *= 1.03;
+  K(1, 1) *= 1.03;
+  s.lens = PinholeCamera(640, 480, K);  // the lens is 3 % longer than calibrated
+  s.wobble_rad = 0.1;  // tilting against a precise INS attitude is what makes f observable
+  IekfOptions o;
+  o.max_features = 85;
+  o.initial_depth_m = 100;
+  o.angular_accel_sigma = 0.05;
+  o.estimate_focal = true;
+  o.gps_position_sigma_m = 0.3;
+  o.gps_attitude_sigma_rad = 0.001;
+  IekfStamper f(o, s.cam, s.cam_from_body, Frame());
+  size_t g = 0;
+  std::vector<GpsInsSample> gps;
+  for (int i = 0; i / 33.3 <= 100 / 2.5; ++i) gps.push_back(SampleOf(i / 33.3, Noisy(s.WorldFromBody(i / 33.3), 0.3, 0.001, s.rng)));
+  for (int k = 0; k < 100; ++k) {
+    const double t = k / 2.5;
+    for (; g < gps.size() && gps[g].timestamp.seconds() <= t + 1e-9; ++g) ASSERT_TRUE(f.AddGpsIns(gps[g]).ok());
+    ASSERT_TRUE(f.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.3)).ok);
+  }
+  std::cout << "focal: calibrated " << s.cam.fx() << " px, true " << K(0, 0) << " px, estimated " << f.focal_px() << " px\n";
+  EXPECT_NEAR(f.focal_px(), K(0, 0), 0.01 * K(0, 0));  // within 1 % of the truth, from 3 % off
 }
 
 TEST(Iekf, BadInputIsRefusedAndNamed) {
