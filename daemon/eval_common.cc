@@ -29,17 +29,20 @@ StatusOr<std::vector<Rigid3d>> LoadPoses(const SequenceReader& seq, const std::s
   return poses;
 }
 
-StatusOr<cv::Mat> LoadUndistortedFrame(const SequenceReader& seq, size_t k) {
-  auto f = seq.ReadFrame(k);
-  if (!f.ok()) return f.status();
-  const PinholeCamera& cam = seq.camera().camera;
-  if (cam.distortion().IsZero()) return f->image;
+cv::Mat UndistortImage(const cv::Mat& image, const PinholeCamera& cam) {
+  if (cam.distortion().IsZero()) return image;
   cv::Mat Kc(3, 3, CV_64F), und;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) Kc.at<double>(r, c) = cam.K()(r, c);
   const Distortion& d = cam.distortion();
-  cv::undistort(f->image, und, Kc, cv::Mat(std::vector<double>{d.k1, d.k2, d.p1, d.p2, d.k3}));
+  cv::undistort(image, und, Kc, cv::Mat(std::vector<double>{d.k1, d.k2, d.p1, d.p2, d.k3}));
   return und;
+}
+
+StatusOr<cv::Mat> LoadUndistortedFrame(const SequenceReader& seq, size_t k) {
+  auto f = seq.ReadFrame(k);
+  if (!f.ok()) return f.status();
+  return UndistortImage(f->image, seq.camera().camera);
 }
 
 }  // namespace touchdown

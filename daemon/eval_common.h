@@ -14,6 +14,9 @@ namespace touchdown {
 
 // "truth" (truth/poses.tum) or a TUM file matched to frames by time stamp within 1 ms.
 StatusOr<std::vector<Rigid3d>> LoadPoses(const SequenceReader& seq, const std::string& spec);
+// The image as a distortion-free camera with the same K sees it (a copy-free
+// pass-through when the camera has no distortion).
+cv::Mat UndistortImage(const cv::Mat& image, const PinholeCamera& camera);
 // Frame k, undistorted with the sequence's camera when it has distortion.
 StatusOr<cv::Mat> LoadUndistortedFrame(const SequenceReader& seq, size_t k);
 

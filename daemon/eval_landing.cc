@@ -27,8 +27,6 @@ Status EvalLandingOptions::Validate() const {
   return Status::Ok();
 }
 
-namespace {
-
 void WriteCandidates(const std::string& path, const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame) {
   Json j;
   j.BeginArray();
@@ -50,7 +48,96 @@ void WriteCandidates(const std::string& path, const map::ElevationMap& m, const 
   std::ofstream(path) << j.str() << "\n";
 }
 
-}  // namespace
+Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
+                                const map::MapOptions& mo, const map::LandingCriteria& lc, Json* j) {
+  auto dem = sim::GeoRaster::Open(seq.TruthPath("dem.tif"));
+  auto mask = sim::GeoRaster::Open(seq.TruthPath("safe_mask.tif"));
+  if (!dem.ok()) return dem.status();
+  if (!mask.ok()) return mask.status();
+  TD_RETURN_IF_ERROR(dem->LoadAll());
+  TD_RETURN_IF_ERROR(mask->LoadAll());
+  auto sample = [](const sim::GeoRaster& r, double x, double y, bool nearest) -> std::optional<double> {
+    const double* gt = r.info().geotransform;
+    const double col = (x - gt[0]) / gt[1] - 0.5, row = (y - gt[3]) / gt[5] - 0.5;
+    if (nearest) {
+      const int c = static_cast<int>(std::lround(col)), rr = static_cast<int>(std::lround(row));
+      if (!r.IsLoaded(c, rr)) return std::nullopt;
+      return r.Pixel(c, rr);
+    }
+    return r.SampleBilinear(col, row);
+  };
+  std::vector<double> abs_err;
+  double sq = 0;
+  for (const map::Block* b : m.Blocks()) {
+    const map::Level& L = b->levels[b->chosen_level];
+    const double cs = mo.cell_size_m[b->chosen_level];
+    const Eigen::Vector2d org = m.BlockOrigin(b->key);
+    const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+    for (int i = 0; i < L.n * L.n; ++i) {
+      if (L.w[i] < w_min) continue;
+      const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;
+      const auto h = sample(*dem, x, y, false);
+      if (!h) continue;
+      const double e = L.z[i] + seq.origin().height_m - *h;
+      abs_err.push_back(std::abs(e));
+      sq += e * e;
+    }
+  }
+  // Candidates whose site is unsafe in truth; truth-safe sites (complete,
+  // mapped) that became candidates.
+  int false_safe = 0, safe_sites = 0, safe_found = 0;
+  int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0;
+  for (const auto& c : scorer.Candidates()) {
+    const Eigen::Vector2d xy = m.BlockCentre(c.key);
+    const auto v = sample(*mask, xy.x(), xy.y(), true);
+    false_safe += !v || *v < 0.5;
+  }
+  // A truth-safe site for recall: every truth-mask disc centred in the
+  // block is safe (the union of those 5 m discs is the candidate's own
+  // 15 m footprint, less its corners); `recall_centre` asks only for the
+  // disc at the block centre.
+  int safe_centre = 0, found_centre = 0;
+  auto whole_block_safe = [&](const map::BlockKey& k) {
+    const Eigen::Vector2d org = m.BlockOrigin(k);
+    const double step = std::abs(mask->info().geotransform[1]), bs = mo.block_size_m;
+    for (double y = org.y() + step / 2; y < org.y() + bs; y += step)
+      for (double x = org.x() + step / 2; x < org.x() + bs; x += step) {
+        const auto v = sample(*mask, x, y, true);
+        if (!v || *v < 0.5) return false;
+      }
+    return true;
+  };
+  for (const map::Block* b : m.Blocks()) {
+    const map::SiteQuality* q = scorer.Quality(b->key);
+    if (!q || !q->complete || q->unknown_fraction > lc.max_unknown_fraction) continue;
+    const Eigen::Vector2d xy = m.BlockCentre(b->key);
+    const auto v = sample(*mask, xy.x(), xy.y(), true);
+    if (!v || *v < 0.5) continue;
+    ++safe_centre;
+    found_centre += q->candidate;
+    if (!whole_block_safe(b->key)) continue;
+    ++safe_sites;
+    safe_found += q->candidate;
+    if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
+      miss_slope += q->slope_deg > lc.max_slope_deg;
+      miss_rms += q->rms_m > lc.max_rms_m;
+      miss_obstacle += q->obstacle_m > lc.max_obstacle_m;
+      miss_unknown += q->unknown_fraction > lc.max_unknown_fraction;
+    }
+  }
+  std::sort(abs_err.begin(), abs_err.end());
+  j->Key("false_safe").Value(false_safe);
+  j->Key("truth_safe_sites").Value(safe_sites);
+  j->Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
+  j->Key("truth_safe_centres").Value(safe_centre);
+  j->Key("recall_centre").Value(safe_centre ? static_cast<double>(found_centre) / safe_centre : NAN);
+  j->Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
+  j->Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
+  j->Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
+  j->Key("elev_median_abs_m").Value(abs_err.empty() ? NAN : abs_err[abs_err.size() / 2]);
+  j->Key("known_cells_compared").Value(static_cast<double>(abs_err.size()));
+  return Status::Ok();
+}
 
 Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o.Validate());
@@ -166,92 +253,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   }
   j.Key("coverage").Value(total > 0 ? known / total : 0.0);
   if (seq.has_truth()) {
-    auto dem = sim::GeoRaster::Open(seq.TruthPath("dem.tif"));
-    auto mask = sim::GeoRaster::Open(seq.TruthPath("safe_mask.tif"));
-    if (!dem.ok()) return dem.status();
-    if (!mask.ok()) return mask.status();
-    TD_RETURN_IF_ERROR(dem->LoadAll());
-    TD_RETURN_IF_ERROR(mask->LoadAll());
-    auto sample = [](const sim::GeoRaster& r, double x, double y, bool nearest) -> std::optional<double> {
-      const double* gt = r.info().geotransform;
-      const double col = (x - gt[0]) / gt[1] - 0.5, row = (y - gt[3]) / gt[5] - 0.5;
-      if (nearest) {
-        const int c = static_cast<int>(std::lround(col)), rr = static_cast<int>(std::lround(row));
-        if (!r.IsLoaded(c, rr)) return std::nullopt;
-        return r.Pixel(c, rr);
-      }
-      return r.SampleBilinear(col, row);
-    };
-    std::vector<double> abs_err;
-    double sq = 0;
-    for (const map::Block* b : m.Blocks()) {
-      const map::Level& L = b->levels[b->chosen_level];
-      const double cs = o.map.cell_size_m[b->chosen_level];
-      const Eigen::Vector2d org = m.BlockOrigin(b->key);
-      const float w_min = static_cast<float>(1.0 / (o.map.min_evidence_sigma_m * o.map.min_evidence_sigma_m));
-      for (int i = 0; i < L.n * L.n; ++i) {
-        if (L.w[i] < w_min) continue;
-        const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;
-        const auto h = sample(*dem, x, y, false);
-        if (!h) continue;
-        const double e = L.z[i] + seq.origin().height_m - *h;
-        abs_err.push_back(std::abs(e));
-        sq += e * e;
-      }
-    }
-    // Candidates whose site is unsafe in truth; truth-safe sites (complete,
-    // mapped) that became candidates.
-    int false_safe = 0, safe_sites = 0, safe_found = 0;
-    int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0;
-    for (const auto& c : scorer.Candidates()) {
-      const Eigen::Vector2d xy = m.BlockCentre(c.key);
-      const auto v = sample(*mask, xy.x(), xy.y(), true);
-      false_safe += !v || *v < 0.5;
-    }
-    // A truth-safe site for recall: every truth-mask disc centred in the
-    // block is safe (the union of those 5 m discs is the candidate's own
-    // 15 m footprint, less its corners); `recall_centre` asks only for the
-    // disc at the block centre.
-    int safe_centre = 0, found_centre = 0;
-    auto whole_block_safe = [&](const map::BlockKey& k) {
-      const Eigen::Vector2d org = m.BlockOrigin(k);
-      const double step = std::abs(mask->info().geotransform[1]), bs = o.map.block_size_m;
-      for (double y = org.y() + step / 2; y < org.y() + bs; y += step)
-        for (double x = org.x() + step / 2; x < org.x() + bs; x += step) {
-          const auto v = sample(*mask, x, y, true);
-          if (!v || *v < 0.5) return false;
-        }
-      return true;
-    };
-    for (const map::Block* b : m.Blocks()) {
-      const map::SiteQuality* q = scorer.Quality(b->key);
-      if (!q || !q->complete || q->unknown_fraction > o.landing.max_unknown_fraction) continue;
-      const Eigen::Vector2d xy = m.BlockCentre(b->key);
-      const auto v = sample(*mask, xy.x(), xy.y(), true);
-      if (!v || *v < 0.5) continue;
-      ++safe_centre;
-      found_centre += q->candidate;
-      if (!whole_block_safe(b->key)) continue;
-      ++safe_sites;
-      safe_found += q->candidate;
-      if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
-        miss_slope += q->slope_deg > o.landing.max_slope_deg;
-        miss_rms += q->rms_m > o.landing.max_rms_m;
-        miss_obstacle += q->obstacle_m > o.landing.max_obstacle_m;
-        miss_unknown += q->unknown_fraction > o.landing.max_unknown_fraction;
-      }
-    }
-    std::sort(abs_err.begin(), abs_err.end());
-    j.Key("false_safe").Value(false_safe);
-    j.Key("truth_safe_sites").Value(safe_sites);
-    j.Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
-    j.Key("truth_safe_centres").Value(safe_centre);
-    j.Key("recall_centre").Value(safe_centre ? static_cast<double>(found_centre) / safe_centre : NAN);
-    j.Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
-    j.Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
-    j.Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
-    j.Key("elev_median_abs_m").Value(abs_err.empty() ? NAN : abs_err[abs_err.size() / 2]);
-    j.Key("known_cells_compared").Value(static_cast<double>(abs_err.size()));
+    TD_RETURN_IF_ERROR(WriteLandingTruthMetrics(seq, m, scorer, o.map, o.landing, &j));
   } else {
     j.Key("note").Value(std::string("sequence has no truth/: landing metrics not computed"));
   }

@@ -6,6 +6,7 @@
 
 #include "map/elevation_map.h"
 #include "map/landing.h"
+#include "modules/capture/sequence.h"
 #include "modules/common/status.h"
 
 namespace touchdown {
@@ -25,6 +26,15 @@ struct EvalLandingOptions {
 };
 
 Status RunEvalLanding(const EvalLandingOptions& options, const std::function<void(int, int)>& progress);
+
+class Json;
+// `candidates.json`: a list of {east_m, north_m, lat_deg, lon_deg, elevation_m, score and every score term}.
+void WriteCandidates(const std::string& path, const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame);
+// The landing figures against the sequence's truth/ (dem.tif, safe_mask.tif):
+// false_safe, truth_safe_sites, recall, truth_safe_centres, recall_centre,
+// missed_by, elev_rmse_m, elev_median_abs_m, known_cells_compared, as keys of *j.
+Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
+                                const map::MapOptions& map_options, const map::LandingCriteria& criteria, Json* j);
 
 struct ExportCommandOptions {
   std::string snapshot, geotiff, png, ply;

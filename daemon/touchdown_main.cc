@@ -203,6 +203,7 @@ int main(int argc, char** argv) {
     if (cmd == "contact-sheet") return touchdown::ContactSheet(argc, argv);
     if (cmd == "eval") return touchdown::Eval(argc, argv);
     if (cmd == "export") return touchdown::Export(argc, argv);
+    if (cmd == "replay") return touchdown::ReplayCommand(argc, argv);
     if (cmd == "calib") return touchdown::CalibCommand(argc, argv);
     if (cmd == "render-calib") return touchdown::RenderCalibCommand(argc, argv);
     if (cmd == "detect") return touchdown::DetectCommand(argc, argv);

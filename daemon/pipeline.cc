@@ -1,0 +1,478 @@
+#include "daemon/pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <exception>
+#include <thread>
+#include <variant>
+
+#include <glog/logging.h>
+
+#include "daemon/eval_common.h"
+#include "modules/common/bounded_queue.h"
+#include "modules/depth/reference_plane.h"
+#include "modules/stamping/gpsins_history.h"
+
+namespace touchdown {
+namespace {
+
+using SteadyClock = std::chrono::steady_clock;
+
+double MsSince(SteadyClock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+}
+
+struct Tracked {
+  std::shared_ptr<const Frame> frame;
+  tracking::TrackedFrame tracks;
+  std::optional<Rigid3d> truth;
+};
+
+struct Stamped {
+  std::shared_ptr<const Frame> frame;
+  Rigid3d world_from_cam;
+};
+
+struct TargetHit {
+  Eigen::Vector2d xy;
+  float quality;
+};
+
+using MapItem = std::variant<std::shared_ptr<const Stamped>, TargetHit>;
+
+// GPS/INS as it arrives (the vehicle-state repository): appended by the
+// capture thread, read in order by the stamping thread.
+class GpsRepository {
+ public:
+  void Append(const std::vector<GpsInsSample>& s) {
+    std::lock_guard lock(mutex_);
+    samples_.insert(samples_.end(), s.begin(), s.end());
+    if (!samples_.empty()) latest_ = samples_.back().timestamp.seconds();
+  }
+  // Samples from index `*next` on; advances it.
+  std::vector<GpsInsSample> Since(size_t* next) const {
+    std::lock_guard lock(mutex_);
+    std::vector<GpsInsSample> out(samples_.begin() + static_cast<std::ptrdiff_t>(std::min(*next, samples_.size())), samples_.end());
+    *next = samples_.size();
+    return out;
+  }
+  double latest() const {
+    std::lock_guard lock(mutex_);
+    return latest_;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<GpsInsSample> samples_;
+  double latest_ = -INFINITY;
+};
+
+}  // namespace
+
+Status PipelineOptions::Validate() const {
+  static const char* kPoses[] = {"truth", "gpsins", "iekf", "analytic", "window"};
+  if (std::find(std::begin(kPoses), std::end(kPoses), poses) == std::end(kPoses)) {
+    return Status::Error("poses must be truth|gpsins|iekf|analytic|window, got '" + poses + "'");
+  }
+  TD_RETURN_IF_ERROR(tracker.Validate());
+  TD_RETURN_IF_ERROR(iekf.Validate());
+  TD_RETURN_IF_ERROR(analytic.Validate());
+  TD_RETURN_IF_ERROR(window.Validate());
+  TD_RETURN_IF_ERROR(depth.Validate());
+  TD_RETURN_IF_ERROR(map.Validate());
+  TD_RETURN_IF_ERROR(landing.Validate());
+  TD_RETURN_IF_ERROR(detector.Validate());
+  if (detect_every < 0) return Status::Error("detect_every must be >= 0");
+  if (frame_queue < 1 || frame_queue > 1000) return Status::Error("frame_queue must be in [1, 1000]");
+  if (stage_queue < 1 || stage_queue > 1000) return Status::Error("stage_queue must be in [1, 1000]");
+  return Status::Ok();
+}
+
+// Everything that lives only while Run() runs: queues, stage state, threads.
+struct Pipeline::Impl {
+  Pipeline& p;
+  FrameSource& source;
+  std::function<void(int, int)> progress;
+  BoundedQueue<std::shared_ptr<const SourceItem>> frames;
+  BoundedQueue<std::shared_ptr<const Tracked>> tracked;
+  BoundedQueue<std::shared_ptr<const Stamped>> detect;
+  BoundedQueue<MapItem> to_map;
+  GpsRepository gps;
+  std::atomic<bool> source_done{false};
+  std::atomic<double> ground_z{NAN};
+  Status source_status = Status::Ok();
+  int mapped = 0;
+
+  Impl(Pipeline& pipeline, FrameSource& src, std::function<void(int, int)> prog)
+      : p(pipeline),
+        source(src),
+        progress(std::move(prog)),
+        frames(static_cast<size_t>(pipeline.o_.frame_queue), src.live() ? Overflow::kDropOldest : Overflow::kBlock),
+        tracked(static_cast<size_t>(pipeline.o_.stage_queue), Overflow::kBlock),
+        detect(2, Overflow::kDropOldest),
+        to_map(static_cast<size_t>(pipeline.o_.stage_queue), Overflow::kBlock) {}
+
+  // Stage bookkeeping: time one unit of work, count errors, never throw.
+  template <typename F>
+  void Work(int stage, size_t queue_depth, F&& f) {
+    const auto t0 = SteadyClock::now();
+    std::string error;
+    try {
+      const Status s = f();
+      if (!s.ok()) error = s.message();
+    } catch (const std::exception& e) {
+      error = std::string("exception: ") + e.what();
+    } catch (...) {
+      error = "unknown exception";
+    }
+    const double ms = MsSince(t0);
+    std::lock_guard lock(p.stats_mutex_);
+    StageStats& s = p.stats_[static_cast<size_t>(stage)];
+    ++s.items;
+    s.total_ms += ms;
+    s.max_ms = std::max(s.max_ms, ms);
+    s.max_queue = std::max(s.max_queue, queue_depth);
+    if (!error.empty()) {
+      ++s.errors;
+      if (s.last_error.empty() || s.errors % 100 == 1) LOG(WARNING) << s.name << ": " << error;
+      s.last_error = error;
+    }
+  }
+
+  void Capture() {
+    while (!p.stop_.load()) {
+      std::shared_ptr<const SourceItem> out;
+      bool end = false;
+      Work(0, 0, [&] {
+        auto item = source.Next();
+        if (!item.ok()) {
+          source_status = item.status();
+          end = true;
+          return Status::Ok();  // the run's status, not a stage error
+        }
+        if (!item->has_value()) {
+          end = true;
+          return Status::Ok();
+        }
+        gps.Append((*item)->gps);
+        const Status v = ValidateMonoImage((*item)->frame.image, p.camera_.width(), p.camera_.height());
+        if (!v.ok()) return v.WithContext("frame " + std::to_string((*item)->frame.sequence) + " refused");
+        out = std::make_shared<const SourceItem>(std::move(**item));
+        return Status::Ok();
+      });
+      if (end) break;
+      if (out) frames.Push(std::move(out));  // outside the timing: a full queue is back-pressure, not work
+    }
+    source_done.store(true);
+    frames.Shutdown();
+  }
+
+  void Track() {
+    tracking::FeatureTracker tracker(p.o_.tracker, p.camera_);
+    while (auto item = frames.Pop()) {
+      std::shared_ptr<Tracked> out;
+      Work(1, frames.size() + 1, [&]() -> Status {
+        auto tf = tracker.Track((*item)->frame.image, (*item)->frame.timestamp);
+        if (!tf.ok()) {
+          tracker.Reset();
+          return tf.status();
+        }
+        auto t = std::make_shared<Tracked>();
+        t->frame = std::make_shared<const Frame>((*item)->frame);
+        tf->frame_index = (*item)->frame.sequence;
+        t->tracks = std::move(*tf);
+        t->truth = (*item)->truth_world_from_cam;
+        out = std::move(t);
+        return Status::Ok();
+      });
+      if (out) tracked.Push(std::move(out));  // outside the timing (back-pressure is not work)
+    }
+    tracked.Shutdown();
+  }
+
+  // Stamped frames wait here until the stage's timed work is done.
+  std::vector<std::shared_ptr<const Stamped>> outbox;
+  void Emit(const std::shared_ptr<const Frame>& f, const Rigid3d& pose, std::optional<Rigid3d> truth) {
+    {
+      std::lock_guard lock(p.results_mutex_);
+      p.poses_[f->sequence] = pose;
+      p.times_[f->sequence] = f->timestamp;
+      if (truth) p.truth_[f->sequence] = *truth;
+    }
+    outbox.push_back(std::make_shared<const Stamped>(Stamped{f, pose}));
+  }
+  void SendOutbox() {
+    for (auto& s : outbox) {
+      if (p.o_.detect_every > 0 && s->frame->sequence % static_cast<uint64_t>(p.o_.detect_every) == 0) detect.Push(s);
+      to_map.Push(std::move(s));
+    }
+    outbox.clear();
+  }
+
+  void Stamp() {
+    const PipelineOptions& o = p.o_;
+    const LocalFrame frame(p.origin_);
+    stamping::GpsInsHistory raw(frame);
+    std::unique_ptr<stamping::IekfStamper> iekf;
+    std::unique_ptr<stamping::AnalyticStamper> analytic;
+    std::unique_ptr<stamping::WindowStamper> window;
+    if (o.poses == "iekf") iekf = std::make_unique<stamping::IekfStamper>(o.iekf, p.camera_, p.cam_from_body_, frame);
+    if (o.poses == "analytic") analytic = std::make_unique<stamping::AnalyticStamper>(o.analytic, p.camera_, p.cam_from_body_, frame);
+    if (o.poses == "window") window = std::make_unique<stamping::WindowStamper>(o.window, p.camera_, p.cam_from_body_, frame);
+    size_t next_gps = 0;
+    std::deque<GpsInsSample> gps_pending;
+    std::deque<std::shared_ptr<const Tracked>> pending;  // waiting for GPS/INS past their time
+    std::map<uint64_t, std::shared_ptr<const Tracked>> held;  // window: in the window, not final yet
+    double frame_dt = 0.4, last_t = NAN;
+    // How far past a frame the GPS/INS must reach before it is stamped (the method's fixed delay).
+    auto lookahead = [&] {
+      if (o.poses == "window") return o.window.gps_window_s;
+      if (o.poses == "analytic") return o.analytic.future_frames * frame_dt;
+      if (o.poses == "gpsins") return 0.05;
+      return 0.0;
+    };
+    auto feed_gps = [&](double until) {
+      for (const auto& s : gps.Since(&next_gps)) gps_pending.push_back(s);
+      while (!gps_pending.empty() && gps_pending.front().timestamp.seconds() <= until) {
+        const GpsInsSample& s = gps_pending.front();
+        (void)raw.Add(s);
+        if (iekf) (void)iekf->AddGpsIns(s);
+        if (analytic) (void)analytic->AddGpsIns(s);
+        if (window) (void)window->AddGpsIns(s);
+        gps_pending.pop_front();
+      }
+    };
+    auto stamp_one = [&](const std::shared_ptr<const Tracked>& t) -> Status {
+      const double tf = t->frame->timestamp.seconds();
+      feed_gps(tf + lookahead());
+      if (o.poses == "truth") {
+        if (!t->truth) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no truth pose (poses: truth)");
+        Emit(t->frame, *t->truth, t->truth);
+      } else if (o.poses == "gpsins") {
+        const auto wb = raw.WorldFromBodyAt(tf);
+        if (!wb) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no GPS/INS around it");
+        Emit(t->frame, *wb * p.cam_from_body_.Inverse(), t->truth);
+      } else if (iekf) {
+        const stamping::StampResult r = iekf->AddFrame(t->tracks);
+        if (!r.ok) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": " + r.status);
+        Emit(t->frame, r.world_from_cam, t->truth);
+      } else if (analytic) {
+        const stamping::StampResult r = analytic->AddFrame(t->tracks);
+        if (!r.ok) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": " + r.status);
+        Emit(t->frame, r.world_from_cam, t->truth);
+      } else if (window) {
+        held[t->frame->sequence] = t;
+        for (const auto& r : window->AddFrame(t->tracks)) {
+          const auto it = held.find(r.frame_index);
+          if (it == held.end()) continue;
+          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth);
+          held.erase(it);
+        }
+      }
+      return Status::Ok();
+    };
+    while (auto t = tracked.Pop()) {
+      const double tf = (*t)->frame->timestamp.seconds();
+      if (std::isfinite(last_t) && tf > last_t) frame_dt = 0.9 * frame_dt + 0.1 * (tf - last_t);
+      last_t = tf;
+      pending.push_back(*t);
+      // Stamp what the GPS/INS now covers (everything once the source has ended).
+      while (!pending.empty()) {
+        const double head = pending.front()->frame->timestamp.seconds();
+        if (!source_done.load() && gps.latest() < head + lookahead()) break;
+        const auto next = pending.front();
+        pending.pop_front();
+        Work(2, tracked.size() + pending.size(), [&] { return stamp_one(next); });
+        SendOutbox();
+      }
+    }
+    while (!pending.empty()) {
+      const auto next = pending.front();
+      pending.pop_front();
+      Work(2, pending.size(), [&] { return stamp_one(next); });
+      SendOutbox();
+    }
+    if (window) {
+      Work(2, 0, [&] {
+        for (const auto& r : window->Flush()) {
+          const auto it = held.find(r.frame_index);
+          if (it == held.end()) continue;
+          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth);
+          held.erase(it);
+        }
+        return Status::Ok();
+      });
+      SendOutbox();
+    }
+    detect.Shutdown();
+  }
+
+  void Detect() {
+    const detection::TargetDetector detector(p.o_.detector);
+    while (auto s = detect.Pop()) {
+      const double gz = ground_z.load();
+      if (!std::isfinite(gz)) continue;  // no ground height yet to rectify with
+      std::optional<TargetHit> hit;
+      Work(4, detect.size() + 1, [&]() -> Status {
+        const detection::GroundStamp stamp{p.camera_, (*s)->world_from_cam, gz};
+        auto d = detector.Detect((*s)->frame->image, &stamp);
+        if (!d.ok()) return d.status();
+        if (!d->found) return Status::Ok();
+        // The board centre: its pixel's ray meets the ground plane.
+        const Eigen::Vector3d c = (*s)->world_from_cam.t;
+        const Eigen::Vector3d dir = (*s)->world_from_cam.R * p.camera_.Unproject(d->px);
+        if (dir.z() > -1e-6) return Status::Ok();
+        const double k = (gz - c.z()) / dir.z();
+        hit = TargetHit{(c + k * dir).head<2>(), static_cast<float>(d->quality)};
+        p.targets_.fetch_add(1);
+        return Status::Ok();
+      });
+      if (hit) to_map.Push(*hit);
+    }
+  }
+
+  void Map() {
+    const PipelineOptions& o = p.o_;
+    depth::DepthMapper mapper(p.camera_.K(), p.camera_.width(), p.camera_.height(), o.depth);
+    // The first reference plane: a plane sweep of the first frame against one
+    // a quarter of a reference later (as eval depth/landing do).
+    const size_t sweep_at = static_cast<size_t>(std::max(1, o.depth.max_frames_per_reference / 4));
+    std::vector<std::shared_ptr<const Stamped>> first;
+    std::vector<cv::Mat> first_und;
+    bool started = false;
+    const int total = static_cast<int>(source.size_hint());
+    auto insert = [&](const std::vector<PointBatch>& batches, double now) -> Status {
+      for (const PointBatch& b : batches) {
+        double zs = 0;
+        for (const TerrainPoint& q : b.points) zs += q.xyz.z();
+        if (!b.points.empty()) ground_z.store(zs / static_cast<double>(b.points.size()));
+        std::lock_guard lock(p.map_mutex_);
+        auto st = p.map_->Insert(b, now);
+        if (!st.ok()) return st.status();
+        p.scorer_->Update(*st);
+        p.points_.fetch_add(st->points_used);
+        if (p.batch_observer_) p.batch_observer_(b);
+      }
+      return Status::Ok();
+    };
+    auto add = [&](const Stamped& s, const cv::Mat& und, std::optional<double> gz) -> Status {
+      Frame f;
+      f.sequence = s.frame->sequence;
+      f.timestamp = s.frame->timestamp;
+      f.image = und;
+      auto r = mapper.AddFrame(f, s.world_from_cam, {}, gz);
+      if (!r.ok()) return r.status();
+      return insert(r->batches, f.timestamp.seconds());
+    };
+    auto start = [&]() -> Status {
+      started = true;
+      std::optional<double> gz;
+      if (first.size() > 1) {
+        auto g = depth::GroundHeightByPlaneSweep(first_und.front(), first.front()->world_from_cam, first_und.back(),
+                                                 first.back()->world_from_cam, p.camera_.K());
+        if (g.ok()) gz = *g;
+      }
+      if (!gz) gz = first.front()->world_from_cam.t.z() - 100;  // no baseline yet: a guess the filter corrects
+      ground_z.store(*gz);
+      for (size_t i = 0; i < first.size(); ++i) TD_RETURN_IF_ERROR(add(*first[i], first_und[i], i == 0 ? gz : std::nullopt));
+      first.clear();
+      first_und.clear();
+      return Status::Ok();
+    };
+    while (auto item = to_map.Pop()) {
+      Work(3, to_map.size() + 1, [&]() -> Status {
+        if (const TargetHit* h = std::get_if<TargetHit>(&*item)) {
+          std::lock_guard lock(p.map_mutex_);
+          p.map_->AddTargetDetection(h->xy, h->quality);
+          map::InsertStats st;
+          st.modified.push_back(p.map_->KeyOf(h->xy.x(), h->xy.y()));
+          p.scorer_->Update(st);
+          return Status::Ok();
+        }
+        const auto& s = std::get<std::shared_ptr<const Stamped>>(*item);
+        cv::Mat und = UndistortImage(s->frame->image, p.camera_);
+        ++mapped;
+        if (progress) progress(mapped, std::max(total, mapped));
+        if (!started) {
+          first.push_back(s);
+          first_und.push_back(und);
+          return first.size() > sweep_at ? start() : Status::Ok();
+        }
+        return add(*s, und, std::nullopt);
+      });
+    }
+    Work(3, 0, [&]() -> Status {
+      if (!started && !first.empty()) TD_RETURN_IF_ERROR(start());
+      double now = 0;
+      {
+        std::lock_guard lock(p.results_mutex_);
+        if (!p.times_.empty()) now = p.times_.rbegin()->second.seconds();
+      }
+      return insert(mapper.Flush(), now);
+    });
+  }
+};
+
+Pipeline::Pipeline(const PipelineOptions& options, const PinholeCamera& camera, const Rigid3d& cam_from_body,
+                   const Geodetic& origin)
+    : o_(options),
+      camera_(camera),
+      cam_from_body_(cam_from_body),
+      origin_(origin),
+      map_(std::make_unique<map::ElevationMap>(options.map)),
+      scorer_(std::make_unique<map::LandingScorer>(*map_, options.landing)) {
+  for (const char* n : {"capture", "tracking", "stamping", "mapping", "detection"}) {
+    StageStats s;
+    s.name = n;
+    stats_.push_back(s);
+  }
+}
+
+Pipeline::~Pipeline() = default;
+
+Status Pipeline::Run(FrameSource& source, const std::function<void(int, int)>& progress) {
+  TD_RETURN_IF_ERROR(o_.Validate());
+  TD_RETURN_IF_ERROR(camera_.Validate());
+  Impl impl(*this, source, progress);
+  // Start downstream first; shut down and join upstream first.
+  std::thread mapping([&] { impl.Map(); });
+  std::thread detecting([&] { impl.Detect(); });
+  std::thread stamping([&] { impl.Stamp(); });
+  std::thread tracking([&] { impl.Track(); });
+  std::thread capture([&] { impl.Capture(); });
+  capture.join();
+  tracking.join();
+  stamping.join();
+  detecting.join();
+  impl.to_map.Shutdown();
+  mapping.join();
+  {
+    std::lock_guard lock(stats_mutex_);
+    stats_[0].drops = impl.frames.dropped();
+  }
+  return impl.source_status;
+}
+
+std::vector<StageStats> Pipeline::stats() const {
+  std::lock_guard lock(stats_mutex_);
+  return stats_;
+}
+
+std::map<uint64_t, Rigid3d> Pipeline::poses() const {
+  std::lock_guard lock(results_mutex_);
+  return poses_;
+}
+
+std::map<uint64_t, Rigid3d> Pipeline::truth_poses() const {
+  std::lock_guard lock(results_mutex_);
+  return truth_;
+}
+
+std::map<uint64_t, Timestamp> Pipeline::frame_times() const {
+  std::lock_guard lock(results_mutex_);
+  return times_;
+}
+
+}  // namespace touchdown

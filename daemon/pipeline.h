@@ -1,0 +1,139 @@
+#pragma once
+// The touchdownd vision pipeline (DESIGN §1, seed fig. 2.1): one thread per
+// stage — capture, feature tracking, motion stamping, mapping (RMFPP + map
+// update), target detection — joined by bounded queues:
+//
+//   capture ─frames─▶ tracking ─tracks─▶ stamping ─stamped─▶ mapping ◀─targets─ detection
+//                                                   └──────stamped (latest)─────▶┘
+//
+// The camera-fed queue drops the oldest frame when full (latest wins) for a
+// live camera and blocks for replay (deterministic, nothing lost); the map
+// queue always blocks. Each stage's work is a plain member function of its
+// input, timed into StageStats. A stage that throws or fails is reported,
+// keeps draining its input so nothing upstream stalls, and the pipeline
+// degrades instead of dying. Stop() ends the source; the stages drain and
+// exit upstream first; Run() returns when the map holds everything.
+
+#include <atomic>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "map/elevation_map.h"
+#include "map/landing.h"
+#include "modules/common/camera.h"
+#include "modules/common/geodesy.h"
+#include "modules/common/image.h"
+#include "modules/common/pose.h"
+#include "modules/common/status.h"
+#include "modules/common/vehicle_state.h"
+#include "modules/depth/depth_mapper.h"
+#include "modules/detection/target_detector.h"
+#include "modules/stamping/analytic.h"
+#include "modules/stamping/iekf.h"
+#include "modules/stamping/window_ba.h"
+#include "modules/tracking/feature_tracker.h"
+
+namespace touchdown {
+
+// One frame from a source with the GPS/INS samples that arrived since the
+// previous one (in time order) and, from a simulator or a recorded
+// sequence with truth, the true camera pose.
+struct SourceItem {
+  Frame frame;
+  std::vector<GpsInsSample> gps;
+  std::optional<Rigid3d> truth_world_from_cam;
+};
+
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  // The next item; nullopt at the end of the stream. An error ends the run.
+  virtual StatusOr<std::optional<SourceItem>> Next() = 0;
+  // Approximate number of frames (0 unknown), for progress.
+  virtual size_t size_hint() const { return 0; }
+  // A live camera drops frames when the pipeline falls behind; a replay never does.
+  virtual bool live() const { return false; }
+};
+
+struct PipelineOptions {
+  PipelineOptions() { depth.filter.max_rel_sigma = 1e-3; }  // as eval landing: emit only points with sigma_z / z < 0.1 %
+  std::string poses = "window";  // truth | gpsins | iekf | analytic | window
+  tracking::TrackerOptions tracker;
+  stamping::IekfOptions iekf;
+  stamping::AnalyticOptions analytic;
+  stamping::WindowOptions window;
+  depth::DepthMapper::Options depth;
+  map::MapOptions map;
+  map::LandingCriteria landing;
+  detection::DetectorOptions detector;
+  int detect_every = 5;      // frames between target-detector runs (0 = off)
+  int frame_queue = 8;       // capacity of the camera-fed queue
+  int stage_queue = 16;      // capacity of the others
+  Status Validate() const;
+};
+
+struct StageStats {
+  std::string name;
+  uint64_t items = 0, drops = 0, errors = 0;
+  double total_ms = 0, max_ms = 0;
+  size_t max_queue = 0;  // deepest the stage's input queue got
+  std::string last_error;
+  double mean_ms() const { return items ? total_ms / static_cast<double>(items) : 0; }
+};
+
+class Pipeline {
+ public:
+  Pipeline(const PipelineOptions& options, const PinholeCamera& camera, const Rigid3d& cam_from_body,
+           const Geodetic& origin);
+  ~Pipeline();
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  // Runs every stage on its own thread until the source ends (or Stop), then
+  // drains and joins. `progress(done, total)` is called from the mapping
+  // stage. The first stage failure that stopped the run is returned; stage
+  // errors that only degraded it are in stats().
+  Status Run(FrameSource& source, const std::function<void(int, int)>& progress = {});
+  // Called from the mapping thread with every batch the map took (before Run).
+  void SetBatchObserver(std::function<void(const PointBatch&)> f) { batch_observer_ = std::move(f); }
+  // Ends the source at the next frame (signal handlers, the monitor); thread-safe.
+  void Stop() { stop_.store(true); }
+
+  std::vector<StageStats> stats() const;
+  // Per frame sequence number, the motion stamp the map used.
+  std::map<uint64_t, Rigid3d> poses() const;
+  std::map<uint64_t, Rigid3d> truth_poses() const;
+  std::map<uint64_t, Timestamp> frame_times() const;
+  // The map and scorer; read them after Run (or under map_mutex()).
+  const map::ElevationMap& elevation_map() const { return *map_; }
+  const map::LandingScorer& scorer() const { return *scorer_; }
+  std::mutex& map_mutex() const { return map_mutex_; }
+  int target_detections() const { return targets_.load(); }
+  uint64_t points_inserted() const { return points_.load(); }
+
+ private:
+  struct Impl;
+  PipelineOptions o_;
+  PinholeCamera camera_;
+  Rigid3d cam_from_body_;
+  Geodetic origin_;
+  std::function<void(const PointBatch&)> batch_observer_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> targets_{0};
+  std::atomic<uint64_t> points_{0};
+  mutable std::mutex map_mutex_;
+  std::unique_ptr<map::ElevationMap> map_;
+  std::unique_ptr<map::LandingScorer> scorer_;
+  mutable std::mutex results_mutex_;
+  std::map<uint64_t, Rigid3d> poses_, truth_;
+  std::map<uint64_t, Timestamp> times_;
+  mutable std::mutex stats_mutex_;
+  std::vector<StageStats> stats_;
+};
+
+}  // namespace touchdown

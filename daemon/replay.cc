@@ -1,0 +1,161 @@
+#include "daemon/replay.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "daemon/eval_landing.h"
+#include "daemon/report.h"
+#include "map/export.h"
+#include "map/snapshot.h"
+#include "sim/georaster.h"
+
+namespace touchdown {
+namespace fs = std::filesystem;
+
+SequenceSource::SequenceSource(const SequenceReader& seq) : seq_(seq), gps_(seq.gpsins()) {
+  std::stable_sort(gps_.begin(), gps_.end(), [](const GpsInsSample& a, const GpsInsSample& b) { return a.timestamp < b.timestamp; });
+}
+
+StatusOr<std::optional<SourceItem>> SequenceSource::Next() {
+  if (next_frame_ >= seq_.frames().size()) return std::optional<SourceItem>();
+  const size_t k = next_frame_++;
+  auto f = seq_.ReadFrame(k);
+  if (!f.ok()) return f.status();
+  SourceItem item;
+  item.frame = std::move(*f);
+  const bool last = next_frame_ == seq_.frames().size();
+  for (; next_gps_ < gps_.size() && (last || gps_[next_gps_].timestamp <= item.frame.timestamp); ++next_gps_) {
+    item.gps.push_back(gps_[next_gps_]);
+  }
+  if (seq_.has_truth() && k < seq_.truth_poses().size()) item.truth_world_from_cam = seq_.truth_poses()[k].world_from_cam;
+  return std::optional<SourceItem>(std::move(item));
+}
+
+Status ReplayOptions::Validate() const {
+  if (sequence_dir.empty()) return Status::Error("replay needs a SEQDIR");
+  if (out_dir.empty()) return Status::Error("replay needs --out DIR");
+  return pipeline.Validate();
+}
+
+namespace {
+
+// Sampled RMFPP points against the truth DEM: |z - z_dem| over the camera's
+// height above the DEM (the relative depth error of a nadir view).
+struct DepthCheck {
+  std::vector<std::pair<Eigen::Vector3f, double>> points;  // point, camera height of its reference
+  uint64_t seen = 0;
+};
+
+}  // namespace
+
+Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& progress) {
+  TD_RETURN_IF_ERROR(o.Validate());
+  auto seq_or = SequenceReader::Open(o.sequence_dir);
+  if (!seq_or.ok()) return seq_or.status();
+  const SequenceReader& seq = *seq_or;
+  if (o.pipeline.poses == "truth" && !seq.has_truth()) {
+    return Status::Error(o.sequence_dir + ": --poses truth needs truth/poses.tum");
+  }
+  std::error_code ec;
+  fs::create_directories(o.out_dir, ec);
+  if (ec) return Status::Error(o.out_dir + ": cannot create (" + ec.message() + ")");
+  const LocalFrame frame(seq.origin());
+  Pipeline pipeline(o.pipeline, seq.camera().camera, seq.camera().cam_from_body, seq.origin());
+  DepthCheck check;
+  std::map<uint64_t, double> ref_height;  // filled as the poses arrive; read in the mapping thread
+  pipeline.SetBatchObserver([&](const PointBatch& b) {
+    const auto poses = pipeline.poses();
+    const auto it = poses.find(b.reference_sequence);
+    if (it == poses.end()) return;
+    for (size_t i = 0; i < b.points.size(); i += 97) check.points.push_back({b.points[i].xyz, it->second.t.z()});
+    check.seen += b.points.size();
+  });
+  SequenceSource source(seq);
+  const auto t0 = std::chrono::steady_clock::now();
+  TD_RETURN_IF_ERROR(pipeline.Run(source, progress));
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  // Outputs.
+  const map::ElevationMap& m = pipeline.elevation_map();
+  const map::LandingScorer& scorer = pipeline.scorer();
+  const auto poses = pipeline.poses();
+  const auto times = pipeline.frame_times();
+  std::vector<StampedPose> tum;
+  std::vector<Eigen::Vector2d> track;
+  for (const auto& [k, p] : poses) {
+    tum.push_back({times.at(k), p});
+    track.emplace_back(p.t.head<2>());
+  }
+  TD_RETURN_IF_ERROR(WriteTum(o.out_dir + "/poses.tum", tum));
+  TD_RETURN_IF_ERROR(map::SaveSnapshot(o.out_dir + "/map.tdmap", m, seq.origin()));
+  const map::MapRaster raster = map::Rasterise(m, scorer, {});
+  if (m.block_count() > 0) {
+    TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.out_dir + "/map.tif", raster, frame));
+    TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, m, scorer, track));
+  }
+  WriteCandidates(o.out_dir + "/candidates.json", m, scorer, frame);
+
+  const size_t frames = seq.frames().size();
+  Json j;
+  j.BeginObject();
+  j.Key("sequence").Value(o.sequence_dir).Key("poses").Value(o.pipeline.poses);
+  j.Key("frames").Value(static_cast<int>(frames)).Key("frames_stamped").Value(static_cast<int>(poses.size()));
+  j.Key("wall_s").Value(wall_s).Key("fps").Value(wall_s > 0 ? frames / wall_s : NAN);
+  j.Key("stages").BeginObject();
+  for (const StageStats& s : pipeline.stats()) {
+    j.Key(s.name).BeginObject();
+    j.Key("ms").Value(s.mean_ms()).Key("max_ms").Value(s.max_ms).Key("items").Value(static_cast<double>(s.items));
+    j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors));
+    j.Key("max_queue").Value(static_cast<double>(s.max_queue));
+    if (!s.last_error.empty()) j.Key("last_error").Value(s.last_error);
+    j.EndObject();
+  }
+  j.EndObject();
+  j.Key("blocks").Value(static_cast<int>(m.block_count())).Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
+  j.Key("points_inserted").Value(static_cast<double>(pipeline.points_inserted()));
+  j.Key("target_detections").Value(pipeline.target_detections());
+  if (seq.has_truth()) {
+    // Motion: against the truth poses of the frames stamped.
+    const auto truth = pipeline.truth_poses();
+    double se = 0;
+    int n = 0;
+    for (const auto& [k, p] : poses) {
+      const auto it = truth.find(k);
+      if (it == truth.end()) continue;
+      se += (p.t - it->second.t).squaredNorm();
+      ++n;
+    }
+    j.Key("pos_rmse_m").Value(n ? std::sqrt(se / n) : NAN);
+    // Depth: sampled points against the DEM (see DepthCheck).
+    auto dem = sim::GeoRaster::Open(seq.TruthPath("dem.tif"));
+    double depth_med = NAN;
+    if (dem.ok() && dem->LoadAll().ok()) {
+      std::vector<double> rel;
+      const double* gt = dem->info().geotransform;
+      for (const auto& [x, cam_z] : check.points) {
+        const auto h = dem->SampleBilinear((x.x() - gt[0]) / gt[1] - 0.5, (x.y() - gt[3]) / gt[5] - 0.5);
+        if (!h) continue;
+        const double zt = *h - seq.origin().height_m;
+        if (cam_z - zt < 1) continue;
+        rel.push_back(std::abs(x.z() - zt) / (cam_z - zt));
+      }
+      if (!rel.empty()) {
+        std::nth_element(rel.begin(), rel.begin() + static_cast<std::ptrdiff_t>(rel.size() / 2), rel.end());
+        depth_med = rel[rel.size() / 2];
+      }
+    }
+    j.Key("depth_median_rel_err").Value(depth_med);
+    TD_RETURN_IF_ERROR(WriteLandingTruthMetrics(seq, m, scorer, o.pipeline.map, o.pipeline.landing, &j));
+  }
+  j.EndObject();
+  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+  std::cerr << "replay: " << frames << " frames in " << wall_s << " s (" << frames / std::max(wall_s, 1e-9) << " frames/s), "
+            << poses.size() << " stamped, " << scorer.candidate_count() << " candidates; wrote " << o.out_dir << "/report.json\n";
+  return Status::Ok();
+}
+
+}  // namespace touchdown

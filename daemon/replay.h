@@ -1,0 +1,40 @@
+#pragma once
+// `touchdown replay` (issue 8): a recorded sequence through the whole
+// pipeline as fast as it runs, with the map, candidates, poses and a report;
+// against truth/ when the sequence has it.
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "daemon/pipeline.h"
+#include "modules/capture/sequence.h"
+#include "modules/common/status.h"
+
+namespace touchdown {
+
+// A sequence directory as a frame source: frame k with the GPS/INS samples
+// stamped up to its time (the rest after the last frame), and its truth pose.
+class SequenceSource final : public FrameSource {
+ public:
+  explicit SequenceSource(const SequenceReader& seq);
+  StatusOr<std::optional<SourceItem>> Next() override;
+  size_t size_hint() const override { return seq_.frames().size(); }
+
+ private:
+  const SequenceReader& seq_;
+  std::vector<GpsInsSample> gps_;  // in time order
+  size_t next_frame_ = 0, next_gps_ = 0;
+};
+
+struct ReplayOptions {
+  std::string sequence_dir;
+  std::string out_dir;
+  PipelineOptions pipeline;
+  Status Validate() const;
+};
+
+// Writes OUT/map.tif, map.png, map.tdmap, candidates.json, poses.tum, report.json.
+Status RunReplay(const ReplayOptions& options, const std::function<void(int, int)>& progress);
+
+}  // namespace touchdown
