@@ -1,6 +1,7 @@
 touchdown_test(td_integration_test
   SOURCES sim_integration_test.cc eval_depth_test.cc eval_motion_test.cc gdal_inputs_test.cc detection_map_test.cc
-  DEPS td_sim td_capture td_eval td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
+          pipeline_test.cc
+  DEPS td_pipeline td_sim td_capture td_eval td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
 
 # Command-line bad input: clear message naming the problem, non-zero exit.
 add_test(NAME cli.render_missing_world

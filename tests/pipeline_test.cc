@@ -1,0 +1,231 @@
+// The threaded pipeline and `touchdown replay` on a short rendered sequence:
+// replay with truth poses reproduces eval landing; window stamps agree with
+// eval motion; a live source that outruns the pipeline drops (and counts)
+// frames; bad frames, a failing source and Stop() end or degrade the run
+// cleanly, never hang or crash.
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <thread>
+
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include "daemon/eval_landing.h"
+#include "daemon/pipeline.h"
+#include "daemon/replay.h"
+#include "sim/render_sequence.h"
+
+namespace touchdown {
+namespace {
+namespace fs = std::filesystem;
+
+// One rendered 320x240 sequence for every test here.
+class PipelineTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new fs::path(fs::temp_directory_path() / ("td_pipe_" + std::to_string(::getpid())));
+    sim::RenderJob job;
+    job.world.size_east_m = job.world.size_north_m = 500;
+    job.camera = PinholeCamera::FromHorizontalFov(320, 240, 60);
+    job.flight.start_north_m = -60;
+    job.flight.altitude_agl_m = 100;
+    job.frames = 48;
+    job.frame_rate_hz = 5;
+    job.write_depth = false;
+    job.world_yaml = "origin: {lat_deg: 37.0, lon_deg: -122.0, height_m: 0.0}\n";
+    ASSERT_TRUE(sim::RenderSequence(job, (*root_ / "seq").string(), true).ok());
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete root_;
+  }
+  static std::string Seq() { return (*root_ / "seq").string(); }
+  static std::string Out(const std::string& name) { return (*root_ / name).string(); }
+  static fs::path* root_;
+};
+fs::path* PipelineTest::root_ = nullptr;
+
+TEST_F(PipelineTest, ReplayWithTruthPosesReproducesEvalLanding) {
+  ReplayOptions r;
+  r.sequence_dir = Seq();
+  r.out_dir = Out("replay_truth");
+  r.pipeline.poses = "truth";
+  r.pipeline.depth.max_frames_per_reference = 20;
+  r.pipeline.depth.reference_stride = 10;
+  ASSERT_TRUE(RunReplay(r, {}).ok());
+  EvalLandingOptions e;
+  e.sequence_dir = Seq();
+  e.out_dir = Out("eval_landing");
+  e.frames_per_reference = 20;
+  e.reference_stride = 10;
+  ASSERT_TRUE(RunEvalLanding(e, {}).ok());
+  const YAML::Node a = YAML::LoadFile(Out("replay_truth") + "/report.json");
+  const YAML::Node b = YAML::LoadFile(Out("eval_landing") + "/report.json");
+  EXPECT_EQ(a["frames"].as<int>(), 48);
+  EXPECT_EQ(a["frames_stamped"].as<int>(), 48);
+  EXPECT_GT(b["candidates"].as<int>(), 0);
+  for (const char* k : {"candidates", "false_safe", "truth_safe_sites"}) EXPECT_EQ(a[k].as<int>(), b[k].as<int>()) << k;
+  for (const char* k : {"recall", "elev_rmse_m"}) EXPECT_DOUBLE_EQ(a[k].as<double>(), b[k].as<double>()) << k;
+  EXPECT_EQ(a["pos_rmse_m"].as<double>(), 0.0);
+  EXPECT_LT(a["depth_median_rel_err"].as<double>(), 0.01);
+  for (const char* s : {"capture", "tracking", "stamping", "mapping", "detection"}) {
+    EXPECT_EQ(a["stages"][s]["errors"].as<int>(), 0) << s;
+    EXPECT_EQ(a["stages"][s]["drops"].as<int>(), 0) << s;  // a replay never drops
+  }
+  for (const char* f : {"map.tif", "map.png", "map.tdmap", "candidates.json", "poses.tum", "report.json"}) {
+    EXPECT_TRUE(fs::exists(Out("replay_truth") + "/" + f)) << f;
+  }
+  const YAML::Node c = YAML::LoadFile(Out("replay_truth") + "/candidates.json");
+  ASSERT_GT(c.size(), 0u);
+  for (const char* k : {"east_m", "north_m", "lat_deg", "lon_deg", "elevation_m", "score", "slope_deg", "plane_rms_m",
+                        "unknown_fraction", "obstacle_m", "target_quality"}) {
+    EXPECT_TRUE(c[0][k].IsDefined()) << k;
+  }
+}
+
+TEST_F(PipelineTest, ReplayWithWindowStampsBeatsTheGpsIns) {
+  ReplayOptions r;
+  r.sequence_dir = Seq();
+  r.out_dir = Out("replay_window");
+  r.pipeline.poses = "window";
+  ASSERT_TRUE(RunReplay(r, {}).ok());
+  ReplayOptions g = r;
+  g.out_dir = Out("replay_gpsins");
+  g.pipeline.poses = "gpsins";
+  ASSERT_TRUE(RunReplay(g, {}).ok());
+  const YAML::Node a = YAML::LoadFile(Out("replay_window") + "/report.json");
+  const YAML::Node b = YAML::LoadFile(Out("replay_gpsins") + "/report.json");
+  EXPECT_EQ(a["frames_stamped"].as<int>(), 48);
+  EXPECT_LT(a["pos_rmse_m"].as<double>(), 0.5 * b["pos_rmse_m"].as<double>());
+  std::printf("replay (320x240, 48 frames): window pos %.3f m at %.1f frames/s; gpsins %.3f m\n", a["pos_rmse_m"].as<double>(),
+              a["fps"].as<double>(), b["pos_rmse_m"].as<double>());
+}
+
+// A camera that delivers frames as fast as it is asked (no pacing): far
+// faster than the pipeline, so the camera-fed queue must drop.
+class FastCamera final : public FrameSource {
+ public:
+  FastCamera(const SequenceReader& seq, int n, int bad_every = 0) : seq_(seq), n_(n), bad_every_(bad_every) {
+    for (size_t k = 0; k < 4; ++k) images_.push_back(seq.ReadFrame(k)->image);
+  }
+  StatusOr<std::optional<SourceItem>> Next() override {
+    if (fail_at_ >= 0 && k_ == fail_at_) return Status::Error("camera gone: cable unplugged");
+    if (k_ >= n_) return std::optional<SourceItem>();
+    SourceItem it;
+    it.frame.sequence = static_cast<uint64_t>(k_);
+    it.frame.timestamp = Timestamp::FromSeconds(0.2 * k_);
+    it.frame.image = bad_every_ && k_ % bad_every_ == 1 ? cv::Mat(10, 10, CV_8UC1, cv::Scalar(0)) : images_[static_cast<size_t>(k_ % 4)];
+    it.truth_world_from_cam = seq_.truth_poses()[static_cast<size_t>(k_ % 4)].world_from_cam;
+    ++k_;
+    return std::optional<SourceItem>(std::move(it));
+  }
+  bool live() const override { return true; }
+  int fail_at_ = -1;
+
+ private:
+  const SequenceReader& seq_;
+  int n_, bad_every_, k_ = 0;
+  std::vector<cv::Mat> images_;
+};
+
+PipelineOptions TruthOptions() {
+  PipelineOptions o;
+  o.poses = "truth";
+  o.frame_queue = 2;
+  o.depth.max_frames_per_reference = 8;
+  o.depth.reference_stride = 4;
+  return o;
+}
+
+TEST_F(PipelineTest, ALiveCameraThatOutrunsThePipelineDropsAndCountsFrames) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  FastCamera cam(*seq, 400);
+  Pipeline p(TruthOptions(), seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  ASSERT_TRUE(p.Run(cam).ok());
+  const auto st = p.stats();
+  EXPECT_GT(st[0].drops, 0u);
+  EXPECT_EQ(st[1].items + st[0].drops, 400u);  // every frame either tracked or dropped, none lost silently
+  EXPECT_LE(st[1].max_queue, 2u + 1);          // the queue bound held
+}
+
+TEST_F(PipelineTest, BadFramesAreRefusedAndCountedAndTheRunGoesOn) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  FastCamera cam(*seq, 40, 5);  // every 5th frame is 10x10
+  PipelineOptions o = TruthOptions();
+  o.frame_queue = 64;
+  Pipeline p(o, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  ASSERT_TRUE(p.Run(cam).ok());
+  const auto st = p.stats();
+  EXPECT_EQ(st[0].errors, 8u);
+  EXPECT_NE(st[0].last_error.find("refused"), std::string::npos) << st[0].last_error;
+  EXPECT_EQ(p.poses().size(), 32u);
+}
+
+TEST_F(PipelineTest, AFailingSourceEndsTheRunWithItsErrorAndNoHang) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  FastCamera cam(*seq, 100);
+  cam.fail_at_ = 20;
+  PipelineOptions o = TruthOptions();
+  o.frame_queue = 64;
+  Pipeline p(o, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  const Status s = p.Run(cam);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("cable unplugged"), std::string::npos);
+  EXPECT_EQ(p.poses().size(), 20u);  // what came before the failure went all the way through
+}
+
+TEST_F(PipelineTest, StopEndsARunPromptlyAndKeepsWhatWasMapped) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  FastCamera cam(*seq, 1000000);
+  Pipeline p(TruthOptions(), seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    p.Stop();
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(p.Run(cam).ok());
+  stopper.join();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10.0);
+  EXPECT_GT(p.poses().size(), 0u);
+  EXPECT_GT(p.elevation_map().block_count(), 0u);
+}
+
+TEST_F(PipelineTest, MissingTruthIsAStageErrorNotACrash) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  class NoTruth final : public FrameSource {
+   public:
+    explicit NoTruth(const SequenceReader& s) : inner_(s) {}
+    StatusOr<std::optional<SourceItem>> Next() override {
+      auto it = inner_.Next();
+      if (it.ok() && it->has_value()) (*it)->truth_world_from_cam.reset();
+      return it;
+    }
+   private:
+    SequenceSource inner_;
+  } src(*seq);
+  Pipeline p(TruthOptions(), seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  ASSERT_TRUE(p.Run(src).ok());
+  EXPECT_EQ(p.stats()[2].errors, 48u);
+  EXPECT_NE(p.stats()[2].last_error.find("no truth pose"), std::string::npos);
+  EXPECT_TRUE(p.poses().empty());
+}
+
+TEST(PipelineOptions, BadOptionsAreNamed) {
+  PipelineOptions o;
+  o.poses = "kalman";
+  EXPECT_NE(o.Validate().message().find("got 'kalman'"), std::string::npos);
+  o = PipelineOptions();
+  o.frame_queue = 0;
+  EXPECT_NE(o.Validate().message().find("frame_queue"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace touchdown
