@@ -13,6 +13,7 @@
 #include "daemon/eval_common.h"
 #include "modules/common/bounded_queue.h"
 #include "modules/depth/reference_plane.h"
+#include "map/snapshot.h"
 #include "modules/stamping/gpsins_history.h"
 
 namespace touchdown {
@@ -431,6 +432,19 @@ Pipeline::Pipeline(const PipelineOptions& options, const PinholeCamera& camera, 
 }
 
 Pipeline::~Pipeline() = default;
+
+Status Pipeline::LoadMap(const std::string& path) {
+  std::lock_guard lock(map_mutex_);
+  auto r = map::LoadSnapshot(path, map_.get(), &origin_);
+  if (!r.ok()) return r.status();
+  scorer_->UpdateAll();
+  return Status::Ok();
+}
+
+Status Pipeline::SaveMap(const std::string& path) const {
+  std::lock_guard lock(map_mutex_);
+  return map::SaveSnapshot(path, *map_, origin_);
+}
 
 Status Pipeline::Run(FrameSource& source, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o_.Validate());

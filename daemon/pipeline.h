@@ -99,6 +99,10 @@ class Pipeline {
   // stage. The first stage failure that stopped the run is returned; stage
   // errors that only degraded it are in stats().
   Status Run(FrameSource& source, const std::function<void(int, int)>& progress = {});
+  // Before Run: continue from a saved map (the origin must match); on error the map is untouched.
+  Status LoadMap(const std::string& snapshot_path);
+  // Any time: an atomic snapshot of the map as it is (briefly holds the map lock).
+  Status SaveMap(const std::string& snapshot_path) const;
   // Called from the mapping thread with every batch the map took (before Run).
   void SetBatchObserver(std::function<void(const PointBatch&)> f) { batch_observer_ = std::move(f); }
   // Ends the source at the next frame (signal handlers, the monitor); thread-safe.

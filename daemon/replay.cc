@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <thread>
 
 #include "daemon/eval_landing.h"
 #include "daemon/report.h"
@@ -38,6 +39,7 @@ StatusOr<std::optional<SourceItem>> SequenceSource::Next() {
 Status ReplayOptions::Validate() const {
   if (sequence_dir.empty()) return Status::Error("replay needs a SEQDIR");
   if (out_dir.empty()) return Status::Error("replay needs --out DIR");
+  if (!(snapshot_interval_s > 0)) return Status::Error("state.snapshot_interval_s must be > 0");
   return pipeline.Validate();
 }
 
@@ -74,9 +76,40 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
     for (size_t i = 0; i < b.points.size(); i += 97) check.points.push_back({b.points[i].xyz, it->second.t.z()});
     check.seen += b.points.size();
   });
+  std::string snapshot;
+  bool resumed = false;
+  if (!o.state_dir.empty()) {
+    fs::create_directories(o.state_dir, ec);
+    if (ec) return Status::Error(o.state_dir + ": cannot create (" + ec.message() + ")");
+    snapshot = o.state_dir + "/map.tdmap";
+    if (fs::exists(snapshot)) {
+      const Status s = pipeline.LoadMap(snapshot);
+      if (!s.ok()) return s.WithContext("state: the previous map cannot be loaded (move it away to start afresh)");
+      resumed = true;
+      std::cerr << "replay: continuing from " << snapshot << " (" << pipeline.elevation_map().block_count() << " blocks)\n";
+    }
+  }
   SequenceSource source(seq);
   const auto t0 = std::chrono::steady_clock::now();
-  TD_RETURN_IF_ERROR(pipeline.Run(source, progress));
+  // The watcher: stop requests and periodic snapshots while the stages run.
+  std::atomic<bool> done{false};
+  std::thread watcher([&] {
+    auto next = std::chrono::steady_clock::now() + std::chrono::duration<double>(o.snapshot_interval_s);
+    while (!done.load()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      if (o.stop && o.stop->load()) pipeline.Stop();
+      if (!snapshot.empty() && std::chrono::steady_clock::now() >= next) {
+        const Status s = pipeline.SaveMap(snapshot);
+        if (!s.ok()) std::cerr << "replay: snapshot failed: " << s.message() << "\n";
+        next += std::chrono::duration<double>(o.snapshot_interval_s);
+      }
+    }
+  });
+  const Status run = pipeline.Run(source, progress);
+  done.store(true);
+  watcher.join();
+  if (!snapshot.empty()) TD_RETURN_IF_ERROR(pipeline.SaveMap(snapshot));
+  TD_RETURN_IF_ERROR(run);
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   // Outputs.
@@ -99,14 +132,17 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   }
   WriteCandidates(o.out_dir + "/candidates.json", m, scorer, frame);
 
-  const size_t frames = seq.frames().size();
+  const auto stage_stats = pipeline.stats();
+  const size_t frames = stage_stats[1].items;  // through the tracker (a stop can end the run early)
   Json j;
   j.BeginObject();
   j.Key("sequence").Value(o.sequence_dir).Key("poses").Value(o.pipeline.poses);
+  j.Key("sequence_frames").Value(static_cast<int>(seq.frames().size()));
   j.Key("frames").Value(static_cast<int>(frames)).Key("frames_stamped").Value(static_cast<int>(poses.size()));
+  j.Key("stopped_early").Value(o.stop && o.stop->load()).Key("resumed_from_snapshot").Value(resumed);
   j.Key("wall_s").Value(wall_s).Key("fps").Value(wall_s > 0 ? frames / wall_s : NAN);
   j.Key("stages").BeginObject();
-  for (const StageStats& s : pipeline.stats()) {
+  for (const StageStats& s : stage_stats) {
     j.Key(s.name).BeginObject();
     j.Key("ms").Value(s.mean_ms()).Key("max_ms").Value(s.max_ms).Key("items").Value(static_cast<double>(s.items));
     j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors));

@@ -3,6 +3,7 @@
 // pipeline as fast as it runs, with the map, candidates, poses and a report;
 // against truth/ when the sequence has it.
 
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <string>
@@ -31,6 +32,13 @@ struct ReplayOptions {
   std::string sequence_dir;
   std::string out_dir;
   PipelineOptions pipeline;
+  // touchdownd: map snapshots in `state_dir` (STATE/map.tdmap, loaded at start
+  // when present — after a crash the run continues from the last one — and
+  // saved every `snapshot_interval_s` and at the end); `stop` ends the run
+  // early (SIGINT/SIGTERM), the outputs are still written.
+  std::string state_dir;
+  double snapshot_interval_s = 30;
+  const std::atomic<bool>* stop = nullptr;
   Status Validate() const;
 };
 

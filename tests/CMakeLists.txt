@@ -38,6 +38,9 @@ set_tests_properties(cli.calib_bad_board PROPERTIES PASS_REGULAR_EXPRESSION "--b
 # Planner + flight-computer simulator over a pty pair (timing-sensitive: not alongside other tests).
 touchdown_test(td_closed_loop_test SOURCES closed_loop_test.cc DEPS td_planner_stage td_sim)
 # The three link commands as separate processes over a pty bridge; clean exits on signals.
+add_test(NAME cli.touchdownd_replay_check
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cli_touchdownd_check.sh $<TARGET_FILE:touchdown> $<TARGET_FILE:touchdownd> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cli.touchdownd_replay_check PROPERTIES PASS_REGULAR_EXPRESSION "touchdownd-check-ok" TIMEOUT 120)
 add_test(NAME cli.planner_flightsim_link_check COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cli_link_check.sh $<TARGET_FILE:touchdown>)
 set_tests_properties(cli.planner_flightsim_link_check PROPERTIES PASS_REGULAR_EXPRESSION "link-check-ok")
 add_test(NAME cli.planner_bad_candidate COMMAND touchdown planner --serial /tmp/td-never --candidate 1,2)

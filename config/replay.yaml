@@ -1,0 +1,20 @@
+# touchdownd --config config/replay.yaml --camera replay:SEQDIR
+# A recorded sequence (DESIGN §4 layout) through the whole pipeline. Every key
+# is documented in README "touchdownd config"; absent keys take the defaults
+# shown here.
+mode: replay
+camera: replay:demo-out/sequence   # replay:SEQDIR (override with --camera)
+state:
+  dir: touchdown-state             # map snapshots: STATE/map.tdmap, loaded at start when present
+  snapshot_interval_s: 30
+output:
+  dir: touchdown-out               # map.tif, map.png, map.tdmap, candidates.json, poses.tum, report.json
+pipeline:
+  poses: window                    # truth | gpsins | iekf | analytic | window
+  detect_every: 5                  # frames between landing-target detector runs (0 = off)
+  frame_queue: 8
+  stage_queue: 16
+  depth:
+    frames_per_reference: 40
+    reference_stride: 20
+    max_rel_sigma: 0.001           # emit only points with sigma_z / z below this

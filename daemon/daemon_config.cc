@@ -1,0 +1,66 @@
+#include "daemon/daemon_config.h"
+
+#include <cmath>
+
+#include "daemon/config_node.h"
+#include "daemon/pipeline_config.h"
+#include "daemon/planner_config.h"
+
+namespace touchdown {
+
+Status DaemonConfig::Validate() const {
+  if (mode != "replay" && mode != "sim" && mode != "flight") return Status::Error("mode must be replay|sim|flight, got '" + mode + "'");
+  const std::string kind = camera_kind();
+  if (kind != "replay" && kind != "sim" && kind != "aravis" && kind != "dc1394") {
+    return Status::Error("camera must be replay:SEQDIR|sim|aravis:ID|dc1394:GUID, got '" + camera + "'");
+  }
+  if ((kind == "replay" || kind == "aravis" || kind == "dc1394") && camera_arg().empty()) {
+    return Status::Error("camera '" + camera + "' needs its argument after ':'");
+  }
+  if (mode == "replay" && kind != "replay") return Status::Error("mode replay needs camera replay:SEQDIR, got '" + camera + "'");
+  if (mode == "sim" && kind != "sim") return Status::Error("mode sim needs camera sim, got '" + camera + "'");
+  if (mode == "flight" && kind != "aravis" && kind != "dc1394") {
+    return Status::Error("mode flight needs camera aravis:ID or dc1394:GUID, got '" + camera + "'");
+  }
+  if (state_dir.empty()) return Status::Error("state.dir must not be empty");
+  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
+  if (monitor_port < 0 || monitor_port > 65535) return Status::Error("monitor.port must be in [0, 65535]");
+  TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
+  if (mode != "replay") TD_RETURN_IF_ERROR(planner.Validate().WithContext("planner/link"));
+  return Status::Ok();
+}
+
+StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
+  auto node = LoadYamlMap(path);
+  if (!node.ok()) return node.status();
+  ConfigNode root = ConfigNode::Root(*node, path);
+  DaemonConfig c;
+  root.Get("mode", &c.mode);
+  root.Get("camera", &c.camera);
+  if (root.Has("state")) {
+    ConfigNode s = root.Child("state");
+    s.Get("dir", &c.state_dir);
+    s.Get("snapshot_interval_s", &c.snapshot_interval_s);
+    s.RejectUnknownKeys();
+  }
+  if (root.Has("output")) {
+    ConfigNode s = root.Child("output");
+    s.Get("dir", &c.out_dir);
+    s.Get("record_dir", &c.record_dir);
+    s.RejectUnknownKeys();
+  }
+  if (root.Has("monitor")) {
+    ConfigNode s = root.Child("monitor");
+    s.Get("port", &c.monitor_port);
+    s.Get("bind", &c.monitor_bind);
+    s.RejectUnknownKeys();
+  }
+  ReadPipelineConfig(root, &c.pipeline);
+  ReadPlannerStageConfig(root, &c.planner);
+  root.RejectUnknownKeys();
+  TD_RETURN_IF_ERROR(root.status());
+  c.serial = c.planner.serial.device;
+  return c;
+}
+
+}  // namespace touchdown
