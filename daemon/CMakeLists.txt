@@ -18,4 +18,4 @@ target_link_libraries(touchdown PRIVATE td_pipeline td_daemon_config td_planner_
 add_executable(touchdownd touchdownd_main.cc cli_args.cc)
 target_link_libraries(touchdownd PRIVATE td_pipeline td_daemon_config td_planner_stage)
 
-touchdown_test(td_daemon_test SOURCES world_config_test.cc DEPS td_daemon_config td_eval)
+touchdown_test(td_daemon_test SOURCES world_config_test.cc daemon_config_test.cc DEPS td_pipeline td_daemon_config td_eval)

@@ -1,0 +1,67 @@
+#include "daemon/daemon_config.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "daemon/pipeline_config.h"
+
+namespace touchdown {
+namespace {
+namespace fs = std::filesystem;
+
+std::string WriteConfig(const std::string& text) {
+  static int n = 0;
+  const fs::path p = fs::temp_directory_path() / ("td_dcfg_" + std::to_string(::getpid()) + "_" + std::to_string(n++) + ".yaml");
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+TEST(DaemonConfig, ShippedReplayFileHoldsTheDefaultsAndValidates) {
+  auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/replay.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  const PipelineOptions d;
+  EXPECT_EQ(c->mode, "replay");
+  EXPECT_EQ(c->pipeline.poses, d.poses);
+  EXPECT_EQ(c->pipeline.detect_every, d.detect_every);
+  EXPECT_EQ(c->pipeline.frame_queue, d.frame_queue);
+  EXPECT_EQ(c->pipeline.stage_queue, d.stage_queue);
+  EXPECT_EQ(c->pipeline.depth.max_frames_per_reference, d.depth.max_frames_per_reference);
+  EXPECT_EQ(c->pipeline.depth.reference_stride, d.depth.reference_stride);
+  EXPECT_EQ(c->pipeline.depth.filter.max_rel_sigma, d.depth.filter.max_rel_sigma);
+  EXPECT_EQ(c->snapshot_interval_s, DaemonConfig().snapshot_interval_s);
+  EXPECT_TRUE(c->Validate().ok()) << c->Validate().message();
+}
+
+TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
+  auto c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nstate: {dir: s, interval: 3}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("state.interval"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {frames_per_reference: many}}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("pipeline.depth.frames_per_reference"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: orbit\ncamera: replay:/x\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("mode must be replay|sim|flight, got 'orbit'"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: sim\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("mode replay needs camera replay:SEQDIR"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: 'replay:'\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("needs its argument"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {frame_queue: 0}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("frame_queue"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nstate: {snapshot_interval_s: -1}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("snapshot_interval_s"), std::string::npos);
+  c = LoadDaemonConfig("/nonexistent/touchdownd.yaml");
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("/nonexistent/touchdownd.yaml"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace touchdown
