@@ -26,7 +26,18 @@ Status DaemonConfig::Validate() const {
   if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
   if (monitor_port < 0 || monitor_port > 65535) return Status::Error("monitor.port must be in [0, 65535]");
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
-  if (mode != "replay") TD_RETURN_IF_ERROR(planner.Validate().WithContext("planner/link"));
+  if (mode == "sim") {
+    if (sim_world.empty()) return Status::Error("mode sim needs sim.world (a world YAML)");
+    if (!(sim_enable_agl_m >= 20 && sim_enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]");
+    if (!(sim_clock_rate > 0 && sim_clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]");
+    if (!std::isfinite(sim_auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite");
+    if (!(sim_max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0");
+  }
+  if (mode != "replay") {
+    PlannerStageOptions p = planner;
+    if (mode == "sim" && p.serial.device.empty()) p.serial.device = "(the sim's pty)";
+    TD_RETURN_IF_ERROR(p.Validate().WithContext("planner/link"));
+  }
   return Status::Ok();
 }
 
@@ -54,6 +65,20 @@ StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
     s.Get("port", &c.monitor_port);
     s.Get("bind", &c.monitor_bind);
     s.RejectUnknownKeys();
+  }
+  if (root.Has("sim")) {
+    ConfigNode s = root.Child("sim");
+    s.Get("world", &c.sim_world);
+    s.Get("enable_agl_m", &c.sim_enable_agl_m);
+    s.Get("clock_rate", &c.sim_clock_rate);
+    s.Get("auto_approve_s", &c.sim_auto_approve_s);
+    s.Get("max_mission_s", &c.sim_max_mission_s);
+    s.RejectUnknownKeys();
+    // A relative world path is relative to the config file.
+    if (!c.sim_world.empty() && c.sim_world[0] != '/') {
+      const size_t slash = path.rfind('/');
+      if (slash != std::string::npos) c.sim_world = path.substr(0, slash + 1) + c.sim_world;
+    }
   }
   ReadPipelineConfig(root, &c.pipeline);
   ReadPlannerStageConfig(root, &c.planner);

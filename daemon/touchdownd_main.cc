@@ -14,6 +14,7 @@
 #include "daemon/cli_args.h"
 #include "daemon/daemon_config.h"
 #include "daemon/replay.h"
+#include "daemon/sim_mission.h"
 
 namespace touchdown {
 namespace {
@@ -56,15 +57,16 @@ int Main(int argc, char** argv) {
   sigaddset(&set, SIGINT);
   sigaddset(&set, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
-  std::atomic<bool> stop{false};
+  std::atomic<bool> stop{false}, finished{false};
   std::thread signals([&] {
     int sig = 0;
-    if (sigwait(&set, &sig) == 0 && sig != SIGUSR1) {
+    if (sigwait(&set, &sig) == 0 && !finished.load()) {
       std::cerr << "touchdownd: " << (sig == SIGINT ? "SIGINT" : "SIGTERM") << ": stopping, saving the map\n";
     }
     stop.store(true);
   });
   auto finish = [&](int code) {
+    finished.store(true);
     stop.store(true);
     pthread_kill(signals.native_handle(), SIGTERM);  // wake the waiter if no signal came
     signals.join();
@@ -85,9 +87,25 @@ int Main(int argc, char** argv) {
     if (!s.ok()) return finish(Fail(s));
     return finish(0);
   }
-  return finish(Fail(Status::Error("mode " + c.mode + " is not built yet (issue 8: " +
-                                   (c.mode == "sim" ? "closed-loop sim mode" : "Aravis/libdc1394 capture") +
-                                   "); this build runs mode replay")));
+  if (c.mode == "sim") {
+    SimMissionOptions o;
+    o.world_yaml = c.sim_world;
+    o.out_dir = c.out_dir;
+    o.state_dir = c.state_dir;
+    o.enable_agl_m = c.sim_enable_agl_m;
+    o.clock_rate = c.sim_clock_rate;
+    o.auto_approve_s = c.sim_auto_approve_s;
+    o.max_mission_s = c.sim_max_mission_s;
+    o.snapshot_interval_s = c.snapshot_interval_s;
+    o.pipeline = c.pipeline;
+    o.planner = c.planner;
+    o.stop = &stop;
+    const Status s = RunSimMission(o);
+    if (!s.ok()) return finish(Fail(s));
+    return finish(0);
+  }
+  return finish(Fail(Status::Error("mode flight is not built yet (issue 8: Aravis/libdc1394 capture and the live link); "
+                                   "this build runs modes replay and sim")));
 }
 
 }  // namespace

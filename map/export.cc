@@ -100,7 +100,7 @@ Status WriteMapGeoTiff(const std::string& path, const MapRaster& r, const LocalF
 }
 
 Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
-                   const std::vector<Eigen::Vector2d>& overlay) {
+                   const std::vector<Eigen::Vector2d>& overlay, const std::optional<Eigen::Vector2d>& mark) {
   if (r.width == 0) return Status::Error(path + ": the map is empty");
   cv::Mat img(r.height, r.width, CV_8UC3, cv::Scalar(40, 40, 40));
   const double az = 315 * M_PI / 180, el = 45 * M_PI / 180;
@@ -129,6 +129,10 @@ Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationM
                   i == 0 ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 200, 0), i == 0 ? 2 : 1);
   }
   for (size_t i = 1; i < overlay.size(); ++i) cv::line(img, to_px(overlay[i - 1]), to_px(overlay[i]), {0, 220, 255}, 1);
+  if (mark) {
+    cv::circle(img, to_px(*mark), 6, {255, 0, 255}, 2);
+    cv::drawMarker(img, to_px(*mark), {255, 0, 255}, cv::MARKER_CROSS, 16, 1);
+  }
   if (!cv::imwrite(path, img)) return Status::Error(path + ": cannot write PNG");
   return Status::Ok();
 }

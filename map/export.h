@@ -4,6 +4,7 @@
 // unknown; local tmerc CRS of DESIGN §3), a PNG hillshade with appearance
 // and candidates drawn, and a PLY point cloud.
 
+#include <optional>
 #include <string>
 
 #include "map/elevation_map.h"
@@ -31,9 +32,9 @@ MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const 
 // 3 appearance [0, 1], 4 landing score (lower is better), 5 candidate (0/1).
 Status WriteMapGeoTiff(const std::string& path, const MapRaster& raster, const LocalFrame& frame);
 // Hillshade x appearance, candidate sites outlined in green, the best in red;
-// `overlay_xy` (e.g. a trajectory) drawn in yellow.
+// `overlay_xy` (e.g. a trajectory) drawn in yellow, `mark` (e.g. the landing point) as a magenta ring.
 Status WriteMapPng(const std::string& path, const MapRaster& raster, const ElevationMap& map, const LandingScorer& scorer,
-                   const std::vector<Eigen::Vector2d>& overlay_xy = {});
+                   const std::vector<Eigen::Vector2d>& overlay_xy = {}, const std::optional<Eigen::Vector2d>& mark = std::nullopt);
 // ASCII PLY: one vertex per known cell, grey from appearance.
 Status WriteMapPly(const std::string& path, const MapRaster& raster);
 

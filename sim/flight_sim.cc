@@ -161,15 +161,16 @@ void FlightModel::SubStep(double h) {
   // Vertical channel.
   const double vz_max = cmd_.v_vert > 0 ? std::min(static_cast<double>(cmd_.v_vert), o_.max_vertical_speed_mps) : 0.5;
   double vz_des = std::clamp(0.8 * (target_z - p_.z()), -vz_max, vz_max);
-  if (cmd_.mode == link::FlightMode::kLanding && target_z <= ground_z_ + 0.2) vz_des = -vz_max;  // down to contact
+  const double ground = GroundZ();
+  if (cmd_.mode == link::FlightMode::kLanding && target_z <= ground + 0.2) vz_des = -vz_max;  // down to contact
   const double vz_new = vz_ + std::clamp(vz_des - vz_, -a * h, a * h);
 
   const Eigen::Vector2d accel = (vh_new - vh_) / h;
   vh_ = ClampNorm(vh_new, o_.max_speed_mps);
   vz_ = vz_new;
   p_ += Eigen::Vector3d(vh_.x(), vh_.y(), vz_) * h;
-  if (p_.z() <= ground_z_) {
-    p_.z() = ground_z_;
+  if (p_.z() <= ground) {
+    p_.z() = ground;
     vz_ = std::max(vz_, 0.0);
     if (cmd_.mode == link::FlightMode::kLanding) {
       landed_ = true;
@@ -218,6 +219,7 @@ Status FlightComputerSim::Start() {
   if (running_) return Status::Ok();
   model_ = std::make_unique<FlightModel>(o_.model, Eigen::Vector3d::Zero(), o_.start_yaw_deg * M_PI / 180,
                                          o_.ground_height_m - o_.start.height_m);
+  if (o_.ground_z_fn) model_->SetGround(o_.ground_z_fn);
   running_ = true;
   thread_ = std::thread([this] { Loop(); });
   return Status::Ok();
@@ -318,6 +320,9 @@ void FlightComputerSim::Loop() {
     snapshot_.t_s = now;
     snapshot_.enu = model_->position();
     snapshot_.velocity = model_->velocity();
+    snapshot_.roll_rad = model_->roll();
+    snapshot_.pitch_rad = model_->pitch();
+    snapshot_.yaw_rad = model_->yaw();
     snapshot_.mode = model_->command().mode;
     snapshot_.landed = model_->landed();
     snapshot_.link_lost = link_lost;

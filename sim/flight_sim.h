@@ -73,10 +73,14 @@ class FlightModel {
   double pitch() const { return pitch_; }
   double yaw_rate() const { return yaw_rate_; }
   bool landed() const { return landed_; }
+  // Terrain under the vehicle (ENU z at east, north) instead of the flat ground_z.
+  void SetGround(std::function<double(double, double)> ground_z) { ground_fn_ = std::move(ground_z); }
   const FlightCommand& command() const { return cmd_; }
 
  private:
   void SubStep(double h);
+  double GroundZ() const { return ground_fn_ ? ground_fn_(p_.x(), p_.y()) : ground_z_; }
+  std::function<double(double, double)> ground_fn_;
   FlightModelOptions o_;
   FlightCommand cmd_;
   Eigen::Vector3d p_;
@@ -90,6 +94,8 @@ class FlightModel {
 struct FlightSimOptions {
   Geodetic start{0.33, 6.73, 120};  // vehicle start (WGS84); also the origin of its local frame
   double ground_height_m = 0;       // flat ground at this WGS84 height
+  // Optional terrain: ENU z (in this sim's frame) of the ground at (east, north); overrides ground_height_m.
+  std::function<double(double, double)> ground_z_fn;
   double start_yaw_deg = 0;
   FlightModelOptions model;
   double state_rate_hz = 10, heartbeat_rate_hz = 1;
@@ -106,6 +112,7 @@ class FlightComputerSim {
     double t_s = 0;
     Eigen::Vector3d enu = Eigen::Vector3d::Zero();  // true position in the sim's frame
     Eigen::Vector3d velocity = Eigen::Vector3d::Zero();
+    double roll_rad = 0, pitch_rad = 0, yaw_rad = 0;  // true attitude (NED)
     link::FlightMode mode = link::FlightMode::kHold;  // of the last accepted WAYPOINT
     bool landed = false, link_lost = true;
     uint64_t waypoints = 0, waypoints_rejected = 0, states_sent = 0;

@@ -1,0 +1,33 @@
+# touchdownd --config config/sim.yaml   (make demo)
+# The closed-loop landing mission on the procedural world: the flight-computer
+# simulator on a pseudo-terminal, the planner on the daemon's real serial code,
+# frames rendered from the simulated vehicle's true pose. Every key is
+# documented in README "touchdownd config".
+mode: sim
+camera: sim
+sim:
+  world: worlds/procedural.yaml    # relative to this file
+  enable_agl_m: 120                # the vehicle starts hovering here above flight.start_m
+  clock_rate: 3                    # simulated seconds per real second
+  auto_approve_s: 5                # the demo's operator approves 5 s into the hold (< 0: wait)
+  max_mission_s: 1200
+state:
+  dir: touchdown-state
+  snapshot_interval_s: 30
+output:
+  dir: mission
+pipeline:
+  poses: window
+  detect_every: 5
+planner:
+  leg_spacing_m: 80
+  cruise_speed_mps: 8
+  spiral_speed_mps: 4
+  spiral_radius_m: 40
+  spiral_turns: 1
+  spiral_points_per_turn: 12
+  hover_height_m: 25
+  descent_speed_mps: 1.5
+  final_descent_speed_mps: 0.5
+link:
+  device: ""                       # the sim's pty (created in state.dir)

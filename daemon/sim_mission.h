@@ -1,0 +1,42 @@
+#pragma once
+// touchdownd's sim mode (issue 8): the closed-loop landing mission on a
+// simulated world. The flight-computer simulator sits on the far end of a
+// pseudo-terminal pair, so the daemon's planner talks to it through its real
+// serial code; a capture source renders each frame from the simulated
+// vehicle's true pose (and synthesises its GPS/INS); the pipeline maps the
+// terrain; the planner flies the box search, takes the map's best landing
+// candidate, spirals down, holds for approval (given by the config after a
+// delay, or by an operator), descends and lands. All of it on one clock,
+// real time or faster.
+
+#include <atomic>
+#include <string>
+
+#include "daemon/pipeline.h"
+#include "daemon/planner_stage.h"
+#include "modules/common/status.h"
+
+namespace touchdown {
+
+struct SimMissionOptions {
+  std::string world_yaml;        // the world, camera, GPS/INS and image options (README "World YAML")
+  std::string out_dir = "mission";
+  std::string state_dir = "touchdown-state";  // the pty pair lives here; map snapshots too
+  double enable_agl_m = 120;     // the vehicle starts hovering this high above the world's flight.start_m
+  double clock_rate = 4;         // simulated seconds per real second
+  double auto_approve_s = 5;     // approve this long after the planner starts holding (< 0: wait for an operator)
+  double max_mission_s = 1200;   // simulated seconds before giving up
+  double snapshot_interval_s = 30;
+  PipelineOptions pipeline;
+  PlannerStageOptions planner;
+  const std::atomic<bool>* stop = nullptr;
+  Status Validate() const;
+};
+
+// Writes OUT/report.json (landed, landing_east_m, landing_north_m,
+// landing_site_truth_safe, mission_s, frames, phases, candidates), OUT/map.png
+// (the map with the trajectory and the landing point), OUT/map.tif,
+// OUT/candidates.json, OUT/poses.tum and OUT/truth/{dem,safe_mask}.tif.
+Status RunSimMission(const SimMissionOptions& options);
+
+}  // namespace touchdown
