@@ -8,7 +8,7 @@ camera: sim
 sim:
   world: worlds/procedural.yaml    # relative to this file
   enable_agl_m: 120                # the vehicle starts hovering here above flight.start_m
-  clock_rate: 3                    # simulated seconds per real second
+  clock_rate: 4                    # simulated seconds per real second
   auto_approve_s: 5                # the demo's operator approves 5 s into the hold (< 0: wait)
   max_mission_s: 1200
 state:
@@ -17,7 +17,10 @@ state:
 output:
   dir: mission
 pipeline:
-  poses: window
+  # The simulator's exact poses: the demo isolates mapping and planning from
+  # motion-stamp error. With `window` the map finds no candidate yet (RMFPP on
+  # window stamps is about 25x less accurate than on truth: issue 5).
+  poses: truth
   detect_every: 5
 planner:
   leg_spacing_m: 80

@@ -125,7 +125,14 @@ void PlannerStage::RunOnce(double poll_s) {
     }
     Log("phase " + planner::PhaseName(last_phase_) + " -> " + planner::PhaseName(planner_.phase()) + extra);
     last_phase_ = planner_.phase();
+  } else if (const auto site = planner_.site(); site && last_site_ && site->id != *last_site_) {
+    // Vision rejected the site on the way (it left the candidate list or its score worsened) and the planner took another.
+    std::ostringstream os;
+    os << "site " << *last_site_ << " rejected by vision; now towards candidate " << site->id << " at E " << site->en.x() << " N "
+       << site->en.y() << " m";
+    Log(os.str());
   }
+  if (const auto site = planner_.site()) last_site_ = site->id;
   if (!cmd) return;
   if (!planner_.InEnvelope(*cmd)) {  // belt and braces: the planner clamps already
     ++counters_.envelope_blocked;

@@ -79,6 +79,7 @@ class PlannerStage {
   std::optional<planner::VehicleFix> jump_;  // last of the consecutive rejected fixes
   int jump_run_ = 0;
   planner::Phase last_phase_ = planner::Phase::kDisabled;
+  std::optional<uint64_t> last_site_;
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;
   std::function<void(const std::string&)> log_;

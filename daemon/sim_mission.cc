@@ -139,8 +139,7 @@ class MapCandidates final : public planner::CandidateSource {
       pc.en = p_.elevation_map().BlockCentre(c.key);
       pc.ground_z_m = q->elevation_m;
       pc.score = c.score;
-      out.push_back(pc);
-      if (out.size() >= 20) break;
+      out.push_back(pc);  // all of them: a site that drops out of the list counts as rejected by vision
     }
     return out;
   }
