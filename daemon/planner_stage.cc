@@ -133,6 +133,7 @@ void PlannerStage::RunOnce(double poll_s) {
     Log(os.str());
   }
   if (const auto site = planner_.site()) last_site_ = site->id;
+  published_phase_.store(planner_.phase());
   if (!cmd) return;
   if (!planner_.InEnvelope(*cmd)) {  // belt and braces: the planner clamps already
     ++counters_.envelope_blocked;

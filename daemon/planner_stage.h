@@ -56,6 +56,8 @@ class PlannerStage {
   void Run(const std::atomic<bool>& stop);
 
   planner::Phase phase() const { return planner_.phase(); }
+  // The phase as of the last step, safe to read from another thread while Run() runs.
+  planner::Phase published_phase() const { return published_phase_.load(); }
   const planner::Planner& planner() const { return planner_; }
   bool enabled() const { return frame_ != nullptr; }
   const LocalFrame* frame() const { return frame_.get(); }  // null until enabled
@@ -80,6 +82,7 @@ class PlannerStage {
   int jump_run_ = 0;
   planner::Phase last_phase_ = planner::Phase::kDisabled;
   std::optional<uint64_t> last_site_;
+  std::atomic<planner::Phase> published_phase_{planner::Phase::kDisabled};
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;
   std::function<void(const std::string&)> log_;

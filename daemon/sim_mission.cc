@@ -242,7 +242,7 @@ Status RunSimMission(const SimMissionOptions& o) {
       track.push_back(frames.SimToWorld(snap.enu).head<2>());
       next_track = now + 1.0;
     }
-    if (o.auto_approve_s >= 0 && !approved && stage.phase() == planner::Phase::kHoldForApproval) {
+    if (o.auto_approve_s >= 0 && !approved && stage.published_phase() == planner::Phase::kHoldForApproval) {
       if (hold_since < 0) hold_since = now;
       if (now - hold_since >= o.auto_approve_s) {
         fc.RelayOperator(link::OperatorCommand::kApproveLanding);
