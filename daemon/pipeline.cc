@@ -195,9 +195,11 @@ struct Pipeline::Impl {
 
   // Stamped frames wait here until the stage's timed work is done.
   std::vector<std::shared_ptr<const Stamped>> outbox;
-  void Emit(const std::shared_ptr<const Frame>& f, const Rigid3d& pose, std::optional<Rigid3d> truth) {
+  void Emit(const std::shared_ptr<const Frame>& f, const Rigid3d& pose, std::optional<Rigid3d> truth,
+            const std::string& remark = "ok") {
     {
       std::lock_guard lock(p.results_mutex_);
+      if (remark != "ok" && remark.rfind("GPS/INS only (first", 0) != 0) ++p.flags_[remark];
       p.poses_[f->sequence] = pose;
       p.times_[f->sequence] = f->timestamp;
       if (truth) p.truth_[f->sequence] = *truth;
@@ -258,17 +260,17 @@ struct Pipeline::Impl {
       } else if (iekf) {
         const stamping::StampResult r = iekf->AddFrame(t->tracks);
         if (!r.ok) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": " + r.status);
-        Emit(t->frame, r.world_from_cam, t->truth);
+        Emit(t->frame, r.world_from_cam, t->truth, r.status);
       } else if (analytic) {
         const stamping::StampResult r = analytic->AddFrame(t->tracks);
         if (!r.ok) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": " + r.status);
-        Emit(t->frame, r.world_from_cam, t->truth);
+        Emit(t->frame, r.world_from_cam, t->truth, r.status);
       } else if (window) {
         held[t->frame->sequence] = t;
         for (const auto& r : window->AddFrame(t->tracks)) {
           const auto it = held.find(r.frame_index);
           if (it == held.end()) continue;
-          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth);
+          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth, r.status);
           held.erase(it);
         }
       }
@@ -300,7 +302,7 @@ struct Pipeline::Impl {
         for (const auto& r : window->Flush()) {
           const auto it = held.find(r.frame_index);
           if (it == held.end()) continue;
-          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth);
+          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth, r.status);
           held.erase(it);
         }
         return Status::Ok();
@@ -482,6 +484,11 @@ std::map<uint64_t, Rigid3d> Pipeline::poses() const {
 std::map<uint64_t, Rigid3d> Pipeline::truth_poses() const {
   std::lock_guard lock(results_mutex_);
   return truth_;
+}
+
+std::map<std::string, int> Pipeline::stamp_flags() const {
+  std::lock_guard lock(results_mutex_);
+  return flags_;
 }
 
 std::map<uint64_t, Timestamp> Pipeline::frame_times() const {

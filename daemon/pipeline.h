@@ -118,6 +118,8 @@ class Pipeline {
   const map::LandingScorer& scorer() const { return *scorer_; }
   std::mutex& map_mutex() const { return map_mutex_; }
   int target_detections() const { return targets_.load(); }
+  // Frames the stamper stamped with a remark (no GPS/INS, GPS outlier, few features, reset...), by remark.
+  std::map<std::string, int> stamp_flags() const;
   uint64_t points_inserted() const { return points_.load(); }
 
  private:
@@ -136,6 +138,7 @@ class Pipeline {
   mutable std::mutex results_mutex_;
   std::map<uint64_t, Rigid3d> poses_, truth_;
   std::map<uint64_t, Timestamp> times_;
+  std::map<std::string, int> flags_;
   mutable std::mutex stats_mutex_;
   std::vector<StageStats> stats_;
 };

@@ -154,6 +154,9 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   j.Key("blocks").Value(static_cast<int>(m.block_count())).Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
   j.Key("points_inserted").Value(static_cast<double>(pipeline.points_inserted()));
   j.Key("target_detections").Value(pipeline.target_detections());
+  j.Key("stamp_flags").BeginObject();
+  for (const auto& [remark, n] : pipeline.stamp_flags()) j.Key(remark).Value(n);
+  j.EndObject();
   if (seq.has_truth()) {
     // Motion: against the truth poses of the frames stamped.
     const auto truth = pipeline.truth_poses();

@@ -218,6 +218,79 @@ TEST_F(PipelineTest, MissingTruthIsAStageErrorNotACrash) {
   EXPECT_TRUE(p.poses().empty());
 }
 
+// The sequence with a camera stall (no frames for `stall_s`) and a GPS/INS
+// dropout (no samples for `dropout_s`), at given times after the start.
+class Faulty final : public FrameSource {
+ public:
+  Faulty(const SequenceReader& s, double stall_at, double stall_s, double dropout_at, double dropout_s)
+      : inner_(s), t0_(s.frames().front().timestamp.seconds()), stall_at_(stall_at), stall_s_(stall_s), dropout_at_(dropout_at),
+        dropout_s_(dropout_s) {}
+  StatusOr<std::optional<SourceItem>> Next() override {
+    while (true) {
+      auto it = inner_.Next();
+      if (!it.ok() || !it->has_value()) return it;
+      std::vector<GpsInsSample> kept;
+      for (const auto& g : (*it)->gps) {
+        const double t = g.timestamp.seconds() - t0_;
+        if (t < dropout_at_ || t >= dropout_at_ + dropout_s_) kept.push_back(g);
+      }
+      (*it)->gps = std::move(kept);
+      const double t = (*it)->frame.timestamp.seconds() - t0_;
+      if (t >= stall_at_ && t < stall_at_ + stall_s_) {
+        pending_gps_.insert(pending_gps_.end(), (*it)->gps.begin(), (*it)->gps.end());  // the GPS/INS still arrives
+        continue;
+      }
+      (*it)->gps.insert((*it)->gps.begin(), pending_gps_.begin(), pending_gps_.end());
+      pending_gps_.clear();
+      return it;
+    }
+  }
+  size_t size_hint() const override { return inner_.size_hint(); }
+
+ private:
+  SequenceSource inner_;
+  double t0_, stall_at_, stall_s_, dropout_at_, dropout_s_;
+  std::vector<GpsInsSample> pending_gps_;
+};
+
+TEST(PipelineFaults, CameraStallAndGpsInsDropoutAreFlaggedAndTheStagesRecover) {
+  const fs::path root = fs::temp_directory_path() / ("td_pipef_" + std::to_string(::getpid()));
+  sim::RenderJob job;
+  job.world.size_east_m = job.world.size_north_m = 700;
+  job.camera = PinholeCamera::FromHorizontalFov(320, 240, 60);
+  job.flight.start_north_m = -150;
+  job.flight.altitude_agl_m = 100;
+  job.frames = 56;
+  job.frame_rate_hz = 2;  // 27.5 s at 8 m/s
+  job.write_depth = false;
+  job.world_yaml = "origin: {lat_deg: 37.0, lon_deg: -122.0, height_m: 0.0}\n";
+  ASSERT_TRUE(sim::RenderSequence(job, (root / "seq").string(), true).ok());
+  auto seq = SequenceReader::Open((root / "seq").string());
+  ASSERT_TRUE(seq.ok());
+  Faulty src(*seq, 4.0, 5.0, 13.0, 10.0);  // camera stall 4-9 s, GPS/INS dropout 13-23 s
+  PipelineOptions o;
+  o.poses = "window";
+  Pipeline p(o, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  ASSERT_TRUE(p.Run(src).ok());
+  const auto poses = p.poses();
+  const auto truth = p.truth_poses();
+  const auto flags = p.stamp_flags();
+  int no_gps = 0;
+  for (const auto& [remark, n] : flags) no_gps += remark.find("no GPS/INS") != std::string::npos ? n : 0;
+  EXPECT_GT(no_gps, 0) << "the dropout was not flagged";
+  EXPECT_EQ(poses.size(), 46u);  // every frame the camera delivered (56 less the 10 of the stall)
+  // After the stall and after the dropout, the stamps are GPS/INS-good again.
+  double worst_after = 0;
+  for (const auto& [k, pose] : poses) {
+    const double t = k / 2.0;
+    if ((t > 10 && t < 13) || t > 25) worst_after = std::max(worst_after, (pose.t - truth.at(k).t).norm());
+  }
+  std::printf("faults: %d frames flagged without GPS/INS; worst error after recovery %.2f m\n", no_gps, worst_after);
+  EXPECT_LT(worst_after, 3.0);
+  for (const auto& s : p.stats()) EXPECT_EQ(s.errors, 0u) << s.name << ": " << s.last_error;
+  fs::remove_all(root);
+}
+
 TEST(PipelineOptions, BadOptionsAreNamed) {
   PipelineOptions o;
   o.poses = "kalman";
