@@ -9,7 +9,7 @@ touchdown_library(td_eval
   DEPS td_detection td_stamping td_tracking td_depth td_depth_peers td_capture td_map td_map_export td_sim opencv_imgcodecs opencv_imgproc opencv_calib3d)
 
 touchdown_library(td_pipeline
-  SOURCES daemon_config.cc pipeline.cc pipeline_config.cc replay.cc sim_mission.cc
+  SOURCES daemon_config.cc monitor.cc pipeline.cc pipeline_config.cc replay.cc sim_mission.cc
   DEPS td_eval td_daemon_config td_planner_stage td_link td_detection td_stamping td_tracking td_depth td_map td_map_export td_capture td_sim)
 
 add_executable(touchdown touchdown_main.cc cli_args.cc calib_commands.cc detect_commands.cc link_commands.cc motion_commands.cc)
@@ -18,4 +18,4 @@ target_link_libraries(touchdown PRIVATE td_pipeline td_daemon_config td_planner_
 add_executable(touchdownd touchdownd_main.cc cli_args.cc)
 target_link_libraries(touchdownd PRIVATE td_pipeline td_daemon_config td_planner_stage)
 
-touchdown_test(td_daemon_test SOURCES world_config_test.cc daemon_config_test.cc DEPS td_pipeline td_daemon_config td_eval)
+touchdown_test(td_daemon_test SOURCES world_config_test.cc daemon_config_test.cc monitor_test.cc DEPS td_pipeline td_daemon_config td_eval)
