@@ -16,6 +16,11 @@ state:
   snapshot_interval_s: 30
 output:
   dir: mission
+monitor:
+  bind: 127.0.0.1                  # http://127.0.0.1:8080/ while the mission flies
+  port: 8080
+  token: demo-token                # operator actions: Authorization: Bearer demo-token
+  max_commands_per_s: 1
 pipeline:
   # The simulator's exact poses: the demo isolates mapping and planning from
   # motion-stamp error. With `window` the map finds no candidate yet (RMFPP on

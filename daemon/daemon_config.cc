@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "daemon/config_node.h"
+#include "daemon/monitor.h"
 #include "daemon/pipeline_config.h"
 #include "daemon/planner_config.h"
 
@@ -24,7 +25,12 @@ Status DaemonConfig::Validate() const {
   }
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
   if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
-  if (monitor_port < 0 || monitor_port > 65535) return Status::Error("monitor.port must be in [0, 65535]");
+  MonitorOptions m;
+  m.bind = monitor_bind;
+  m.port = monitor_port;
+  m.token = monitor_token;
+  m.max_commands_per_s = monitor_max_commands_per_s;
+  TD_RETURN_IF_ERROR(m.Validate());
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   if (mode == "sim") {
     if (sim_world.empty()) return Status::Error("mode sim needs sim.world (a world YAML)");
@@ -64,6 +70,8 @@ StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
     ConfigNode s = root.Child("monitor");
     s.Get("port", &c.monitor_port);
     s.Get("bind", &c.monitor_bind);
+    s.Get("token", &c.monitor_token);
+    s.Get("max_commands_per_s", &c.monitor_max_commands_per_s);
     s.RejectUnknownKeys();
   }
   if (root.Has("sim")) {

@@ -22,6 +22,8 @@ struct DaemonConfig {
   std::string serial;            // vehicle link device (sim: the daemon's end of the pty)
   int monitor_port = 8080;
   std::string monitor_bind = "127.0.0.1";
+  std::string monitor_token;      // operator actions need `Authorization: Bearer <token>`; empty: refused
+  double monitor_max_commands_per_s = 1;
   // sim mode (README "touchdownd config"): the world and the mission.
   std::string sim_world;
   double sim_enable_agl_m = 120, sim_clock_rate = 4, sim_auto_approve_s = 5, sim_max_mission_s = 1200;

@@ -28,6 +28,10 @@ Status EvalLandingOptions::Validate() const {
 }
 
 void WriteCandidates(const std::string& path, const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame) {
+  std::ofstream(path) << CandidatesJson(m, scorer, frame) << "\n";
+}
+
+std::string CandidatesJson(const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame) {
   Json j;
   j.BeginArray();
   for (const auto& c : scorer.Candidates()) {
@@ -45,7 +49,7 @@ void WriteCandidates(const std::string& path, const map::ElevationMap& m, const 
     j.EndObject();
   }
   j.EndArray();
-  std::ofstream(path) << j.str() << "\n";
+  return j.str();
 }
 
 Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,

@@ -30,6 +30,7 @@ Status RunEvalLanding(const EvalLandingOptions& options, const std::function<voi
 class Json;
 // `candidates.json`: a list of {east_m, north_m, lat_deg, lon_deg, elevation_m, score and every score term}.
 void WriteCandidates(const std::string& path, const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame);
+std::string CandidatesJson(const map::ElevationMap& m, const map::LandingScorer& scorer, const LocalFrame& frame);
 // The landing figures against the sequence's truth/ (dem.tif, safe_mask.tif):
 // false_safe, truth_safe_sites, recall, truth_safe_centres, recall_centre,
 // missed_by, elev_rmse_m, elev_median_abs_m, known_cells_compared, as keys of *j.

@@ -96,6 +96,7 @@ void PlannerStage::Handle(const link::Message& m, double now) {
     ++counters_.states;  // accepted
   } else if (const auto* op = std::get_if<link::OperatorMsg>(&m)) {
     ++counters_.operator_commands;
+    max_operator_sequence_ = std::max(max_operator_sequence_, op->sequence);
     const bool acted = planner_.OnOperator(static_cast<planner::OperatorCommand>(op->command), op->sequence);
     if (!acted) ++counters_.operator_ignored;
     Log(std::string("operator command ") + std::to_string(static_cast<int>(op->command)) + " seq " +
@@ -105,8 +106,25 @@ void PlannerStage::Handle(const link::Message& m, double now) {
   }
 }
 
+void PlannerStage::InjectOperator(link::OperatorCommand command) {
+  std::lock_guard lock(inject_mutex_);
+  injected_.push_back(command);
+}
+
 void PlannerStage::RunOnce(double poll_s) {
   for (const link::Message& m : link_.Poll(poll_s)) Handle(m, clock_->Now().seconds());
+  std::vector<link::OperatorCommand> injected;
+  {
+    std::lock_guard lock(inject_mutex_);
+    injected.swap(injected_);
+  }
+  for (const link::OperatorCommand c : injected) {
+    link::OperatorMsg op;
+    op.command = c;
+    op.sequence = max_operator_sequence_ + 1;
+    Log("monitor: operator command " + std::to_string(static_cast<int>(c)));
+    Handle(op, clock_->Now().seconds());
+  }
   const double now = clock_->Now().seconds();
   if (now >= next_heartbeat_) {
     (void)link_.Send(link::HeartbeatMsg{now, 0, 0});

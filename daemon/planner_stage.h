@@ -10,8 +10,10 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "modules/common/clock.h"
 #include "modules/common/geodesy.h"
@@ -56,6 +58,10 @@ class PlannerStage {
   void Run(const std::atomic<bool>& stop);
 
   planner::Phase phase() const { return planner_.phase(); }
+  // An operator command from the monitor, from any thread: handled at the
+  // next RunOnce exactly like an OPERATOR packet, with the next sequence
+  // number after the highest seen on the link.
+  void InjectOperator(link::OperatorCommand command);
   // The phase as of the last step, safe to read from another thread while Run() runs.
   planner::Phase published_phase() const { return published_phase_.load(); }
   const planner::Planner& planner() const { return planner_; }
@@ -83,6 +89,9 @@ class PlannerStage {
   planner::Phase last_phase_ = planner::Phase::kDisabled;
   std::optional<uint64_t> last_site_;
   std::atomic<planner::Phase> published_phase_{planner::Phase::kDisabled};
+  std::mutex inject_mutex_;
+  std::vector<link::OperatorCommand> injected_;
+  uint32_t max_operator_sequence_ = 0;
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;
   std::function<void(const std::string&)> log_;

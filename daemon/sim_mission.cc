@@ -33,6 +33,7 @@ Status SimMissionOptions::Validate() const {
   if (!(enable_agl_m >= 20 && enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]");
   if (!(clock_rate > 0 && clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]");
   if (!std::isfinite(auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite (< 0: wait for an operator)");
+  if (monitor_enabled) TD_RETURN_IF_ERROR(monitor.Validate());
   if (!(max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0");
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   return Status::Ok();
@@ -66,7 +67,7 @@ class SimCamera final : public FrameSource {
     const double t = clock_->Now().seconds();
     const Rigid3d world_from_body = BodyPose(snap);
     SourceItem item;
-    item.frame.sequence = k_++;
+    item.frame.sequence = k_.fetch_add(1);
     item.frame.timestamp = Timestamp::FromSeconds(t);
     const Rigid3d world_from_cam = world_from_body * body_from_cam_;
     item.frame.image = renderer_.Render(world_from_cam, t, job_.world.seed * 100003 + item.frame.sequence).image;
@@ -89,7 +90,7 @@ class SimCamera final : public FrameSource {
   }
   bool live() const override { return true; }
   void SetStart(Timestamp t) { start_ = t; }
-  int frames() const { return static_cast<int>(k_); }
+  int frames() const { return static_cast<int>(k_.load()); }
 
  private:
   Rigid3d BodyPose(const sim::FlightComputerSim::Snapshot& s) const {
@@ -119,7 +120,7 @@ class SimCamera final : public FrameSource {
   Rigid3d body_from_cam_;
   std::mt19937_64 rng_;
   Timestamp start_;
-  uint64_t k_ = 0;
+  std::atomic<uint64_t> k_{0};
   std::optional<Rigid3d> last_;
   double last_t_ = 0, next_gps_ = -1e300;
 };
@@ -227,6 +228,65 @@ Status RunSimMission(const SimMissionOptions& o) {
   std::atomic<bool> planner_stop{false};
   std::thread planning([&] { stage.Run(planner_stop); });
 
+  // The monitor: status, candidates, the live map, operator actions into the planner.
+  std::unique_ptr<Monitor> monitor;
+  if (o.monitor_enabled) {
+    MonitorProvider mp;
+    mp.status_json = [&] {
+      const auto snap = fc.snapshot();
+      const Eigen::Vector3d p = frames.SimToWorld(snap.enu);
+      Json j;
+      j.BeginObject().Key("mode").Value(std::string("sim"));
+      j.Key("phase").Value(planner::PhaseName(stage.published_phase()));
+      j.Key("vehicle").BeginObject().Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
+      j.Key("speed_mps").Value(snap.velocity.norm()).Key("landed").Value(snap.landed).EndObject();
+      j.Key("frames").Value(camera.frames());
+      {
+        std::lock_guard lock(pipeline.map_mutex());
+        j.Key("candidates").Value(static_cast<int>(pipeline.scorer().candidate_count()));
+        j.Key("blocks").Value(static_cast<int>(pipeline.elevation_map().block_count()));
+      }
+      j.Key("stages").BeginObject();
+      for (const StageStats& s : pipeline.stats()) {
+        j.Key(s.name).BeginObject().Key("items").Value(static_cast<double>(s.items)).Key("ms").Value(s.mean_ms());
+        j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors)).EndObject();
+      }
+      j.EndObject().EndObject();
+      return j.str();
+    };
+    mp.candidates_json = [&] {
+      std::lock_guard lock(pipeline.map_mutex());
+      return CandidatesJson(pipeline.elevation_map(), pipeline.scorer(), wf);
+    };
+    auto png_cache = std::make_shared<std::pair<double, std::vector<uint8_t>>>(-1e300, std::vector<uint8_t>());
+    mp.map_png = [&, png_cache] {
+      const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+      if (now - png_cache->first > 2.0) {  // rasterising the whole map is not free: at most every 2 s
+        std::lock_guard lock(pipeline.map_mutex());
+        png_cache->second = map::MapPngBytes(map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {}), pipeline.elevation_map(),
+                                             pipeline.scorer());
+        png_cache->first = now;
+      }
+      return png_cache->second;
+    };
+    mp.operator_command = [&](const std::string& c) {
+      const link::OperatorCommand cmd = c == "approve"  ? link::OperatorCommand::kApproveLanding
+                                        : c == "reject" ? link::OperatorCommand::kRejectSite
+                                        : c == "abort"  ? link::OperatorCommand::kAbort
+                                                        : link::OperatorCommand::kResumeSearch;
+      stage.InjectOperator(cmd);
+      return Status::Ok();
+    };
+    monitor = std::make_unique<Monitor>(o.monitor, mp);
+    if (const Status s = monitor->Start(); !s.ok()) {
+      std::cerr << "sim: " << s.message() << " (running without the monitor)\n";
+      monitor.reset();
+    } else {
+      std::cerr << "sim: monitor on http://" << o.monitor.bind << ":" << monitor->port() << "/\n";
+      if (o.monitor_started) o.monitor_started(monitor->port());
+    }
+  }
+
   // The mission: watch, approve when the config says so, end on landing,
   // timeout or a stop request; snapshots on the way.
   const double t_start = clock.Now().seconds();
@@ -262,6 +322,7 @@ Status RunSimMission(const SimMissionOptions& o) {
     if (o.stop && o.stop->load()) break;
   }
   const double mission_s = clock.Now().seconds() - t_start;
+  if (monitor) monitor->Stop();
   done.store(true);
   pipeline.Stop();
   vision.join();

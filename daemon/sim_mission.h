@@ -10,8 +10,10 @@
 // real time or faster.
 
 #include <atomic>
+#include <functional>
 #include <string>
 
+#include "daemon/monitor.h"
 #include "daemon/pipeline.h"
 #include "daemon/planner_stage.h"
 #include "modules/common/status.h"
@@ -29,6 +31,9 @@ struct SimMissionOptions {
   double snapshot_interval_s = 30;
   PipelineOptions pipeline;
   PlannerStageOptions planner;
+  bool monitor_enabled = true;
+  MonitorOptions monitor;  // the status page and operator actions (approve feeds the planner)
+  std::function<void(int port)> monitor_started;  // optional: told the bound port
   const std::atomic<bool>* stop = nullptr;
   Status Validate() const;
 };

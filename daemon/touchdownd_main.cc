@@ -99,6 +99,10 @@ int Main(int argc, char** argv) {
     o.snapshot_interval_s = c.snapshot_interval_s;
     o.pipeline = c.pipeline;
     o.planner = c.planner;
+    o.monitor.bind = c.monitor_bind;
+    o.monitor.port = c.monitor_port;
+    o.monitor.token = c.monitor_token;
+    o.monitor.max_commands_per_s = c.monitor_max_commands_per_s;
     o.stop = &stop;
     const Status s = RunSimMission(o);
     if (!s.ok()) return finish(Fail(s));

@@ -99,9 +99,10 @@ Status WriteMapGeoTiff(const std::string& path, const MapRaster& r, const LocalF
   return Status::Ok();
 }
 
-Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
-                   const std::vector<Eigen::Vector2d>& overlay, const std::optional<Eigen::Vector2d>& mark) {
-  if (r.width == 0) return Status::Error(path + ": the map is empty");
+namespace {
+
+cv::Mat DrawMap(const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer, const std::vector<Eigen::Vector2d>& overlay,
+                const std::optional<Eigen::Vector2d>& mark) {
   cv::Mat img(r.height, r.width, CV_8UC3, cv::Scalar(40, 40, 40));
   const double az = 315 * M_PI / 180, el = 45 * M_PI / 180;
   const Eigen::Vector3d sun(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
@@ -133,6 +134,23 @@ Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationM
     cv::circle(img, to_px(*mark), 6, {255, 0, 255}, 2);
     cv::drawMarker(img, to_px(*mark), {255, 0, 255}, cv::MARKER_CROSS, 16, 1);
   }
+  return img;
+}
+
+}  // namespace
+
+std::vector<uint8_t> MapPngBytes(const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
+                                 const std::vector<Eigen::Vector2d>& overlay) {
+  std::vector<uint8_t> out;
+  if (r.width == 0) return out;
+  cv::imencode(".png", DrawMap(r, map, scorer, overlay, std::nullopt), out);
+  return out;
+}
+
+Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
+                   const std::vector<Eigen::Vector2d>& overlay, const std::optional<Eigen::Vector2d>& mark) {
+  if (r.width == 0) return Status::Error(path + ": the map is empty");
+  const cv::Mat img = DrawMap(r, map, scorer, overlay, mark);
   if (!cv::imwrite(path, img)) return Status::Error(path + ": cannot write PNG");
   return Status::Ok();
 }

@@ -35,6 +35,9 @@ Status WriteMapGeoTiff(const std::string& path, const MapRaster& raster, const L
 // `overlay_xy` (e.g. a trajectory) drawn in yellow, `mark` (e.g. the landing point) as a magenta ring.
 Status WriteMapPng(const std::string& path, const MapRaster& raster, const ElevationMap& map, const LandingScorer& scorer,
                    const std::vector<Eigen::Vector2d>& overlay_xy = {}, const std::optional<Eigen::Vector2d>& mark = std::nullopt);
+// The same image PNG-encoded in memory (the monitor's live map); empty when the map is.
+std::vector<uint8_t> MapPngBytes(const MapRaster& raster, const ElevationMap& map, const LandingScorer& scorer,
+                                 const std::vector<Eigen::Vector2d>& overlay_xy = {});
 // ASCII PLY: one vertex per known cell, grey from appearance.
 Status WriteMapPly(const std::string& path, const MapRaster& raster);
 

@@ -3,7 +3,7 @@ touchdown_test(td_integration_test
           pipeline_test.cc
   DEPS td_pipeline td_sim td_capture td_eval td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
 
-touchdown_test(td_sim_mission_test SOURCES sim_mission_test.cc DEPS td_pipeline yaml-cpp)
+touchdown_test(td_sim_mission_test SOURCES sim_mission_test.cc DEPS td_pipeline yaml-cpp Boost::headers)
 
 # Command-line bad input: clear message naming the problem, non-zero exit.
 add_test(NAME cli.render_missing_world

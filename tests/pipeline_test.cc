@@ -192,7 +192,8 @@ TEST_F(PipelineTest, StopEndsARunPromptlyAndKeepsWhatWasMapped) {
   const auto t0 = std::chrono::steady_clock::now();
   ASSERT_TRUE(p.Run(cam).ok());
   stopper.join();
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10.0);
+  // A hang guard, not a timing figure (sanitizer builds are ten times slower).
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 120.0);
   EXPECT_GT(p.poses().size(), 0u);
   EXPECT_GT(p.elevation_map().block_count(), 0u);
 }

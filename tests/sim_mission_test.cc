@@ -1,7 +1,8 @@
 // touchdownd's sim mode end to end, at a fast clock on a small camera: the
 // vehicle enables, box-searches, the map offers a candidate, the planner
-// spirals down to it, holds, is approved, descends and lands on a site the
-// simulator's truth mask calls safe; no command ever left the envelope.
+// spirals down to it, holds, is approved by an operator through the monitor's
+// HTTP API, descends and lands on a site the simulator's truth mask calls
+// safe; no command ever left the envelope.
 #include <unistd.h>
 
 #include <filesystem>
@@ -11,13 +12,41 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <atomic>
+#include <thread>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+
 #include "daemon/sim_mission.h"
 
 namespace touchdown {
 namespace {
 namespace fs = std::filesystem;
+namespace http = boost::beast::http;
 
-TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhase) {
+// A minimal HTTP/1.1 client for the monitor: status code and body.
+std::pair<int, std::string> Http(int port, http::verb verb, const std::string& target, const std::string& body = "",
+                                 const std::string& auth = "") {
+  boost::asio::io_context ioc;
+  boost::asio::ip::tcp::socket s(ioc);
+  boost::system::error_code ec;
+  s.connect({boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)}, ec);
+  if (ec) return {0, ec.message()};
+  http::request<http::string_body> req{verb, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  if (!auth.empty()) req.set(http::field::authorization, auth);
+  req.body() = body;
+  req.prepare_payload();
+  http::write(s, req, ec);
+  boost::beast::flat_buffer buf;
+  http::response<http::string_body> res;
+  http::read(s, buf, res, ec);
+  return {static_cast<int>(res.result_int()), res.body()};
+}
+
+TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor) {
   const fs::path dir = fs::temp_directory_path() / ("td_simm_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   // The demo world, with a smaller camera and a slower frame rate (test time).
@@ -36,7 +65,11 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhase) {
   o.state_dir = (dir / "state").string();
   o.enable_agl_m = 100;
   o.clock_rate = 8;
-  o.auto_approve_s = 2;
+  o.auto_approve_s = -1;  // the operator approves through the monitor, below
+  o.monitor.port = 0;
+  o.monitor.token = "t0ken";
+  std::atomic<int> port{0};
+  o.monitor_started = [&](int p) { port = p; };
   o.max_mission_s = 900;
   o.pipeline.poses = "truth";
   auto& p = o.planner.planner;
@@ -46,8 +79,26 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhase) {
   p.spiral_points_per_turn = 10;
   p.descent_speed_mps = 2;
   p.final_descent_speed_mps = 0.5;
+  // The operator: watches /api/status and, at the hold, approves with the token
+  // (first without it: refused, and the vehicle keeps holding).
+  std::atomic<bool> mission_over{false};
+  std::atomic<int> unauthorised{0}, approved{0};
+  std::thread op([&] {
+    while (!mission_over.load()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (port.load() == 0 || approved.load()) continue;
+      const auto st = Http(port.load(), http::verb::get, "/api/status");
+      if (st.first != 200 || st.second.find("\"phase\":\"hold-for-approval\"") == std::string::npos) continue;
+      unauthorised = Http(port.load(), http::verb::post, "/api/operator", "{\"command\": \"approve\"}").first;
+      approved = Http(port.load(), http::verb::post, "/api/operator", "{\"command\": \"approve\"}", "Bearer t0ken").first;
+    }
+  });
   const Status s = RunSimMission(o);
+  mission_over = true;
+  op.join();
   ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(unauthorised.load(), 401);
+  EXPECT_EQ(approved.load(), 200);
   const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
   std::string log;
   for (const auto& l : r["planner_log"]) log += l.as<std::string>() + "\n";
@@ -56,7 +107,8 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhase) {
   EXPECT_EQ(r["envelope_blocked"].as<int>(), 0);
   EXPECT_GT(r["candidates"].as<int>(), 0);
   size_t at = 0;
-  for (const char* phase : {"-> box-search", "-> spiral", "-> hold-for-approval", "-> descent", "-> final-descent", "-> landed"}) {
+  for (const char* phase : {"-> box-search", "-> spiral", "-> hold-for-approval", "monitor: operator command 1", "-> descent",
+                            "-> final-descent", "-> landed"}) {
     const size_t k = log.find(phase, at);
     ASSERT_NE(k, std::string::npos) << phase << " missing or out of order:\n" << log;
     at = k;
