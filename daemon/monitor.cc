@@ -48,10 +48,17 @@ async function op(c){
     'Content-Type':'application/json'},body:JSON.stringify({command:c})});
   document.getElementById('opresult').textContent=c+': '+r.status+' '+(await r.text());
 }
+// Kiosk/automation aid: #token=T prefills the token field; &click=approve
+// presses that button once the planner holds for approval (the fragment never
+// reaches the server).
+const hash=new URLSearchParams(location.hash.slice(1));
+if(hash.get('token')) document.getElementById('token').value=hash.get('token');
+let autoclick=hash.get('click');
 async function tick(){
   try{
     const s=await (await fetch('/api/status')).json();
     document.getElementById('phase').textContent=s.phase;
+    if(autoclick && s.phase==='hold-for-approval'){ const b=document.getElementById(autoclick); autoclick=null; if(b) b.click(); }
     document.getElementById('vehicle').textContent=JSON.stringify(s.vehicle||{});
     let h='<tr><th>stage</th><th>items</th><th>ms</th><th>drops</th><th>errors</th></tr>';
     for(const [k,v] of Object.entries(s.stages||{})) h+=`<tr><td>${k}</td><td>${v.items}</td><td>${v.ms.toFixed(1)}</td><td>${v.drops}</td><td>${v.errors}</td></tr>`;
