@@ -6,7 +6,7 @@ BUILD_TYPE ?= Release
 JOBS       ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build test demo bench fuzz clean
+.PHONY: all deps configure build test test-sanitize demo bench fuzz clean
 
 all: build
 
@@ -23,6 +23,10 @@ build: configure
 
 test: build
 	cd $(BUILD_DIR) && ctest --output-on-failure -j$(JOBS)
+
+# The daemon's tests under ThreadSanitizer and AddressSanitizer+UBSan (build-san-*).
+test-sanitize: deps
+	@JOBS=$(JOBS) scripts/test-sanitize
 
 demo: build
 	@scripts/demo $(BUILD_DIR)
@@ -42,4 +46,4 @@ fuzz: deps
 	$(FUZZ_DIR)/bin/td_link_decoder_fuzzer -max_total_time=$(FUZZ_SECONDS) -dict=modules/link/decoder_fuzzer.dict -print_final_stats=1 $(FUZZ_DIR)/corpus
 
 clean:
-	rm -rf $(BUILD_DIR) $(FUZZ_DIR)
+	rm -rf $(BUILD_DIR) $(FUZZ_DIR) build-san-thread build-san-address
