@@ -133,48 +133,39 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         if (progress) progress(++step, total);
       }
       run.total_ms = std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
-    } else if (method == "iekf") {  // seed ch. 4: online, zero delay; the GPS/INS up to each frame, then the frame
+    } else if (method == "iekf" || method == "analytic") {
+      // One frame at a time on the online KLT tracks, the GPS/INS fed up to a
+      // fixed delay past each frame: iekf (seed ch. 4) has none and predicts
+      // the tracker's search starts; analytic (seed ch. 5) waits M_f frames.
       tracking::FeatureTracker tracker(o.tracker, cam);
-      stamping::IekfStamper stamper(o.iekf, cam, cam_from_body, frame);
+      const bool iekf = method == "iekf";
+      stamping::IekfStamper kalman(o.iekf, cam, cam_from_body, frame);
+      stamping::AnalyticStamper analytic(o.analytic, cam, cam_from_body, frame);
+      const double dt = n > 1 ? (times[n - 1] - times[0]) / static_cast<double>(n - 1) : 0.4;
+      const double delay = iekf ? 0.0 : o.analytic.future_frames * dt + 1e-6;
       size_t g = 0;
       for (size_t k = 0; k < n; ++k) {
         auto img = seq.ReadFrame(k);
         if (!img.ok()) return img.status();
         const auto t0 = SteadyClock::now();
-        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k]; ++g) (void)stamper.AddGpsIns(gps[g]);
-        (void)stamper.EvolveTo(times[k]);  // feature evolution: predicted positions for the tracker
-        auto predict = [&](uint64_t id, const Eigen::Vector2d&) { return stamper.PredictPixel(id); };
+        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + delay; ++g) {
+          (void)(iekf ? kalman.AddGpsIns(gps[g]) : analytic.AddGpsIns(gps[g]));
+        }
+        std::function<std::optional<Eigen::Vector2d>(uint64_t, const Eigen::Vector2d&)> predict;
+        if (iekf) {
+          (void)kalman.EvolveTo(times[k]);  // feature evolution: predicted positions for the tracker
+          predict = [&](uint64_t id, const Eigen::Vector2d&) { return kalman.PredictPixel(id); };
+        }
         auto tf = tracker.Track(img->image, img->timestamp, predict);
         if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
         tf->frame_index = k;
-        const stamping::StampResult r = stamper.AddFrame(*tf);
+        const stamping::StampResult r = iekf ? kalman.AddFrame(*tf) : analytic.AddFrame(*tf);
         if (r.ok) run.poses[k] = r.world_from_cam;
         run.status[k] = r.status;
         run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
         if (progress) progress(++step, total);
       }
-      run.resets = static_cast<int>(stamper.counters().reinitialised);
-    } else if (method == "analytic") {  // seed ch. 5 on the online KLT tracks, a delay of M_f frames
-      tracking::FeatureTracker tracker(o.tracker, cam);
-      stamping::AnalyticStamper stamper(o.analytic, cam, cam_from_body, frame);
-      size_t g = 0;
-      const double dt = n > 1 ? (times[n - 1] - times[0]) / static_cast<double>(n - 1) : 0.4;
-      for (size_t k = 0; k < n; ++k) {
-        auto img = seq.ReadFrame(k);
-        if (!img.ok()) return img.status();
-        const auto t0 = SteadyClock::now();
-        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + o.analytic.future_frames * dt + 1e-6; ++g) {
-          (void)stamper.AddGpsIns(gps[g]);
-        }
-        auto tf = tracker.Track(img->image, img->timestamp);
-        if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
-        tf->frame_index = k;
-        const stamping::StampResult r = stamper.AddFrame(*tf);
-        if (r.ok) run.poses[k] = r.world_from_cam;
-        run.status[k] = r.status;
-        run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
-        if (progress) progress(++step, total);
-      }
+      if (iekf) run.resets = static_cast<int>(kalman.counters().reinitialised);
     } else {  // window (online KLT tracks, sliding window) or offline (SIFT tracks, one full bundle adjustment)
       const bool offline = method == "offline";
       tracking::FeatureTracker tracker(o.tracker, cam);
