@@ -3,7 +3,6 @@
 #include <cmath>
 
 #include "daemon/config_node.h"
-#include "daemon/monitor.h"
 #include "daemon/pipeline_config.h"
 #include "daemon/planner_config.h"
 
@@ -25,19 +24,11 @@ Status DaemonConfig::Validate() const {
   }
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
   if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
-  MonitorOptions m;
-  m.bind = monitor_bind;
-  m.port = monitor_port;
-  m.token = monitor_token;
-  m.max_commands_per_s = monitor_max_commands_per_s;
-  TD_RETURN_IF_ERROR(m.Validate());
-  TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   if (mode == "sim") {
-    if (sim_world.empty()) return Status::Error("mode sim needs sim.world (a world YAML)");
-    if (!(sim_enable_agl_m >= 20 && sim_enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]");
-    if (!(sim_clock_rate > 0 && sim_clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]");
-    if (!std::isfinite(sim_auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite");
-    if (!(sim_max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0");
+    TD_RETURN_IF_ERROR(SimOptions().Validate());  // pipeline and monitor included
+  } else {
+    TD_RETURN_IF_ERROR(monitor.Validate());
+    TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   }
   if (mode != "replay") {
     PlannerStageOptions p = planner;
@@ -45,6 +36,17 @@ Status DaemonConfig::Validate() const {
     TD_RETURN_IF_ERROR(p.Validate().WithContext("planner/link"));
   }
   return Status::Ok();
+}
+
+SimMissionOptions DaemonConfig::SimOptions() const {
+  SimMissionOptions o = sim;
+  o.out_dir = out_dir;
+  o.state_dir = state_dir;
+  o.snapshot_interval_s = snapshot_interval_s;
+  o.pipeline = pipeline;
+  o.planner = planner;
+  o.monitor = monitor;
+  return o;
 }
 
 StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
@@ -68,24 +70,24 @@ StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
   }
   if (root.Has("monitor")) {
     ConfigNode s = root.Child("monitor");
-    s.Get("port", &c.monitor_port);
-    s.Get("bind", &c.monitor_bind);
-    s.Get("token", &c.monitor_token);
-    s.Get("max_commands_per_s", &c.monitor_max_commands_per_s);
+    s.Get("port", &c.monitor.port);
+    s.Get("bind", &c.monitor.bind);
+    s.Get("token", &c.monitor.token);
+    s.Get("max_commands_per_s", &c.monitor.max_commands_per_s);
     s.RejectUnknownKeys();
   }
   if (root.Has("sim")) {
     ConfigNode s = root.Child("sim");
-    s.Get("world", &c.sim_world);
-    s.Get("enable_agl_m", &c.sim_enable_agl_m);
-    s.Get("clock_rate", &c.sim_clock_rate);
-    s.Get("auto_approve_s", &c.sim_auto_approve_s);
-    s.Get("max_mission_s", &c.sim_max_mission_s);
+    s.Get("world", &c.sim.world_yaml);
+    s.Get("enable_agl_m", &c.sim.enable_agl_m);
+    s.Get("clock_rate", &c.sim.clock_rate);
+    s.Get("auto_approve_s", &c.sim.auto_approve_s);
+    s.Get("max_mission_s", &c.sim.max_mission_s);
     s.RejectUnknownKeys();
     // A relative world path is relative to the config file.
-    if (!c.sim_world.empty() && c.sim_world[0] != '/') {
+    if (!c.sim.world_yaml.empty() && c.sim.world_yaml[0] != '/') {
       const size_t slash = path.rfind('/');
-      if (slash != std::string::npos) c.sim_world = path.substr(0, slash + 1) + c.sim_world;
+      if (slash != std::string::npos) c.sim.world_yaml = path.substr(0, slash + 1) + c.sim.world_yaml;
     }
   }
   ReadPipelineConfig(root, &c.pipeline);

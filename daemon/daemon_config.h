@@ -7,7 +7,9 @@
 #include <string>
 
 #include "daemon/pipeline.h"
+#include "daemon/monitor.h"
 #include "daemon/planner_stage.h"
+#include "daemon/sim_mission.h"
 #include "modules/common/status.h"
 
 namespace touchdown {
@@ -20,16 +22,15 @@ struct DaemonConfig {
   std::string out_dir = "touchdown-out";  // replay: the map, candidates, poses and report at the end
   std::string record_dir;        // flight: raw frames and state as a sequence (empty = off)
   std::string serial;            // vehicle link device (sim: the daemon's end of the pty)
-  int monitor_port = 8080;
-  std::string monitor_bind = "127.0.0.1";
-  std::string monitor_token;      // operator actions need `Authorization: Bearer <token>`; empty: refused
-  double monitor_max_commands_per_s = 1;
-  // sim mode (README "touchdownd config"): the world and the mission.
-  std::string sim_world;
-  double sim_enable_agl_m = 120, sim_clock_rate = 4, sim_auto_approve_s = 5, sim_max_mission_s = 1200;
+  MonitorOptions monitor;        // monitor.bind, port, token, max_commands_per_s
+  // sim mode (README "touchdownd config"): the `sim:` keys; SimOptions() adds the rest.
+  SimMissionOptions sim;
   PipelineOptions pipeline;
   PlannerStageOptions planner;
   Status Validate() const;
+  // The mission of mode sim: the `sim:` keys with this config's state, output,
+  // snapshot interval, pipeline, planner/link and monitor.
+  SimMissionOptions SimOptions() const;
   // The part after "replay:" etc.
   std::string camera_kind() const { return camera.substr(0, camera.find(':')); }
   std::string camera_arg() const { return camera.find(':') == std::string::npos ? "" : camera.substr(camera.find(':') + 1); }

@@ -481,6 +481,13 @@ std::map<uint64_t, Rigid3d> Pipeline::poses() const {
   return poses_;
 }
 
+std::optional<Rigid3d> Pipeline::pose(uint64_t sequence) const {
+  std::lock_guard lock(results_mutex_);
+  const auto it = poses_.find(sequence);
+  if (it == poses_.end()) return std::nullopt;
+  return it->second;
+}
+
 std::map<uint64_t, Rigid3d> Pipeline::truth_poses() const {
   std::lock_guard lock(results_mutex_);
   return truth_;

@@ -111,6 +111,7 @@ class Pipeline {
   std::vector<StageStats> stats() const;
   // Per frame sequence number, the motion stamp the map used.
   std::map<uint64_t, Rigid3d> poses() const;
+  std::optional<Rigid3d> pose(uint64_t sequence) const;  // one of them, without copying the rest
   std::map<uint64_t, Rigid3d> truth_poses() const;
   std::map<uint64_t, Timestamp> frame_times() const;
   // The map and scorer; read them after Run (or under map_mutex()).

@@ -68,12 +68,10 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   const LocalFrame frame(seq.origin());
   Pipeline pipeline(o.pipeline, seq.camera().camera, seq.camera().cam_from_body, seq.origin());
   DepthCheck check;
-  std::map<uint64_t, double> ref_height;  // filled as the poses arrive; read in the mapping thread
   pipeline.SetBatchObserver([&](const PointBatch& b) {
-    const auto poses = pipeline.poses();
-    const auto it = poses.find(b.reference_sequence);
-    if (it == poses.end()) return;
-    for (size_t i = 0; i < b.points.size(); i += 97) check.points.push_back({b.points[i].xyz, it->second.t.z()});
+    const auto ref = pipeline.pose(b.reference_sequence);
+    if (!ref) return;
+    for (size_t i = 0; i < b.points.size(); i += 97) check.points.push_back({b.points[i].xyz, ref->t.z()});
     check.seen += b.points.size();
   });
   std::string snapshot;

@@ -19,6 +19,7 @@
 #include "modules/link/pty_bridge.h"
 #include "sim/flight_sim.h"
 #include "sim/geotiff.h"
+#include "sim/gpsins.h"
 #include "sim/render_sequence.h"
 #include "sim/renderer.h"
 #include "sim/safe_mask.h"
@@ -80,7 +81,7 @@ class SimCamera final : public FrameSource {
         Rigid3d p;
         p.t = (1 - a) * last_->t + a * world_from_body.t;
         p.R = Eigen::Quaterniond(last_->R).slerp(a, Eigen::Quaterniond(world_from_body.R)).toRotationMatrix();
-        item.gps.push_back(Sample(tg, p));
+        item.gps.push_back(Sample(tg, p, (world_from_body.t - last_->t) / std::max(1e-9, t - last_t_)));
         next_gps_ = tg + dt;
       }
     }
@@ -98,17 +99,14 @@ class SimCamera final : public FrameSource {
     // two tangent planes differ by hundredths of a degree (ignored).
     return Rigid3d(EnuFromNed() * NedFromBody(s.roll_rad, s.pitch_rad, s.yaw_rad), frames_.SimToWorld(s.enu));
   }
-  GpsInsSample Sample(double t, const Rigid3d& wb) {
-    std::normal_distribution<double> n(0, 1);
-    GpsInsSample s;
-    s.timestamp = Timestamp::FromSeconds(t);
-    const Eigen::Vector3d p = wb.t + job_.gpsins.position_sigma_m * Eigen::Vector3d(n(rng_), n(rng_), n(rng_));
-    s.position = frames_.world.ToGeodetic(p);
-    const double q = job_.gpsins.attitude_quat_sigma;
-    const Eigen::Quaterniond e(1, q * n(rng_), q * n(rng_), q * n(rng_));
-    RollPitchYawFromNedFromBody(EnuFromNed().transpose() * wb.R * e.normalized().toRotationMatrix(), &s.roll_rad, &s.pitch_rad,
-                                &s.yaw_rad);
-    return s;
+  // The simulator's GPS/INS model (sim::NoisyGpsIns) on the interpolated true state.
+  GpsInsSample Sample(double t, const Rigid3d& wb, const Eigen::Vector3d& velocity) {
+    sim::BodyState st;
+    st.position = wb.t;
+    st.velocity = velocity;
+    st.world_from_body = wb;
+    RollPitchYawFromNedFromBody(EnuFromNed().transpose() * wb.R, &st.roll, &st.pitch, &st.yaw);
+    return sim::NoisyGpsIns(st, t, frames_.world, job_.gpsins, rng_, n01_);
   }
 
   const sim::RenderJob& job_;
@@ -119,6 +117,7 @@ class SimCamera final : public FrameSource {
   const std::atomic<bool>& done_;
   Rigid3d body_from_cam_;
   std::mt19937_64 rng_;
+  std::normal_distribution<double> n01_{0, 1};
   Timestamp start_;
   std::atomic<uint64_t> k_{0};
   std::optional<Rigid3d> last_;

@@ -43,7 +43,7 @@ int Main(int argc, char** argv) {
   if (args.Has("serial")) c.serial = c.planner.serial.device = args.Str("serial");
   if (args.Has("record")) c.record_dir = args.Str("record");
   if (args.Has("state-dir")) c.state_dir = args.Str("state-dir");
-  if (!args.Int("monitor-port", &c.monitor_port)) return UsageError(args.error());
+  if (!args.Int("monitor-port", &c.monitor.port)) return UsageError(args.error());
   if (const Status s = c.Validate(); !s.ok()) return Fail(s.WithContext(args.Str("config")));
   if (args.Has("check-config")) {
     std::cout << args.Str("config") << ": OK (mode " << c.mode << ", camera " << c.camera << ")\n";
@@ -88,21 +88,7 @@ int Main(int argc, char** argv) {
     return finish(0);
   }
   if (c.mode == "sim") {
-    SimMissionOptions o;
-    o.world_yaml = c.sim_world;
-    o.out_dir = c.out_dir;
-    o.state_dir = c.state_dir;
-    o.enable_agl_m = c.sim_enable_agl_m;
-    o.clock_rate = c.sim_clock_rate;
-    o.auto_approve_s = c.sim_auto_approve_s;
-    o.max_mission_s = c.sim_max_mission_s;
-    o.snapshot_interval_s = c.snapshot_interval_s;
-    o.pipeline = c.pipeline;
-    o.planner = c.planner;
-    o.monitor.bind = c.monitor_bind;
-    o.monitor.port = c.monitor_port;
-    o.monitor.token = c.monitor_token;
-    o.monitor.max_commands_per_s = c.monitor_max_commands_per_s;
+    SimMissionOptions o = c.SimOptions();
     o.stop = &stop;
     const Status s = RunSimMission(o);
     if (!s.ok()) return finish(Fail(s));

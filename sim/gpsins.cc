@@ -36,6 +36,25 @@ GpsInsSample TrueGpsIns(const Trajectory& trajectory, const LocalFrame& frame, d
   return s;
 }
 
+GpsInsSample NoisyGpsIns(const BodyState& st, double t, const LocalFrame& frame, const GpsInsOptions& o, std::mt19937_64& rng,
+                         std::normal_distribution<double>& n01) {
+  GpsInsSample s;
+  s.timestamp = Timestamp::FromSeconds(t + o.latency_s + o.jitter_s * n01(rng));
+  const Eigen::Vector3d noise(n01(rng), n01(rng), n01(rng));
+  s.position = frame.ToGeodetic(st.position + o.position_bias_m + o.position_sigma_m * noise);
+  // Seed ch. 5: a quaternion with mean [1 0 0 0] and per-component sigma
+  // multiplied onto the attitude.
+  const double sq = o.attitude_quat_sigma;
+  const Eigen::Quaterniond qn(1 + sq * n01(rng), sq * n01(rng), sq * n01(rng), sq * n01(rng));
+  const Eigen::Matrix3d ned_from_body =
+      qn.normalized().toRotationMatrix() *
+      NedFromBody(st.roll + o.attitude_bias_rad.x(), st.pitch + o.attitude_bias_rad.y(), st.yaw + o.attitude_bias_rad.z());
+  RollPitchYawFromNedFromBody(ned_from_body, &s.roll_rad, &s.pitch_rad, &s.yaw_rad);
+  s.vel_ned_mps = Eigen::Vector3d(st.velocity.y(), st.velocity.x(), -st.velocity.z()) +
+                  o.velocity_sigma_mps * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+  return s;
+}
+
 std::vector<GpsInsSample> SimulateGpsIns(const Trajectory& trajectory, const LocalFrame& frame,
                                          const GpsInsOptions& o, double t0, double t1, uint64_t seed) {
   std::mt19937_64 rng(Hash64(seed * 7919 + 11));
@@ -51,21 +70,7 @@ std::vector<GpsInsSample> SimulateGpsIns(const Trajectory& trajectory, const Loc
       dropout_until = t + o.dropout_duration_s;
     }
     if (t < dropout_until) continue;
-    const BodyState st = trajectory.At(t);
-    GpsInsSample s;
-    s.timestamp = Timestamp::FromSeconds(t + o.latency_s + o.jitter_s * n01(rng));
-    const Eigen::Vector3d noise(n01(rng), n01(rng), n01(rng));
-    s.position = frame.ToGeodetic(st.position + o.position_bias_m + o.position_sigma_m * noise);
-    // Seed ch. 5: a quaternion with mean [1 0 0 0] and per-component sigma
-    // multiplied onto the attitude.
-    const double sq = o.attitude_quat_sigma;
-    const Eigen::Quaterniond qn(1 + sq * n01(rng), sq * n01(rng), sq * n01(rng), sq * n01(rng));
-    const Eigen::Matrix3d ned_from_body =
-        qn.normalized().toRotationMatrix() *
-        NedFromBody(st.roll + o.attitude_bias_rad.x(), st.pitch + o.attitude_bias_rad.y(), st.yaw + o.attitude_bias_rad.z());
-    RollPitchYawFromNedFromBody(ned_from_body, &s.roll_rad, &s.pitch_rad, &s.yaw_rad);
-    s.vel_ned_mps = Eigen::Vector3d(st.velocity.y(), st.velocity.x(), -st.velocity.z()) +
-                    o.velocity_sigma_mps * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+    const GpsInsSample s = NoisyGpsIns(trajectory.At(t), t, frame, o, rng, n01);
     out.push_back(s);
   }
   std::stable_sort(out.begin(), out.end(), [](const GpsInsSample& a, const GpsInsSample& b) { return a.timestamp < b.timestamp; });

@@ -5,6 +5,7 @@
 // latency and time-stamp jitter, and dropouts.
 
 #include <cstdint>
+#include <random>
 #include <vector>
 
 #include <Eigen/Core>
@@ -33,6 +34,12 @@ struct GpsInsOptions {
 // Samples t in [t0, t1]. Samples are in time-stamp order.
 std::vector<GpsInsSample> SimulateGpsIns(const Trajectory& trajectory, const LocalFrame& frame,
                                          const GpsInsOptions& options, double t0, double t1, uint64_t seed);
+
+// One sample of the true state `st` at time t with the options' noise, biases
+// and latency (the model SimulateGpsIns uses; dropouts are its business).
+// `n01` is the caller's standard normal (it keeps state between draws).
+GpsInsSample NoisyGpsIns(const BodyState& st, double t, const LocalFrame& frame, const GpsInsOptions& options, std::mt19937_64& rng,
+                         std::normal_distribution<double>& n01);
 
 // Noise-free sample of the trajectory at t (same conversion as the simulator).
 GpsInsSample TrueGpsIns(const Trajectory& trajectory, const LocalFrame& frame, double t);
