@@ -50,6 +50,12 @@ find_package(glog REQUIRED)
 find_package(Ceres REQUIRED)  # motion stamping (sliding-window bundle adjustment)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
+# Live cameras (touchdownd flight mode). Optional so the rest builds anywhere;
+# scripts/install-deps installs both, and a build without one says so when a
+# config asks for it.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ARAVIS IMPORTED_TARGET aravis-0.8)
+pkg_check_modules(DC1394 IMPORTED_TARGET libdc1394-2)
 include(GoogleTest)
 enable_testing()
 
@@ -66,8 +72,9 @@ function(touchdown_library name)
 endfunction()
 
 # touchdown_test(NAME SOURCES ... DEPS ...): a GoogleTest binary, one ctest entry per test.
+# PROPERTIES are ctest properties for every test of the binary (e.g. RESOURCE_LOCK).
 function(touchdown_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PROPERTIES" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gmock GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
@@ -75,7 +82,7 @@ function(touchdown_test name)
     TOUCHDOWN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TOUCHDOWN_BINARY_DIR="${CMAKE_BINARY_DIR}")
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 30
-    PROPERTIES ENVIRONMENT "TOUCHDOWN_SHARED_DIR=${TOUCHDOWN_SHARED_DIR}")
+    PROPERTIES ENVIRONMENT "TOUCHDOWN_SHARED_DIR=${TOUCHDOWN_SHARED_DIR}" ${ARG_PROPERTIES})
 endfunction()
 
 # touchdown_benchmark(NAME SOURCES ... DEPS ...): Google Benchmark binary (make bench).
