@@ -1,5 +1,5 @@
 touchdown_library(td_capture
-  SOURCES sequence.cc
+  SOURCES sequence.cc recorder.cc
   DEPS td_common opencv_imgcodecs yaml-cpp)
 
 touchdown_test(td_capture_test SOURCES sequence_test.cc DEPS td_capture)

@@ -129,16 +129,27 @@ StatusOr<SequenceCamera> ReadCameraYaml(const std::string& path) {
   return c;
 }
 
+const char* GpsInsCsvHeader() { return kGpsInsHeader; }
+const char* FramesCsvHeader() { return kFramesHeader; }
+
+std::string GpsInsCsvRow(const GpsInsSample& s) {
+  char b[256];
+  std::snprintf(b, sizeof b, "%.9f,%.10f,%.10f,%.4f,%.9f,%.9f,%.9f,%.5f,%.5f,%.5f", s.timestamp.seconds(), s.position.lat_deg,
+                s.position.lon_deg, s.position.height_m, s.roll_rad, s.pitch_rad, s.yaw_rad, s.vel_ned_mps.x(), s.vel_ned_mps.y(),
+                s.vel_ned_mps.z());
+  return b;
+}
+
+std::string FramesCsvRow(const FrameRecord& f) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%d,%.9f,", f.index, f.timestamp.seconds());
+  return b + f.file;
+}
+
 Status WriteGpsInsCsv(const std::string& path, const std::vector<GpsInsSample>& samples) {
   std::ofstream out(path);
   out << kGpsInsHeader << "\n";
-  for (const auto& s : samples) {
-    out << Fmt("%.9f", s.timestamp.seconds()) << "," << Fmt("%.10f", s.position.lat_deg) << ","
-        << Fmt("%.10f", s.position.lon_deg) << "," << Fmt("%.4f", s.position.height_m) << ","
-        << Fmt("%.9f", s.roll_rad) << "," << Fmt("%.9f", s.pitch_rad) << "," << Fmt("%.9f", s.yaw_rad) << ","
-        << Fmt("%.5f", s.vel_ned_mps.x()) << "," << Fmt("%.5f", s.vel_ned_mps.y()) << ","
-        << Fmt("%.5f", s.vel_ned_mps.z()) << "\n";
-  }
+  for (const auto& s : samples) out << GpsInsCsvRow(s) << "\n";
   out.close();
   return out ? Status::Ok() : Status::Error(path + ": cannot write");
 }
@@ -318,7 +329,10 @@ StatusOr<SequenceWriter> SequenceWriter::Begin(const std::string& dir, bool over
   SequenceWriter w;
   w.dir_ = target.string();
   w.overwrite_ = overwrite;
-  w.tmp_ = (parent / ("." + target.filename().string() + ".tmp-" + std::to_string(rd()))).string();
+  std::string tmp_name = ".";
+  tmp_name += target.filename().string();
+  tmp_name += ".tmp-" + std::to_string(rd());
+  w.tmp_ = (parent / tmp_name).string();
   for (const char* sub : {"", "/frames", "/truth", "/truth/depth"}) {
     fs::create_directories(w.tmp_ + sub, ec);
     if (ec) return Status::Error(dir + ": output directory is not writable (" + ec.message() + ")");
@@ -374,7 +388,7 @@ Status SequenceWriter::Commit() {
   {
     std::ofstream out(PathFor("frames.csv"));
     out << kFramesHeader << "\n";
-    for (const auto& f : frames_) out << f.index << "," << Fmt("%.9f", f.timestamp.seconds()) << "," << f.file << "\n";
+    for (const auto& f : frames_) out << FramesCsvRow(f) << "\n";
     out.close();
     if (!out) return Status::Error(PathFor("frames.csv") + ": cannot write");
   }

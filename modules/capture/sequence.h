@@ -48,6 +48,12 @@ Status WriteGpsInsCsv(const std::string& path, const std::vector<GpsInsSample>& 
 // handle); a malformed line is an error naming its line number.
 StatusOr<std::vector<GpsInsSample>> ReadGpsInsCsv(const std::string& path);
 
+// One row of gpsins.csv / frames.csv (no newline), and their header lines.
+std::string GpsInsCsvRow(const GpsInsSample& sample);
+std::string FramesCsvRow(const FrameRecord& frame);
+const char* GpsInsCsvHeader();
+const char* FramesCsvHeader();
+
 // frames.csv: index,timestamp_s,file with index and time strictly increasing;
 // when `dir` is given every file must exist under it. Errors name the line.
 StatusOr<std::vector<FrameRecord>> ReadFramesCsv(const std::string& path, const std::string& dir = "");

@@ -1,4 +1,5 @@
 #include "modules/capture/sequence.h"
+#include "modules/capture/recorder.h"
 
 #include <unistd.h>
 
@@ -169,6 +170,83 @@ TEST(Tum, RejectsMalformedLines) {
   std::ofstream(path) << "0 1 2 3 0 0 0 2\n";
   EXPECT_FALSE(ReadTum(path).ok());
   fs::remove(path);
+}
+
+// The flight recorder writes a sequence that reads back as recorded, at any
+// moment (each frame's row only after its PNG), and never overwrites.
+class RecorderTest : public SequenceTest {};
+
+TEST_F(RecorderTest, RecordingReadsBackAsASequence) {
+  WriteSample();  // for camera_
+  const std::string dir = (root_ / "rec").string();
+  const Geodetic origin{0.33, 6.73, 55.5};
+  {
+    auto r = SequenceRecorder::Start(dir, camera_, origin);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    for (int i = 0; i < 5; ++i) {
+      GpsInsSample g;
+      g.timestamp = Timestamp::FromSeconds(100 + 0.1 * i);
+      g.position = {0.33 + 1e-5 * i, 6.73, 180};
+      g.yaw_rad = 0.25;
+      (*r)->AddGpsIns(g);
+      Frame f;
+      f.sequence = static_cast<uint64_t>(i);
+      f.timestamp = Timestamp::FromSeconds(100.05 + 0.1 * i);
+      f.image = cv::Mat(48, 64, CV_8UC1, cv::Scalar(20 * i));
+      (*r)->AddFrame(f);
+    }
+    // Readable while it is still recording (after the writer caught up).
+    for (int i = 0; i < 200 && (*r)->counters().frames < 5; ++i) usleep(10000);
+    auto live = SequenceReader::Open(dir);
+    ASSERT_TRUE(live.ok()) << live.status().message();
+    EXPECT_EQ(live->frames().size(), 5u);
+    EXPECT_TRUE((*r)->status().ok());
+  }
+  auto seq = SequenceReader::Open(dir);
+  ASSERT_TRUE(seq.ok()) << seq.status().message();
+  EXPECT_FALSE(seq->has_truth());
+  EXPECT_NEAR(seq->origin().lat_deg, 0.33, 1e-9);
+  EXPECT_NEAR(seq->origin().height_m, 55.5, 1e-3);
+  ASSERT_EQ(seq->frames().size(), 5u);
+  ASSERT_EQ(seq->gpsins().size(), 5u);
+  EXPECT_NEAR(seq->gpsins()[3].position.lat_deg, 0.33003, 1e-9);
+  EXPECT_NEAR(seq->gpsins()[3].yaw_rad, 0.25, 1e-9);
+  EXPECT_NEAR(seq->frames()[2].timestamp.seconds(), 100.25, 1e-9);
+  auto f = seq->ReadFrame(4);
+  ASSERT_TRUE(f.ok()) << f.status().message();
+  EXPECT_EQ(f->image.at<uint8_t>(10, 10), 80);
+  EXPECT_EQ(seq->camera().camera.width(), 64);
+}
+
+TEST_F(RecorderTest, NeverOverwritesAndReportsWriteErrors) {
+  WriteSample();
+  const std::string seq = (root_ / "seq").string();
+  auto r = SequenceRecorder::Start(seq, camera_, {0.3, 6.7, 0});
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("not empty"), std::string::npos) << r.status().message();
+  std::ofstream(root_ / "file") << "x";
+  r = SequenceRecorder::Start((root_ / "file" / "rec").string(), camera_, {0.3, 6.7, 0});
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("cannot create"), std::string::npos) << r.status().message();
+}
+
+TEST_F(RecorderTest, AFullQueueDropsFramesAndCountsThem) {
+  WriteSample();
+  const std::string dir = (root_ / "rec").string();
+  uint64_t added = 0;
+  SequenceRecorder::Counters c;
+  {
+    auto r = SequenceRecorder::Start(dir, camera_, {0.3, 6.7, 0}, /*queue_frames=*/1);
+    ASSERT_TRUE(r.ok());
+    cv::Mat big(1024, 1024, CV_8UC1);
+    cv::randu(big, 0, 255);  // slow to compress
+    for (int i = 0; i < 50; ++i, ++added) (*r)->AddFrame({static_cast<uint64_t>(i), Timestamp::FromSeconds(i), big});
+    c = (*r)->counters();
+  }
+  EXPECT_GT(c.dropped, 0u);
+  auto seq = SequenceReader::Open(dir);
+  ASSERT_TRUE(seq.ok()) << seq.status().message();
+  EXPECT_EQ(seq->frames().size() + c.dropped, added);
 }
 
 }  // namespace
