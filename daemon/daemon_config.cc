@@ -14,7 +14,7 @@ Status DaemonConfig::Validate() const {
   if (kind != "replay" && kind != "sim" && kind != "aravis" && kind != "dc1394") {
     return Status::Error("camera must be replay:SEQDIR|sim|aravis:ID|dc1394:GUID, got '" + camera + "'");
   }
-  if ((kind == "replay" || kind == "aravis" || kind == "dc1394") && camera_arg().empty()) {
+  if (kind == "replay" && camera_arg().empty()) {
     return Status::Error("camera '" + camera + "' needs its argument after ':'");
   }
   if (mode == "replay" && kind != "replay") return Status::Error("mode replay needs camera replay:SEQDIR, got '" + camera + "'");
@@ -26,6 +26,8 @@ Status DaemonConfig::Validate() const {
   if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
   if (mode == "sim") {
     TD_RETURN_IF_ERROR(SimOptions().Validate());  // pipeline and monitor included
+  } else if (mode == "flight") {
+    TD_RETURN_IF_ERROR(FlightRunOptions().Validate());  // camera, intrinsics, pipeline, planner/link, monitor
   } else {
     TD_RETURN_IF_ERROR(monitor.Validate());
     TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
@@ -48,6 +50,28 @@ SimMissionOptions DaemonConfig::SimOptions() const {
   o.monitor = monitor;
   return o;
 }
+
+FlightOptions DaemonConfig::FlightRunOptions() const {
+  FlightOptions o = flight;
+  (void)capture::ParseCameraSpec(camera, &o.camera);  // Validate() checked the form
+  o.state_dir = state_dir;
+  o.out_dir = out_dir;
+  o.record_dir = record_dir;
+  o.snapshot_interval_s = snapshot_interval_s;
+  o.pipeline = pipeline;
+  o.planner = planner;
+  o.monitor = monitor;
+  return o;
+}
+
+namespace {
+// A relative path in a config is relative to the config file.
+void RelativeToConfig(const std::string& config_path, std::string* p) {
+  if (p->empty() || (*p)[0] == '/') return;
+  const size_t slash = config_path.rfind('/');
+  if (slash != std::string::npos) *p = config_path.substr(0, slash + 1) + *p;
+}
+}  // namespace
 
 StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
   auto node = LoadYamlMap(path);
@@ -84,11 +108,32 @@ StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
     s.Get("auto_approve_s", &c.sim.auto_approve_s);
     s.Get("max_mission_s", &c.sim.max_mission_s);
     s.RejectUnknownKeys();
-    // A relative world path is relative to the config file.
-    if (!c.sim.world_yaml.empty() && c.sim.world_yaml[0] != '/') {
-      const size_t slash = path.rfind('/');
-      if (slash != std::string::npos) c.sim.world_yaml = path.substr(0, slash + 1) + c.sim.world_yaml;
+    RelativeToConfig(path, &c.sim.world_yaml);
+  }
+  if (root.Has("capture")) {
+    ConfigNode s = root.Child("capture");
+    capture::CameraOptions& cam = c.flight.camera;
+    s.Get("intrinsics", &c.flight.intrinsics_yaml);
+    s.Get("pixel_format", &cam.pixel_format);
+    s.Get("exposure_us", &cam.exposure_us);
+    s.Get("frame_rate_hz", &cam.frame_rate_hz);
+    s.Get("packet_size", &cam.packet_size);
+    s.Get("buffers", &cam.buffers);
+    s.Get("grab_timeout_s", &cam.grab_timeout_s);
+    s.Get("reconnect_after_s", &cam.reconnect_after_s);
+    s.Get("reconnect_interval_s", &cam.reconnect_interval_s);
+    s.Get("latency_s", &c.flight.camera_latency_s);
+    if (s.Has("origin")) {
+      ConfigNode g = s.Child("origin");
+      Geodetic origin;
+      g.Get("lat_deg", &origin.lat_deg);
+      g.Get("lon_deg", &origin.lon_deg);
+      g.Get("height_m", &origin.height_m);
+      g.RejectUnknownKeys();
+      c.flight.origin = origin;
     }
+    s.RejectUnknownKeys();
+    RelativeToConfig(path, &c.flight.intrinsics_yaml);
   }
   ReadPipelineConfig(root, &c.pipeline);
   ReadPlannerStageConfig(root, &c.planner);

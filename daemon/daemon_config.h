@@ -9,6 +9,7 @@
 #include "daemon/pipeline.h"
 #include "daemon/monitor.h"
 #include "daemon/planner_stage.h"
+#include "daemon/flight_mission.h"
 #include "daemon/sim_mission.h"
 #include "modules/common/status.h"
 
@@ -25,12 +26,18 @@ struct DaemonConfig {
   MonitorOptions monitor;        // monitor.bind, port, token, max_commands_per_s
   // sim mode (README "touchdownd config"): the `sim:` keys; SimOptions() adds the rest.
   SimMissionOptions sim;
+  // flight mode: the `capture:` keys (camera settings, intrinsics, latency, origin); FlightOptions() adds the rest.
+  FlightOptions flight;
   PipelineOptions pipeline;
   PlannerStageOptions planner;
   Status Validate() const;
   // The mission of mode sim: the `sim:` keys with this config's state, output,
   // snapshot interval, pipeline, planner/link and monitor.
   SimMissionOptions SimOptions() const;
+  // The run of mode flight: the `capture:` keys, the camera from `camera`
+  // (aravis:ID / dc1394:GUID), and this config's state, output, recording,
+  // snapshot interval, pipeline, planner/link and monitor.
+  FlightOptions FlightRunOptions() const;
   // The part after "replay:" etc.
   std::string camera_kind() const { return camera.substr(0, camera.find(':')); }
   std::string camera_arg() const { return camera.find(':') == std::string::npos ? "" : camera.substr(camera.find(':') + 1); }

@@ -63,5 +63,52 @@ TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
   EXPECT_NE(c.status().message().find("/nonexistent/touchdownd.yaml"), std::string::npos);
 }
 
+TEST(DaemonConfig, ShippedFlightFileIsTheFakeCameraAndValidates) {
+  const std::string path = std::string(TOUCHDOWN_SOURCE_DIR) + "/config/flight.yaml";
+  auto c = LoadDaemonConfig(path);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_EQ(c->mode, "flight");
+  const FlightOptions f = c->FlightRunOptions();
+  EXPECT_EQ(f.camera.backend, "aravis");
+  EXPECT_EQ(f.camera.device, "127.0.0.1");
+  EXPECT_EQ(f.intrinsics_yaml, std::string(TOUCHDOWN_SOURCE_DIR) + "/config/fake-camera.yaml") << "relative to the config";
+  EXPECT_EQ(f.camera.pixel_format, "Mono8");
+  EXPECT_EQ(f.pipeline.poses, "window");
+  EXPECT_EQ(f.planner.serial.device, "/dev/ttyS0");
+  if (capture::CameraBackendBuilt("aravis")) {
+    EXPECT_TRUE(c->Validate().ok()) << c->Validate().message();
+  } else {
+    EXPECT_NE(c->Validate().message().find("camera backend aravis"), std::string::npos) << c->Validate().message();
+  }
+}
+
+TEST(DaemonConfig, BadFlightKeysAreNamed) {
+  const std::string intr = std::string(TOUCHDOWN_SOURCE_DIR) + "/config/fake-camera.yaml";
+  auto c = LoadDaemonConfig(WriteConfig("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", fps: 3}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("capture.fps"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr +
+                                   ", origin: {lat_deg: 0.3, lon: 6}}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("capture.origin.lon"), std::string::npos) << c.status().message();
+  auto invalid = [&](const std::string& text, const std::string& what) {
+    auto d = LoadDaemonConfig(WriteConfig(text));
+    ASSERT_TRUE(d.ok()) << d.status().message();
+    const Status s = d->Validate();
+    EXPECT_FALSE(s.ok()) << text;
+    EXPECT_NE(s.message().find(what), std::string::npos) << s.message();
+  };
+  invalid("mode: flight\ncamera: aravis:x\nlink: {device: /dev/ttyS0}\n", "capture.intrinsics");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: /nonexistent/cam.yaml}\nlink: {device: /dev/ttyS0}\n",
+          "/nonexistent/cam.yaml");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", pixel_format: RGB8}\nlink: {device: /dev/ttyS0}\n",
+          "camera.pixel_format");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", origin: {lat_deg: 95, lon_deg: 6, height_m: 0}}\n"
+          "link: {device: /dev/ttyS0}\n", "capture.origin");
+  invalid("mode: flight\ncamera: sim\ncapture: {intrinsics: " + intr + "}\n", "mode flight needs camera aravis:ID or dc1394:GUID");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + "}\npipeline: {poses: truth}\nlink: {device: /dev/ttyS0}\n",
+          "no truth poses");
+}
+
 }  // namespace
 }  // namespace touchdown

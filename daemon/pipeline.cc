@@ -233,12 +233,17 @@ struct Pipeline::Impl {
     auto lookahead = [&] {
       if (o.poses == "window") return o.window.gps_window_s;
       if (o.poses == "analytic") return o.analytic.future_frames * frame_dt;
-      if (o.poses == "gpsins") return 0.05;
-      return 0.0;
+      return 0.0;  // gpsins: the first sample at or after the frame (see feed_gps)
     };
+    // Feeds the stampers the GPS/INS up to `until`; for gpsins also the first
+    // sample after it, which the interpolation needs (the others must not see
+    // a sample from after the frame before the frame itself).
     auto feed_gps = [&](double until) {
       for (const auto& s : gps.Since(&next_gps)) gps_pending.push_back(s);
-      while (!gps_pending.empty() && gps_pending.front().timestamp.seconds() <= until) {
+      const bool through_next = o.poses == "gpsins";
+      while (!gps_pending.empty() &&
+             (gps_pending.front().timestamp.seconds() <= until ||
+              (through_next && (raw.entries().empty() || raw.entries().back().t < until)))) {
         const GpsInsSample& s = gps_pending.front();
         (void)raw.Add(s);
         if (iekf) (void)iekf->AddGpsIns(s);
@@ -255,7 +260,19 @@ struct Pipeline::Impl {
         Emit(t->frame, *t->truth, t->truth);
       } else if (o.poses == "gpsins") {
         const auto wb = raw.WorldFromBodyAt(tf);
-        if (!wb) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no GPS/INS around it");
+        if (!wb && source_done.load() && (raw.entries().empty() || tf > raw.entries().back().t)) {
+          // A live run's last frames, after the last GPS/INS sample: never stampable; dropped, not an error.
+          std::lock_guard lock(p.stats_mutex_);
+          ++p.stats_[2].drops;
+          return Status::Ok();
+        }
+        if (!wb) {
+          const auto& e = raw.entries();
+          char range[128];
+          std::snprintf(range, sizeof range, " (frame t = %.3f s; GPS/INS covers %s)", tf,
+                        e.empty() ? "nothing" : (std::to_string(e.front().t) + " .. " + std::to_string(e.back().t) + " s").c_str());
+          return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no GPS/INS around it" + range);
+        }
         Emit(t->frame, *wb * p.cam_from_body_.Inverse(), t->truth);
       } else if (iekf) {
         const stamping::StampResult r = iekf->AddFrame(t->tracks);

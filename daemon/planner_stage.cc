@@ -94,6 +94,7 @@ void PlannerStage::Handle(const link::Message& m, double now) {
     jump_run_ = 0;
     fix_ = f;
     ++counters_.states;  // accepted
+    if (state_observer_) state_observer_(*s);
   } else if (const auto* op = std::get_if<link::OperatorMsg>(&m)) {
     ++counters_.operator_commands;
     max_operator_sequence_ = std::max(max_operator_sequence_, op->sequence);

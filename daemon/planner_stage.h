@@ -69,6 +69,9 @@ class PlannerStage {
   const LocalFrame* frame() const { return frame_.get(); }  // null until enabled
   const Counters& counters() const { return counters_; }
   const link::SerialLink& link() const { return link_; }
+  // Called on the planner's thread with every accepted STATE (GPS valid, not
+  // a rejected jump), right after it arrived; set before Run().
+  void SetStateObserver(std::function<void(const link::StateMsg&)> f) { state_observer_ = std::move(f); }
   // Every phase change and notable event, as a log line.
   void SetLogger(std::function<void(const std::string&)> log) { log_ = std::move(log); }
 
@@ -95,6 +98,7 @@ class PlannerStage {
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;
   std::function<void(const std::string&)> log_;
+  std::function<void(const link::StateMsg&)> state_observer_;
 };
 
 // One known landing site (link checks, closed-loop tests), offered once the

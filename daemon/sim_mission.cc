@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 
 #include "daemon/eval_landing.h"
+#include "daemon/mission_support.h"
 #include "daemon/report.h"
 #include "daemon/world_config.h"
 #include "map/export.h"
@@ -124,30 +125,6 @@ class SimCamera final : public FrameSource {
   double last_t_ = 0, next_gps_ = -1e300;
 };
 
-// The map's candidates for the planner (same world frame), best first.
-class MapCandidates final : public planner::CandidateSource {
- public:
-  explicit MapCandidates(const Pipeline& p) : p_(p) {}
-  std::vector<planner::Candidate> Candidates() const override {
-    std::lock_guard lock(p_.map_mutex());
-    std::vector<planner::Candidate> out;
-    for (const auto& c : p_.scorer().Candidates()) {
-      const map::SiteQuality* q = p_.scorer().Quality(c.key);
-      if (!q) continue;
-      planner::Candidate pc;
-      pc.id = (static_cast<uint64_t>(static_cast<uint32_t>(c.key.x)) << 32) | static_cast<uint32_t>(c.key.y);
-      pc.en = p_.elevation_map().BlockCentre(c.key);
-      pc.ground_z_m = q->elevation_m;
-      pc.score = c.score;
-      out.push_back(pc);  // all of them: a site that drops out of the list counts as rejected by vision
-    }
-    return out;
-  }
-
- private:
-  const Pipeline& p_;
-};
-
 }  // namespace
 
 Status RunSimMission(const SimMissionOptions& o) {
@@ -230,60 +207,14 @@ Status RunSimMission(const SimMissionOptions& o) {
   // The monitor: status, candidates, the live map, operator actions into the planner.
   std::unique_ptr<Monitor> monitor;
   if (o.monitor_enabled) {
-    MonitorProvider mp;
-    mp.status_json = [&] {
+    auto vehicle = [&](Json& j) {
       const auto snap = fc.snapshot();
       const Eigen::Vector3d p = frames.SimToWorld(snap.enu);
-      Json j;
-      j.BeginObject().Key("mode").Value(std::string("sim"));
-      j.Key("phase").Value(planner::PhaseName(stage.published_phase()));
       j.Key("vehicle").BeginObject().Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
       j.Key("speed_mps").Value(snap.velocity.norm()).Key("landed").Value(snap.landed).EndObject();
-      j.Key("frames").Value(camera.frames());
-      {
-        std::lock_guard lock(pipeline.map_mutex());
-        j.Key("candidates").Value(static_cast<int>(pipeline.scorer().candidate_count()));
-        j.Key("blocks").Value(static_cast<int>(pipeline.elevation_map().block_count()));
-      }
-      j.Key("stages").BeginObject();
-      for (const StageStats& s : pipeline.stats()) {
-        j.Key(s.name).BeginObject().Key("items").Value(static_cast<double>(s.items)).Key("ms").Value(s.mean_ms());
-        j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors)).EndObject();
-      }
-      j.EndObject().EndObject();
-      return j.str();
     };
-    mp.candidates_json = [&] {
-      std::lock_guard lock(pipeline.map_mutex());
-      return CandidatesJson(pipeline.elevation_map(), pipeline.scorer(), wf);
-    };
-    auto png_cache = std::make_shared<std::pair<double, std::vector<uint8_t>>>(-1e300, std::vector<uint8_t>());
-    mp.map_png = [&, png_cache] {
-      const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-      if (now - png_cache->first > 2.0) {  // rasterising the whole map is not free: at most every 2 s
-        std::lock_guard lock(pipeline.map_mutex());
-        png_cache->second = map::MapPngBytes(map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {}), pipeline.elevation_map(),
-                                             pipeline.scorer());
-        png_cache->first = now;
-      }
-      return png_cache->second;
-    };
-    mp.operator_command = [&](const std::string& c) {
-      const link::OperatorCommand cmd = c == "approve"  ? link::OperatorCommand::kApproveLanding
-                                        : c == "reject" ? link::OperatorCommand::kRejectSite
-                                        : c == "abort"  ? link::OperatorCommand::kAbort
-                                                        : link::OperatorCommand::kResumeSearch;
-      stage.InjectOperator(cmd);
-      return Status::Ok();
-    };
-    monitor = std::make_unique<Monitor>(o.monitor, mp);
-    if (const Status s = monitor->Start(); !s.ok()) {
-      std::cerr << "sim: " << s.message() << " (running without the monitor)\n";
-      monitor.reset();
-    } else {
-      std::cerr << "sim: monitor on http://" << o.monitor.bind << ":" << monitor->port() << "/\n";
-      if (o.monitor_started) o.monitor_started(monitor->port());
-    }
+    monitor = StartMonitor("sim", o.monitor, MissionMonitor("sim", pipeline, stage, wf, vehicle, [&] { return camera.frames(); }),
+                           o.monitor_started);
   }
 
   // The mission: watch, approve when the config says so, end on landing,
@@ -335,19 +266,9 @@ Status RunSimMission(const SimMissionOptions& o) {
   // Outputs.
   const Eigen::Vector3d landing = frames.SimToWorld(last.enu);
   track.push_back(landing.head<2>());
-  const map::ElevationMap& m = pipeline.elevation_map();
+  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, wf, track,
+                                         last.landed ? std::optional<Eigen::Vector2d>(landing.head<2>()) : std::nullopt));
   const map::LandingScorer& scorer = pipeline.scorer();
-  const map::MapRaster raster = map::Rasterise(m, scorer, {});
-  if (m.block_count() > 0) {
-    TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.out_dir + "/map.tif", raster, wf));
-    TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, m, scorer, track,
-                                        last.landed ? std::optional<Eigen::Vector2d>(landing.head<2>()) : std::nullopt));
-  }
-  WriteCandidates(o.out_dir + "/candidates.json", m, scorer, wf);
-  std::vector<StampedPose> tum;
-  const auto times = pipeline.frame_times();
-  for (const auto& [k, p] : pipeline.poses()) tum.push_back({times.at(k), p});
-  TD_RETURN_IF_ERROR(WriteTum(o.out_dir + "/poses.tum", tum));
   // Is the landing point truth-safe? The safe mask's cell under it.
   bool safe = false;
   {
@@ -366,12 +287,7 @@ Status RunSimMission(const SimMissionOptions& o) {
   j.Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
   j.Key("waypoints_sent").Value(static_cast<double>(stage.counters().waypoints_sent));
   j.Key("envelope_blocked").Value(static_cast<double>(stage.counters().envelope_blocked));
-  j.Key("stages").BeginObject();
-  for (const StageStats& s : pipeline.stats()) {
-    j.Key(s.name).BeginObject().Key("ms").Value(s.mean_ms()).Key("items").Value(static_cast<double>(s.items));
-    j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors)).EndObject();
-  }
-  j.EndObject();
+  WriteStageStats(j, pipeline);
   j.Key("planner_log").BeginArray();
   for (const auto& l : log) j.Value(l);
   j.EndArray();

@@ -94,8 +94,13 @@ int Main(int argc, char** argv) {
     if (!s.ok()) return finish(Fail(s));
     return finish(0);
   }
-  return finish(Fail(Status::Error("mode flight is not built yet (issue 8: Aravis/libdc1394 capture and the live link); "
-                                   "this build runs modes replay and sim")));
+  FlightOptions o = c.FlightRunOptions();
+  o.stop = &stop;
+  std::cerr << "touchdownd: flight with camera " << c.camera << ", link " << o.planner.serial.device << ", state in "
+            << c.state_dir << (c.record_dir.empty() ? "" : ", recording to " + c.record_dir) << "\n";
+  const Status s = RunFlight(o);
+  if (!s.ok()) return finish(Fail(s));
+  return finish(0);
 }
 
 }  // namespace

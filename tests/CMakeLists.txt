@@ -66,3 +66,7 @@ add_test(NAME cli.eval_motion_bad_method COMMAND touchdown eval motion /tmp --me
 set_tests_properties(cli.eval_motion_bad_method PROPERTIES PASS_REGULAR_EXPRESSION "--method must be gpsins\\|iekf\\|analytic\\|window\\|offline\\|all, got 'kalman'")
 add_test(NAME cli.eval_motion_missing_sequence COMMAND touchdown eval motion /nonexistent/seq)
 set_tests_properties(cli.eval_motion_missing_sequence PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/seq")
+
+# touchdownd flight mode against the fake GigE camera and the flight-computer simulator.
+touchdown_test(td_flight_mode_test SOURCES flight_mode_test.cc DEPS td_pipeline td_camera td_sim yaml-cpp
+  PROPERTIES RESOURCE_LOCK fake_gige_camera)

@@ -3,10 +3,7 @@
 // damaged frames are dropped and counted, a camera that goes away is
 // reconnected, a frame size other than the intrinsics' is refused.
 #include "modules/capture/camera.h"
-
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
+#include "modules/capture/fake_camera_test_support.h"
 
 #include <atomic>
 #include <chrono>
@@ -22,38 +19,7 @@
 namespace touchdown::capture {
 namespace {
 
-constexpr const char* kFakeCamera = "/usr/bin/arv-fake-gv-camera-0.8";
-
 double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-
-// The fake camera as a child process, killed when this goes out of scope.
-class FakeCamera {
- public:
-  explicit FakeCamera(int lost_per_thousand = 0) : lost_(lost_per_thousand) { Start(); }
-  ~FakeCamera() { Kill(); }
-  void Start() {
-    pid_ = fork();
-    if (pid_ == 0) {
-      const std::string r = std::to_string(lost_);
-      std::vector<const char*> argv = {kFakeCamera, "-i", "127.0.0.1"};
-      if (lost_ > 0) argv.insert(argv.end(), {"-r", r.c_str()});
-      argv.push_back(nullptr);
-      execv(kFakeCamera, const_cast<char* const*>(argv.data()));
-      _exit(127);
-    }
-  }
-  void Kill() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    pid_ = -1;
-  }
-
- private:
-  int lost_;
-  pid_t pid_ = -1;
-};
 
 CameraOptions FakeOptions() {
   CameraOptions o;

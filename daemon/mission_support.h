@@ -1,0 +1,53 @@
+#pragma once
+// What touchdownd's live modes (sim, flight) share: the map's candidates as
+// the planner's candidate source, the monitor's view of a running pipeline
+// and planner, the stage statistics as JSON, and the end-of-run outputs.
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "daemon/monitor.h"
+#include "daemon/pipeline.h"
+#include "daemon/planner_stage.h"
+#include "daemon/report.h"
+#include "modules/common/geodesy.h"
+#include "planner/planner.h"
+
+namespace touchdown {
+
+// The map's landing candidates for the planner (same world frame), best
+// first; all of them, so a site that drops out counts as rejected by vision.
+class MapCandidates final : public planner::CandidateSource {
+ public:
+  explicit MapCandidates(const Pipeline& p) : p_(p) {}
+  std::vector<planner::Candidate> Candidates() const override;
+
+ private:
+  const Pipeline& p_;
+};
+
+// "stages": {name: {items, ms, drops, errors}, ...} as a key of an open object.
+void WriteStageStats(Json& j, const Pipeline& pipeline);
+
+// The monitor's provider for a running mission: /api/status is an object with
+// `mode`, `phase`, the keys `vehicle` writes, `frames`, `candidates`,
+// `blocks` and the stage statistics; /api/candidates and /map.png from the
+// map (rasterised at most every 2 s); operator actions into the planner.
+MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, PlannerStage& stage, const LocalFrame& world,
+                               std::function<void(Json&)> vehicle, std::function<int()> frames);
+
+// Starts the monitor (nullptr and a log line when it cannot bind: the
+// mission runs on without it).
+std::unique_ptr<Monitor> StartMonitor(const std::string& who, const MonitorOptions& options, MonitorProvider provider,
+                                      const std::function<void(int)>& started);
+
+// OUT/map.tif, OUT/map.png (with `track` and `mark`), OUT/candidates.json and
+// OUT/poses.tum from the pipeline's final state.
+Status WriteMissionOutputs(const std::string& out_dir, const Pipeline& pipeline, const LocalFrame& world,
+                           const std::vector<Eigen::Vector2d>& track, const std::optional<Eigen::Vector2d>& mark);
+
+}  // namespace touchdown
