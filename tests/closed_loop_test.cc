@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -134,6 +135,89 @@ TEST_F(ClosedLoop, BoxSearchThenSpiralApprovalAndLandingOnTheCandidateWithinOneM
   std::cout << "closed loop: landed " << (snap.enu.head<2>() - site.head<2>()).norm() << " m from the candidate after "
             << snap.t_s << " s of flight; " << stage.counters().waypoints_sent << " waypoints, "
             << stage.counters().states << " states\n";
+}
+
+// Line noise both ways (random bytes, STATE and WAYPOINT frames with a bad
+// CRC) throughout a whole mission, and a STATE gap longer than the hold
+// timeout during the box search: the planner holds, resumes when STATE
+// returns, and lands on the candidate; nothing unsafe ever reaches the
+// flight computer.
+TEST_F(ClosedLoop, LineNoiseBadCrcAndAStateGapDuringAMissionNeverYieldAnUnsafeWaypoint) {
+  WallClock clock({}, kRate);
+  sim::FlightComputerSim fc(fso, FcSerial(), &clock);
+  ASSERT_TRUE(fc.Start().ok());
+  const Eigen::Vector3d site(45, 25, fso.ground_height_m - fso.start.height_m);
+  SiteCandidate source([&](const LocalFrame& world) { return world.ToEnu(fc.frame().ToGeodetic(site)); }, 4, 7);
+  PlannerStage stage(pso, &clock, &source);
+  source.Watch(&stage);
+  std::vector<std::string> log;
+  stage.SetLogger([&](const std::string& s) { log.push_back(s); });
+  ASSERT_TRUE(stage.Open().ok());
+
+  std::mt19937 rng(3);
+  auto noise = [&] {
+    std::vector<uint8_t> b(1 + rng() % 40);
+    for (auto& x : b) x = static_cast<uint8_t>(rng());
+    return b;
+  };
+  auto bad_crc = [&](const link::Message& m) {
+    std::vector<uint8_t> f = link::Encode(m);
+    f[f.size() - 1] ^= 0x5a;  // the CRC's last byte
+    return f;
+  };
+  link::StateMsg fake_state;  // somewhere else entirely: accepted, it would be a jump
+  fake_state.lat_rad = 0.1;
+  fake_state.lon_rad = 0.2;
+  fake_state.height_m = 5000;
+  fake_state.status = 3;
+  link::WaypointMsg fake_wp;  // a descent to the sea: accepted, it would be unsafe
+  fake_wp.mode = link::FlightMode::kLanding;
+  std::vector<Phase> phases;
+  bool approved = false, gap_done = false;
+  auto gap_start = std::chrono::steady_clock::time_point::max();
+  auto next_noise = std::chrono::steady_clock::now();
+  const bool landed = RunUntil(stage, [&] {
+    const auto now = std::chrono::steady_clock::now();
+    if (now >= next_noise) {
+      bridge->InjectToB(noise());
+      bridge->InjectToB(bad_crc(fake_state));
+      bridge->InjectToA(noise());
+      bridge->InjectToA(bad_crc(fake_wp));
+      next_noise = now + std::chrono::milliseconds(40);
+    }
+    if (phases.empty() || phases.back() != stage.phase()) phases.push_back(stage.phase());
+    const auto snap = fc.snapshot();
+    if (!gap_done && stage.phase() == Phase::kBoxSearch && snap.waypoints > 20 && gap_start == std::chrono::steady_clock::time_point::max()) {
+      fc.SetStateOutput(false);  // 0.8 s real = 8 s on the clock: past the 3-s hold timeout, short of the 30-s abort
+      gap_start = now;
+    }
+    if (!gap_done && now - gap_start > std::chrono::milliseconds(800)) {
+      fc.SetStateOutput(true);
+      gap_done = true;
+    }
+    if (stage.phase() == Phase::kHoldForApproval && !approved) {
+      fc.RelayOperator(link::OperatorCommand::kApproveLanding);
+      approved = true;
+    }
+    return snap.landed && stage.phase() == Phase::kLanded;
+  }, 90.0);
+  const auto snap = fc.snapshot();
+  fc.Stop();
+  std::string joined;
+  for (const auto& l : log) joined += l + "\n";
+  ASSERT_TRUE(landed) << "phase " << planner::PhaseName(stage.phase()) << "\n" << joined;
+  EXPECT_NE(std::find(phases.begin(), phases.end(), Phase::kStateLossHold), phases.end()) << "the STATE gap holds";
+  EXPECT_EQ(std::find(phases.begin(), phases.end(), Phase::kAbort), phases.end());
+  EXPECT_LT((snap.enu.head<2>() - site.head<2>()).norm(), 1.0) << "landed on the candidate";
+  const auto& dc = stage.link().decoder_counters();
+  EXPECT_GT(dc.bad_crc, 50u);
+  EXPECT_GT(dc.garbage_bytes, 500u);
+  EXPECT_EQ(stage.counters().state_jumps_rejected, 0u) << "no corrupted STATE got through";
+  EXPECT_EQ(stage.counters().envelope_blocked, 0u);
+  EXPECT_EQ(snap.waypoints_rejected, 0u) << "every waypoint the flight computer decoded was valid";
+  std::cout << "noisy mission: " << dc.bad_crc << " bad-CRC frames and " << dc.garbage_bytes << " garbage bytes at the vision end, "
+            << stage.counters().waypoints_sent << " waypoints sent; landed "
+            << (snap.enu.head<2>() - site.head<2>()).norm() << " m from the candidate\n";
 }
 
 TEST_F(ClosedLoop, StateStoppingHoldsThenAbortsAndTheFlightComputerObeys) {
