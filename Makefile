@@ -6,7 +6,7 @@ BUILD_TYPE ?= Release
 JOBS       ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build test test-sanitize demo bench fuzz clean
+.PHONY: all deps configure build test test-sanitize soak demo bench fuzz clean
 
 all: build
 
@@ -27,6 +27,10 @@ test: build
 # The daemon's tests under ThreadSanitizer and AddressSanitizer+UBSan (build-san-*).
 test-sanitize: deps
 	@JOBS=$(JOBS) scripts/test-sanitize
+
+# Two simulated hours of the sim mission at 20x: memory flat, queues bounded (scripts/soak; SOAK_S shortens).
+soak: build
+	@scripts/soak
 
 demo: build
 	@scripts/demo $(BUILD_DIR)

@@ -106,6 +106,8 @@ StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path) {
     s.Get("enable_agl_m", &c.sim.enable_agl_m);
     s.Get("clock_rate", &c.sim.clock_rate);
     s.Get("auto_approve_s", &c.sim.auto_approve_s);
+    s.Get("auto_reject_s", &c.sim.auto_reject_s);
+    s.Get("resource_sample_s", &c.sim.resource_sample_s);
     s.Get("max_mission_s", &c.sim.max_mission_s);
     s.RejectUnknownKeys();
     RelativeToConfig(path, &c.sim.world_yaml);

@@ -1,6 +1,10 @@
 #include "daemon/mission_support.h"
 
+#include <unistd.h>
+
 #include <chrono>
+#include <cmath>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <mutex>
@@ -31,9 +35,19 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   j.Key("stages").BeginObject();
   for (const StageStats& s : pipeline.stats()) {
     j.Key(s.name).BeginObject().Key("items").Value(static_cast<double>(s.items)).Key("ms").Value(s.mean_ms());
-    j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors)).EndObject();
+    j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors));
+    j.Key("max_ms").Value(s.max_ms).Key("max_queue").Value(static_cast<double>(s.max_queue));
+    if (!s.last_error.empty()) j.Key("last_error").Value(s.last_error);
+    j.EndObject();
   }
   j.EndObject();
+}
+
+double ResidentMegabytes() {
+  std::ifstream statm("/proc/self/statm");
+  long pages_total = 0, pages_resident = 0;
+  if (!(statm >> pages_total >> pages_resident)) return NAN;
+  return static_cast<double>(pages_resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / (1024.0 * 1024.0);
 }
 
 MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, PlannerStage& stage, const LocalFrame& world,

@@ -30,8 +30,11 @@ class MapCandidates final : public planner::CandidateSource {
   const Pipeline& p_;
 };
 
-// "stages": {name: {items, ms, drops, errors}, ...} as a key of an open object.
+// "stages": {name: {items, ms, drops, errors, max_ms, max_queue}, ...} as a key of an open object.
 void WriteStageStats(Json& j, const Pipeline& pipeline);
+
+// This process's resident set size in MiB (/proc/self/statm; NaN if unreadable).
+double ResidentMegabytes();
 
 // The monitor's provider for a running mission: /api/status is an object with
 // `mode`, `phase`, the keys `vehicle` writes, `frames`, `candidates`,

@@ -52,11 +52,11 @@ class GpsRepository {
     samples_.insert(samples_.end(), s.begin(), s.end());
     if (!samples_.empty()) latest_ = samples_.back().timestamp.seconds();
   }
-  // Samples from index `*next` on; advances it.
-  std::vector<GpsInsSample> Since(size_t* next) const {
+  // The samples appended since the last call (one consumer: the stamping thread).
+  std::vector<GpsInsSample> Take() {
     std::lock_guard lock(mutex_);
-    std::vector<GpsInsSample> out(samples_.begin() + static_cast<std::ptrdiff_t>(std::min(*next, samples_.size())), samples_.end());
-    *next = samples_.size();
+    std::vector<GpsInsSample> out;
+    out.swap(samples_);
     return out;
   }
   double latest() const {
@@ -224,7 +224,6 @@ struct Pipeline::Impl {
     if (o.poses == "iekf") iekf = std::make_unique<stamping::IekfStamper>(o.iekf, p.camera_, p.cam_from_body_, frame);
     if (o.poses == "analytic") analytic = std::make_unique<stamping::AnalyticStamper>(o.analytic, p.camera_, p.cam_from_body_, frame);
     if (o.poses == "window") window = std::make_unique<stamping::WindowStamper>(o.window, p.camera_, p.cam_from_body_, frame);
-    size_t next_gps = 0;
     std::deque<GpsInsSample> gps_pending;
     std::deque<std::shared_ptr<const Tracked>> pending;  // waiting for GPS/INS past their time
     std::map<uint64_t, std::shared_ptr<const Tracked>> held;  // window: in the window, not final yet
@@ -239,7 +238,7 @@ struct Pipeline::Impl {
     // sample after it, which the interpolation needs (the others must not see
     // a sample from after the frame before the frame itself).
     auto feed_gps = [&](double until) {
-      for (const auto& s : gps.Since(&next_gps)) gps_pending.push_back(s);
+      for (const auto& s : gps.Take()) gps_pending.push_back(s);
       const bool through_next = o.poses == "gpsins";
       while (!gps_pending.empty() &&
              (gps_pending.front().timestamp.seconds() <= until ||
@@ -255,6 +254,7 @@ struct Pipeline::Impl {
     auto stamp_one = [&](const std::shared_ptr<const Tracked>& t) -> Status {
       const double tf = t->frame->timestamp.seconds();
       feed_gps(tf + lookahead());
+      raw.DropBefore(tf - stamping::kGpsHistoryHorizonS);
       if (o.poses == "truth") {
         if (!t->truth) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no truth pose (poses: truth)");
         Emit(t->frame, *t->truth, t->truth);

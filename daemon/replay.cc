@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "daemon/eval_landing.h"
+#include "daemon/mission_support.h"
 #include "daemon/report.h"
 #include "map/export.h"
 #include "map/snapshot.h"
@@ -139,16 +140,7 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   j.Key("frames").Value(static_cast<int>(frames)).Key("frames_stamped").Value(static_cast<int>(poses.size()));
   j.Key("stopped_early").Value(o.stop && o.stop->load()).Key("resumed_from_snapshot").Value(resumed);
   j.Key("wall_s").Value(wall_s).Key("fps").Value(wall_s > 0 ? frames / wall_s : NAN);
-  j.Key("stages").BeginObject();
-  for (const StageStats& s : stage_stats) {
-    j.Key(s.name).BeginObject();
-    j.Key("ms").Value(s.mean_ms()).Key("max_ms").Value(s.max_ms).Key("items").Value(static_cast<double>(s.items));
-    j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors));
-    j.Key("max_queue").Value(static_cast<double>(s.max_queue));
-    if (!s.last_error.empty()) j.Key("last_error").Value(s.last_error);
-    j.EndObject();
-  }
-  j.EndObject();
+  WriteStageStats(j, pipeline);
   j.Key("blocks").Value(static_cast<int>(m.block_count())).Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
   j.Key("points_inserted").Value(static_cast<double>(pipeline.points_inserted()));
   j.Key("target_detections").Value(pipeline.target_detections());

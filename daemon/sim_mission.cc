@@ -35,6 +35,9 @@ Status SimMissionOptions::Validate() const {
   if (!(enable_agl_m >= 20 && enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]");
   if (!(clock_rate > 0 && clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]");
   if (!std::isfinite(auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite (< 0: wait for an operator)");
+  if (!std::isfinite(auto_reject_s)) return Status::Error("sim.auto_reject_s must be finite (< 0: off)");
+  if (auto_approve_s >= 0 && auto_reject_s >= 0) return Status::Error("sim.auto_approve_s and sim.auto_reject_s: at most one may be >= 0");
+  if (!(resource_sample_s > 0 && resource_sample_s <= 3600)) return Status::Error("sim.resource_sample_s must be in (0, 3600]");
   if (monitor_enabled) TD_RETURN_IF_ERROR(monitor.Validate());
   if (!(max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0");
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
@@ -220,8 +223,10 @@ Status RunSimMission(const SimMissionOptions& o) {
   // The mission: watch, approve when the config says so, end on landing,
   // timeout or a stop request; snapshots on the way.
   const double t_start = clock.Now().seconds();
-  double hold_since = -1, next_snapshot = t_start + o.snapshot_interval_s;
-  bool approved = false, timed_out = false;
+  double hold_since = -1, next_snapshot = t_start + o.snapshot_interval_s, next_sample = t_start;
+  bool approved = false, timed_out = false, rejected_this_hold = false;
+  int rejections = 0;
+  std::vector<std::pair<double, double>> rss;  // (mission s, MB)
   std::vector<Eigen::Vector2d> track;
   double next_track = 0;
   while (true) {
@@ -232,7 +237,22 @@ Status RunSimMission(const SimMissionOptions& o) {
       track.push_back(frames.SimToWorld(snap.enu).head<2>());
       next_track = now + 1.0;
     }
-    if (o.auto_approve_s >= 0 && !approved && stage.published_phase() == planner::Phase::kHoldForApproval) {
+    if (now >= next_sample) {
+      rss.emplace_back(now - t_start, ResidentMegabytes());
+      next_sample = now + o.resource_sample_s;
+    }
+    const bool holding = stage.published_phase() == planner::Phase::kHoldForApproval;
+    if (!holding) rejected_this_hold = false;
+    if (o.auto_reject_s >= 0 && holding && !rejected_this_hold) {
+      if (hold_since < 0) hold_since = now;
+      if (now - hold_since >= o.auto_reject_s) {
+        fc.RelayOperator(link::OperatorCommand::kRejectSite);
+        ++rejections;
+        rejected_this_hold = true;
+        hold_since = -1;
+      }
+    }
+    if (o.auto_approve_s >= 0 && !approved && holding) {
       if (hold_since < 0) hold_since = now;
       if (now - hold_since >= o.auto_approve_s) {
         fc.RelayOperator(link::OperatorCommand::kApproveLanding);
@@ -288,6 +308,10 @@ Status RunSimMission(const SimMissionOptions& o) {
   j.Key("waypoints_sent").Value(static_cast<double>(stage.counters().waypoints_sent));
   j.Key("envelope_blocked").Value(static_cast<double>(stage.counters().envelope_blocked));
   WriteStageStats(j, pipeline);
+  j.Key("operator_rejections").Value(rejections);
+  j.Key("resources").BeginObject().Key("rss_mb").BeginArray();
+  for (const auto& [t, mb] : rss) j.BeginArray().Value(t).Value(mb).EndArray();
+  j.EndArray().EndObject();
   j.Key("planner_log").BeginArray();
   for (const auto& l : log) j.Value(l);
   j.EndArray();

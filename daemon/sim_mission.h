@@ -27,6 +27,8 @@ struct SimMissionOptions {
   double enable_agl_m = 120;     // the vehicle starts hovering this high above the world's flight.start_m
   double clock_rate = 4;         // simulated seconds per real second
   double auto_approve_s = 5;     // approve this long after the planner starts holding (< 0: wait for an operator)
+  double auto_reject_s = -1;     // reject each held site this long into the hold, so the search goes on (soak; < 0: off)
+  double resource_sample_s = 10; // simulated seconds between memory samples (report.json "resources")
   double max_mission_s = 1200;   // simulated seconds before giving up
   double snapshot_interval_s = 30;
   PipelineOptions pipeline;
@@ -39,7 +41,9 @@ struct SimMissionOptions {
 };
 
 // Writes OUT/report.json (landed, landing_east_m, landing_north_m,
-// landing_site_truth_safe, mission_s, frames, phases, candidates), OUT/map.png
+// landing_site_truth_safe, mission_s, frames, phases, candidates, stages with
+// their deepest queues, resources: the daemon's resident memory over the
+// mission), OUT/map.png
 // (the map with the trajectory and the landing point), OUT/map.tif,
 // OUT/candidates.json, OUT/poses.tum and OUT/truth/{dem,safe_mask}.tif.
 Status RunSimMission(const SimMissionOptions& options);

@@ -70,3 +70,7 @@ set_tests_properties(cli.eval_motion_missing_sequence PROPERTIES PASS_REGULAR_EX
 # touchdownd flight mode against the fake GigE camera and the flight-computer simulator.
 touchdown_test(td_flight_mode_test SOURCES flight_mode_test.cc DEPS td_pipeline td_camera td_sim yaml-cpp
   PROPERTIES RESOURCE_LOCK fake_gige_camera)
+
+# make soak's report checker (scripts/soak).
+add_executable(td_soak_check soak_check.cc)
+target_link_libraries(td_soak_check PRIVATE yaml-cpp)

@@ -88,6 +88,7 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
   r.frame_index = f.frame_index;
   r.t_s = f.timestamp.seconds();
   const double t = r.t_s;
+  gps_.DropBefore(t - kGpsHistoryHorizonS);  // a long flight keeps only what stamping can still use
   if (!past_.empty() && t > past_.back().t) frame_dt_ = 0.7 * frame_dt_ + 0.3 * (t - past_.back().t);
   const auto gps_pose = GpsCameraPose(t);
   if (!gps_pose) {

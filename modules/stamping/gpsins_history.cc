@@ -43,6 +43,16 @@ std::optional<Rigid3d> GpsInsHistory::WorldFromBodyAt(double t, double max_gap_s
   return Rigid3d(q.toRotationMatrix(), (1 - f) * a.world_from_body.t + f * b.world_from_body.t);
 }
 
+void GpsInsHistory::DropBefore(double t) {
+  if (!std::isfinite(t)) return;
+  const auto it = std::lower_bound(entries_.begin(), entries_.end(), t, [](const Entry& e, double v) { return e.t < v; });
+  const size_t n = static_cast<size_t>(it - entries_.begin());
+  if (n < 2) return;
+  const size_t drop = n - 1;  // keep the sample just before t
+  if (drop < 1024 && drop * 2 < entries_.size()) return;  // erase in batches: amortised O(1) per sample
+  entries_.erase(entries_.begin(), entries_.begin() + static_cast<std::ptrdiff_t>(drop));
+}
+
 std::vector<GpsInsHistory::Entry> GpsInsHistory::Between(double t0, double t1) const {
   const auto lo = std::lower_bound(entries_.begin(), entries_.end(), t0, [](const Entry& e, double v) { return e.t < v; });
   const auto hi = std::upper_bound(entries_.begin(), entries_.end(), t1, [](double v, const Entry& e) { return v < e.t; });

@@ -17,6 +17,9 @@ namespace touchdown::stamping {
 // World (ENU) pose of the body (FRD) from one sample.
 Rigid3d WorldFromBody(const GpsInsSample& s, const LocalFrame& frame);
 
+// How much GPS/INS history the online stampers keep behind the newest frame.
+constexpr double kGpsHistoryHorizonS = 60;
+
 class GpsInsHistory {
  public:
   struct Entry {
@@ -35,6 +38,10 @@ class GpsInsHistory {
   // Linear position / slerp attitude between the samples around t; nullopt
   // outside the samples or across a gap longer than `max_gap_s`.
   std::optional<Rigid3d> WorldFromBodyAt(double t, double max_gap_s = 0.5) const;
+  // Forgets samples before t (keeping the last one before it, so t itself
+  // still interpolates); amortised, O(1) per sample. The online stampers
+  // call it with kGpsHistoryHorizonS so a long flight's history stays bounded.
+  void DropBefore(double t);
   // Samples with t in [t0, t1].
   std::vector<Entry> Between(double t0, double t1) const;
   const std::vector<Entry>& entries() const { return entries_; }

@@ -620,6 +620,7 @@ StampResult IekfStamper::AddFrame(const tracking::TrackedFrame& f) {
     res.status = "non-finite frame time";
     return res;
   }
+  gps_.DropBefore(res.t_s - kGpsHistoryHorizonS);  // a long flight keeps only what stamping can still use
   if (!initialised_) {
     if (gps_.entries().empty()) {
       res.status = "no GPS/INS yet";

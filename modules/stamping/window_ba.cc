@@ -320,6 +320,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   FrameState f;
   f.index = tf.frame_index;
   f.t = tf.timestamp.seconds();
+  gps_.DropBefore(f.t - kGpsHistoryHorizonS);  // a long flight keeps only what stamping can still use
   f.features = static_cast<int>(tf.features.size());
   for (const auto& o : tf.features) f.obs.emplace_back(o.track_id, o.xy);
   GpsPrior(&f);

@@ -1,0 +1,42 @@
+# make soak: touchdownd's sim mission for two simulated hours at 20x real
+# time (about 6 minutes of wall time, every core busy). No site is ever
+# approved: each one the planner holds over is rejected after 20 s, so it
+# searches, spirals and holds over and over while the pipeline maps; the map
+# is capped at 4000 blocks so it reaches its memory bound during the warm-up
+# and recycles after. scripts/soak checks the report: the mission lasted,
+# resident memory stayed within 10 % after the warm-up, no queue grew past
+# its bound. Keys as in README "touchdownd config".
+mode: sim
+camera: sim
+sim:
+  world: worlds/procedural.yaml
+  enable_agl_m: 120
+  clock_rate: 20
+  auto_approve_s: -1
+  auto_reject_s: 20
+  max_mission_s: 7200
+  resource_sample_s: 30
+state:
+  dir: soak-out/state
+  snapshot_interval_s: 60
+output:
+  dir: soak-out
+monitor:
+  bind: 127.0.0.1
+  port: 0                          # any free port
+  token: soak-token
+pipeline:
+  poses: truth
+  detect_every: 5
+  map:
+    max_blocks: 4000
+planner:
+  leg_spacing_m: 80
+  cruise_speed_mps: 8
+  spiral_speed_mps: 4
+  spiral_radius_m: 40
+  spiral_turns: 1
+  spiral_points_per_turn: 12
+  hover_height_m: 25
+link:
+  device: ""

@@ -1,0 +1,75 @@
+// td_soak_check REPORT.json [--min-mission-s S] [--warmup-fraction F] [--max-rss-growth G] [--max-queue Q]
+// Checks a soak mission's report (make soak): it ran for the simulated time
+// asked, its resident memory after the warm-up stayed within G of its
+// post-warm-up minimum, every stage's deepest queue stayed within Q, and no
+// stage thread died. Prints the figures; exit 0 when all hold.
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: td_soak_check REPORT.json [--min-mission-s S] [--warmup-fraction F] [--max-rss-growth G] [--max-queue Q]\n");
+    return 2;
+  }
+  double min_mission_s = 7000, warmup = 0.25, max_growth = 0.10, max_queue = 16;
+  for (int i = 2; i + 1 < argc; i += 2) {
+    const double v = std::atof(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--min-mission-s")) min_mission_s = v;
+    else if (!std::strcmp(argv[i], "--warmup-fraction")) warmup = v;
+    else if (!std::strcmp(argv[i], "--max-rss-growth")) max_growth = v;
+    else if (!std::strcmp(argv[i], "--max-queue")) max_queue = v;
+    else {
+      std::fprintf(stderr, "td_soak_check: unknown option %s\n", argv[i]);
+      return 2;
+    }
+  }
+  YAML::Node r;
+  try {
+    r = YAML::LoadFile(argv[1]);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "td_soak_check: %s: %s\n", argv[1], e.what());
+    return 2;
+  }
+  bool ok = true;
+  auto fail = [&](const std::string& what) {
+    std::printf("FAIL: %s\n", what.c_str());
+    ok = false;
+  };
+  const double mission_s = r["mission_s"].as<double>(0);
+  std::printf("mission: %.0f s simulated, %d frames, final phase %s, %d sites rejected by the operator\n", mission_s,
+              r["frames"].as<int>(0), r["final_phase"].as<std::string>("?").c_str(), r["operator_rejections"].as<int>(0));
+  if (mission_s < min_mission_s) fail("the mission ended after " + std::to_string(mission_s) + " s (< " + std::to_string(min_mission_s) + ")");
+  std::vector<std::pair<double, double>> rss;
+  for (const auto& s : r["resources"]["rss_mb"]) rss.emplace_back(s[0].as<double>(), s[1].as<double>());
+  if (rss.size() < 8) {
+    fail("too few memory samples (" + std::to_string(rss.size()) + ")");
+  } else {
+    const double t_warm = warmup * rss.back().first;
+    double lo = 1e300, hi = 0, first_after = 0;
+    for (const auto& [t, mb] : rss) {
+      if (t < t_warm) continue;
+      if (first_after == 0) first_after = mb;
+      lo = std::min(lo, mb);
+      hi = std::max(hi, mb);
+    }
+    std::printf("resident memory: %.1f MB at start, %.1f MB after the warm-up (%.0f s), then %.1f..%.1f MB, %.1f MB at the end: %+.1f %%\n",
+                rss.front().second, first_after, t_warm, lo, hi, rss.back().second, 100 * (hi - lo) / lo);
+    if (hi > lo * (1 + max_growth)) fail("memory grew by more than " + std::to_string(100 * max_growth) + " % after the warm-up");
+  }
+  for (const auto& st : r["stages"]) {
+    const std::string name = st.first.as<std::string>();
+    const double q = st.second["max_queue"].as<double>(0), errors = st.second["errors"].as<double>(0);
+    std::printf("stage %-9s items %8.0f  mean %6.2f ms  max %7.1f ms  drops %7.0f  errors %4.0f  deepest queue %3.0f\n", name.c_str(),
+                st.second["items"].as<double>(0), st.second["ms"].as<double>(0), st.second["max_ms"].as<double>(0),
+                st.second["drops"].as<double>(0), errors, q);
+    if (q > max_queue) fail("stage " + name + ": queue reached " + std::to_string(q) + " (bound " + std::to_string(max_queue) + ")");
+  }
+  std::printf(ok ? "soak: OK\n" : "soak: FAILED\n");
+  return ok ? 0 : 1;
+}
