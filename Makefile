@@ -5,6 +5,10 @@ BUILD_DIR  ?= build
 BUILD_TYPE ?= Release
 JOBS       ?= $(shell nproc)
 CMAKE_ARGS ?=
+# ccache (CMakeLists.txt uses it when installed): rewrite this checkout's absolute paths so
+# another clone of the tree (CI's fresh one) hits the same cache entries.
+export CCACHE_BASEDIR := $(CURDIR)
+export CCACHE_NOHASHDIR := 1
 
 .PHONY: all deps configure build test test-sanitize soak demo bench fuzz clean
 

@@ -330,6 +330,7 @@ Status RunFlight(const FlightOptions& o) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     if (elapsed() >= next_snapshot) {
       if (const Status s = pipeline.SaveMap(snapshot); !s.ok()) std::cerr << "flight: snapshot failed: " << s.message() << "\n";
+      ReleaseFreeMemory();
       next_snapshot = elapsed() + o.snapshot_interval_s;
     }
     if (stage.published_phase() == planner::Phase::kLanded) {

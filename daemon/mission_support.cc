@@ -1,5 +1,6 @@
 #include "daemon/mission_support.h"
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -41,6 +42,12 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
     j.EndObject();
   }
   j.EndObject();
+}
+
+void ReleaseFreeMemory() {
+#ifdef __GLIBC__
+  malloc_trim(0);
+#endif
 }
 
 double ResidentMegabytes() {

@@ -33,6 +33,12 @@ class MapCandidates final : public planner::CandidateSource {
 // "stages": {name: {items, ms, drops, errors, max_ms, max_queue}, ...} as a key of an open object.
 void WriteStageStats(Json& j, const Pipeline& pipeline);
 
+// Returns the allocator's free pages to the system (glibc malloc_trim). The
+// live modes call it after each periodic snapshot: large transient buffers
+// (snapshots, rasters) otherwise leave the heap's resident size stepped up
+// for hours (make soak measures it).
+void ReleaseFreeMemory();
+
 // This process's resident set size in MiB (/proc/self/statm; NaN if unreadable).
 double ResidentMegabytes();
 

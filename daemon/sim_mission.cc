@@ -262,6 +262,7 @@ Status RunSimMission(const SimMissionOptions& o) {
     }
     if (now >= next_snapshot) {
       (void)pipeline.SaveMap(o.state_dir + "/map.tdmap");
+      ReleaseFreeMemory();
       next_snapshot = now + o.snapshot_interval_s;
     }
     if (snap.landed) break;

@@ -43,6 +43,10 @@ touchdown_test(td_closed_loop_test SOURCES closed_loop_test.cc DEPS td_planner_s
 add_test(NAME cli.touchdownd_replay_check
   COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cli_touchdownd_check.sh $<TARGET_FILE:touchdown> $<TARGET_FILE:touchdownd> ${PROJECT_SOURCE_DIR})
 set_tests_properties(cli.touchdownd_replay_check PROPERTIES PASS_REGULAR_EXPRESSION "touchdownd-check-ok" TIMEOUT 120)
+add_test(NAME cli.touchdownd_flight_check
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cli_touchdownd_flight_check.sh $<TARGET_FILE:touchdown> $<TARGET_FILE:touchdownd> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cli.touchdownd_flight_check PROPERTIES PASS_REGULAR_EXPRESSION "touchdownd-flight-check-ok" TIMEOUT 120
+  RESOURCE_LOCK fake_gige_camera)
 add_test(NAME cli.monitor_browser_check
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/monitor_browser_check.sh $<TARGET_FILE:touchdownd> ${PROJECT_SOURCE_DIR})
 set_tests_properties(cli.monitor_browser_check PROPERTIES PASS_REGULAR_EXPRESSION "monitor-browser-check-ok" TIMEOUT 240)

@@ -1,8 +1,9 @@
 // td_soak_check REPORT.json [--min-mission-s S] [--warmup-fraction F] [--max-rss-growth G] [--max-queue Q]
 // Checks a soak mission's report (make soak): it ran for the simulated time
-// asked, its resident memory after the warm-up stayed within G of its
-// post-warm-up minimum, every stage's deepest queue stayed within Q, and no
-// stage thread died. Prints the figures; exit 0 when all hold.
+// asked; after the warm-up (the first F of it) the resident-memory level —
+// the median of each quarter of the rest — stayed within G of the first
+// quarter's and no sample exceeded it by 2G; every stage's deepest queue
+// stayed within Q. Prints the figures; exit 0 when all hold.
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -47,20 +48,41 @@ int main(int argc, char** argv) {
   if (mission_s < min_mission_s) fail("the mission ended after " + std::to_string(mission_s) + " s (< " + std::to_string(min_mission_s) + ")");
   std::vector<std::pair<double, double>> rss;
   for (const auto& s : r["resources"]["rss_mb"]) rss.emplace_back(s[0].as<double>(), s[1].as<double>());
-  if (rss.size() < 8) {
+  // The level after the warm-up: the median of each quarter of the rest of
+  // the run (single samples catch transient buffers: a snapshot being
+  // written, a raster), each within G of the first quarter's; and no sample
+  // beyond 2G (no runaway).
+  if (rss.size() < 16) {
     fail("too few memory samples (" + std::to_string(rss.size()) + ")");
   } else {
-    const double t_warm = warmup * rss.back().first;
-    double lo = 1e300, hi = 0, first_after = 0;
+    const double t_end = rss.back().first, t_warm = warmup * t_end;
+    std::vector<std::vector<double>> quarters(4);
+    double peak = 0;
     for (const auto& [t, mb] : rss) {
       if (t < t_warm) continue;
-      if (first_after == 0) first_after = mb;
-      lo = std::min(lo, mb);
-      hi = std::max(hi, mb);
+      const int q = std::min(3, static_cast<int>(4 * (t - t_warm) / std::max(1e-9, t_end - t_warm)));
+      quarters[q].push_back(mb);
+      peak = std::max(peak, mb);
     }
-    std::printf("resident memory: %.1f MB at start, %.1f MB after the warm-up (%.0f s), then %.1f..%.1f MB, %.1f MB at the end: %+.1f %%\n",
-                rss.front().second, first_after, t_warm, lo, hi, rss.back().second, 100 * (hi - lo) / lo);
-    if (hi > lo * (1 + max_growth)) fail("memory grew by more than " + std::to_string(100 * max_growth) + " % after the warm-up");
+    std::vector<double> med;
+    for (auto& q : quarters) {
+      if (q.empty()) continue;
+      std::nth_element(q.begin(), q.begin() + q.size() / 2, q.end());
+      med.push_back(q[q.size() / 2]);
+    }
+    std::printf("resident memory: %.1f MB at start; after the warm-up (%.0f s) quarter medians", rss.front().second, t_warm);
+    for (double m : med) std::printf(" %.1f", m);
+    std::printf(" MB, peak %.1f MB\n", peak);
+    if (med.size() < 4) {
+      fail("memory samples do not cover the run");
+    } else {
+      for (size_t k = 1; k < med.size(); ++k) {
+        if (med[k] > med[0] * (1 + max_growth)) fail("memory level grew by more than " + std::to_string(100 * max_growth) + " % after the warm-up");
+      }
+      if (peak > med[0] * (1 + 2 * max_growth)) fail("a memory peak exceeded the level by more than " + std::to_string(200 * max_growth) + " %");
+      std::printf("memory level change after the warm-up: %+.1f %% (last quarter vs first), peak %+.1f %%\n", 100 * (med[3] / med[0] - 1),
+                  100 * (peak / med[0] - 1));
+    }
   }
   for (const auto& st : r["stages"]) {
     const std::string name = st.first.as<std::string>();
