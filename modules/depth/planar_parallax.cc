@@ -128,6 +128,52 @@ void BoxSum2(const cv::Mat& a, const cv::Mat& b, int r, cv::Mat* out_a, cv::Mat*
   }
 }
 
+// Pass 2 of one row: the frame folded into the per-pixel sums (robust
+// weights from the residual against the current intensity estimate), and
+// the centred information a and linear term b. Straight-line code over
+// restrict pointers so it vectorises (a lambda's captures did not).
+void FoldRow(int w, float gain, float bias, float huber, float gross, const uint8_t* __restrict val, const float* __restrict ref,
+             const float* __restrict gam, const float* __restrict iwr, float* __restrict jr, float* __restrict rr,
+             float* __restrict psw, float* __restrict psj, float* __restrict psjj, float* __restrict psy, float* __restrict psjy,
+             float* __restrict pa, float* __restrict pb, float* __restrict pr) {
+  for (int u = 0; u < w; ++u) {
+    const float ok = static_cast<float>(val[u]);
+    // Residual against the current estimate of the pixel's intensity (before this frame).
+    const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
+    rr[u] = (gain * iwr[u] + bias - mu) * ok;
+    const float J = gain * jr[u];
+    // Huber, and gross outliers (occluders, moving objects) rejected outright.
+    const float ar = std::abs(rr[u]);
+    const float hw = huber / std::max(ar, huber);  // 1 inside the Huber threshold, huber/|r| beyond
+    const float rho = ok * (ar <= gross ? hw : 0.0f);
+    const float y = gain * iwr[u] + bias - ref[u] - J * gam[u];
+    psw[u] += rho;
+    psj[u] += rho * J;
+    psjj[u] += rho * J * J;
+    psy[u] += rho * y;
+    psjy[u] += rho * J * y;
+    jr[u] = J;
+    pr[u] = rho;  // kept for the post-update residual below
+    const float inv_sw = 1.0f / psw[u];
+    pa[u] = psjj[u] - psj[u] * psj[u] * inv_sw;
+    pb[u] = psjy[u] - psj[u] * psy[u] * inv_sw;
+  }
+}
+
+// The Gauss-Newton update gamma = -B / A of one row and this frame's robust
+// squared residual after it (vectorises; see FoldRow).
+void UpdateRow(int w, float prior, const float* __restrict pA, const float* __restrict pB, const float* __restrict rho,
+               const float* __restrict rr, const float* __restrict jr, float* __restrict gam, float* __restrict pp) {
+  for (int u = 0; u < w; ++u) {
+    const float info = pA[u] + prior;
+    const float q = -pB[u] / std::max(info, 1e-30f);
+    const float g_new = (info > 0.0f) & (std::abs(q) < 1e30f) ? q : 0.0f;  // NaN fails the compare
+    const float res = rr[u] + jr[u] * (g_new - gam[u]);  // r = 0 and J = 0 where invalid
+    pp[u] += rho[u] * res * res;  // accumulated robust squared residual
+    gam[u] = g_new;
+  }
+}
+
 }  // namespace
 
 Status PlanarParallax::Options::Validate() const {
@@ -239,10 +285,16 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   const Options::Gradient mode = options_.gradient;
   const float wmax = static_cast<float>(w - 1), hmax = static_cast<float>(h - 1);
   const float Gf[9] = {g00, g01, g02, g10, g11, g12, g20, g21, g22}, ef[3] = {ex, ey, ez};
-  sc.okf.resize(n);
-  sc.jrow.resize(n);
-  auto &okf = sc.okf, &jrow = sc.jrow;
+  // Per-row block sums for the gain/bias fit (16x16 blocks), filled by pass 1.
+  constexpr int kBlock = 16;
+  const int nbx = w / kBlock;
+  sc.row_blocks.assign(static_cast<size_t>(h) * nbx * 3, 0.0f);
+  float* row_blocks = sc.row_blocks.data();
   ParallelFor(0, h, threads, [&](int v) {
+    // Row-local warp validity and reference-gradient J (stay in L1).
+    thread_local std::vector<float> okrow, jrowbuf;
+    okrow.resize(static_cast<size_t>(w));
+    jrowbuf.resize(static_cast<size_t>(w));
     const float* gam = gamma_.ptr<float>(v);
     const float* ref = ref_.ptr<float>(v);
     const float *rgx = ref_gx_.ptr<float>(v), *rgy = ref_gy_.ptr<float>(v);
@@ -251,21 +303,43 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     uint8_t* val = &valid[static_cast<size_t>(v) * w];
     // (a) Branch-free arithmetic (vectorises): warp, validity, J from the
     // reference gradient mapped through dw/dp = (G_xy - w G_z) / q_z.
-    WarpRow(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okf.data() + static_cast<size_t>(v) * w,
-            jrow.data() + static_cast<size_t>(v) * w);
-    const float* jr = jrow.data() + static_cast<size_t>(v) * w;
-    const float* okr = okf.data() + static_cast<size_t>(v) * w;
-    for (int u = 0; u < w; ++u) val[u] = okr[u] != 0.0f;
+    WarpRow(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okrow.data(), jrowbuf.data());
+    const float* jr = jrowbuf.data();
+    const float* okr = okrow.data();
     const float fv = static_cast<float>(v);
-    // (b) Gather: bilinear samples of the frame (and its gradient).
+    // (b) Gather: bilinear samples of the frame (and its gradient), with the
+    // row's share of the 16x16 block means (sample, reference, count) for the
+    // gain/bias fit taken as differences of the running sums at block ends.
     RowSums s;
     float sum_x = 0, sum_y = 0;
     int count = 0;
+    float* rb = row_blocks + static_cast<size_t>(v) * nbx * 3;
+    auto gather = [&](auto&& sample_at) {
+      int u = 0;
+      for (int bx = 0; bx <= nbx; ++bx) {
+        const int u_end = bx < nbx ? (bx + 1) * kBlock : w;
+        const float sx0 = sum_x, sy0 = sum_y;
+        const int c0 = count;
+        for (; u < u_end; ++u) {
+          const bool ok = okr[u] != 0.0f;
+          val[u] = ok;
+          if (!ok) continue;  // wxs/wys/jr are already 0 there
+          const float smp = sample_at(u);
+          sum_x += smp;
+          sum_y += ref[u];
+          ++count;
+        }
+        if (bx < nbx) {
+          rb[3 * bx] = sum_x - sx0;
+          rb[3 * bx + 1] = sum_y - sy0;
+          rb[3 * bx + 2] = static_cast<float>(count - c0);
+        }
+      }
+    };
     if (mode == Options::Gradient::kReference) {
       const float* __restrict base = img.ptr<float>(0);
       const size_t stride = img.step1();
-      for (int u = 0; u < w; ++u) {
-        if (!val[u]) continue;  // wxs/wys/jr are already 0 there
+      gather([&](int u) {
         const float wx = wxs[u], wy = wys[u];
         const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
         const float a = wx - x0, b = wy - y0;
@@ -274,13 +348,10 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
         const float sample = (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
         wys[u] = sample;  // iw
         wxs[u] = jr[u];   // jraw
-        sum_x += sample;
-        sum_y += ref[u];
-        ++count;
-      }
+        return sample;
+      });
     } else {
-      for (int u = 0; u < w; ++u) {
-        if (!val[u]) continue;
+      gather([&](int u) {
         const float wx = wxs[u], wy = wys[u];
         const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
         const float a = wx - x0, b = wy - y0;
@@ -299,10 +370,8 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
         const float jf = smp[1] * dwx + smp[2] * dwy;
         wys[u] = smp[0];
         wxs[u] = mode == Options::Gradient::kFrame ? jf : 0.5f * (jf + jr[u]);
-        sum_x += smp[0];
-        sum_y += ref[u];
-        ++count;
-      }
+        return smp[0];
+      });
     }
     s.n = count;
     s.x = sum_x;
@@ -323,22 +392,16 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   // the noise away and keep the field-scale contrast.
   double gain = 1, bias = 0;
   {
-    constexpr int kBlock = 16;
     struct BlockMean { double x, y; };
     std::vector<BlockMean> blocks;
     for (int by = 0; by + kBlock <= h; by += kBlock)
-      for (int bx = 0; bx + kBlock <= w; bx += kBlock) {
-        double mx = 0, my = 0;
-        int cnt = 0;
+      for (int bx = 0; bx < nbx; ++bx) {
+        double mx = 0, my = 0, cnt = 0;
         for (int v = by; v < by + kBlock; ++v) {
-          const float* ref = ref_.ptr<float>(v);
-          for (int u = bx; u < bx + kBlock; ++u) {
-            const size_t k = static_cast<size_t>(v) * w + u;
-            if (!valid[k]) continue;
-            mx += iw[k];
-            my += ref[u];
-            ++cnt;
-          }
+          const float* rb = row_blocks + (static_cast<size_t>(v) * nbx + bx) * 3;
+          mx += rb[0];
+          my += rb[1];
+          cnt += rb[2];
         }
         if (cnt >= kBlock * kBlock * 9 / 10) blocks.push_back({mx / cnt, my / cnt});
       }
@@ -397,9 +460,9 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
       const float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v),
                   *__restrict psy = sy_.ptr<float>(v), *__restrict gam = gamma_.ptr<float>(v);
       const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
-      // Every other pixel of every other row is plenty for a robust sigma;
-      // pass 2 computes every pixel's residual itself.
-      if (v % 2) continue;
+      // Every other pixel of every fourth row (38 k samples at 640x480) is
+      // plenty for a robust sigma; pass 2 computes every pixel's residual itself.
+      if (v % 4) continue;
       const uint8_t* val = &valid[static_cast<size_t>(v) * w];
       for (int u = 0; u < w; u += 2) {
         if (!val[u]) continue;
@@ -441,28 +504,7 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
     float* __restrict rr = &r[static_cast<size_t>(v) * w];
     const uint8_t* __restrict val = &valid[static_cast<size_t>(v) * w];
-    for (int u = 0; u < w; ++u) {
-      const float ok = static_cast<float>(val[u]);
-      // Residual against the current estimate of the pixel's intensity (before this frame).
-      const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
-      rr[u] = (fgain * iwr[u] + fbias - mu) * ok;
-      const float J = fgain * jr[u];
-      // Huber, and gross outliers (occluders, moving objects) rejected outright.
-      const float ar = std::abs(rr[u]);
-      const float hw = huber / std::max(ar, huber);  // 1 inside the Huber threshold, huber/|r| beyond
-      const float rho = ok * (ar <= gross ? hw : 0.0f);
-      const float y = fgain * iwr[u] + fbias - ref[u] - J * gam[u];
-      psw[u] += rho;
-      psj[u] += rho * J;
-      psjj[u] += rho * J * J;
-      psy[u] += rho * y;
-      psjy[u] += rho * J * y;
-      jr[u] = J;
-      pr[u] = rho;  // kept for the post-update residual below
-      const float inv_sw = 1.0f / psw[u];
-      pa[u] = psjj[u] - psj[u] * psj[u] * inv_sw;
-      pb[u] = psjy[u] - psj[u] * psy[u] * inv_sw;
-    }
+    FoldRow(w, fgain, fbias, huber, gross, val, ref, gam, iwr, jr, rr, psw, psj, psjj, psy, psjy, pa, pb, pr);
   });
   cv::Mat& box_b = sc.box_b;
   BoxSum2(a, b, options_.window_radius, &A_, &box_b);
@@ -473,14 +515,7 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     float* __restrict gam = gamma_.ptr<float>(v);
     float* __restrict pp = sr2_.ptr<float>(v);
     const float *__restrict rr = &r[static_cast<size_t>(v) * w], *__restrict jr = &jraw[static_cast<size_t>(v) * w];
-    for (int u = 0; u < w; ++u) {
-      const float info = pA[u] + prior;
-      const float q = -pB[u] / std::max(info, 1e-30f);
-      const float g_new = (info > 0.0f) & (std::abs(q) < 1e30f) ? q : 0.0f;  // NaN fails the compare
-      const float res = rr[u] + jr[u] * (g_new - gam[u]);  // r = 0 and J = 0 where invalid
-      pp[u] += rho[u] * res * res;  // accumulated robust squared residual
-      gam[u] = g_new;
-    }
+    UpdateRow(w, prior, pA, pB, rho, rr, jr, gam, pp);
   });
   ++frames_;
   world_from_last_ = world_from_cam;

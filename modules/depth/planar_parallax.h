@@ -107,7 +107,7 @@ class PlanarParallax {
   struct Scratch {
     cv::Mat img, gx, gy, a, b, rho, box_b;
     std::vector<std::array<float, 4>> quad;
-    std::vector<float> iw, jraw, r, okf, jrow;
+    std::vector<float> iw, jraw, r, row_blocks;
     std::vector<uint8_t> valid;
   };
   Scratch scratch_;
