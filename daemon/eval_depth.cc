@@ -26,6 +26,7 @@ struct MethodStats {
   std::vector<float> rel, abs_err, range;
   double sq_sum = 0;
   long estimated = 0, visible = 0, within1 = 0, within2 = 0;
+  long textured = 0, textured_estimated = 0;  // visible pixels with texture enough for depth (RMFPP's texture gate)
   double ms_sum = 0;
   long ms_count = 0;
   bool has_sigma = false;
@@ -59,14 +60,18 @@ cv::Mat VisibleInLast(const cv::Mat& truth, const PinholeCamera& cam, const Rigi
   return vis;
 }
 
-void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const cv::Mat& truth, const cv::Mat& visible) {
+void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const cv::Mat& truth, const cv::Mat& visible,
+                const cv::Mat& textured) {
   for (int v = 0; v < truth.rows; ++v)
     for (int u = 0; u < truth.cols; ++u) {
       if (!visible.at<uint8_t>(v, u)) continue;
       ++m->visible;
+      const bool tex = textured.at<uint8_t>(v, u) != 0;
+      m->textured += tex;
       const float z = est.at<float>(v, u), zt = truth.at<float>(v, u);
       if (!std::isfinite(z)) continue;
       ++m->estimated;
+      m->textured_estimated += tex;
       const double err = z - zt;
       m->rel.push_back(static_cast<float>(std::abs(err) / zt));
       m->abs_err.push_back(static_cast<float>(std::abs(err)));
@@ -100,6 +105,8 @@ void WriteMethod(Json& j, const std::string& name, const MethodStats& m, bool tr
     j.Key("median_abs_err_m").Value(Median(m.abs_err));
     j.Key("rmse_m").Value(m.rel.empty() ? NAN : std::sqrt(m.sq_sum / m.rel.size()));
     j.Key("coverage").Value(m.visible ? static_cast<double>(m.estimated) / m.visible : 0.0);
+    j.Key("coverage_textured").Value(m.textured ? static_cast<double>(m.textured_estimated) / m.textured : 0.0);
+    j.Key("textured_fraction").Value(m.visible ? static_cast<double>(m.textured) / m.visible : 0.0);
     if (m.has_sigma) {
       j.Key("within_1sigma").Value(m.estimated ? static_cast<double>(m.within1) / m.estimated : NAN);
       j.Key("within_2sigma").Value(m.estimated ? static_cast<double>(m.within2) / m.estimated : NAN);
@@ -225,9 +232,10 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
       auto td = seq.ReadTruthDepth(r);
       if (!td.ok()) return td.status();
       const cv::Mat vis = VisibleInLast(*td, cam, poses[r], poses[last]);
-      Accumulate(&rmfpp, est.depth, &est.depth_sigma, *td, vis);
-      if (sf.ok()) Accumulate(&fixed, sf->depth, nullptr, *td, vis);
-      if (sd.ok()) Accumulate(&dynamic, sd->depth, nullptr, *td, vis);
+      const cv::Mat textured = pp.Textured(o.filter);
+      Accumulate(&rmfpp, est.depth, &est.depth_sigma, *td, vis, textured);
+      if (sf.ok()) Accumulate(&fixed, sf->depth, nullptr, *td, vis, textured);
+      if (sd.ok()) Accumulate(&dynamic, sd->depth, nullptr, *td, vis, textured);
       double lo, hi;
       cv::minMaxLoc(*td, &lo, &hi, nullptr, nullptr, *td == *td);
       range_lo = std::min(range_lo, lo);

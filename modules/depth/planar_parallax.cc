@@ -87,17 +87,25 @@ void BoxSum2(const cv::Mat& a, const cv::Mat& b, int r, cv::Mat* out_a, cv::Mat*
   std::vector<float> ca(w + 2 * r, 0.0f), cb(w + 2 * r, 0.0f);
   float* __restrict pa = ca.data() + r;
   float* __restrict pb = cb.data() + r;
+  // Column sums over rows [v - r, v + r], kept running: the row entering is
+  // added, the row leaving subtracted (exact enough in float: the sums are
+  // recomputed from scratch every 64 rows).
+  auto add_row = [&](int vv, float sign) {
+    if (vv < 0 || vv >= h) return;
+    const float* __restrict ra = a.ptr<float>(vv);
+    const float* __restrict rb = b.ptr<float>(vv);
+    for (int u = 0; u < w; ++u) {
+      pa[u] += sign * ra[u];
+      pb[u] += sign * rb[u];
+    }
+  };
   for (int v = 0; v < h; ++v) {
-    for (int u = 0; u < w; ++u) pa[u] = pb[u] = 0.0f;
-    for (int d = -r; d <= r; ++d) {
-      const int vv = v + d;
-      if (vv < 0 || vv >= h) continue;
-      const float* __restrict ra = a.ptr<float>(vv);
-      const float* __restrict rb = b.ptr<float>(vv);
-      for (int u = 0; u < w; ++u) {
-        pa[u] += ra[u];
-        pb[u] += rb[u];
-      }
+    if (v % 64 == 0) {
+      for (int u = 0; u < w; ++u) pa[u] = pb[u] = 0.0f;
+      for (int d = -r; d <= r; ++d) add_row(v + d, 1.0f);
+    } else {
+      add_row(v + r, 1.0f);
+      add_row(v - r - 1, -1.0f);
     }
     float* __restrict oa = out_a->ptr<float>(v);
     float* __restrict ob = out_b->ptr<float>(v);
@@ -172,6 +180,83 @@ void UpdateRow(int w, float prior, const float* __restrict pA, const float* __re
     pp[u] += rho[u] * res * res;  // accumulated robust squared residual
     gam[u] = g_new;
   }
+}
+
+// Pass 1's gather for the reference-gradient mode, one row, four pixels at
+// a time (SSE2): bilinear samples of the frame at the warped positions into
+// wys (iw), J from the reference gradient into wxs (jraw), validity bytes,
+// and the per-16-pixel-block sums (sample, reference, count) of the valid
+// pixels. Invalid pixels carry w = (0, 0) from WarpRow, so their lookups stay
+// inside the image and their contributions are multiplied by 0.
+void GatherRowReference(int w, int nbx, const float* __restrict base, int stride, const float* __restrict okr,
+                        const float* __restrict jr, const float* __restrict ref, float* __restrict wxs,
+                        float* __restrict wys, uint8_t* __restrict val, float* __restrict rb, double* sum_x, double* sum_y,
+                        int* count) {
+  constexpr int kBlock = 16;
+  const __m128 fstride = _mm_set1_ps(static_cast<float>(stride)), zero = _mm_setzero_ps();
+  double tx = 0, ty = 0;
+  int tc = 0;
+  int u = 0;
+  alignas(16) float lanes[4];
+  alignas(16) int id[4];
+  for (int b = 0; b < nbx; ++b) {
+    __m128 vx = zero, vy = zero, vc = zero;
+    for (int k = 0; k < kBlock; k += 4, u += 4) {
+      const __m128 ok = _mm_loadu_ps(okr + u);
+      const __m128 wx = _mm_loadu_ps(wxs + u), wy = _mm_loadu_ps(wys + u);
+      const __m128i xi = _mm_cvttps_epi32(wx), yi = _mm_cvttps_epi32(wy);
+      const __m128 xf = _mm_cvtepi32_ps(xi), yf = _mm_cvtepi32_ps(yi);
+      const __m128 a = _mm_sub_ps(wx, xf), bb = _mm_sub_ps(wy, yf);
+      _mm_store_si128(reinterpret_cast<__m128i*>(id), _mm_cvtps_epi32(_mm_add_ps(_mm_mul_ps(yf, fstride), xf)));  // exact below 2^24
+      const float *p0 = base + id[0], *p1 = base + id[1], *p2 = base + id[2], *p3 = base + id[3];
+      const __m128 i00 = _mm_setr_ps(p0[0], p1[0], p2[0], p3[0]);
+      const __m128 i01 = _mm_setr_ps(p0[1], p1[1], p2[1], p3[1]);
+      const __m128 i10 = _mm_setr_ps(p0[stride], p1[stride], p2[stride], p3[stride]);
+      const __m128 i11 = _mm_setr_ps(p0[stride + 1], p1[stride + 1], p2[stride + 1], p3[stride + 1]);
+      const __m128 top = _mm_add_ps(i00, _mm_mul_ps(a, _mm_sub_ps(i01, i00)));
+      const __m128 bot = _mm_add_ps(i10, _mm_mul_ps(a, _mm_sub_ps(i11, i10)));
+      const __m128 smp = _mm_mul_ps(_mm_add_ps(top, _mm_mul_ps(bb, _mm_sub_ps(bot, top))), ok);
+      _mm_storeu_ps(wys + u, smp);
+      _mm_storeu_ps(wxs + u, _mm_loadu_ps(jr + u));  // already 0 where invalid
+      vx = _mm_add_ps(vx, smp);
+      vy = _mm_add_ps(vy, _mm_mul_ps(_mm_loadu_ps(ref + u), ok));
+      vc = _mm_add_ps(vc, ok);
+      const int m = _mm_movemask_ps(_mm_cmpneq_ps(ok, zero));
+      val[u] = m & 1;
+      val[u + 1] = (m >> 1) & 1;
+      val[u + 2] = (m >> 2) & 1;
+      val[u + 3] = (m >> 3) & 1;
+    }
+    auto hsum = [&](__m128 x) {
+      _mm_store_ps(lanes, x);
+      return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    };
+    const float bx = hsum(vx), by = hsum(vy), bc = hsum(vc);
+    rb[3 * b] = bx;
+    rb[3 * b + 1] = by;
+    rb[3 * b + 2] = bc;
+    tx += bx;
+    ty += by;
+    tc += static_cast<int>(bc);
+  }
+  for (; u < w; ++u) {  // past the last whole block
+    val[u] = okr[u] != 0.0f;
+    if (!val[u]) continue;
+    const float wx = wxs[u], wy = wys[u];
+    const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
+    const float a = wx - x0, b = wy - y0;
+    const float* r0 = base + static_cast<size_t>(y0) * stride + x0;
+    const float* r1 = r0 + stride;
+    const float top = r0[0] + a * (r0[1] - r0[0]), bot = r1[0] + a * (r1[1] - r1[0]);
+    wys[u] = top + b * (bot - top);
+    wxs[u] = jr[u];
+    tx += wys[u];
+    ty += ref[u];
+    ++tc;
+  }
+  *sum_x = tx;
+  *sum_y = ty;
+  *count = tc;
 }
 
 }  // namespace
@@ -337,19 +422,10 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
       }
     };
     if (mode == Options::Gradient::kReference) {
-      const float* __restrict base = img.ptr<float>(0);
-      const size_t stride = img.step1();
-      gather([&](int u) {
-        const float wx = wxs[u], wy = wys[u];
-        const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
-        const float a = wx - x0, b = wy - y0;
-        const float* r0 = base + y0 * stride + x0;
-        const float* r1 = r0 + stride;
-        const float sample = (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
-        wys[u] = sample;  // iw
-        wxs[u] = jr[u];   // jraw
-        return sample;
-      });
+      double tx = 0, ty = 0;
+      GatherRowReference(w, nbx, img.ptr<float>(0), static_cast<int>(img.step1()), okr, jr, ref, wxs, wys, val, rb, &tx, &ty, &count);
+      sum_x = static_cast<float>(tx);
+      sum_y = static_cast<float>(ty);
     } else {
       gather([&](int u) {
         const float wx = wxs[u], wy = wys[u];
@@ -524,6 +600,21 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   return stats;
 }
 
+cv::Mat PlanarParallax::Textured(const FilterOptions& f) const {
+  if (!have_reference_) return cv::Mat::zeros(height_, width_, CV_8U);
+  // The window-mean squared reference gradient against what noise alone
+  // gives (Sobel/8 per axis: 12/64 sigma^2 each).
+  const int ksize = 2 * options_.window_radius + 1;
+  cv::Mat g2, texture;
+  cv::magnitude(ref_gx_, ref_gy_, g2);
+  cv::multiply(g2, g2, g2);
+  cv::boxFilter(g2, texture, CV_32F, {ksize, ksize}, {-1, -1}, true, cv::BORDER_REPLICATE);
+  const double min_texture = f.min_texture_snr * 2 * (12.0 / 64.0) * noise_sigma() * noise_sigma();
+  cv::Mat out;
+  cv::compare(texture, min_texture, out, cv::CMP_GE);
+  return out / 255;
+}
+
 PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   const int w = width_, h = height_;
   const float nan = std::numeric_limits<float>::quiet_NaN();
@@ -540,13 +631,7 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   cv::boxFilter(mean_r2, res2, CV_32F, {ksize, ksize}, {-1, -1}, true, cv::BORDER_REPLICATE);
   cv::Mat med;
   cv::medianBlur(gamma_, med, 3);
-  // Texture gate: the window-mean squared reference gradient must exceed
-  // what noise alone gives (Sobel/8 per axis: 12/64 sigma^2) several times over.
-  cv::Mat g2, texture;
-  cv::magnitude(ref_gx_, ref_gy_, g2);
-  cv::multiply(g2, g2, g2);
-  cv::boxFilter(g2, texture, CV_32F, {ksize, ksize}, {-1, -1}, true, cv::BORDER_REPLICATE);
-  const float min_texture = static_cast<float>(f.min_texture_snr * 2 * (12.0 / 64.0) * noise_sigma() * noise_sigma());
+  const cv::Mat textured = Textured(f);
   // Every sample's noise enters once: var(gamma) = sigma_w^2 / A. A single
   // interpolated sample has kInterpolatedNoise sigma^2, but neighbouring
   // pixels' interpolations share raw pixels, so over the window sum they add
@@ -560,14 +645,14 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   const double cos_min_parallax = std::cos(f.min_parallax_deg * M_PI / 180);
   const float prior = static_cast<float>(options_.prior_information);
   for (int v = 0; v < h; ++v) {
-    const float* ptex = texture.ptr<float>(v);
+    const uint8_t* ptex = textured.ptr<uint8_t>(v);
     const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v), *pm = med.ptr<float>(v),
                 *pr = res2.ptr<float>(v);
     float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v);
     uint8_t* pk = est.known.ptr<uint8_t>(v);
     for (int u = 0; u < w; ++u) {
       const double info = pA[u] + prior;
-      if (!(pA[u] > 0) || !(info > 0) || ptex[u] < min_texture) continue;
+      if (!(pA[u] > 0) || !(info > 0) || !ptex[u]) continue;
       const double var_g = sigma_w * sigma_w / info;
       const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
       const double denom = N.dot(x) - pg[u];

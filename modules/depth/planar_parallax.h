@@ -87,6 +87,11 @@ class PlanarParallax {
   };
   // Depth and its predicted sigma where every gate passes; unknown elsewhere.
   Estimate Current(const FilterOptions& filter) const;
+  // CV_8U, 1 where the reference has texture enough for depth at all: the
+  // window-mean squared gradient over what noise alone gives is at least
+  // filter.min_texture_snr (Current's texture gate; eval depth's
+  // "textured terrain").
+  cv::Mat Textured(const FilterOptions& filter) const;
   // The known pixels as world points with vertical variance and appearance.
   PointBatch Points(const FilterOptions& filter) const;
 
