@@ -40,27 +40,26 @@ Status DaemonConfig::Validate() const {
   return Status::Ok();
 }
 
-SimMissionOptions DaemonConfig::SimOptions() const {
-  SimMissionOptions o = sim;
-  o.out_dir = out_dir;
-  o.state_dir = state_dir;
-  o.snapshot_interval_s = snapshot_interval_s;
-  o.pipeline = pipeline;
-  o.planner = planner;
-  o.monitor = monitor;
+namespace {
+// The keys every live mode takes from the top level of the config.
+template <typename RunOptions>
+RunOptions WithCommonKeys(RunOptions o, const DaemonConfig& c) {
+  o.out_dir = c.out_dir;
+  o.state_dir = c.state_dir;
+  o.snapshot_interval_s = c.snapshot_interval_s;
+  o.pipeline = c.pipeline;
+  o.planner = c.planner;
+  o.monitor = c.monitor;
   return o;
 }
+}  // namespace
+
+SimMissionOptions DaemonConfig::SimOptions() const { return WithCommonKeys(sim, *this); }
 
 FlightOptions DaemonConfig::FlightRunOptions() const {
-  FlightOptions o = flight;
+  FlightOptions o = WithCommonKeys(flight, *this);
   (void)capture::ParseCameraSpec(camera, &o.camera);  // Validate() checked the form
-  o.state_dir = state_dir;
-  o.out_dir = out_dir;
   o.record_dir = record_dir;
-  o.snapshot_interval_s = snapshot_interval_s;
-  o.pipeline = pipeline;
-  o.planner = planner;
-  o.monitor = monitor;
   return o;
 }
 
