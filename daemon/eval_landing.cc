@@ -13,7 +13,9 @@
 #include "map/snapshot.h"
 #include "modules/capture/sequence.h"
 #include "modules/depth/depth_mapper.h"
+#include "daemon/world_config.h"
 #include "sim/georaster.h"
+#include "sim/safe_mask.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
@@ -87,39 +89,74 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
       sq += e * e;
     }
   }
-  // Candidates whose site is unsafe in truth; truth-safe sites (complete,
-  // mapped) that became candidates.
+  // A site's truth is the truth mask's test (sim/safe_mask.h, the
+  // sequence's safe_mask criteria) on the truth DEM at the landing point
+  // itself, the block centre. The mask's pixels are centred on whole metres
+  // and block centres fall between them; on micro-relief a 5 m disc's slope
+  // moves by up to 0.6 deg within those 0.7 m, so reading the nearest pixel
+  // would judge another disc. `false_safe_mask_any` also counts candidates
+  // with any of the (up to four) mask pixels nearest the centre unsafe.
+  sim::SafeMaskOptions smo;
+  if (fs::exists(seq.dir() + "/world.yaml")) {
+    auto job = LoadRenderJob(seq.dir() + "/world.yaml");
+    if (job.ok()) smo = job->safe_mask;
+  }
+  sim::HeightGrid truth_grid;
+  {
+    const auto blocks = m.Blocks();
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const map::Block* b : blocks) {
+      const Eigen::Vector2d c = m.BlockCentre(b->key);
+      x0 = std::min(x0, c.x()); x1 = std::max(x1, c.x());
+      y0 = std::min(y0, c.y()); y1 = std::max(y1, c.y());
+    }
+    const double* gt = dem->info().geotransform;
+    const double sp = std::abs(gt[1]), pad = smo.site_radius_m + 2 * sp;
+    if (!blocks.empty()) {
+      // DEM posts (pixel centres) covering the blocks' centres plus the disc.
+      const int c0 = std::max(0, static_cast<int>(std::floor((x0 - pad - gt[0]) / sp - 0.5)));
+      const int c1 = std::min(dem->info().width - 1, static_cast<int>(std::ceil((x1 + pad - gt[0]) / sp - 0.5)));
+      const int r0 = std::max(0, static_cast<int>(std::floor((gt[3] - (y1 + pad)) / sp - 0.5)));
+      const int r1 = std::min(dem->info().height - 1, static_cast<int>(std::ceil((gt[3] - (y0 - pad)) / sp - 0.5)));
+      if (c1 > c0 && r1 > r0) {
+        truth_grid = sim::HeightGrid(c1 - c0 + 1, r1 - r0 + 1, gt[0] + (c0 + 0.5) * sp, gt[3] - (r1 + 0.5) * sp, sp);
+        for (int j = 0; j < truth_grid.ny; ++j)
+          for (int i = 0; i < truth_grid.nx; ++i) truth_grid.at(i, j) = dem->Pixel(c0 + i, r1 - j);
+      }
+    }
+  }
+  auto centre_safe = [&](const Eigen::Vector2d& xy) {
+    if (truth_grid.nx == 0 || xy.x() - smo.site_radius_m < truth_grid.x0 || xy.x() + smo.site_radius_m > truth_grid.x_max() ||
+        xy.y() - smo.site_radius_m < truth_grid.y0 || xy.y() + smo.site_radius_m > truth_grid.y_max()) {
+      return false;
+    }
+    const sim::SiteStats t = sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
+    return t.slope_deg <= smo.max_slope_deg && t.rms_m <= smo.max_rms_m && t.max_residual_m <= smo.max_obstacle_m;
+  };
+  auto mask_any_unsafe = [&](const Eigen::Vector2d& xy) {
+    const double* gt = mask->info().geotransform;
+    const double col = (xy.x() - gt[0]) / gt[1] - 0.5, row = (xy.y() - gt[3]) / gt[5] - 0.5;
+    for (double c : {std::floor(col + 1e-9), std::ceil(col - 1e-9)})
+      for (double r : {std::floor(row + 1e-9), std::ceil(row - 1e-9)}) {
+        const int ci = static_cast<int>(c), ri = static_cast<int>(r);
+        if (!mask->IsLoaded(ci, ri) || mask->Pixel(ci, ri) < 0.5) return true;
+      }
+    return false;
+  };
   int false_safe = 0, safe_sites = 0, safe_found = 0;
   int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0;
+  int false_safe_mask_any = 0;
   for (const auto& c : scorer.Candidates()) {
-    const Eigen::Vector2d xy = m.BlockCentre(c.key);
-    const auto v = sample(*mask, xy.x(), xy.y(), true);
-    false_safe += !v || *v < 0.5;
+    false_safe += !centre_safe(m.BlockCentre(c.key));
+    false_safe_mask_any += mask_any_unsafe(m.BlockCentre(c.key));
   }
-  // A truth-safe site for recall: every truth-mask disc centred in the
-  // block is safe (the union of those 5 m discs is the candidate's own
-  // 15 m footprint, less its corners); `recall_centre` asks only for the
-  // disc at the block centre.
-  int safe_centre = 0, found_centre = 0;
-  auto whole_block_safe = [&](const map::BlockKey& k) {
-    const Eigen::Vector2d org = m.BlockOrigin(k);
-    const double step = std::abs(mask->info().geotransform[1]), bs = mo.block_size_m;
-    for (double y = org.y() + step / 2; y < org.y() + bs; y += step)
-      for (double x = org.x() + step / 2; x < org.x() + bs; x += step) {
-        const auto v = sample(*mask, x, y, true);
-        if (!v || *v < 0.5) return false;
-      }
-    return true;
-  };
+  // Recall: truth-safe sites the map has seen whole (every block of the
+  // site present, the unknown fraction within the limit) that became
+  // candidates.
   for (const map::Block* b : m.Blocks()) {
     const map::SiteQuality* q = scorer.Quality(b->key);
     if (!q || !q->complete || q->unknown_fraction > lc.max_unknown_fraction) continue;
-    const Eigen::Vector2d xy = m.BlockCentre(b->key);
-    const auto v = sample(*mask, xy.x(), xy.y(), true);
-    if (!v || *v < 0.5) continue;
-    ++safe_centre;
-    found_centre += q->candidate;
-    if (!whole_block_safe(b->key)) continue;
+    if (!centre_safe(m.BlockCentre(b->key))) continue;
     ++safe_sites;
     safe_found += q->candidate;
     if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
@@ -131,10 +168,9 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   }
   std::sort(abs_err.begin(), abs_err.end());
   j->Key("false_safe").Value(false_safe);
+  j->Key("false_safe_mask_any").Value(false_safe_mask_any);
   j->Key("truth_safe_sites").Value(safe_sites);
   j->Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
-  j->Key("truth_safe_centres").Value(safe_centre);
-  j->Key("recall_centre").Value(safe_centre ? static_cast<double>(found_centre) / safe_centre : NAN);
   j->Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
   j->Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
   j->Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
@@ -252,8 +288,8 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   // Coverage: known cells over the cells of the blocks that exist (chosen level).
   double known = 0, total = 0;
   for (const map::Block* b : m.Blocks()) {
-    known += b->levels[b->chosen_level].stats.known;
-    total += b->levels[b->chosen_level].stats.total;
+    known += b->levels[b->chosen_level].Stats().known;
+    total += b->levels[b->chosen_level].Stats().total;
   }
   j.Key("coverage").Value(total > 0 ? known / total : 0.0);
   if (seq.has_truth()) {

@@ -10,7 +10,73 @@ namespace touchdown::map {
 namespace {
 constexpr int kDx[8] = {1, 1, 0, -1, -1, -1, 0, 1};
 constexpr int kDy[8] = {0, 1, 1, 1, 0, -1, -1, -1};
+
+// Quadrant columns (or rows) [lo, hi] of cell i on a side of n cells: the
+// cell on the middle line of an odd n belongs to both halves.
+inline void QuadSpan(int i, int n, int* lo, int* hi) {
+  const int t = 2 * i + 1;
+  *lo = t > n ? 1 : 0;
+  *hi = t < n ? 0 : 1;
+}
+
+// One known cell's contribution, times f (±1, or a fraction for a split cell).
+inline void Accumulate(LevelStats& S, double f, double w, double x, double y, double z, double a) {
+  const double sw = f * w;
+  S.known += f; S.w += sw; S.wx += sw * x; S.wy += sw * y; S.wz += sw * z;
+  S.wxx += sw * x * x; S.wxy += sw * x * y; S.wxz += sw * x * z; S.wyy += sw * y * y; S.wyz += sw * y * z;
+  S.wzz += sw * z * z; S.a += f * a; S.aa += f * a * a;
+}
+
+// A known cell's change, as differences of its contributions (an unknown
+// cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
+// dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
+struct CellDelta {
+  double dk, dw, dwz, dwzz, da, daa;
+};
+inline void ApplyDelta(LevelStats& S, const CellDelta& d, double x, double y) {
+  S.known += d.dk; S.w += d.dw; S.wx += d.dw * x; S.wy += d.dw * y; S.wz += d.dwz;
+  S.wxx += d.dw * x * x; S.wxy += d.dw * x * y; S.wxz += d.dwz * x; S.wyy += d.dw * y * y; S.wyz += d.dwz * y;
+  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa;
+}
+// The delta to the quadrant(s) holding cell (i, j) of a side of n cells.
+inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, CellDelta d, double x, double y) {
+  const int ti = 2 * i + 1 - n, tj = 2 * j + 1 - n;  // < 0: west / south half; 0: on the middle line
+  if (ti != 0 && tj != 0) {  // the usual case
+    ApplyDelta(Q[2 * (tj > 0) + (ti > 0)], d, x, y);
+    return;
+  }
+  int i0, i1, j0, j1;
+  QuadSpan(i, n, &i0, &i1);
+  QuadSpan(j, n, &j0, &j1);
+  const double f = 1.0 / ((i1 - i0 + 1) * (j1 - j0 + 1));
+  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa};
+  for (int qj = j0; qj <= j1; ++qj)
+    for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
+}
+
+// Adds (sign = ±1) cell (i, j)'s contribution to the quadrant(s) holding it.
+inline void AddToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, double sign, double w, double x, double y,
+                       double z, double a) {
+  int i0, i1, j0, j1;
+  QuadSpan(i, n, &i0, &i1);
+  QuadSpan(j, n, &j0, &j1);
+  if (i0 == i1 && j0 == j1) {  // the usual case
+    Accumulate(Q[2 * j0 + i0], sign, w, x, y, z, a);
+    return;
+  }
+  const double f = sign / ((i1 - i0 + 1) * (j1 - j0 + 1));
+  for (int qj = j0; qj <= j1; ++qj)
+    for (int qi = i0; qi <= i1; ++qi) Accumulate(Q[2 * qj + qi], f, w, x, y, z, a);
+}
 }  // namespace
+
+LevelStats Level::Stats() const {
+  LevelStats s = quad[0];
+  s += quad[1];
+  s += quad[2];
+  s += quad[3];
+  return s;
+}
 
 LevelStats& LevelStats::operator+=(const LevelStats& o) {
   known += o.known; total += o.total; target_count += o.target_count; target_quality += o.target_quality;
@@ -107,29 +173,41 @@ size_t ElevationMap::bytes_per_block() const {
   return sizeof(Block) + cells * (3 * sizeof(float) + sizeof(uint8_t) + sizeof(float));
 }
 
-void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, LevelStats* s) const {
+void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std::array<LevelStats, 4>* q) const {
   const Level& L = b.levels[level];
+  const int i = idx % L.n, j = idx / L.n;
   if (L.targets[idx]) {
-    s->target_count += sign * L.targets[idx];
-    s->target_quality += sign * L.target_quality[idx];
+    int i0, i1, j0, j1;
+    QuadSpan(i, L.n, &i0, &i1);
+    QuadSpan(j, L.n, &j0, &j1);
+    const double f = sign / ((i1 - i0 + 1) * (j1 - j0 + 1));
+    for (int qj = j0; qj <= j1; ++qj)
+      for (int qi = i0; qi <= i1; ++qi) {
+        (*q)[2 * qj + qi].target_count += f * L.targets[idx];
+        (*q)[2 * qj + qi].target_quality += f * L.target_quality[idx];
+      }
   }
   const float w = L.w[idx];
   if (w < w_min_) return;  // unknown or too little evidence
   const double cs = options_.cell_size_m[level];
   const Eigen::Vector2d o = BlockOrigin(b.key);
-  const double x = o.x() + (idx % L.n + 0.5) * cs, y = o.y() + (idx / L.n + 0.5) * cs;
-  const double z = L.z[idx], a = L.a[idx], sw = sign * w;
-  s->known += sign;
-  s->w += sw; s->wx += sw * x; s->wy += sw * y; s->wz += sw * z;
-  s->wxx += sw * x * x; s->wxy += sw * x * y; s->wxz += sw * x * z; s->wyy += sw * y * y; s->wyz += sw * y * z; s->wzz += sw * z * z;
-  s->a += sign * a; s->aa += sign * a * a;
+  AddToQuads(*q, i, j, L.n, sign, w, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs, L.z[idx], L.a[idx]);
+}
+
+std::array<LevelStats, 4> ElevationMap::RecomputeQuadStats(const Block& b, int level) const {
+  std::array<LevelStats, 4> q;
+  const Level& L = b.levels[level];
+  for (LevelStats& s : q) s.total = 0.25 * L.n * L.n;
+  for (int i = 0; i < L.n * L.n; ++i) AddCell(b, level, i, 1.0, &q);
+  return q;
 }
 
 LevelStats ElevationMap::RecomputeStats(const Block& b, int level) const {
-  LevelStats s;
-  const Level& L = b.levels[level];
-  s.total = static_cast<double>(L.n) * L.n;
-  for (int i = 0; i < L.n * L.n; ++i) AddCell(b, level, i, 1.0, &s);
+  const auto q = RecomputeQuadStats(b, level);
+  LevelStats s = q[0];
+  s += q[1];
+  s += q[2];
+  s += q[3];
   return s;
 }
 
@@ -143,11 +221,13 @@ void ElevationMap::ResetBlock(Block* b) {
     L.a.assign(n2, 0.0f);
     L.targets.assign(n2, 0);
     L.target_quality.assign(n2, 0.0f);
-    L.stats = LevelStats();
-    L.stats.total = static_cast<double>(n2);
+    for (LevelStats& q : L.quad) {
+      q = LevelStats();
+      q.total = 0.25 * static_cast<double>(n2);
+    }
   }
   b->chosen_level = kLevels - 1;
-  b->max_residual_m = 0;
+  b->max_residual_m.fill(0.0f);
 }
 
 void ElevationMap::Link(Block* b) {
@@ -205,28 +285,38 @@ Block* ElevationMap::Create(const BlockKey& k, double now_s, InsertStats* stats)
 void ElevationMap::UpdateChosenLevel(Block* b) {
   int chosen = kLevels - 1;
   for (int l = 0; l < kLevels; ++l) {
-    const LevelStats& s = b->levels[l].stats;
+    const LevelStats s = b->levels[l].Stats();
     if (s.known >= options_.known_fraction_for_level * s.total) {
       chosen = l;
       break;
     }
   }
   b->chosen_level = chosen;
-  // Obstacle height: the highest known cell above the block's own plane,
-  // over every level from the finest (small rocks survive there; coarser
-  // cells average them away) to the chosen one.
+  // Obstacle height per quadrant: the highest known cell above the block's
+  // own plane, over every level from the finest (small rocks survive there;
+  // coarser cells average them away) to the chosen one.
   const Eigen::Vector2d c = BlockCentre(b->key);
-  const PlaneFit f = FitPlane(b->levels[chosen].stats, c);
-  float mr = 0;
+  const PlaneFit f = FitPlane(b->levels[chosen].Stats(), c);
+  std::array<float, 4> mr{};
   if (f.ok) {
     const Eigen::Vector2d o = BlockOrigin(b->key);
     for (int l = 0; l <= chosen; ++l) {
       const Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];
-      for (int i = 0; i < L.n * L.n; ++i) {
-        if (L.w[i] < w_min_) continue;
-        const double x = o.x() + (i % L.n + 0.5) * cs - c.x(), y = o.y() + (i / L.n + 0.5) * cs - c.y();
-        mr = std::max(mr, static_cast<float>(L.z[i] - (f.a * x + f.b * y + f.c)));
+      for (int j = 0; j < L.n; ++j) {
+        int j0, j1;
+        QuadSpan(j, L.n, &j0, &j1);
+        const double y = o.y() + (j + 0.5) * cs - c.y();
+        for (int i = 0; i < L.n; ++i) {
+          const int idx = j * L.n + i;
+          if (L.w[idx] < w_min_) continue;
+          const double x = o.x() + (i + 0.5) * cs - c.x();
+          const float r = static_cast<float>(L.z[idx] - (f.a * x + f.b * y + f.c));
+          int i0, i1;
+          QuadSpan(i, L.n, &i0, &i1);
+          for (int qj = j0; qj <= j1; ++qj)
+            for (int qi = i0; qi <= i1; ++qi) mr[2 * qj + qi] = std::max(mr[2 * qj + qi], r);
+        }
       }
     }
   }
@@ -302,6 +392,8 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     }
   // 3. Fuse every point into the nearest cell of every level.
   const float gate2 = static_cast<float>(options_.gate_sigmas * options_.gate_sigmas);
+  double inv_cs[kLevels];
+  for (int l = 0; l < kLevels; ++l) inv_cs[l] = 1.0 / options_.cell_size_m[l];
   for (size_t g = 0; g < good.size(); ++g) {
     Block* b = grid[cell_of[g]];
     if (!b) {
@@ -315,8 +407,8 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     for (int l = 0; l < kLevels; ++l) {
       Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];
-      const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) / cs), 0, L.n - 1);
-      const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) / cs), 0, L.n - 1);
+      const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
+      const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) * inv_cs[l]), 0, L.n - 1);
       const int idx = j * L.n + i;
       float& z = L.z[idx];
       float& w = L.w[idx];
@@ -336,21 +428,14 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
           w = wn;
         }
       }
-      // Statistics: the cell's old contribution out, the new one in (known cells only).
-      LevelStats& S = L.stats;
-      const double x = o.x() + (i + 0.5) * cs, y = o.y() + (j + 0.5) * cs;
-      if (w0 >= w_min_) {
-        const double sw = w0, zz = z0;
-        S.known -= 1; S.w -= sw; S.wx -= sw * x; S.wy -= sw * y; S.wz -= sw * zz;
-        S.wxx -= sw * x * x; S.wxy -= sw * x * y; S.wxz -= sw * x * zz; S.wyy -= sw * y * y; S.wyz -= sw * y * zz;
-        S.wzz -= sw * zz * zz; S.a -= a0; S.aa -= static_cast<double>(a0) * a0;
-      }
-      if (w >= w_min_) {
-        const double sw = w, zz = z;
-        S.known += 1; S.w += sw; S.wx += sw * x; S.wy += sw * y; S.wz += sw * zz;
-        S.wxx += sw * x * x; S.wxy += sw * x * y; S.wxz += sw * x * zz; S.wyy += sw * y * y; S.wyz += sw * y * zz;
-        S.wzz += sw * zz * zz; S.a += a; S.aa += static_cast<double>(a) * a;
-      }
+      // Statistics: the cell's old contribution out, the new one in (known
+      // cells only), as one difference.
+      const double k0 = w0 >= w_min_, k1 = w >= w_min_;
+      if (k0 + k1 == 0) continue;
+      const double ew0 = k0 * w0, ew1 = k1 * w, zd0 = z0, zd1 = z, ad0 = k0 * a0, ad1 = k1 * a;
+      const CellDelta d{k1 - k0, ew1 - ew0, ew1 * zd1 - ew0 * zd0, ew1 * zd1 * zd1 - ew0 * zd0 * zd0, ad1 - ad0,
+                        ad1 * ad1 - ad0 * ad0};
+      ApplyDeltaToQuads(L.quad, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
     }
     ++st.points_used;
   }
@@ -372,12 +457,12 @@ void ElevationMap::AddTargetDetection(const Eigen::Vector2d& xy, float quality) 
     const double cs = options_.cell_size_m[l];
     const int idx = std::clamp(static_cast<int>((xy.y() - o.y()) / cs), 0, L.n - 1) * L.n +
                     std::clamp(static_cast<int>((xy.x() - o.x()) / cs), 0, L.n - 1);
-    AddCell(*b, l, idx, -1.0, &L.stats);
+    AddCell(*b, l, idx, -1.0, &L.quad);
     if (L.targets[idx] < 255) {
       ++L.targets[idx];
       L.target_quality[idx] += quality;
     }
-    AddCell(*b, l, idx, 1.0, &L.stats);
+    AddCell(*b, l, idx, 1.0, &L.quad);
   }
 }
 
@@ -411,7 +496,7 @@ Block* ElevationMap::CreateBlockForLoad(const BlockKey& k, double last_update_s)
 
 void ElevationMap::FinishLoad() {
   for (auto& [k, b] : blocks_) {
-    for (int l = 0; l < kLevels; ++l) b->levels[l].stats = RecomputeStats(*b, l);
+    for (int l = 0; l < kLevels; ++l) b->levels[l].quad = RecomputeQuadStats(*b, l);
     UpdateChosenLevel(b.get());
   }
 }

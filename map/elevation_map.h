@@ -36,9 +36,9 @@ struct MapOptions {
   Status Validate() const;
 };
 
-// Per block and level, maintained incrementally: counts and the weighted
-// sums for the plane fit (coordinates relative to the map origin) and the
-// appearance moments, over known cells.
+// Per block, level and half-block quadrant, maintained incrementally: counts
+// and the weighted sums for the plane fit (coordinates relative to the map
+// origin) and the appearance moments, over known cells.
 struct LevelStats {
   double known = 0, total = 0;
   double target_count = 0, target_quality = 0;
@@ -63,7 +63,12 @@ struct Level {
   std::vector<float> z, w, a;  // elevation [m], information [1/m^2], appearance [0, 1]
   std::vector<uint8_t> targets;  // target detections per cell (count, saturating)
   std::vector<float> target_quality;
-  LevelStats stats;
+  // Statistics of the block's four half-block quadrants (SW, SE, NW, NE:
+  // index 2 * north + east), so that landing sites can be windows centred on
+  // a block; a cell on the middle line of an odd-sized grid counts half to
+  // each side (a quarter to each of four at the centre).
+  std::array<LevelStats, 4> quad;
+  LevelStats Stats() const;  // the whole block: the sum of the quadrants
 };
 
 struct Block {
@@ -74,7 +79,9 @@ struct Block {
   uint64_t last_access = 0;
   std::list<BlockKey>::iterator lru;
   int chosen_level = kLevels - 1;
-  float max_residual_m = 0;  // highest cell above the block's own plane (chosen level)
+  // Per quadrant: the highest known cell above the block's own plane
+  // (chosen level's plane, cells of every level up to it).
+  std::array<float, 4> max_residual_m{};
 };
 
 struct InsertStats {
@@ -126,7 +133,9 @@ class ElevationMap {
   };
   CellValue Cell(double x, double y, int level) const;
 
-  // Statistics of a block's level recomputed from its cells (for tests).
+  // Statistics of a block's level recomputed from its cells (for tests and
+  // loading): per quadrant, and their sum.
+  std::array<LevelStats, 4> RecomputeQuadStats(const Block& b, int level) const;
   LevelStats RecomputeStats(const Block& b, int level) const;
   // Bytes of cell storage per block.
   size_t bytes_per_block() const;
@@ -144,7 +153,7 @@ class ElevationMap {
   void Unlink(Block* b);
   void UpdateChosenLevel(Block* b);
   // Contribution of one cell to its level's statistics.
-  void AddCell(const Block& b, int level, int idx, double sign, LevelStats* s) const;
+  void AddCell(const Block& b, int level, int idx, double sign, std::array<LevelStats, 4>* q) const;
 
   MapOptions options_;
   std::unordered_map<BlockKey, std::unique_ptr<Block>, BlockKeyHash> blocks_;

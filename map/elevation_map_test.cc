@@ -49,7 +49,11 @@ TEST(ElevationMap, IncrementalStatisticsEqualBruteForceAfterRandomInserts) {
   }
   ASSERT_GT(map.block_count(), 10u);
   for (const Block* b : map.Blocks())
-    for (int l = 0; l < kLevels; ++l) ExpectStatsNear(b->levels[l].stats, map.RecomputeStats(*b, l));
+    for (int l = 0; l < kLevels; ++l) {
+      const auto q = map.RecomputeQuadStats(*b, l);
+      for (int k = 0; k < 4; ++k) ExpectStatsNear(b->levels[l].quad[k], q[k]);
+      ExpectStatsNear(b->levels[l].Stats(), map.RecomputeStats(*b, l));
+    }
 }
 
 TEST(ElevationMap, FusesByInverseVarianceAndResetsOnGrossConflict) {
@@ -152,11 +156,11 @@ TEST(ElevationMap, StaleBlocksAreReinitialisedOnRevisit) {
   ElevationMap map(o);
   ASSERT_TRUE(map.Insert(Grid(0, 0, 5, 5, 0.25, 0.02, [](double, double) { return 10.0; }), 0).ok());
   ASSERT_TRUE(map.Insert(Grid(0, 0, 1, 1, 0.25, 0.02, [](double, double) { return 10.0; }), 50).ok());  // fresh: fused
-  EXPECT_NEAR(map.Find(map.KeyOf(1, 1))->levels[0].stats.known, 400, 1e-9);
+  EXPECT_NEAR(map.Find(map.KeyOf(1, 1))->levels[0].Stats().known, 400, 1e-9);
   auto st = map.Insert(Grid(0, 0, 1, 1, 0.25, 0.02, [](double, double) { return 12.0; }), 300);  // stale
   ASSERT_TRUE(st.ok());
   EXPECT_EQ(st->blocks_reset_stale, 1u);
-  EXPECT_NEAR(map.Find(map.KeyOf(1, 1))->levels[0].stats.known, 16, 1e-9);
+  EXPECT_NEAR(map.Find(map.KeyOf(1, 1))->levels[0].Stats().known, 16, 1e-9);
   EXPECT_NEAR(map.Cell(0.5, 0.5, 0).z, 12.0, 0.1);
 }
 
@@ -178,7 +182,7 @@ TEST(ElevationMap, LowEvidenceCellsCountAsUnknown) {
   o.min_evidence_sigma_m = 0.2;
   ElevationMap map(o);
   ASSERT_TRUE(map.Insert(Grid(0.1, 0.1, 5, 5, 0.25, 0.5, [](double, double) { return 0.0; }), 0).ok());
-  EXPECT_EQ(map.Find(map.KeyOf(1, 1))->levels[0].stats.known, 0);
+  EXPECT_EQ(map.Find(map.KeyOf(1, 1))->levels[0].Stats().known, 0);
   EXPECT_FALSE(map.Cell(1, 1, 0).known);
 }
 

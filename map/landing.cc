@@ -10,17 +10,17 @@ namespace {
 int64_t Pack(const BlockKey& k) { return (static_cast<int64_t>(k.x) << 32) | static_cast<uint32_t>(k.y); }
 BlockKey Unpack(int64_t p) { return {static_cast<int32_t>(p >> 32), static_cast<int32_t>(p & 0xffffffff)}; }
 
-// Sliding max of radius r along a line (monotonic deque): O(1) per element.
-void SlidingMax(const float* in, float* out, int n, int stride, int r) {
+// Sliding max over windows of `len` elements along a line (monotonic deque):
+// out[s] = max(in[s .. s + len - 1]) for s in [0, n - len], O(1) per element.
+void SlidingMax(const float* in, float* out, int n, int stride, int len) {
   std::deque<int> dq;
-  for (int i = 0, j = 0; i < n; ++i) {
-    // Window for output i: [i - r, i + r]; push up to i + r.
-    for (; j <= std::min(n - 1, i + r); ++j) {
-      while (!dq.empty() && in[dq.back() * stride] <= in[j * stride]) dq.pop_back();
-      dq.push_back(j);
-    }
-    while (dq.front() < i - r) dq.pop_front();
-    out[i * stride] = in[dq.front() * stride];
+  for (int j = 0; j < n; ++j) {
+    while (!dq.empty() && in[dq.back() * stride] <= in[j * stride]) dq.pop_back();
+    dq.push_back(j);
+    const int s = j - len + 1;
+    if (s < 0) continue;
+    while (dq.front() < s) dq.pop_front();
+    out[s * stride] = in[dq.front() * stride];
   }
 }
 }  // namespace
@@ -40,24 +40,21 @@ Status LandingCriteria::Validate() const {
 
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
 
-SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* quadrants, int n_quadrants, double obstacle,
+SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, double obstacle,
                                  const Eigen::Vector2d& centre, bool complete) const {
   SiteQuality q;
   q.complete = complete;
   q.unknown_fraction = s.total > 0 ? 1.0 - s.known / s.total : 1.0;
   PlaneFit f = FitPlane(s, centre);
   if (f.ok) {
-    q.site_slope_deg = q.slope_deg = f.slope_deg;
-    q.site_rms_m = q.rms_m = f.terrain_rms_m;
+    q.slope_deg = f.slope_deg;
+    q.rms_m = f.terrain_rms_m;
     q.elevation_m = f.c;
-    for (int k = 0; k < n_quadrants; ++k) {
-      const PlaneFit fq = FitPlane(quadrants[k], centre);
-      if (!fq.ok) {
-        f.ok = false;
-        break;
-      }
-      q.slope_deg = std::max(q.slope_deg, fq.slope_deg);
-      q.rms_m = std::max(q.rms_m, fq.terrain_rms_m);
+    if (cross) {
+      const PlaneFit fc = FitPlane(*cross, centre);
+      f.ok = fc.ok;
+      q.slope_deg = std::max(q.slope_deg, fc.slope_deg);
+      q.rms_m = std::max(q.rms_m, fc.terrain_rms_m);
     }
   }
   if (s.known > 0) {
@@ -89,41 +86,89 @@ void LandingScorer::SetCandidate(const BlockKey& k, const SiteQuality& q) {
   }
 }
 
-void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
+double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) const {
+  if (!plane.ok) return 0;
+  const MapOptions& mo = map_.options();
+  const double half = SiteHalfWidth() * 0.5 * mo.block_size_m;
+  const Eigen::Vector2d c = map_.BlockCentre(k);
+  const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+  const double eps = 1e-9;
   const int r = criteria_.site_radius_blocks;
-  // Region whose blocks feed the sites: [kx0 - r, kx1 + r] x [ky0 - r, ky1 + r].
+  double top = 0;
+  for (int dy = -r; dy <= r; ++dy)
+    for (int dx = -r; dx <= r; ++dx) {
+      const Block* b = map_.Find({k.x + dx, k.y + dy});
+      if (!b) continue;
+      const Eigen::Vector2d o = map_.BlockOrigin(b->key);
+      for (int l = 0; l <= b->chosen_level; ++l) {  // small rocks survive in the finest cells
+        const Level& L = b->levels[l];
+        const double cs = mo.cell_size_m[l];
+        // Cells whose centres lie in the site square (its closed edges: a
+        // cell centred on one is in).
+        const int i0 = std::max(0, static_cast<int>(std::ceil((c.x() - half - o.x()) / cs - 0.5 - eps)));
+        const int i1 = std::min(L.n - 1, static_cast<int>(std::floor((c.x() + half - o.x()) / cs - 0.5 + eps)));
+        const int j0 = std::max(0, static_cast<int>(std::ceil((c.y() - half - o.y()) / cs - 0.5 - eps)));
+        const int j1 = std::min(L.n - 1, static_cast<int>(std::floor((c.y() + half - o.y()) / cs - 0.5 + eps)));
+        for (int j = j0; j <= j1; ++j) {
+          const double y = o.y() + (j + 0.5) * cs - c.y();
+          const double base = plane.b * y + plane.c;
+          for (int i = i0; i <= i1; ++i) {
+            const int idx = j * L.n + i;
+            if (L.w[idx] < w_min) continue;
+            top = std::max(top, L.z[idx] - (plane.a * (o.x() + (i + 0.5) * cs - c.x()) + base));
+          }
+        }
+      }
+    }
+  return top;
+}
+
+int LandingScorer::SiteHalfWidth() const { return std::max(1, 2 * criteria_.site_radius_blocks); }
+
+void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
+  const int r = criteria_.site_radius_blocks, hw = SiteHalfWidth();
+  // Blocks that feed the sites: [kx0 - r, kx1 + r] x [ky0 - r, ky1 + r], on a
+  // grid of half-block quadrants (2w x 2h).
   const int ox = kx0 - r, oy = ky0 - r;
-  const int w = kx1 - kx0 + 1 + 2 * r, h = ky1 - ky0 + 1 + 2 * r;
-  // Integral image of the chosen-level statistics (and block presence).
+  const int w = 2 * (kx1 - kx0 + 1 + 2 * r), h = 2 * (ky1 - ky0 + 1 + 2 * r);
+  // Integral image of the chosen-level quadrant statistics (and presence).
   std::vector<LevelStats> ii(static_cast<size_t>(w + 1) * (h + 1));
   std::vector<int> present(static_cast<size_t>(w + 1) * (h + 1), 0);
   std::vector<float> resid(static_cast<size_t>(w) * h, 0.0f), tmp(resid.size()), rmax(resid.size());
   auto at = [&](int x, int y) -> size_t { return static_cast<size_t>(y) * (w + 1) + x; };
+  const int bw = w / 2, bh = h / 2;
+  std::vector<const Block*> blocks(static_cast<size_t>(bw) * bh);
+  for (int by = 0; by < bh; ++by)
+    for (int bx = 0; bx < bw; ++bx) blocks[static_cast<size_t>(by) * bw + bx] = map_.Find({ox + bx, oy + by});
   for (int y = 0; y < h; ++y) {
     LevelStats row;
     int row_present = 0;
     for (int x = 0; x < w; ++x) {
-      const Block* b = map_.Find({ox + x, oy + y});
+      const Block* b = blocks[static_cast<size_t>(y / 2) * bw + x / 2];
       if (b) {
-        row += b->levels[b->chosen_level].stats;
+        const int q = 2 * (y % 2) + x % 2;
+        row += b->levels[b->chosen_level].quad[q];
         ++row_present;
-        resid[static_cast<size_t>(y) * w + x] = b->max_residual_m;
+        resid[static_cast<size_t>(y) * w + x] = b->max_residual_m[q];
       }
       ii[at(x + 1, y + 1)] = ii[at(x + 1, y)];
       ii[at(x + 1, y + 1)] += row;
       present[at(x + 1, y + 1)] = present[at(x + 1, y)] + row_present;
     }
   }
-  // Sliding max of the obstacle height over the site (rows, then columns).
-  for (int y = 0; y < h; ++y) SlidingMax(&resid[static_cast<size_t>(y) * w], &tmp[static_cast<size_t>(y) * w], w, 1, r);
-  for (int x = 0; x < w; ++x) SlidingMax(&tmp[x], &rmax[x], h, w, r);
-  const int site_blocks = (2 * r + 1) * (2 * r + 1);
+  // Sliding max of the obstacle height over the site windows (rows, then
+  // columns): rmax[s] = max over the 2hw x 2hw window starting at s.
+  const int len = 2 * hw;
+  for (int y = 0; y < h; ++y) SlidingMax(&resid[static_cast<size_t>(y) * w], &tmp[static_cast<size_t>(y) * w], w, 1, len);
+  for (int x = 0; x + len <= w; ++x) SlidingMax(&tmp[x], &rmax[x], h, w, len);
+  const int site_quads = len * len;
   for (int ky = ky0; ky <= ky1; ++ky)
     for (int kx = kx0; kx <= kx1; ++kx) {
       const BlockKey k{kx, ky};
       if (!map_.Find(k)) continue;
-      // Site rectangle in region coordinates: [x - r, x + r].
-      const int xa = kx - ox - r, xb = kx - ox + r + 1, ya = ky - oy - r, yb = ky - oy + r + 1;
+      // The site: a square of 2hw quadrants a side centred on the block's
+      // centre (a quadrant corner), in region coordinates [xa, xb) x [ya, yb).
+      const int xa = 2 * (kx - ox) + 1 - hw, xb = xa + len, ya = 2 * (ky - oy) + 1 - hw, yb = ya + len;
       auto rect = [&](int a0, int a1, int b0, int b1) {  // [a0, a1) x [b0, b1)
         LevelStats s = ii[at(a1, b1)];
         s -= ii[at(a0, b1)];
@@ -131,19 +176,26 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
         s += ii[at(a0, b0)];
         return s;
       };
-      const LevelStats s = rect(xa, xb, ya, yb);
+      const LevelStats square = rect(xa, xb, ya, yb);
+      // The cross: the square less its four corner windows of hw / 2
+      // quadrants (the square's inscribed disc, roughly): the strips
+      // through the centre, their shared middle counted once.
+      const int c = hw / 2;
+      LevelStats cross = rect(xa, xb, ya + c, yb - c);
+      cross += rect(xa + c, xb - c, ya, yb);
+      cross -= rect(xa + c, xb - c, ya + c, yb - c);
       const int n = present[at(xb, yb)] - present[at(xa, yb)] - present[at(xb, ya)] + present[at(xa, ya)];
-      // Quadrant windows of 2x2 blocks holding this block (r >= 1).
-      LevelStats quad[4];
-      int nq = 0;
-      if (r >= 1) {
-        const int cx = kx - ox, cy = ky - oy;
-        quad[nq++] = rect(cx - 1, cx + 1, cy - 1, cy + 1);
-        quad[nq++] = rect(cx, cx + 2, cy - 1, cy + 1);
-        quad[nq++] = rect(cx - 1, cx + 1, cy, cy + 2);
-        quad[nq++] = rect(cx, cx + 2, cy, cy + 2);
+      const Eigen::Vector2d centre = map_.BlockCentre(k);
+      // Obstacle height for the score: the highest cell above its own
+      // block's plane, over the site (sliding max, O(1)).
+      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, rmax[static_cast<size_t>(ya) * w + xa], centre, n == site_quads);
+      if (Score(square, c > 0 ? &cross : nullptr, 0.0, centre, n == site_quads).candidate) {
+        // A site that passes every other test is judged by the highest
+        // cell above the site's own plane, as the truth is: a block's plane
+        // fits a step that splits it, and hides it. Cost: the site's cells,
+        // for these sites only.
+        q = Score(square, c > 0 ? &cross : nullptr, SiteObstacle(k, FitPlane(square, centre)), centre, n == site_quads);
       }
-      const SiteQuality q = Score(s, quad, nq, rmax[static_cast<size_t>(ky - oy) * w + (kx - ox)], map_.BlockCentre(k), n == site_blocks);
       quality_[k] = q;
       SetCandidate(k, q);
     }
@@ -198,13 +250,48 @@ std::optional<LandingScorer::Candidate> LandingScorer::BestNear(const Eigen::Vec
   return std::nullopt;
 }
 
-LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k) const {
+LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) const {
+  // Independently of the quadrant bookkeeping: every chosen-level cell of
+  // the blocks around, weighted by the fraction of its area inside the site
+  // square (less its corners for the cross).
   LevelStats s;
-  const int r = criteria_.site_radius_blocks;
+  const MapOptions& mo = map_.options();
+  const double half = SiteHalfWidth() * 0.5 * mo.block_size_m;  // hw quadrants of half a block
+  const double corner = cross ? SiteHalfWidth() / 2 * 0.5 * mo.block_size_m : 0.0;
+  const Eigen::Vector2d c = map_.BlockCentre(k);
+  const double wx0 = c.x() - half, wx1 = c.x() + half, wy0 = c.y() - half, wy1 = c.y() + half;
+  const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+  auto overlap = [](double a0, double a1, double b0, double b1) { return std::max(0.0, std::min(a1, b1) - std::max(a0, b0)); };
+  const int r = criteria_.site_radius_blocks + 1;
   for (int dy = -r; dy <= r; ++dy)
     for (int dx = -r; dx <= r; ++dx) {
       const Block* b = map_.Find({k.x + dx, k.y + dy});
-      if (b) s += map_.RecomputeStats(*b, b->chosen_level);
+      if (!b) continue;
+      const Level& L = b->levels[b->chosen_level];
+      const double cs = mo.cell_size_m[b->chosen_level];
+      const Eigen::Vector2d o = map_.BlockOrigin(b->key);
+      for (int j = 0; j < L.n; ++j)
+        for (int i = 0; i < L.n; ++i) {
+          const double x0 = o.x() + i * cs, y0 = o.y() + j * cs;
+          double area = overlap(x0, x0 + cs, wx0, wx1) * overlap(y0, y0 + cs, wy0, wy1);
+          if (corner > 0) {
+            const double ox = overlap(x0, x0 + cs, wx0, wx0 + corner) + overlap(x0, x0 + cs, wx1 - corner, wx1);
+            const double oy = overlap(y0, y0 + cs, wy0, wy0 + corner) + overlap(y0, y0 + cs, wy1 - corner, wy1);
+            area -= ox * oy;
+          }
+          const double f = area / (cs * cs);
+          if (f <= 0) continue;
+          const int idx = j * L.n + i;
+          s.total += f;
+          s.target_count += f * L.targets[idx];
+          s.target_quality += f * L.target_quality[idx];
+          if (L.w[idx] < w_min) continue;
+          const double x = x0 + 0.5 * cs, y = y0 + 0.5 * cs, z = L.z[idx], a = L.a[idx], sw = f * L.w[idx];
+          s.known += f;
+          s.w += sw; s.wx += sw * x; s.wy += sw * y; s.wz += sw * z;
+          s.wxx += sw * x * x; s.wxy += sw * x * y; s.wxz += sw * x * z; s.wyy += sw * y * y; s.wyz += sw * y * z;
+          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a;
+        }
     }
   return s;
 }

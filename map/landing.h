@@ -1,8 +1,15 @@
 #pragma once
 // Landing quality (seed §2.4, DESIGN §7): after each batch, an integral
 // image of the per-block statistics over the modified area plus the site
-// radius gives every affected block's site (itself and its radius of
-// neighbour blocks) in O(1), whatever the radius. Beyond the seed: obstacle
+// radius gives every affected block's site in O(1), whatever the radius.
+// The statistics are kept per half-block quadrant, so a site is a square
+// centred on its block's centre (the landing point): 2r blocks a side for a
+// site radius of r blocks (the block itself for r = 0), the square around
+// the disc of radius r blocks the vehicle needs. Slope and plane error are
+// the worse of that square and the cross inside it (the square less its
+// corner quarters), which together bound the disc's own plane far better
+// than either alone (on the truth DEMs: no site where both pass and the
+// disc fails). Beyond the seed: obstacle
 // height (the highest cell above its block's plane) combined over the site
 // with a sliding max, and low-evidence cells counting as unknown.
 
@@ -21,7 +28,7 @@
 namespace touchdown::map {
 
 struct LandingCriteria {
-  int site_radius_blocks = 1;         // site = (2r+1)^2 blocks: 15 m square for 5 m blocks (room for a 5 m-radius disc)
+  int site_radius_blocks = 1;         // site = square of 2r blocks a side centred on the block: 10 m for 5 m blocks (holds a 5 m-radius disc)
   double max_slope_deg = 4.0;         // best-fit plane from horizontal
   double max_rms_m = 0.1;             // plane-fit error
   double max_obstacle_m = 0.3;        // highest cell above its block's plane
@@ -36,11 +43,10 @@ struct LandingCriteria {
 };
 
 struct SiteQuality {
-  // slope_deg / rms_m: the worst of the whole site and its four 2x2-block
-  // quadrant windows (each holding the site's block; together they cover a
-  // disc of one block radius, which a plane over the whole site can smooth
-  // over); site_*: the whole site's plane alone.
-  double slope_deg = 90, rms_m = 0, site_slope_deg = 90, site_rms_m = 0;
+  // The site's best-fit planes (the square's and the cross's, the worse of
+  // the two): angle from horizontal and the terrain's RMS departure from
+  // the plane (measurement noise taken out).
+  double slope_deg = 90, rms_m = 0;
   double unknown_fraction = 1, appearance_mean = 0, appearance_var = 0;
   double target_quality = 1;  // mean detection quality (lower = more confident); 1 without detections
   double target_count = 0;
@@ -71,13 +77,17 @@ class LandingScorer {
   std::optional<Candidate> BestNear(const Eigen::Vector2d& xy, double max_distance_m) const;
   size_t candidate_count() const { return queue_.size(); }
 
-  // Site statistics by brute force over the blocks (for tests).
-  LevelStats SiteStatsBruteForce(const BlockKey& k) const;
+  // Site statistics by brute force over the cells (for tests): the square,
+  // or the cross inside it.
+  LevelStats SiteStatsBruteForce(const BlockKey& k, bool cross = false) const;
 
  private:
   void Rescore(int kx0, int ky0, int kx1, int ky1);
-  SiteQuality Score(const LevelStats& s, const LevelStats* quadrants, int n_quadrants, double obstacle,
-                    const Eigen::Vector2d& centre, bool complete) const;
+  SiteQuality Score(const LevelStats& s, const LevelStats* cross, double obstacle, const Eigen::Vector2d& centre,
+                    bool complete) const;
+  int SiteHalfWidth() const;  // in half-block quadrants
+  // The highest known cell of the site above `plane` (the site's own).
+  double SiteObstacle(const BlockKey& k, const PlaneFit& plane) const;
   void SetCandidate(const BlockKey& k, const SiteQuality& q);
 
   const ElevationMap& map_;

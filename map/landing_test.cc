@@ -29,21 +29,26 @@ TEST(Landing, IntegralImageSitesEqualBruteForceForRadius0To3) {
     c.site_radius_blocks = r;
     LandingScorer scorer(map, c);
     scorer.UpdateAll();
-    int checked = 0;
+    int checked = 0, cross_differs = 0;
     for (const Block* b : map.Blocks()) {
       const SiteQuality* q = scorer.Quality(b->key);
       ASSERT_NE(q, nullptr);
       const LevelStats s = scorer.SiteStatsBruteForce(b->key);
       EXPECT_NEAR(q->unknown_fraction, 1 - s.known / s.total, 1e-9);
       const PlaneFit f = FitPlane(s, map.BlockCentre(b->key));
-      if (f.ok) {
-        EXPECT_NEAR(q->site_slope_deg, f.slope_deg, 1e-6);
-        EXPECT_NEAR(q->site_rms_m, f.terrain_rms_m, 1e-6);
-        EXPECT_GE(q->slope_deg, q->site_slope_deg);
+      // Radius >= 1: the worse of the square and the cross inside it.
+      const PlaneFit fc = r > 0 ? FitPlane(scorer.SiteStatsBruteForce(b->key, true), map.BlockCentre(b->key)) : f;
+      if (f.ok && fc.ok) {
+        EXPECT_NEAR(q->slope_deg, std::max(f.slope_deg, fc.slope_deg), 1e-6);
+        EXPECT_NEAR(q->rms_m, std::max(f.terrain_rms_m, fc.terrain_rms_m), 1e-6);
+        if (r > 0 && std::abs(f.slope_deg - fc.slope_deg) > 1e-3) ++cross_differs;
       }
       ++checked;
     }
     EXPECT_GT(checked, 20);
+    if (r > 0) {
+      EXPECT_GT(cross_differs, 10);  // the cross is a window of its own
+    }
   }
 }
 
@@ -59,6 +64,32 @@ TEST(Landing, SlopeOfATiltedPlaneWithin0p1Deg) {
   ASSERT_NE(q, nullptr);
   EXPECT_NEAR(q->slope_deg, slope_deg, 0.1);
   EXPECT_TRUE(q->candidate);  // 3 deg < 4 deg, smooth, complete
+}
+
+TEST(Landing, TheSiteIsTheTenMetreSquareCentredOnTheBlock) {
+  // Flat ground with a step up beyond x = edge. The block [20, 25) has its
+  // centre at 22.5 and its site reaches x = 27.5: a candidate when the step
+  // is at 28 and not when it is at 27 (a 15 m site would fail on both). A
+  // 0.5 m step splitting a block is fitted by the block's own plane (0.27 m
+  // residual) and by the site's plane (RMS 0.09 m): only the bound on the
+  // height above the site's plane sees it.
+  for (const double step : {0.5, 1.0})
+    for (const double edge : {27.0, 28.0}) {
+      ElevationMap map({});
+      auto st = map.Insert(SurfacePoints(0, 0, 50, 30, 0.2, 0.01, [&](double x, double) { return x > edge ? 10 + step : 10.0; }), 0);
+      ASSERT_TRUE(st.ok());
+      LandingScorer scorer(map, {});
+      scorer.Update(*st);
+      const SiteQuality* q = scorer.Quality(map.KeyOf(22, 12));
+      ASSERT_NE(q, nullptr);
+      EXPECT_EQ(q->candidate, edge > 27.5) << step << " m step at x = " << edge << ": site slope " << q->slope_deg
+                                           << " deg, rms " << q->rms_m << ", obstacle " << q->obstacle_m;
+      if (edge < 27.5 && step < 1) {  // (the 1 m step fails on RMS already)
+        EXPECT_GT(q->obstacle_m, 0.8 * step);
+      }
+      // The block to the west (centre 17.5, site to 22.5) is clear either way.
+      EXPECT_TRUE(scorer.Quality(map.KeyOf(17, 12))->candidate);
+    }
 }
 
 TEST(Landing, CandidatesRespectEveryThresholdAndUpdateInPlace) {
@@ -119,7 +150,7 @@ TEST(PlaneFit, TerrainRmsTakesOutTheMeasurementNoise) {
   ASSERT_TRUE(map.Insert(SurfacePoints(0, 0, 5, 5, 0.25, 0.08, [](double, double) { return 1.0; }, 3), 0).ok());
   const Block* b = map.Find(map.KeyOf(2.5, 2.5));
   ASSERT_NE(b, nullptr);
-  const PlaneFit f = FitPlane(b->levels[0].stats, map.BlockCentre(b->key));
+  const PlaneFit f = FitPlane(b->levels[0].Stats(), map.BlockCentre(b->key));
   ASSERT_TRUE(f.ok);
   EXPECT_GT(f.rms_m, 0.06);
   EXPECT_LT(f.rms_m, 0.10);
@@ -128,7 +159,7 @@ TEST(PlaneFit, TerrainRmsTakesOutTheMeasurementNoise) {
   ElevationMap wavy(o);
   ASSERT_TRUE(wavy.Insert(SurfacePoints(0, 0, 5, 5, 0.25, 0.02, [](double x, double) { return 0.14 * std::sin(2 * x); }, 4), 0).ok());
   const Block* c = wavy.Find(wavy.KeyOf(2.5, 2.5));
-  const PlaneFit g = FitPlane(c->levels[0].stats, wavy.BlockCentre(c->key));
+  const PlaneFit g = FitPlane(c->levels[0].Stats(), wavy.BlockCentre(c->key));
   EXPECT_NEAR(g.terrain_rms_m, g.rms_m, 0.01);
   EXPECT_GT(g.terrain_rms_m, 0.05);
 }

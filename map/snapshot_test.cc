@@ -51,7 +51,7 @@ TEST(Snapshot, RoundTripIsBitIdentical) {
     const Block* orig = map.Find(blk->key);
     ASSERT_NE(orig, nullptr);
     EXPECT_EQ(blk->chosen_level, orig->chosen_level);
-    EXPECT_NEAR(blk->levels[0].stats.wzz, orig->levels[0].stats.wzz, 1e-6 * orig->levels[0].stats.wzz);
+    EXPECT_NEAR(blk->levels[0].Stats().wzz, orig->levels[0].Stats().wzz, 1e-6 * orig->levels[0].Stats().wzz);
   }
   fs::remove(a);
   fs::remove(b);
@@ -166,9 +166,9 @@ TEST(Export, GeoTiffHasTheGeoreferenceAndBandsAndAgreesWithGdaldem) {
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   GDALDataset* sd = static_cast<GDALDataset*>(GDALOpen(slope_tif.c_str(), GA_ReadOnly));
   ASSERT_NE(sd, nullptr);
-  // Median over the site (the 15 m square around the block at (30, 20)).
-  std::vector<float> win(60 * 60);
-  ASSERT_EQ(sd->GetRasterBand(1)->RasterIO(GF_Read, 90, 50, 60, 60, win.data(), 60, 60, GDT_Float32, 0, 0), CE_None);
+  // Median over the site (the 10 m square centred on the block at (30, 20)).
+  std::vector<float> win(40 * 40);
+  ASSERT_EQ(sd->GetRasterBand(1)->RasterIO(GF_Read, 110, 50, 40, 40, win.data(), 40, 40, GDT_Float32, 0, 0), CE_None);
   GDALClose(sd);
   std::nth_element(win.begin(), win.begin() + win.size() / 2, win.end());
   const float gd = win[win.size() / 2];

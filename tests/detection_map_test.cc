@@ -44,7 +44,7 @@ TEST(DetectionIntoMap, LocatedDetectionsCountInTheBlockUnderTheTarget) {
   m.AddTargetDetection(w->head<2>(), static_cast<float>(d->quality));
   const map::Block* b = m.Find(m.KeyOf(w->x(), w->y()));
   ASSERT_NE(b, nullptr);
-  const map::LevelStats& s = b->levels[0].stats;
+  const map::LevelStats s = b->levels[0].Stats();
   EXPECT_DOUBLE_EQ(s.target_count, 2.0);
   EXPECT_NEAR(s.target_quality, 2 * d->quality, 1e-5);
 }
