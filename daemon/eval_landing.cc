@@ -197,7 +197,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   map::ElevationMap m(o.map);
   map::LandingScorer scorer(m, o.landing);
   double insert_s = 0, sigma_sum = 0;
-  size_t points = 0, sigma_n = 0;
+  size_t points = 0, sigma_n = 0, cells_reset = 0, batches = 0;
   auto insert = [&](const PointBatch& b, double t) -> Status {
     for (const TerrainPoint& p : b.points)
       if (p.var_z > 0 && std::isfinite(p.var_z)) {
@@ -210,6 +210,8 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
     scorer.Update(*st);
     insert_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     points += st->points_used;
+    cells_reset += st->cells_reset;
+    ++batches;
     return Status::Ok();
   };
   std::vector<Eigen::Vector2d> track;
@@ -284,6 +286,8 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   j.Key("candidates").Value(static_cast<int>(scorer.candidate_count()));
   j.Key("insert_points_per_s").Value(insert_s > 0 ? points / insert_s : NAN);
   j.Key("points_inserted").Value(static_cast<double>(points));
+  j.Key("batches").Value(static_cast<double>(batches));
+  j.Key("cells_reset").Value(static_cast<double>(cells_reset));  // gross conflicts (finest level)
   j.Key("input_mean_sigma_z_m").Value(sigma_n ? sigma_sum / sigma_n : NAN);
   // Coverage: known cells over the cells of the blocks that exist (chosen level).
   double known = 0, total = 0;

@@ -149,7 +149,8 @@ int EvalDepth(int argc, char** argv) {
 }
 
 int EvalLanding(int argc, char** argv) {
-  Args args(argc, argv, 3, {{"out", true}, {"poses", true}, {"points", true}});
+  Args args(argc, argv, 3,
+            {{"out", true}, {"poses", true}, {"points", true}, {"frames-per-reference", true}, {"reference-stride", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval landing needs exactly one SEQDIR");
   EvalLandingOptions o;
@@ -157,6 +158,9 @@ int EvalLanding(int argc, char** argv) {
   if (args.Has("out")) o.out_dir = args.Str("out");
   if (args.Has("poses")) o.poses = args.Str("poses");
   if (args.Has("points")) o.points = args.Str("points");
+  if (!args.Int("frames-per-reference", &o.frames_per_reference) || !args.Int("reference-stride", &o.reference_stride)) {
+    return UsageError(args.error());
+  }
   const Status s = RunEvalLanding(o, ProgressBar("eval landing: frames"));
   if (!s.ok()) return Fail(s);
   std::printf("wrote %s/report.json, candidates.json, map.tif, map.png, map.tdmap\n", o.out_dir.c_str());

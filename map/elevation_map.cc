@@ -228,6 +228,7 @@ void ElevationMap::ResetBlock(Block* b) {
   }
   b->chosen_level = kLevels - 1;
   b->max_residual_m.fill(0.0f);
+  b->plane_ok = false;
 }
 
 void ElevationMap::Link(Block* b) {
@@ -298,6 +299,10 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
   const Eigen::Vector2d c = BlockCentre(b->key);
   const PlaneFit f = FitPlane(b->levels[chosen].Stats(), c);
   std::array<float, 4> mr{};
+  b->plane_ok = f.ok;
+  b->plane_a = static_cast<float>(f.a);
+  b->plane_b = static_cast<float>(f.b);
+  b->plane_c = static_cast<float>(f.c);
   if (f.ok) {
     const Eigen::Vector2d o = BlockOrigin(b->key);
     for (int l = 0; l <= chosen; ++l) {

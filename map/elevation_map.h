@@ -79,8 +79,11 @@ struct Block {
   uint64_t last_access = 0;
   std::list<BlockKey>::iterator lru;
   int chosen_level = kLevels - 1;
-  // Per quadrant: the highest known cell above the block's own plane
-  // (chosen level's plane, cells of every level up to it).
+  // The block's own best-fit plane (chosen level) about its centre,
+  // z = a (x - cx) + b (y - cy) + c, and per quadrant the highest known
+  // cell above it (cells of every level up to the chosen one).
+  float plane_a = 0, plane_b = 0, plane_c = 0;
+  bool plane_ok = false;
   std::array<float, 4> max_residual_m{};
 };
 

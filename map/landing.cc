@@ -190,11 +190,34 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       // block's plane, over the site (sliding max, O(1)).
       SiteQuality q = Score(square, c > 0 ? &cross : nullptr, rmax[static_cast<size_t>(ya) * w + xa], centre, n == site_quads);
       if (Score(square, c > 0 ? &cross : nullptr, 0.0, centre, n == site_quads).candidate) {
-        // A site that passes every other test is judged by the highest
-        // cell above the site's own plane, as the truth is: a block's plane
-        // fits a step that splits it, and hides it. Cost: the site's cells,
-        // for these sites only.
-        q = Score(square, c > 0 ? &cross : nullptr, SiteObstacle(k, FitPlane(square, centre)), centre, n == site_quads);
+        // A site that passes every other test is judged by its cells'
+        // height above the site's own plane, as the truth is (a block's
+        // plane fits a step that splits the block, and hides it). First a
+        // bound from the quadrants: the highest cell above its block's
+        // plane plus the most that plane rises above the site's over the
+        // quadrant (both planes are linear), (2hw)^2 quadrants; where the
+        // bound is over the limit, the site's cells decide.
+        const PlaneFit fs = FitPlane(square, centre);
+        const double qs = 0.5 * map_.options().block_size_m;
+        const Eigen::Vector2d org = map_.BlockOrigin({ox, oy});
+        double bound = 0;
+        for (int y = ya; y < yb && fs.ok; ++y)
+          for (int x = xa; x < xb; ++x) {
+            const Block* b = blocks[static_cast<size_t>(y / 2) * bw + x / 2];
+            if (!b->plane_ok) {
+              bound = 1e9;  // no plane to bound with: look at the cells
+              continue;
+            }
+            const int qi = 2 * (y % 2) + x % 2;
+            const Eigen::Vector2d bc = map_.BlockCentre(b->key);
+            const double qx = org.x() + (x + 0.5) * qs, qy = org.y() + (y + 0.5) * qs;  // quadrant centre
+            const double pb = b->plane_a * (qx - bc.x()) + b->plane_b * (qy - bc.y()) + b->plane_c;
+            const double ps = fs.a * (qx - centre.x()) + fs.b * (qy - centre.y()) + fs.c;
+            const double d = pb - ps + 0.5 * qs * (std::abs(b->plane_a - fs.a) + std::abs(b->plane_b - fs.b));
+            bound = std::max(bound, b->max_residual_m[qi] + d);
+          }
+        const double obstacle = bound <= criteria_.max_obstacle_m ? bound : SiteObstacle(k, fs);
+        q = Score(square, c > 0 ? &cross : nullptr, obstacle, centre, n == site_quads);
       }
       quality_[k] = q;
       SetCandidate(k, q);
