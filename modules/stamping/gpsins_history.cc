@@ -26,7 +26,10 @@ Status GpsInsHistory::Add(const GpsInsSample& s) {
     return Status::Error("GPS/INS sample at t = " + std::to_string(t) + " s is not after the previous one (" +
                          std::to_string(entries_.back().t) + " s)");
   }
-  entries_.push_back({t, WorldFromBody(s, frame_)});
+  Entry e{t, WorldFromBody(s, frame_)};
+  e.has_vel = s.vel_ned_mps.allFinite();
+  if (e.has_vel) e.vel_enu = Eigen::Vector3d(s.vel_ned_mps.y(), s.vel_ned_mps.x(), -s.vel_ned_mps.z());
+  entries_.push_back(e);
   ++counters_.accepted;
   return Status::Ok();
 }
@@ -51,6 +54,30 @@ void GpsInsHistory::DropBefore(double t) {
   const size_t drop = n - 1;  // keep the sample just before t
   if (drop < 1024 && drop * 2 < entries_.size()) return;  // erase in batches: amortised O(1) per sample
   entries_.erase(entries_.begin(), entries_.begin() + static_cast<std::ptrdiff_t>(drop));
+}
+
+std::optional<GpsInsHistory::Displacement> GpsInsHistory::DisplacementBetween(double t0, double t1, double max_gap_s) const {
+  if (entries_.size() < 2 || !(t1 > t0) || t0 < entries_.front().t || t1 > entries_.back().t) return std::nullopt;
+  auto lo = std::upper_bound(entries_.begin(), entries_.end(), t0, [](double v, const Entry& e) { return v < e.t; });
+  if (lo == entries_.begin()) ++lo;
+  // Velocity at time t on segment [a, b].
+  auto vel = [](const Entry& a, const Entry& b, double t) {
+    const double f = (t - a.t) / (b.t - a.t);
+    return Eigen::Vector3d((1 - f) * a.vel_enu + f * b.vel_enu);
+  };
+  Displacement out;
+  double t = t0;
+  for (auto it = lo; it != entries_.end(); ++it) {
+    const Entry& a = *(it - 1);
+    const Entry& b = *it;
+    if (!a.has_vel || !b.has_vel || b.t - a.t > max_gap_s) return std::nullopt;
+    const double te = std::min(b.t, t1);
+    out.d += 0.5 * (te - t) * (vel(a, b, t) + vel(a, b, te));
+    if (b.t <= t1) ++out.samples;
+    t = te;
+    if (b.t >= t1) break;
+  }
+  return out;
 }
 
 std::vector<GpsInsHistory::Entry> GpsInsHistory::Between(double t0, double t1) const {

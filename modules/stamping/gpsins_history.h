@@ -25,6 +25,8 @@ class GpsInsHistory {
   struct Entry {
     double t = 0;
     Rigid3d world_from_body;
+    Eigen::Vector3d vel_enu = Eigen::Vector3d::Zero();  // body velocity, ENU
+    bool has_vel = false;                               // false when the sample's velocity was not finite
   };
   struct Counters {
     uint64_t accepted = 0, rejected_nonfinite = 0, rejected_out_of_order = 0, rejected_duplicate = 0;
@@ -44,6 +46,15 @@ class GpsInsHistory {
   void DropBefore(double t);
   // Samples with t in [t0, t1].
   std::vector<Entry> Between(double t0, double t1) const;
+  // Body displacement over [t0, t1] from the velocities (trapezoid rule
+  // over the samples, interpolated at the ends) and the number of samples
+  // it used; nullopt outside the samples, across a gap over `max_gap_s` or
+  // where a sample has no velocity.
+  struct Displacement {
+    Eigen::Vector3d d = Eigen::Vector3d::Zero();
+    int samples = 0;
+  };
+  std::optional<Displacement> DisplacementBetween(double t0, double t1, double max_gap_s = 0.5) const;
   const std::vector<Entry>& entries() const { return entries_; }
   const Counters& counters() const { return counters_; }
 

@@ -22,11 +22,15 @@ inline const LocalFrame& Frame() {
   return f;
 }
 
-inline GpsInsSample SampleOf(double t, const Rigid3d& world_from_body) {
+// A sample at pose `world_from_body`; without `vel_enu` it carries no
+// velocity (NaN: the stampers then use only its position and attitude).
+inline GpsInsSample SampleOf(double t, const Rigid3d& world_from_body,
+                             const Eigen::Vector3d& vel_enu = Eigen::Vector3d::Constant(std::nan(""))) {
   GpsInsSample s;
   s.timestamp = Timestamp::FromSeconds(t);
   s.position = Frame().ToGeodetic(world_from_body.t);
   RollPitchYawFromNedFromBody(EnuFromNed().transpose() * world_from_body.R, &s.roll_rad, &s.pitch_rad, &s.yaw_rad);
+  s.vel_ned_mps = Eigen::Vector3d(vel_enu.y(), vel_enu.x(), -vel_enu.z());
   return s;
 }
 
@@ -46,6 +50,7 @@ struct Synthetic {
     return Rigid3d(EnuFromNed() * NedFromBody(0.01 * std::sin(0.5 * t), 0.01 * std::cos(0.3 * t), yaw),
                    Eigen::Vector3d(8 * t, 0.5 * std::sin(0.2 * t), 120));
   }
+  Eigen::Vector3d BodyVelocity(double t) const { return Eigen::Vector3d(8, 0.1 * std::cos(0.2 * t), 0); }
   Rigid3d WorldFromCam(double t) const { return WorldFromBody(t) * cam_from_body.Inverse(); }
   tracking::TrackedFrame Observe(uint64_t k, double t, double px_sigma) {
     std::normal_distribution<double> n(0, px_sigma);

@@ -31,6 +31,21 @@ struct PosePrior {
   }
 };
 
+// Body displacement between two frames, as the GPS/INS velocities
+// integrate it: (p_b + R_b t_cb) - (p_a + R_a t_cb) = d.
+struct DisplacementPrior {
+  Eigen::Vector3d d, t_cb;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* qa, const T* pa, const T* qb, const T* pb, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> Ra(qa), Rb(qb);
+    const Vec3<T> ba = Vec3<T>(pa[0], pa[1], pa[2]) + Ra * t_cb.cast<T>();
+    const Vec3<T> bb = Vec3<T>(pb[0], pb[1], pb[2]) + Rb * t_cb.cast<T>();
+    for (int i = 0; i < 3; ++i) r[i] = (bb[i] - ba[i] - T(d[i])) * T(inv_sigma);
+    return true;
+  }
+};
+
 // White acceleration / angular acceleration over three consecutive frames.
 struct SmoothMotion {
   double dt1, dt2, inv_pos, inv_rot;
@@ -61,6 +76,9 @@ Status WindowOptions::Validate() const {
   for (double v : {pixel_sigma, huber_sigmas, gps_outlier_m, gps_position_sigma_m, gps_attitude_sigma_rad, gps_window_s, accel_sigma,
                    angular_accel_sigma}) {
     if (!(v > 0 && std::isfinite(v))) return Status::Error("window: sigmas and windows must be > 0");
+  }
+  if (!(gps_velocity_sigma_mps >= 0 && std::isfinite(gps_velocity_sigma_mps))) {
+    return Status::Error("window.gps_velocity_sigma_mps must be >= 0 (0 = velocities unused)");
   }
   if (!(anchor_position_sigma_m > 0 && anchor_rotation_sigma_rad > 0)) return Status::Error("window anchor sigmas must be > 0");
   if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)");
@@ -282,6 +300,18 @@ void WindowStamper::Solve() {
       if ((Pose(*f).Inverse() * X).z() < 1.0) continue;  // behind this camera at the current estimate
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{xy, inv_px}),
                                &huber, f->q, f->p, it->second.X);
+    }
+  }
+  if (o_.gps_velocity_sigma_mps > 0) {
+    for (size_t i = 1; i < active.size(); ++i) {
+      FrameState *a = active[i - 1], *b = active[i];
+      if (a->fixed && b->fixed) continue;  // already in the anchors' priors
+      const auto d = gps_.DisplacementBetween(a->t, b->t);
+      if (!d) continue;
+      const double sigma = o_.gps_velocity_sigma_mps * (b->t - a->t) / std::sqrt(std::max(1, d->samples));
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DisplacementPrior, 3, 4, 3, 4, 3>(
+                                   new DisplacementPrior{d->d, t_cb, 1 / std::max(sigma, 1e-4)}),
+                               nullptr, a->q, a->p, b->q, b->p);
     }
   }
   for (size_t i = 2; i < active.size(); ++i) {

@@ -3,7 +3,9 @@
 // the online motion stamp meant to be good enough for RMFPP. Over the last
 // `window_frames` frames: feature reprojection (robust), GPS/INS position
 // and attitude priors (each frame's prior is the local fit of the samples
-// around it, with its covariance), and a smooth-motion prior (white
+// around it, with its covariance), the body displacement between
+// consecutive frames integrated from the GPS/INS velocities, and a
+// smooth-motion prior (white
 // acceleration and angular acceleration). Ceres, Schur complement (sparse
 // with SuiteSparse by default), warm started. A frame leaving the window
 // gets its final stamp (a fixed delay of window_frames frames) and stays as
@@ -39,9 +41,17 @@ struct WindowOptions {
   double gps_position_sigma_m = 3.0;  // per sample, per axis
   double gps_attitude_sigma_rad = 0.02;  // per sample, per axis (quaternion sigma 0.01 ~ 0.02 rad)
   double gps_window_s = 0.2;        // samples within this of a frame time form its prior
+  // GPS/INS velocity noise per sample [m/s]: each pair of consecutive
+  // frames is held to the body displacement the velocities integrate to
+  // (sigma = this * dt / sqrt(samples)); 0 = velocities unused.
+  double gps_velocity_sigma_mps = 0.05;
   double accel_sigma = 0.3;         // [m/s^2 per sqrt(s)] smooth-motion prior
-  double angular_accel_sigma = 0.02;  // [rad/s^2 per sqrt(s)]
-  double anchor_position_sigma_m = 0.1;   // prior on the anchors at their final pose
+  double angular_accel_sigma = 0.5;   // [rad/s^2 per sqrt(s)]: loose enough to follow a banked turn at 2.5 frames/s
+  // Prior on the anchors at their final pose. Tight: with the velocities
+  // holding consecutive frames to millimetres, a loose anchor lets each
+  // solve shift the whole window, and frames finalised a solve apart
+  // disagree by that shift (seqseed: 0.1 m gives 0.57 m RMSE, 0.02 m 0.19 m).
+  double anchor_position_sigma_m = 0.02;
   double anchor_rotation_sigma_rad = 0.001;
   double min_parallax_deg = 1.0;    // to triangulate a new landmark
   int max_landmarks = 100;          // per solve: those seen in the most window frames (bounded time)

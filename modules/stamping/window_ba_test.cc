@@ -58,6 +58,49 @@ TEST(WindowStamper, NoisyGpsInsAndTracksGiveMetreLevelPosesAndAJumpIsRejectedAnd
   EXPECT_LT(rot_rmse, 0.3);
 }
 
+TEST(WindowStamper, GpsInsVelocitiesHoldTheRelativeMotion) {
+  // The same noisy flight stamped with and without the samples' velocities
+  // (0.05 m/s white noise): the displacement between frames 10 apart (4 s)
+  // is far closer to the truth with them.
+  auto relative_error = [](bool use_velocity) {
+    Synthetic s;
+    WindowOptions o;
+    o.gps_velocity_sigma_mps = use_velocity ? 0.05 : 0.0;
+    WindowStamper w(o, s.cam, s.cam_from_body, Frame());
+    std::normal_distribution<double> n(0, 1);
+    double t_gps = 0;
+    std::vector<StampResult> results;
+    const int frames = 50;
+    for (int k = 0; k < frames; ++k) {
+      const double t = k / 2.5;
+      for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
+        Rigid3d wb = s.WorldFromBody(t_gps);
+        wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
+        const Eigen::Vector3d v = s.BodyVelocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
+      }
+      for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
+    }
+    for (auto& r : w.Flush()) results.push_back(r);
+    EXPECT_EQ(results.size(), static_cast<size_t>(frames));
+    double se = 0;
+    int n_pairs = 0;
+    for (size_t k = 0; k + 10 < results.size(); ++k) {
+      const Eigen::Vector3d d = results[k + 10].world_from_cam.t - results[k].world_from_cam.t;
+      const Eigen::Vector3d dt = s.WorldFromCam(results[k + 10].t_s).t - s.WorldFromCam(results[k].t_s).t;
+      se += (d - dt).squaredNorm();
+      ++n_pairs;
+    }
+    return std::sqrt(se / n_pairs);
+  };
+  const double with = relative_error(true), without = relative_error(false);
+  std::cout << "window: 4-s relative translation error " << with << " m with velocities, " << without << " m without\n";
+  EXPECT_LT(with, 0.5 * without);
+  EXPECT_LT(with, 0.1);
+}
+
 TEST(WindowStamper, GpsGapIsBridgedByTracksAndNoPoseIsEverNaN) {
   Synthetic s;
   WindowOptions o;
@@ -118,6 +161,28 @@ TEST(GpsInsHistory, InterpolatesAndRefusesGaps) {
   EXPECT_FALSE(h.WorldFromBodyAt(0.55, 0.05).has_value());  // gap longer than allowed
   EXPECT_FALSE(h.Add(SampleOf(1.9, s.WorldFromBody(1.9))).ok());
   EXPECT_EQ(h.counters().rejected_duplicate, 1u);
+}
+
+TEST(GpsInsHistory, DisplacementIntegratesTheVelocitiesAndRefusesGapsAndMissingOnes) {
+  GpsInsHistory h(Frame());
+  Synthetic s;
+  // Velocity (2 + t, 1, 0): displacement over [t0, t1] is exact under the trapezoid rule.
+  auto vel = [](double t) { return Eigen::Vector3d(2 + t, 1, 0); };
+  for (int i = 0; i <= 20; ++i) ASSERT_TRUE(h.Add(SampleOf(0.1 * i, s.WorldFromBody(0.1 * i), vel(0.1 * i))).ok());
+  const auto d = h.DisplacementBetween(0.35, 1.62);
+  ASSERT_TRUE(d.has_value());
+  const double t0 = 0.35, t1 = 1.62;
+  EXPECT_NEAR(d->d.x(), 2 * (t1 - t0) + 0.5 * (t1 * t1 - t0 * t0), 1e-9);
+  EXPECT_NEAR(d->d.y(), t1 - t0, 1e-9);
+  EXPECT_NEAR(d->d.z(), 0, 1e-12);
+  EXPECT_EQ(d->samples, 13);  // 0.4 .. 1.6
+  EXPECT_FALSE(h.DisplacementBetween(1.5, 2.5).has_value());  // past the samples
+  // A gap, and a sample without velocity (kept for position and attitude).
+  ASSERT_TRUE(h.Add(SampleOf(3.0, s.WorldFromBody(3.0), vel(3.0))).ok());
+  EXPECT_FALSE(h.DisplacementBetween(1.9, 2.9).has_value());
+  ASSERT_TRUE(h.Add(SampleOf(3.1, s.WorldFromBody(3.1))).ok());
+  EXPECT_FALSE(h.DisplacementBetween(3.0, 3.1).has_value());
+  EXPECT_TRUE(h.WorldFromBodyAt(3.05).has_value());
 }
 
 TEST(AnalyticStamper, PolarFactorOrientationAndStackedLeastSquaresBeatRawGpsIns) {
