@@ -58,6 +58,9 @@ TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
   c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nstate: {snapshot_interval_s: -1}\n"));
   ASSERT_TRUE(c.ok());
   EXPECT_NE(c->Validate().message().find("snapshot_interval_s"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {window: {gps_velocity_sigma_mps: -1}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("gps_velocity_sigma_mps"), std::string::npos) << c->Validate().message();
   c = LoadDaemonConfig("/nonexistent/touchdownd.yaml");
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.status().message().find("/nonexistent/touchdownd.yaml"), std::string::npos);

@@ -23,6 +23,7 @@ void ReadPipelineConfig(ConfigNode& root, PipelineOptions* o) {
     w.Get("max_iterations", &o->window.max_iterations);
     w.Get("max_landmarks", &o->window.max_landmarks);
     w.Get("gps_window_s", &o->window.gps_window_s);
+    w.Get("gps_velocity_sigma_mps", &o->window.gps_velocity_sigma_mps);
     w.RejectUnknownKeys();
   }
   if (p.Has("iekf")) {
