@@ -23,8 +23,9 @@ monitor:
   max_commands_per_s: 1
 pipeline:
   # The simulator's exact poses: the demo isolates mapping and planning from
-  # motion-stamp error. With `window` the map finds no candidate yet (RMFPP on
-  # window stamps is about 25x less accurate than on truth: issue 5).
+  # motion-stamp error. With `window` RMFPP is still about 14x less accurate
+  # than on truth (0.30 % against 0.021 % median on seq120: issue 5) and the
+  # map confirms few sites.
   poses: truth
   detect_every: 5
 planner:

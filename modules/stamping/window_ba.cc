@@ -306,11 +306,10 @@ void WindowStamper::Solve() {
     for (size_t i = 1; i < active.size(); ++i) {
       FrameState *a = active[i - 1], *b = active[i];
       if (a->fixed && b->fixed) continue;  // already in the anchors' priors
-      const auto d = gps_.DisplacementBetween(a->t, b->t);
-      if (!d) continue;
-      const double sigma = o_.gps_velocity_sigma_mps * (b->t - a->t) / std::sqrt(std::max(1, d->samples));
+      if (!b->has_disp || b->disp_from != a->index) continue;
+      const double sigma = o_.gps_velocity_sigma_mps * (b->t - a->t) / std::sqrt(std::max(1, b->disp_samples));
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DisplacementPrior, 3, 4, 3, 4, 3>(
-                                   new DisplacementPrior{d->d, t_cb, 1 / std::max(sigma, 1e-4)}),
+                                   new DisplacementPrior{b->disp, t_cb, 1 / std::max(sigma, 1e-4)}),
                                nullptr, a->q, a->p, b->q, b->p);
     }
   }
@@ -354,6 +353,14 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   f.features = static_cast<int>(tf.features.size());
   for (const auto& o : tf.features) f.obs.emplace_back(o.track_id, o.xy);
   GpsPrior(&f);
+  if (!frames_.empty() && o_.gps_velocity_sigma_mps > 0) {
+    if (const auto d = gps_.DisplacementBetween(frames_.back().t, f.t)) {
+      f.has_disp = true;
+      f.disp_from = frames_.back().index;
+      f.disp = d->d;
+      f.disp_samples = d->samples;
+    }
+  }
   // Initial pose: constant velocity from the last two estimates, else GPS/INS.
   std::vector<const FrameState*> est;
   for (const FrameState& g : frames_)

@@ -56,7 +56,7 @@ struct WindowOptions {
   double min_parallax_deg = 1.0;    // to triangulate a new landmark
   int max_landmarks = 100;          // per solve: those seen in the most window frames (bounded time)
   int min_observations = 3;         // window frames a landmark must be seen in to enter a solve
-  int max_iterations = 15;
+  int max_iterations = 10;          // warm started: the solves converge in a few (8, 10 and 15 give the same stamps on seqseed)
   // SPARSE_SCHUR (SuiteSparse) when set or for windows over 30 frames; else
   // DENSE_SCHUR, measured faster at these sizes (a 15-pose Schur complement).
   bool sparse_schur = false;
@@ -113,6 +113,13 @@ class WindowStamper {
     double gps_p_sigma = 1;
     Eigen::Quaterniond gps_q = Eigen::Quaterniond::Identity();  // world_from_body
     double gps_q_sigma = 1;
+    // Body displacement from the previous frame (index disp_from) by the
+    // GPS/INS velocities, taken when this frame arrives (the history is
+    // trimmed later; the offline solve needs it at Flush).
+    bool has_disp = false;
+    uint64_t disp_from = 0;
+    Eigen::Vector3d disp = Eigen::Vector3d::Zero();
+    int disp_samples = 0;
     double anchor_q[4] = {0, 0, 0, 1}, anchor_p[3] = {0, 0, 0};  // the final pose, once fixed
     std::vector<std::pair<uint64_t, Eigen::Vector2d>> obs;  // track id, normalised xy
     int features = 0;
