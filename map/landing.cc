@@ -40,8 +40,8 @@ Status LandingCriteria::Validate() const {
 
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
 
-SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, double obstacle,
-                                 const Eigen::Vector2d& centre, bool complete) const {
+SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre,
+                                 bool complete) const {
   SiteQuality q;
   q.complete = complete;
   q.unknown_fraction = s.total > 0 ? 1.0 - s.known / s.total : 1.0;
@@ -63,15 +63,20 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, d
   }
   q.target_count = s.target_count;
   q.target_quality = s.target_count > 0 ? s.target_quality / s.target_count : 1.0;
-  q.obstacle_m = obstacle;
   const LandingCriteria& c = criteria_;
   const double app_diff = std::abs(q.appearance_mean - c.desired_appearance);
   q.score = c.w_slope * q.slope_deg + c.w_rms * q.rms_m + c.w_unknown * q.unknown_fraction + c.w_appearance * app_diff +
-            c.w_appearance_var * q.appearance_var + c.w_target * q.target_quality + c.w_obstacle * std::max(0.0, q.obstacle_m);
+            c.w_appearance_var * q.appearance_var + c.w_target * q.target_quality;
   q.candidate = complete && f.ok && q.slope_deg <= c.max_slope_deg && q.rms_m <= c.max_rms_m &&
-                q.obstacle_m <= c.max_obstacle_m && q.unknown_fraction <= c.max_unknown_fraction &&
-                app_diff <= c.max_appearance_diff && q.appearance_var <= c.max_appearance_var;
+                q.unknown_fraction <= c.max_unknown_fraction && app_diff <= c.max_appearance_diff &&
+                q.appearance_var <= c.max_appearance_var;
   return q;
+}
+
+void LandingScorer::SetObstacle(double obstacle, SiteQuality* q) const {
+  q->obstacle_m = obstacle;
+  q->score += criteria_.w_obstacle * std::max(0.0, obstacle);
+  q->candidate = q->candidate && obstacle <= criteria_.max_obstacle_m;
 }
 
 void LandingScorer::SetCandidate(const BlockKey& k, const SiteQuality& q) {
@@ -188,8 +193,10 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       const Eigen::Vector2d centre = map_.BlockCentre(k);
       // Obstacle height for the score: the highest cell above its own
       // block's plane, over the site (sliding max, O(1)).
-      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, rmax[static_cast<size_t>(ya) * w + xa], centre, n == site_quads);
-      if (Score(square, c > 0 ? &cross : nullptr, 0.0, centre, n == site_quads).candidate) {
+      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, n == site_quads);
+      if (!q.candidate) {
+        SetObstacle(rmax[static_cast<size_t>(ya) * w + xa], &q);
+      } else {
         // A site that passes every other test is judged by its cells'
         // height above the site's own plane, as the truth is (a block's
         // plane fits a step that splits the block, and hides it). First a
@@ -216,8 +223,7 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
             const double d = pb - ps + 0.5 * qs * (std::abs(b->plane_a - fs.a) + std::abs(b->plane_b - fs.b));
             bound = std::max(bound, b->max_residual_m[qi] + d);
           }
-        const double obstacle = bound <= criteria_.max_obstacle_m ? bound : SiteObstacle(k, fs);
-        q = Score(square, c > 0 ? &cross : nullptr, obstacle, centre, n == site_quads);
+        SetObstacle(bound <= criteria_.max_obstacle_m ? bound : SiteObstacle(k, fs), &q);
       }
       quality_[k] = q;
       SetCandidate(k, q);
