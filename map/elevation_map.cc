@@ -19,14 +19,6 @@ inline void QuadSpan(int i, int n, int* lo, int* hi) {
   *hi = t < n ? 0 : 1;
 }
 
-// One known cell's contribution, times f (±1, or a fraction for a split cell).
-inline void Accumulate(LevelStats& S, double f, double w, double x, double y, double z, double a) {
-  const double sw = f * w;
-  S.known += f; S.w += sw; S.wx += sw * x; S.wy += sw * y; S.wz += sw * z;
-  S.wxx += sw * x * x; S.wxy += sw * x * y; S.wxz += sw * x * z; S.wyy += sw * y * y; S.wyz += sw * y * z;
-  S.wzz += sw * z * z; S.a += f * a; S.aa += f * a * a;
-}
-
 // A known cell's change, as differences of its contributions (an unknown
 // cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
 // dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
@@ -54,20 +46,6 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
 }
 
-// Adds (sign = ±1) cell (i, j)'s contribution to the quadrant(s) holding it.
-inline void AddToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, double sign, double w, double x, double y,
-                       double z, double a) {
-  int i0, i1, j0, j1;
-  QuadSpan(i, n, &i0, &i1);
-  QuadSpan(j, n, &j0, &j1);
-  if (i0 == i1 && j0 == j1) {  // the usual case
-    Accumulate(Q[2 * j0 + i0], sign, w, x, y, z, a);
-    return;
-  }
-  const double f = sign / ((i1 - i0 + 1) * (j1 - j0 + 1));
-  for (int qj = j0; qj <= j1; ++qj)
-    for (int qi = i0; qi <= i1; ++qi) Accumulate(Q[2 * qj + qi], f, w, x, y, z, a);
-}
 }  // namespace
 
 LevelStats Level::Stats() const {
@@ -191,7 +169,9 @@ void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std:
   if (w < w_min_) return;  // unknown or too little evidence
   const double cs = options_.cell_size_m[level];
   const Eigen::Vector2d o = BlockOrigin(b.key);
-  AddToQuads(*q, i, j, L.n, sign, w, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs, L.z[idx], L.a[idx]);
+  const double sw = sign * w, z = L.z[idx], a = L.a[idx];
+  ApplyDeltaToQuads(*q, i, j, L.n, {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a}, o.x() + (i + 0.5) * cs,
+                    o.y() + (j + 0.5) * cs);
 }
 
 std::array<LevelStats, 4> ElevationMap::RecomputeQuadStats(const Block& b, int level) const {
