@@ -124,6 +124,26 @@ TEST(Trajectory, PatternsFlyAtConstantSpeedAndAltitude) {
   EXPECT_FALSE(ParsePattern("zigzag").ok());
 }
 
+TEST(Trajectory, VelocityIntegratesToThePositionsFromTheFirstInstant) {
+  // The stampers integrate the GPS/INS velocities between frames: the
+  // truth velocity must be the positions' derivative everywhere, also in
+  // the first quarter second (a central difference there halved it) and
+  // through turns.
+  FlightOptions f;
+  f.pattern = FlightOptions::Pattern::kLawnmower;
+  f.speed_mps = 8;
+  auto traj = Trajectory::Create(f, 120, 200);
+  ASSERT_TRUE(traj.ok());
+  for (double t0 : {0.0, 0.05, 10.0, 37.3, 80.0}) {
+    const double t1 = t0 + 0.2;
+    Eigen::Vector3d d = Eigen::Vector3d::Zero();
+    const int n = 200;
+    for (int i = 0; i < n; ++i) d += traj->At(t0 + (i + 0.5) * (t1 - t0) / n).velocity * ((t1 - t0) / n);
+    EXPECT_LT((d - (traj->At(t1).position - traj->At(t0).position)).norm(), 0.01) << "t0 = " << t0;
+  }
+  EXPECT_EQ(traj->At(-1).velocity.norm(), 0.0);  // before the start the vehicle waits where the path begins
+}
+
 TEST(Trajectory, BoxSearchExpandsOutward) {
   FlightOptions f;
   f.pattern = FlightOptions::Pattern::kBox;

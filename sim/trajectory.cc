@@ -179,10 +179,24 @@ BodyState Trajectory::At(double t) const {
   BodyState st;
   st.position = pos(t);
   const Eigen::Vector3d p0 = pos(t - dt), p1 = pos(t + dt);
-  st.velocity = (p1 - p0) / (2 * dt);
+  // Velocity: the exact derivative of pos(t) (the path's tangent at the
+  // speed; zero where the position is clamped before the start and after
+  // the end), so integrating it gives the positions back. A central
+  // difference over +-dt halved it in the first and last dt.
+  {
+    const double s = t * options_.speed_mps;
+    st.velocity.setZero();
+    if (s > 0 && s < arc_.back()) {
+      const size_t k = std::min<size_t>(std::upper_bound(arc_.begin(), arc_.end(), s) - arc_.begin(), arc_.size() - 1);
+      const size_t a = k == 0 ? 0 : k - 1;
+      const double seg = arc_[k] - arc_[a];
+      if (seg > 0) st.velocity = (path_[k] - path_[a]) * (options_.speed_mps / seg);
+    }
+  }
   const Eigen::Vector2d v0 = (st.position - p0).head<2>(), v1 = (p1 - st.position).head<2>();
-  // Heading (yaw from north, clockwise) along the horizontal velocity.
-  const Eigen::Vector2d v = st.velocity.head<2>().norm() > 1e-6 ? Eigen::Vector2d(st.velocity.head<2>()) : Eigen::Vector2d(0, 1);
+  // Heading (yaw from north, clockwise) along the horizontal motion over +-dt.
+  const Eigen::Vector3d chord = (p1 - p0) / (2 * dt);
+  const Eigen::Vector2d v = chord.head<2>().norm() > 1e-6 ? Eigen::Vector2d(chord.head<2>()) : Eigen::Vector2d(0, 1);
   st.yaw = std::atan2(v.x(), v.y());
   // Coordinated turn: roll = atan(v * yaw_rate / g).
   double yaw_rate = 0;
