@@ -78,7 +78,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
     const map::Level& L = b->levels[b->chosen_level];
     const double cs = mo.cell_size_m[b->chosen_level];
     const Eigen::Vector2d org = m.BlockOrigin(b->key);
-    const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+    const float w_min = m.min_known_weight();
     for (int i = 0; i < L.n * L.n; ++i) {
       if (L.w[i] < w_min) continue;
       const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;

@@ -114,6 +114,8 @@ class ElevationMap {
  public:
   explicit ElevationMap(const MapOptions& options);
   const MapOptions& options() const { return options_; }
+  // Cells with less information (1 / sigma^2, from min_evidence_sigma_m) count as unknown.
+  float min_known_weight() const { return w_min_; }
 
   // Fuses one batch (world xyz, vertical variance, appearance). `now_s`
   // drives staleness. Bad points are skipped and counted; an empty batch is fine.

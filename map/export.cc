@@ -42,7 +42,7 @@ MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const 
   r.appearance.assign(cells, nan);
   r.score.assign(cells, nan);
   r.candidate.assign(cells, 0.0f);
-  const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+  const float w_min = map.min_known_weight();
   for (const Block* b : blocks) {
     const Level& L = b->levels[r.level];
     const SiteQuality* q = scorer.Quality(b->key);

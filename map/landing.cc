@@ -41,11 +41,12 @@ Status LandingCriteria::Validate() const {
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
 
 SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre,
-                                 bool complete) const {
+                                 bool complete, PlaneFit* site_plane) const {
   SiteQuality q;
   q.complete = complete;
   q.unknown_fraction = s.total > 0 ? 1.0 - s.known / s.total : 1.0;
   PlaneFit f = FitPlane(s, centre);
+  if (site_plane) *site_plane = f;
   if (f.ok) {
     q.slope_deg = f.slope_deg;
     q.rms_m = f.terrain_rms_m;
@@ -96,7 +97,7 @@ double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) con
   const MapOptions& mo = map_.options();
   const double half = SiteHalfWidth() * 0.5 * mo.block_size_m;
   const Eigen::Vector2d c = map_.BlockCentre(k);
-  const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+  const float w_min = map_.min_known_weight();
   const double eps = 1e-9;
   const int r = criteria_.site_radius_blocks;
   double top = 0;
@@ -193,7 +194,8 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       const Eigen::Vector2d centre = map_.BlockCentre(k);
       // Obstacle height for the score: the highest cell above its own
       // block's plane, over the site (sliding max, O(1)).
-      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, n == site_quads);
+      PlaneFit fs;  // the square's plane
+      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, n == site_quads, &fs);
       if (!q.candidate) {
         SetObstacle(rmax[static_cast<size_t>(ya) * w + xa], &q);
       } else {
@@ -204,7 +206,6 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
         // plane plus the most that plane rises above the site's over the
         // quadrant (both planes are linear), (2hw)^2 quadrants; where the
         // bound is over the limit, the site's cells decide.
-        const PlaneFit fs = FitPlane(square, centre);
         const double qs = 0.5 * map_.options().block_size_m;
         const Eigen::Vector2d org = map_.BlockOrigin({ox, oy});
         double bound = 0;
@@ -289,7 +290,7 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
   const double corner = cross ? SiteHalfWidth() / 2 * 0.5 * mo.block_size_m : 0.0;
   const Eigen::Vector2d c = map_.BlockCentre(k);
   const double wx0 = c.x() - half, wx1 = c.x() + half, wy0 = c.y() - half, wy1 = c.y() + half;
-  const float w_min = static_cast<float>(1.0 / (mo.min_evidence_sigma_m * mo.min_evidence_sigma_m));
+  const float w_min = map_.min_known_weight();
   auto overlap = [](double a0, double a1, double b0, double b1) { return std::max(0.0, std::min(a1, b1) - std::max(a0, b0)); };
   const int r = criteria_.site_radius_blocks + 1;
   for (int dy = -r; dy <= r; ++dy)

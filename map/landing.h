@@ -84,7 +84,9 @@ class LandingScorer {
  private:
   void Rescore(int kx0, int ky0, int kx1, int ky1);
   // Every term but the obstacle height, which SetObstacle adds.
-  SiteQuality Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre, bool complete) const;
+  // `site_plane`, when given, gets the square's plane fit.
+  SiteQuality Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre, bool complete,
+                    PlaneFit* site_plane = nullptr) const;
   void SetObstacle(double obstacle, SiteQuality* q) const;
   int SiteHalfWidth() const;  // in half-block quadrants
   // The highest known cell of the site above `plane` (the site's own).
