@@ -15,6 +15,8 @@ void ReadPipelineConfig(ConfigNode& root, PipelineOptions* o) {
     t.Get("window_px", &o->tracker.window_px);
     t.Get("pyramid_levels", &o->tracker.pyramid_levels);
     t.Get("max_fb_error_px", &o->tracker.max_fb_error_px);
+    t.Get("derotate_min_deg", &o->tracker.derotate_min_deg);
+    t.Get("anchor_templates", &o->tracker.anchor_templates);
     t.RejectUnknownKeys();
   }
   if (p.Has("window")) {

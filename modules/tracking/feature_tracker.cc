@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 
+#include <Eigen/Geometry>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -20,6 +22,13 @@ Status TrackerOptions::Validate() const {
   if (!(max_fb_error_px > 0)) return Status::Error("tracker.max_fb_error_px must be > 0");
   if (!(redetect_fraction > 0 && redetect_fraction <= 1)) return Status::Error("tracker.redetect_fraction must be in (0, 1]");
   if (!(border_px >= 0)) return Status::Error("tracker.border_px must be >= 0");
+  if (!(derotate_min_deg >= 0 && derotate_min_deg < 45)) return Status::Error("tracker.derotate_min_deg must be in [0, 45) (0 = off)");
+  if (anchor_window_px < 5 || anchor_window_px > 101 || anchor_window_px % 2 == 0) return Status::Error("tracker.anchor_window_px must be odd in [5, 101]");
+  if (!(anchor_warp_deg >= 0)) return Status::Error("tracker.anchor_warp_deg must be >= 0");
+  if (!(anchor_max_shift_px > 0)) return Status::Error("tracker.anchor_max_shift_px must be > 0");
+  if (max_templates < 1 || max_templates > 100) return Status::Error("tracker.max_templates must be in [1, 100]");
+  if (anchor_max_age < 1) return Status::Error("tracker.anchor_max_age must be >= 1");
+  if (!(anchor_max_rotation_deg >= 0 && anchor_max_rotation_deg < 90)) return Status::Error("tracker.anchor_max_rotation_deg must be in [0, 90)");
   return Status::Ok();
 }
 
@@ -27,7 +36,92 @@ FeatureTracker::FeatureTracker(const TrackerOptions& options, const PinholeCamer
 
 void FeatureTracker::Reset() {
   prev_pyramid_.clear();
+  prev_grey_.release();
   prev_features_.clear();
+  anchors_.clear();
+  templates_.clear();
+}
+
+// Frame-to-frame results refined against each track's template (one
+// single-level KLT per template frame, started at the frame-to-frame
+// position); a track whose template no longer fits is re-anchored here.
+void FeatureTracker::RefineAgainstTemplates(const cv::Mat& grey, const std::vector<cv::Mat>& pyramid, std::vector<Observation>* kept) {
+  const uint64_t now = frames_ - 1;
+  std::map<uint64_t, std::vector<size_t>> by_template;
+  for (size_t i = 0; i < kept->size(); ++i) {
+    const auto it = anchors_.find((*kept)[i].track_id);
+    if (it == anchors_.end() || !templates_.count(it->second.frame) || now - it->second.frame > static_cast<uint64_t>(o_.anchor_max_age)) {
+      anchors_[(*kept)[i].track_id] = {now, (*kept)[i].px};
+      continue;
+    }
+    by_template[it->second.frame].push_back(i);
+  }
+  const cv::Size win(o_.anchor_window_px, o_.anchor_window_px);
+  const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 10, 0.02);  // starts within a fraction of a pixel
+  std::vector<cv::Point2f> src, dst;
+  std::vector<uchar> st;
+  std::vector<float> err;
+  const double W = grey.cols, H = grey.rows;
+  for (const auto& [frame, idx] : by_template) {
+    src.clear();
+    dst.clear();
+    for (size_t i : idx) {
+      const Anchor& a = anchors_.at((*kept)[i].track_id);
+      src.emplace_back(static_cast<float>(a.px.x()), static_cast<float>(a.px.y()));
+      dst.emplace_back(static_cast<float>((*kept)[i].px.x()), static_cast<float>((*kept)[i].px.y()));
+    }
+    // How far the image has turned since the template: the rotation of the
+    // group's best-fitting similarity, anchor -> now.
+    Eigen::Vector2d ma = Eigen::Vector2d::Zero(), mb = Eigen::Vector2d::Zero();
+    for (size_t k = 0; k < src.size(); ++k) {
+      ma += Eigen::Vector2d(src[k].x, src[k].y);
+      mb += Eigen::Vector2d(dst[k].x, dst[k].y);
+    }
+    ma /= static_cast<double>(src.size());
+    mb /= static_cast<double>(src.size());
+    double sc = 0, ss = 0;
+    for (size_t k = 0; k < src.size(); ++k) {
+      const Eigen::Vector2d a = Eigen::Vector2d(src[k].x, src[k].y) - ma, b = Eigen::Vector2d(dst[k].x, dst[k].y) - mb;
+      sc += a.dot(b);
+      ss += a.x() * b.y() - a.y() * b.x();
+    }
+    const double theta = src.size() >= 3 ? std::atan2(ss, sc) : 0.0;
+    if (std::abs(theta) * 180 / M_PI > o_.anchor_max_rotation_deg) {
+      for (size_t i : idx) anchors_[(*kept)[i].track_id] = {now, (*kept)[i].px};
+      continue;
+    }
+    const Template& tpl = templates_.at(frame);
+    if (std::abs(theta) * 180 / M_PI > o_.anchor_warp_deg) {
+      // Turned since: the template is rotated onto this frame by the
+      // group's similarity first (a rotated patch biases the fit; a little,
+      // once, so small turns go without).
+      const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta).toRotationMatrix();
+      const Eigen::Vector2d t = mb - R * ma;
+      const cv::Mat M = (cv::Mat_<double>(2, 3) << R(0, 0), R(0, 1), t.x(), R(1, 0), R(1, 1), t.y());
+      cv::Mat turned;
+      cv::warpAffine(tpl.grey, turned, M, tpl.grey.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+      std::vector<cv::Mat> turned_pyramid;
+      cv::buildOpticalFlowPyramid(turned, turned_pyramid, win, 0);
+      for (auto& p : src) {
+        const Eigen::Vector2d q = R * Eigen::Vector2d(p.x, p.y) + t;
+        p = cv::Point2f(static_cast<float>(q.x()), static_cast<float>(q.y()));
+      }
+      cv::calcOpticalFlowPyrLK(turned_pyramid, pyramid, src, dst, st, err, win, 0, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+    } else {
+      cv::calcOpticalFlowPyrLK(tpl.pyramid, pyramid, src, dst, st, err, win, 0, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+    }
+    for (size_t k = 0; k < idx.size(); ++k) {
+      Observation& f = (*kept)[idx[k]];
+      const Eigen::Vector2d q(dst[k].x, dst[k].y);
+      const bool inside = q.x() >= o_.border_px && q.y() >= o_.border_px && q.x() < W - o_.border_px && q.y() < H - o_.border_px;
+      if (st[k] && inside && (q - f.px).norm() <= o_.anchor_max_shift_px) {
+        f.px = q;
+        f.xy = camera_.Unproject(q).head<2>();
+      } else {
+        anchors_[f.track_id] = {now, f.px};  // the patch changed: a new template from here
+      }
+    }
+  }
 }
 
 void FeatureTracker::Detect(const cv::Mat& grey, std::vector<Observation>* kept, int* detected) {
@@ -80,7 +174,9 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
   out.timestamp = t;
   std::vector<cv::Mat> pyramid;
   const cv::Size win(o_.window_px, o_.window_px);
-  cv::buildOpticalFlowPyramid(grey, pyramid, win, o_.pyramid_levels);
+  // Padded for the larger of the two windows (the template fit reads level 0).
+  const cv::Size pad(std::max(o_.window_px, o_.anchor_window_px), std::max(o_.window_px, o_.anchor_window_px));
+  cv::buildOpticalFlowPyramid(grey, pyramid, pad, o_.pyramid_levels);
   std::vector<Observation> kept;
   if (!prev_features_.empty()) {
     std::vector<cv::Point2f> p0, p1, back;
@@ -96,6 +192,54 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
     cv::calcOpticalFlowPyrLK(prev_pyramid_, pyramid, p0, p1, st, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
     back = p0;
     cv::calcOpticalFlowPyrLK(pyramid, prev_pyramid_, p1, back, st_back, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+    // In a turn the patches rotate between frames and KLT's translation-only
+    // fit is biased (0.78 px after 25 frames at 0.6 deg per frame). Then the
+    // previous frame is turned onto this one by the similarity the tracks
+    // themselves show, and the tracks are fitted again from there.
+    if (o_.derotate_min_deg > 0) {
+      Eigen::Vector2d m0 = Eigen::Vector2d::Zero(), m1 = Eigen::Vector2d::Zero();
+      int good = 0;
+      for (size_t i = 0; i < p0.size(); ++i) {
+        if (!st[i] || !st_back[i] || !(std::hypot(back[i].x - p0[i].x, back[i].y - p0[i].y) <= o_.max_fb_error_px)) continue;
+        m0 += Eigen::Vector2d(p0[i].x, p0[i].y);
+        m1 += Eigen::Vector2d(p1[i].x, p1[i].y);
+        ++good;
+      }
+      if (good >= 8) {
+        m0 /= good;
+        m1 /= good;
+        double sc = 0, ss = 0;
+        for (size_t i = 0; i < p0.size(); ++i) {
+          if (!st[i] || !st_back[i] || !(std::hypot(back[i].x - p0[i].x, back[i].y - p0[i].y) <= o_.max_fb_error_px)) continue;
+          const Eigen::Vector2d a = Eigen::Vector2d(p0[i].x, p0[i].y) - m0, b = Eigen::Vector2d(p1[i].x, p1[i].y) - m1;
+          sc += a.dot(b);
+          ss += a.x() * b.y() - a.y() * b.x();
+        }
+        const double theta = std::atan2(ss, sc);
+        if (std::abs(theta) * 180 / M_PI > o_.derotate_min_deg) {
+          const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta).toRotationMatrix();
+          const Eigen::Vector2d t = m1 - R * m0;
+          cv::Mat M = (cv::Mat_<double>(2, 3) << R(0, 0), R(0, 1), t.x(), R(1, 0), R(1, 1), t.y());
+          cv::Mat turned;
+          cv::warpAffine(prev_grey_, turned, M, prev_grey_.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+          std::vector<cv::Mat> turned_pyramid;
+          cv::buildOpticalFlowPyramid(turned, turned_pyramid, pad, o_.pyramid_levels);
+          std::vector<cv::Point2f> q0(p0.size());
+          for (size_t i = 0; i < p0.size(); ++i) {
+            const Eigen::Vector2d q = R * Eigen::Vector2d(p0[i].x, p0[i].y) + t;
+            q0[i] = cv::Point2f(static_cast<float>(q.x()), static_cast<float>(q.y()));
+            if (!st[i]) p1[i] = q0[i];  // lost in the first pass: start from the turned position
+          }
+          cv::calcOpticalFlowPyrLK(turned_pyramid, pyramid, q0, p1, st, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+          back = q0;
+          cv::calcOpticalFlowPyrLK(pyramid, turned_pyramid, p1, back, st_back, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+          for (size_t i = 0; i < p0.size(); ++i) {  // the forward-backward check below compares with p0
+            back[i].x += p0[i].x - q0[i].x;
+            back[i].y += p0[i].y - q0[i].y;
+          }
+        }
+      }
+    }
     for (size_t i = 0; i < p0.size(); ++i) {
       const Eigen::Vector2d q(p1[i].x, p1[i].y);
       const bool inside = q.x() >= o_.border_px && q.y() >= o_.border_px && q.x() < grey.cols - o_.border_px &&
@@ -113,10 +257,54 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
       ++out.tracked;
     }
   }
+  if (o_.anchor_templates) RefineAgainstTemplates(grey, pyramid, &kept);
   if (kept.size() < static_cast<size_t>(o_.redetect_fraction * o_.max_features)) Detect(grey, &kept, &out.detected);
+  if (o_.anchor_templates) {
+    // New tracks anchor here; templates no live track uses are dropped.
+    const uint64_t now = frames_ - 1;
+    std::unordered_map<uint64_t, Anchor> live;
+    for (const Observation& f : kept) {
+      const auto it = anchors_.find(f.track_id);
+      live[f.track_id] = it != anchors_.end() ? it->second : Anchor{now, f.px};
+    }
+    anchors_ = std::move(live);
+    // Each template frame costs a KLT call per frame: past max_templates,
+    // the smallest groups move to this frame's template (their refined
+    // positions: one template-fit error, once).
+    std::map<uint64_t, int> group_size;
+    for (const auto& [id, a] : anchors_) ++group_size[a.frame];
+    group_size.erase(now);
+    if (static_cast<int>(group_size.size()) > o_.max_templates - 1) {
+      std::vector<std::pair<int, uint64_t>> by_size;
+      for (const auto& [frame, n] : group_size) by_size.emplace_back(n, frame);
+      std::sort(by_size.begin(), by_size.end());
+      std::set<uint64_t> moved;
+      for (size_t k = 0; k + (o_.max_templates - 1) < by_size.size(); ++k) moved.insert(by_size[k].second);
+      std::unordered_map<uint64_t, Eigen::Vector2d> px;
+      for (const Observation& f : kept) px[f.track_id] = f.px;
+      for (auto& [id, a] : anchors_)
+        if (moved.count(a.frame)) a = {now, px.at(id)};
+    }
+    bool here = false;
+    std::set<uint64_t> used;
+    for (const auto& [id, a] : anchors_) {
+      used.insert(a.frame);
+      here |= a.frame == now;
+    }
+    for (auto it = templates_.begin(); it != templates_.end();) {
+      if (!used.count(it->first)) it = templates_.erase(it);
+      else ++it;
+    }
+    if (here) {  // this frame's grey image and its level-0 gradient, shared with the pyramid
+      Template& t = templates_[now];
+      t.grey = grey.clone();  // the caller may reuse its buffer
+      t.pyramid.assign(pyramid.begin(), pyramid.begin() + std::min<std::ptrdiff_t>(2, static_cast<std::ptrdiff_t>(pyramid.size())));
+    }
+  }
   out.features = kept;
   prev_features_ = std::move(kept);
   prev_pyramid_ = std::move(pyramid);
+  if (o_.derotate_min_deg > 0) prev_grey_ = grey.clone();
   return out;
 }
 

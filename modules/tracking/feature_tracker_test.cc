@@ -38,14 +38,14 @@ struct Seq {
   std::vector<sim::Renderer::Output> frames;
 };
 
-Seq Render(int n, double step_m) {
+Seq Render(int n, double step_m, double yaw_per_frame = 0.01) {
   Seq s;
   sim::ImageOptions io;
   io.noise_sigma = 1;
   const sim::Renderer r(TestWorld(), s.cam, io);
   const double z = TestWorld().HeightAt(0, 0) + 60;
   for (int k = 0; k < n; ++k) {
-    s.poses.push_back(Nadir({-20 + step_m * k, 5 + 0.3 * step_m * k, z}, 0.01 * k));
+    s.poses.push_back(Nadir({-20 + step_m * k, 5 + 0.3 * step_m * k, z}, yaw_per_frame * k));
     s.frames.push_back(r.Render(s.poses.back(), 0.4 * k, static_cast<uint64_t>(k)));
   }
   return s;
@@ -89,6 +89,50 @@ TEST(FeatureTracker, TracksMatchTruthProjectionsToAThirdOfAPixel) {
   std::nth_element(err.begin(), err.begin() + static_cast<std::ptrdiff_t>(err.size() / 2), err.end());
   EXPECT_LT(err[err.size() / 2], 0.3) << "median of " << err.size();
   std::cout << "tracker: median error " << err[err.size() / 2] << " px over " << err.size() << " observations\n";
+}
+
+// Median error of tracks 20-29 frames old against the truth projections.
+double OldTrackError(const Seq& s, const TrackerOptions& o) {
+  FeatureTracker t(o, s.cam);
+  std::unordered_map<uint64_t, Eigen::Vector2d> first;
+  std::vector<double> err;
+  for (int k = 0; k < 30; ++k) {
+    auto f = t.Track(s.frames[static_cast<size_t>(k)].image, Timestamp::FromSeconds(0.4 * k));
+    EXPECT_TRUE(f.ok());
+    for (const auto& ob : f->features) {
+      if (k == 0) first[ob.track_id] = ob.px;
+      const auto it = first.find(ob.track_id);
+      if (k < 20 || it == first.end()) continue;
+      const auto truth = TruthProjection(s, it->second, k);
+      if (truth) err.push_back((ob.px - *truth).norm());
+    }
+  }
+  EXPECT_GT(err.size(), 300u);
+  if (err.empty()) return 1e9;
+  std::nth_element(err.begin(), err.begin() + static_cast<std::ptrdiff_t>(err.size() / 2), err.end());
+  return err[err.size() / 2];
+}
+
+TEST(FeatureTracker, LongTracksDoNotDriftInTurnsOrStraightFlight) {
+  // 30 frames, 1 m apart: tracks live for the whole sequence. Turning at
+  // 0.57 deg per frame, translation-only KLT on rotated patches drifts; the
+  // turned re-fit removes it. Straight, the templates keep sub-pixel errors
+  // from adding up along a track.
+  const Seq turning = Render(30, 1.0, 0.01), straight = Render(30, 1.0, 0.0);
+  TrackerOptions plain;
+  plain.derotate_min_deg = 0;
+  plain.anchor_templates = false;
+  TrackerOptions derotated;
+  derotated.anchor_templates = false;
+  const double turn_plain = OldTrackError(turning, plain), turn = OldTrackError(turning, TrackerOptions{});
+  std::cout << "turning, derotated but without templates: " << OldTrackError(turning, derotated) << " px\n";
+  const double straight_plain = OldTrackError(straight, plain), straight_now = OldTrackError(straight, TrackerOptions{});
+  std::cout << "tracks 20-29 frames old, median error: turning " << turn << " px (plain KLT " << turn_plain << "), straight "
+            << straight_now << " px (plain " << straight_plain << ")\n";
+  EXPECT_LT(turn, 0.2);
+  EXPECT_LT(turn, 0.5 * turn_plain);
+  EXPECT_LT(straight_now, 0.15);
+  EXPECT_LE(straight_now, straight_plain);
 }
 
 TEST(FeatureTracker, RedetectsToKeepFeaturesSpreadAndIdsUnique) {
