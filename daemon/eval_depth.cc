@@ -168,7 +168,7 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
   rmfpp.has_sigma = true;
   double range_lo = 1e300, range_hi = -1e300;
   std::ofstream refs_csv(o.out_dir + "/references.csv");
-  refs_csv << "reference_frame,first_frame,last_frame\n";
+  refs_csv << "reference_frame,first_frame,last_frame,rmfpp_median_rel_err,rmfpp_coverage\n";
   std::optional<double> last_ground;
   double fixed_baseline_sum = 0;
   const int show = refs[refs.size() / 2];
@@ -205,7 +205,7 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
     char name[64];
     std::snprintf(name, sizeof(name), "/depth/%06d.tiff", seq.frames()[r].index);
     cv::imwrite(o.out_dir + name, est.depth);
-    refs_csv << seq.frames()[r].index << "," << seq.frames()[r].index << "," << seq.frames()[last].index << "\n";
+    refs_csv << seq.frames()[r].index << "," << seq.frames()[r].index << "," << seq.frames()[last].index;
 
     // SGBM peers: fixed short baseline and the dynamic (final) baseline.
     const double expected = pp.plane().d / std::max(0.2, std::abs(pp.plane().N.z()));
@@ -233,7 +233,12 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
       if (!td.ok()) return td.status();
       const cv::Mat vis = VisibleInLast(*td, cam, poses[r], poses[last]);
       const cv::Mat textured = pp.Textured(o.filter);
+      const size_t rel_before = rmfpp.rel.size();
+      const long visible_before = rmfpp.visible;
       Accumulate(&rmfpp, est.depth, &est.depth_sigma, *td, vis, textured);
+      const std::vector<float> ref_rel(rmfpp.rel.begin() + static_cast<std::ptrdiff_t>(rel_before), rmfpp.rel.end());
+      refs_csv << "," << Median(ref_rel) << ","
+               << static_cast<double>(ref_rel.size()) / std::max(1L, rmfpp.visible - visible_before);
       if (sf.ok()) Accumulate(&fixed, sf->depth, nullptr, *td, vis, textured);
       if (sd.ok()) Accumulate(&dynamic, sd->depth, nullptr, *td, vis, textured);
       double lo, hi;
@@ -246,6 +251,8 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
         show_err = cv::abs(est.depth - *td) / *td;
       }
     }
+    if (!truth) refs_csv << ",,";  // no truth depth to score against
+    refs_csv << "\n";
     if (progress) progress(static_cast<int>(ri) + 1, static_cast<int>(refs.size()));
   }
   refs_csv.close();

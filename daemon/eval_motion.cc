@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iostream>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon/report.h"
@@ -97,6 +98,13 @@ Metrics Evaluate(const MethodRun& run, const std::vector<StampedPose>& truth, co
 
 Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o.Validate());
+  // The targets are per frame on one core (the other runs depth): OpenCV's
+  // own worker threads would hide tracking time from the clock.
+  struct OneCore {
+    int before = cv::getNumThreads();
+    OneCore() { cv::setNumThreads(1); }
+    ~OneCore() { cv::setNumThreads(before); }
+  } one_core;
   auto seq_or = SequenceReader::Open(o.sequence_dir);
   if (!seq_or.ok()) return seq_or.status();
   const SequenceReader& seq = *seq_or;

@@ -11,7 +11,8 @@ int EvalMotionCommand(int argc, char** argv) {
   Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
                             {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true},
                             {"analytic-refine", false}, {"rho", true}, {"max-frames", true},
-                            {"accel-sigma", true}, {"angular-accel-sigma", true},
+                            {"accel-sigma", true}, {"angular-accel-sigma", true}, {"gps-attitude-sigma-rad", true},
+                            {"tracker-features", true}, {"derotate-min-deg", true}, {"no-templates", false}, {"anchors", false},
                             {"iekf-features", true}, {"iekf-iterations", true}, {"iekf-accel-sigma", true},
                             {"iekf-angular-accel-sigma", true}, {"iekf-mount-sigma-rad", true}, {"iekf-seed-promotion", false},
                             {"iekf-reference-walk-m", true}, {"iekf-reference-walk-rad", true}});
@@ -28,9 +29,15 @@ int EvalMotionCommand(int argc, char** argv) {
     return UsageError(args.error());
   }
   if (args.Has("sparse")) o.window.sparse_schur = true;
+  if (args.Has("no-templates")) o.tracker.anchor_templates = false;
+  if (args.Has("anchors")) o.window.marginalize = false;
+  if (!args.Int("tracker-features", &o.tracker.max_features) || !args.Num("derotate-min-deg", &o.tracker.derotate_min_deg)) {
+    return UsageError(args.error());
+  }
   if (args.Has("analytic-refine")) o.analytic.refine = true;
   if (!args.Num("rho", &o.analytic.rho) || !args.Int("max-frames", &o.max_frames) ||
-      !args.Num("accel-sigma", &o.window.accel_sigma) || !args.Num("angular-accel-sigma", &o.window.angular_accel_sigma)) {
+      !args.Num("accel-sigma", &o.window.accel_sigma) || !args.Num("angular-accel-sigma", &o.window.angular_accel_sigma) ||
+      !args.Num("gps-attitude-sigma-rad", &o.window.gps_attitude_sigma_rad)) {
     return UsageError(args.error());
   }
   if (!args.Int("iekf-features", &o.iekf.max_features) || !args.Int("iekf-iterations", &o.iekf.iterations) ||

@@ -1,6 +1,7 @@
 // `touchdown eval depth` end to end on a small rendered sequence: the files
 // of the contract exist and hold sane figures; without truth/ it still runs.
 
+#include <cstdio>
 #include <unistd.h>
 
 #include <filesystem>
@@ -57,7 +58,14 @@ TEST(EvalDepth, WritesTheContractFilesWithAndWithoutTruth) {
   EXPECT_GT(rel, 0);
   EXPECT_LT(rel, 0.005);
   EXPECT_LT(rel, sgbm_fixed);
-  EXPECT_EQ(Slurp((root / "out/references.csv").string()), "reference_frame,first_frame,last_frame\n0,0,9\n");
+  // One row per reference, with its own RMFPP error (the report's, with one reference) and coverage.
+  const std::string refs = Slurp((root / "out/references.csv").string());
+  ASSERT_EQ(refs.rfind("reference_frame,first_frame,last_frame,rmfpp_median_rel_err,rmfpp_coverage\n0,0,9,", 0), 0u) << refs;
+  double ref_rel = 0, ref_cov = 0;
+  ASSERT_EQ(std::sscanf(refs.c_str() + refs.find("0,0,9,"), "0,0,9,%lf,%lf", &ref_rel, &ref_cov), 2) << refs;
+  EXPECT_NEAR(ref_rel, rel, 1e-5 + 1e-3 * rel);
+  EXPECT_GT(ref_cov, 0.5);
+  EXPECT_LE(ref_cov, 1.0);
 
   // The same sequence without truth/: runs, reports timings, says so.
   fs::copy(root / "seq", root / "notruth", fs::copy_options::recursive);
@@ -71,6 +79,8 @@ TEST(EvalDepth, WritesTheContractFilesWithAndWithoutTruth) {
   EXPECT_NE(report2.find("\"truth\":false"), std::string::npos);
   EXPECT_NE(report2.find("error metrics not computed"), std::string::npos);
   EXPECT_EQ(report2.find("median_rel_err"), std::string::npos);
+  EXPECT_EQ(Slurp((root / "out2/references.csv").string()),
+            "reference_frame,first_frame,last_frame,rmfpp_median_rel_err,rmfpp_coverage\n0,0,9,,\n");
   // --poses truth without truth/ is an error naming the need.
   o.poses = "truth";
   EXPECT_NE(RunEvalDepth(o, {}).message().find("needs truth/poses.tum"), std::string::npos);

@@ -9,6 +9,7 @@
 #include <ceres/manifold.h>
 
 #include "modules/stamping/ba_costs.h"
+#include "modules/stamping/marginal_prior.h"
 
 namespace touchdown::stamping {
 namespace {
@@ -89,7 +90,13 @@ Status WindowOptions::Validate() const {
 
 WindowStamper::WindowStamper(const WindowOptions& options, const PinholeCamera& camera, const Rigid3d& cam_from_body,
                              const LocalFrame& frame)
-    : o_(options), camera_(camera), cam_from_body_(cam_from_body), gps_(frame) {}
+    : o_(options),
+      camera_(camera),
+      cam_from_body_(cam_from_body),
+      gps_(frame),
+      huber_(std::make_unique<ceres::HuberLoss>(options.huber_sigmas)) {}
+
+WindowStamper::~WindowStamper() = default;
 
 Rigid3d WindowStamper::Pose(const FrameState& f) {
   const Eigen::Quaterniond q(f.q[3], f.q[0], f.q[1], f.q[2]);
@@ -197,6 +204,72 @@ void WindowStamper::Triangulate() {
   }
 }
 
+void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out) const {
+  const double inv_px = camera_.fx() / o_.pixel_sigma;
+  const Eigen::Quaterniond q_cb(cam_from_body_.R);
+  // cam_from_body maps body to camera; world_from_body = world_from_cam * cam_from_body.
+  const Eigen::Vector3d t_cb = cam_from_body_.t;
+  auto add = [out](ceres::CostFunction* c, bool robust, std::vector<double*> blocks) {
+    out->push_back({std::unique_ptr<ceres::CostFunction>(c), robust, std::move(blocks)});
+  };
+  for (FrameState* f : active) {
+    if (f->fixed) {
+      const Eigen::Quaterniond q0(f->anchor_q[3], f->anchor_q[0], f->anchor_q[1], f->anchor_q[2]);
+      add(new ceres::AutoDiffCostFunction<PosePrior, 6, 4, 3>(new PosePrior{
+              q0.conjugate(), Eigen::Vector3d(f->anchor_p[0], f->anchor_p[1], f->anchor_p[2]), 1 / o_.anchor_position_sigma_m,
+              1 / o_.anchor_rotation_sigma_rad}),
+          false, {f->q, f->p});
+      continue;
+    }
+    if (f->has_gps && !f->gps_outlier) {
+      add(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(new PositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}), false,
+          {f->q, f->p});
+      add(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{f->gps_q.conjugate(), q_cb, 1 / f->gps_q_sigma}),
+          false, {f->q});
+    }
+  }
+  for (FrameState* f : active) {
+    for (const auto& [id, xy] : f->obs) {
+      if (!used_.count(id)) continue;
+      auto it = landmarks_.find(id);
+      if (it == landmarks_.end()) continue;
+      double* X = const_cast<double*>(it->second.X);
+      if ((Pose(*f).Inverse() * Eigen::Vector3d(X[0], X[1], X[2])).z() < 1.0) continue;  // behind this camera at the current estimate
+      add(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{xy, inv_px}), true, {f->q, f->p, X});
+    }
+  }
+  if (o_.gps_velocity_sigma_mps > 0) {
+    for (size_t i = 1; i < active.size(); ++i) {
+      FrameState *a = active[i - 1], *b = active[i];
+      if (a->fixed && b->fixed) continue;  // already in the anchors' priors
+      if (!b->has_disp || b->disp_from != a->index) continue;
+      const double sigma = o_.gps_velocity_sigma_mps * (b->t - a->t) / std::sqrt(std::max(1, b->disp_samples));
+      add(new ceres::AutoDiffCostFunction<DisplacementPrior, 3, 4, 3, 4, 3>(
+              new DisplacementPrior{b->disp, t_cb, 1 / std::max(sigma, 1e-4)}),
+          false, {a->q, a->p, b->q, b->p});
+    }
+  }
+  for (size_t i = 2; i < active.size(); ++i) {
+    FrameState *a = active[i - 2], *b = active[i - 1], *c = active[i];
+    const double dt1 = std::max(b->t - a->t, 1e-3), dt2 = std::max(c->t - b->t, 1e-3);
+    add(new ceres::AutoDiffCostFunction<SmoothMotion, 6, 4, 3, 4, 3, 4, 3>(
+            new SmoothMotion{dt1, dt2, 1 / o_.accel_sigma, 1 / o_.angular_accel_sigma}),
+        false, {a->q, a->p, b->q, b->p, c->q, c->p});
+  }
+  // What the frames already let go of left behind.
+  if (prior_) {
+    std::vector<double*> blocks;
+    for (const auto& [index, which] : prior_keys_) {
+      FrameState* f = nullptr;
+      for (FrameState* g : active)
+        if (g->index == index) f = g;
+      if (!f) return;  // cannot happen: a prior only spans frames still in the window
+      blocks.push_back(which == 0 ? f->q : f->p);
+    }
+    add(prior_->NewCost(), false, std::move(blocks));
+  }
+}
+
 void WindowStamper::Solve() {
   const auto t0 = std::chrono::steady_clock::now();
   ceres::Problem::Options po;
@@ -204,11 +277,6 @@ void WindowStamper::Solve() {
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   ceres::EigenQuaternionManifold quat;
-  ceres::HuberLoss huber(o_.huber_sigmas);
-  const double inv_px = camera_.fx() / o_.pixel_sigma;
-  const Eigen::Quaterniond q_cb(cam_from_body_.R);
-  // cam_from_body maps body to camera; world_from_body = world_from_cam * cam_from_body.
-  const Eigen::Vector3d t_cb = cam_from_body_.t;
   std::vector<FrameState*> active;
   for (FrameState& f : frames_)
     if (f.estimated) active.push_back(&f);
@@ -247,6 +315,8 @@ void WindowStamper::Solve() {
           f->status = "reset (window diverged from GPS/INS)";
         }
         landmarks_.clear();
+        prior_.reset();  // its linearisation belongs to the abandoned estimate
+        prior_keys_.clear();
         ++resets_;
         c.setZero();
       }
@@ -260,66 +330,52 @@ void WindowStamper::Solve() {
   for (FrameState* f : active) {
     problem.AddParameterBlock(f->q, 4, &quat);
     problem.AddParameterBlock(f->p, 3);
-    if (f->fixed) {
-      const Eigen::Quaterniond q0(f->anchor_q[3], f->anchor_q[0], f->anchor_q[1], f->anchor_q[2]);
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PosePrior, 6, 4, 3>(new PosePrior{
-                                   q0.conjugate(), Eigen::Vector3d(f->anchor_p[0], f->anchor_p[1], f->anchor_p[2]),
-                                   1 / o_.anchor_position_sigma_m, 1 / o_.anchor_rotation_sigma_rad}),
-                               nullptr, f->q, f->p);
-      continue;
-    }
-    if (f->has_gps && !f->gps_outlier) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(
-                                   new PositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}),
-                               nullptr, f->q, f->p);
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(
-                                   new AttitudePrior{f->gps_q.conjugate(), q_cb, 1 / f->gps_q_sigma}),
-                               nullptr, f->q);
-    }
   }
   // Landmarks observed at least twice among the active frames.
   std::map<uint64_t, int> count;
   for (FrameState* f : active)
     for (const auto& [id, xy] : f->obs) ++count[id];
   // The best-observed landmarks, at most max_landmarks of them.
-  std::vector<std::pair<int, uint64_t>> ranked;
-  for (const auto& [id, c] : count) {
+  // At most max_landmarks landmarks, chosen so that every frame is held:
+  // newest to oldest, each frame gets its best-observed landmarks (the last
+  // solve's first, so consecutive solves share their structure) until it
+  // sees a third of the budget; the rest of the budget goes by observation
+  // count. Ranking by count alone picks the oldest tracks, which have left
+  // the newest frames' view.
+  auto eligible = [&](uint64_t id) {
+    const auto c = count.find(id);
     const auto it = landmarks_.find(id);
-    if (c >= o_.min_observations && it != landmarks_.end() && it->second.initialised) ranked.emplace_back(c, id);
-  }
-  const size_t keep = std::min(ranked.size(), o_.batch ? ranked.size() : static_cast<size_t>(o_.max_landmarks));
-  std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(),
-                    [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
-  std::set<uint64_t> used;
-  for (size_t i = 0; i < keep; ++i) used.insert(ranked[i].second);
-  for (FrameState* f : active) {
-    for (const auto& [id, xy] : f->obs) {
-      if (!used.count(id)) continue;
-      auto it = landmarks_.find(id);
-      const Eigen::Vector3d X(it->second.X[0], it->second.X[1], it->second.X[2]);
-      if ((Pose(*f).Inverse() * X).z() < 1.0) continue;  // behind this camera at the current estimate
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{xy, inv_px}),
-                               &huber, f->q, f->p, it->second.X);
+    return c != count.end() && c->second >= o_.min_observations && it != landmarks_.end() && it->second.initialised;
+  };
+  auto rank = [&](uint64_t id) { return count[id] + (o_.sticky_landmarks && used_.count(id) ? 1000000 : 0); };
+  std::set<uint64_t> chosen;
+  const size_t budget = static_cast<size_t>(o_.max_landmarks);
+  if (o_.batch) {
+    for (const auto& [id, c] : count)
+      if (eligible(id)) chosen.insert(id);
+  } else {
+    const size_t quota = std::max<size_t>(10, budget / 3);
+    std::vector<std::pair<int, uint64_t>> cand;
+    for (auto it = active.rbegin(); it != active.rend() && chosen.size() < budget; ++it) {
+      size_t have = 0;
+      cand.clear();
+      for (const auto& [id, xy] : (*it)->obs) {
+        if (chosen.count(id)) ++have;
+        else if (eligible(id)) cand.emplace_back(rank(id), id);
+      }
+      std::sort(cand.begin(), cand.end(), [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+      for (size_t k = 0; k < cand.size() && have < quota && chosen.size() < budget; ++k, ++have) chosen.insert(cand[k].second);
     }
+    cand.clear();
+    for (const auto& [id, c] : count)
+      if (!chosen.count(id) && eligible(id)) cand.emplace_back(rank(id), id);
+    std::sort(cand.begin(), cand.end(), [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+    for (size_t k = 0; k < cand.size() && chosen.size() < budget; ++k) chosen.insert(cand[k].second);
   }
-  if (o_.gps_velocity_sigma_mps > 0) {
-    for (size_t i = 1; i < active.size(); ++i) {
-      FrameState *a = active[i - 1], *b = active[i];
-      if (a->fixed && b->fixed) continue;  // already in the anchors' priors
-      if (!b->has_disp || b->disp_from != a->index) continue;
-      const double sigma = o_.gps_velocity_sigma_mps * (b->t - a->t) / std::sqrt(std::max(1, b->disp_samples));
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DisplacementPrior, 3, 4, 3, 4, 3>(
-                                   new DisplacementPrior{b->disp, t_cb, 1 / std::max(sigma, 1e-4)}),
-                               nullptr, a->q, a->p, b->q, b->p);
-    }
-  }
-  for (size_t i = 2; i < active.size(); ++i) {
-    FrameState *a = active[i - 2], *b = active[i - 1], *c = active[i];
-    const double dt1 = std::max(b->t - a->t, 1e-3), dt2 = std::max(c->t - b->t, 1e-3);
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<SmoothMotion, 6, 4, 3, 4, 3, 4, 3>(
-                                 new SmoothMotion{dt1, dt2, 1 / o_.accel_sigma, 1 / o_.angular_accel_sigma}),
-                             nullptr, a->q, a->p, b->q, b->p, c->q, c->p);
-  }
+  used_ = std::move(chosen);
+  std::vector<OwnedFactor> factors;
+  BuildFactors(active, &factors);
+  for (OwnedFactor& f : factors) problem.AddResidualBlock(f.cost.release(), f.robust ? huber_.get() : nullptr, f.blocks);
   ceres::Solver::Options so;
   so.linear_solver_type = (o_.sparse_schur || o_.batch || o_.window_frames > 30) &&
                                   ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)
@@ -332,6 +388,62 @@ void WindowStamper::Solve() {
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   last_solve_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// The oldest frame leaves: every factor on it, and on the landmarks it saw
+// in the last solve (with all their observations), is linearised at the
+// current estimate and reduced to a prior on the frames they also touch.
+// Those landmarks' observations are spent: the tracks start again as new
+// landmarks in the frames still to come.
+void WindowStamper::Marginalize() {
+  FrameState& g = frames_.front();
+  std::vector<FrameState*> active;
+  for (FrameState& f : frames_)
+    if (f.estimated) active.push_back(&f);
+  std::vector<OwnedFactor> all;
+  BuildFactors(active, &all);
+  std::set<const double*> touch = {g.q, g.p};
+  std::vector<double*> points;
+  std::vector<uint64_t> spent;
+  for (const auto& [id, xy] : g.obs) {
+    if (!used_.count(id)) continue;
+    const auto it = landmarks_.find(id);
+    if (it == landmarks_.end()) continue;
+    points.push_back(it->second.X);
+    touch.insert(it->second.X);
+    spent.push_back(id);
+  }
+  std::vector<MarginalPrior::Factor> factors;
+  for (const OwnedFactor& f : all) {
+    bool on = false;
+    for (double* b : f.blocks) on |= touch.count(b) > 0;
+    if (on) factors.push_back({f.cost.get(), f.robust ? huber_.get() : nullptr, f.blocks});
+  }
+  prior_ = MarginalPrior::Marginalize(factors, {g.q, g.p}, points);
+  prior_keys_.clear();
+  if (prior_) {
+    for (double* b : prior_->kept()) {
+      bool found = false;
+      for (const FrameState& f : frames_) {
+        if (&f == &g) continue;
+        if (b == f.q || b == f.p) {
+          prior_keys_.emplace_back(f.index, b == f.q ? 0 : 1);
+          found = true;
+        }
+      }
+      if (!found) {  // cannot happen: only frames and spent landmarks are in the factors
+        prior_.reset();
+        prior_keys_.clear();
+        break;
+      }
+    }
+  }
+  for (uint64_t id : spent) {
+    landmarks_.erase(id);
+    used_.erase(id);
+    for (FrameState& f : frames_)
+      f.obs.erase(std::remove_if(f.obs.begin(), f.obs.end(), [id](const auto& o) { return o.first == id; }), f.obs.end());
+  }
 }
 
 StampResult WindowStamper::Result(const FrameState& f) const {
@@ -390,24 +502,34 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   if (o_.batch) return {};  // everything happens at Flush
   Triangulate();
   Solve();
-  // Slide: the oldest free frames become fixed (final), the oldest fixed ones leave.
   std::vector<StampResult> out;
-  int free_frames = 0;
-  for (const FrameState& g : frames_) free_frames += !g.fixed;
-  for (FrameState& g : frames_) {
-    if (free_frames <= o_.window_frames) break;
-    if (g.fixed) continue;
-    g.fixed = true;
-    std::copy(g.q, g.q + 4, g.anchor_q);
-    std::copy(g.p, g.p + 3, g.anchor_p);
-    --free_frames;
-    out.push_back(Result(g));
-  }
-  int fixed = 0;
-  for (const FrameState& g : frames_) fixed += g.fixed;
-  while (fixed > o_.fixed_frames && !frames_.empty() && frames_.front().fixed) {
-    frames_.pop_front();
-    --fixed;
+  if (o_.marginalize) {
+    // Slide: the oldest frames beyond the window get their final stamp and
+    // are marginalised out, with the landmarks they saw.
+    while (static_cast<int>(frames_.size()) > o_.window_frames) {
+      out.push_back(Result(frames_.front()));
+      if (frames_.front().estimated) Marginalize();
+      frames_.pop_front();
+    }
+  } else {
+    // Slide: the oldest free frames become fixed (final), the oldest fixed ones leave.
+    int free_frames = 0;
+    for (const FrameState& g : frames_) free_frames += !g.fixed;
+    for (FrameState& g : frames_) {
+      if (free_frames <= o_.window_frames) break;
+      if (g.fixed) continue;
+      g.fixed = true;
+      std::copy(g.q, g.q + 4, g.anchor_q);
+      std::copy(g.p, g.p + 3, g.anchor_p);
+      --free_frames;
+      out.push_back(Result(g));
+    }
+    int fixed = 0;
+    for (const FrameState& g : frames_) fixed += g.fixed;
+    while (fixed > o_.fixed_frames && !frames_.empty() && frames_.front().fixed) {
+      frames_.pop_front();
+      --fixed;
+    }
   }
   // Unestimated frames at the front can never be fixed usefully: emit and drop them.
   while (!frames_.empty() && !frames_.front().estimated && frames_.size() > 1) {
@@ -437,6 +559,8 @@ std::vector<StampResult> WindowStamper::Flush() {
     if (!g.fixed) out.push_back(Result(g));
   frames_.clear();
   landmarks_.clear();
+  prior_.reset();
+  prior_keys_.clear();
   return out;
 }
 

@@ -5,19 +5,23 @@
 // and attitude priors (each frame's prior is the local fit of the samples
 // around it, with its covariance), the body displacement between
 // consecutive frames integrated from the GPS/INS velocities, and a
-// smooth-motion prior (white
-// acceleration and angular acceleration). Ceres, Schur complement (sparse
-// with SuiteSparse by default), warm started. A frame leaving the window
-// gets its final stamp (a fixed delay of window_frames frames) and stays as
-// one of `fixed_frames` anchors: no longer free, but held by a prior at that
-// final pose (anchor sigmas) in place of its measurements — a cheap stand-in
-// for marginalisation that carries the past's information forward without
-// freezing its errors in; then it is dropped.
+// smooth-motion prior (white acceleration and angular acceleration).
+// Ceres, Schur complement (dense at these sizes, sparse with SuiteSparse
+// for long windows), warm started. A frame leaving the window gets its
+// final stamp (a fixed delay of window_frames frames) and is marginalised:
+// its factors, and the landmarks it saw with all their observations, are
+// linearised and reduced by the Schur complement to a Gaussian prior on the
+// frames that remain (MarginalPrior), so the past's information stays in
+// the window. Those landmarks' observations are spent; the tracks start
+// again as new landmarks in the frames still to come. (Off: the old frames
+// stay as fixed anchors held at their final pose instead.)
 
 #include <cstdint>
 #include <deque>
 #include <map>
+#include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -28,13 +32,18 @@
 #include "modules/common/pose.h"
 #include "modules/common/status.h"
 #include "modules/stamping/gpsins_history.h"
+#include "modules/stamping/marginal_prior.h"
 #include "modules/tracking/feature_tracker.h"
 
 namespace touchdown::stamping {
 
 struct WindowOptions {
-  int window_frames = 12;           // optimised frames
-  int fixed_frames = 3;             // anchors kept fixed behind them
+  int window_frames = 16;           // optimised frames (the stamp delay)
+  // Frames leaving the window are marginalised (their factors and their
+  // landmarks' reduced to a Gaussian prior on the frames that remain). Off:
+  // they stay behind as `fixed_frames` anchors held at their final pose.
+  bool marginalize = true;
+  int fixed_frames = 3;             // anchors, when not marginalising
   double pixel_sigma = 0.5;         // feature noise [px]
   double huber_sigmas = 3;          // robust loss on reprojection, in sigmas
   double gps_outlier_m = 8;         // a frame's GPS/INS prior this far from the window's consensus offset is an outlier
@@ -54,7 +63,8 @@ struct WindowOptions {
   double anchor_position_sigma_m = 0.02;
   double anchor_rotation_sigma_rad = 0.001;
   double min_parallax_deg = 1.0;    // to triangulate a new landmark
-  int max_landmarks = 100;          // per solve: those seen in the most window frames (bounded time)
+  bool sticky_landmarks = true;     // keep the last solve's landmarks before adding others
+  int max_landmarks = 70;           // per solve (bounded time): every frame held, then the best-observed
   int min_observations = 3;         // window frames a landmark must be seen in to enter a solve
   int max_iterations = 10;          // warm started: the solves converge in a few (8, 10 and 15 give the same stamps on seqseed)
   // SPARSE_SCHUR (SuiteSparse) when set or for windows over 30 frames; else
@@ -78,6 +88,7 @@ struct StampResult {
 class WindowStamper {
  public:
   WindowStamper(const WindowOptions& options, const PinholeCamera& camera, const Rigid3d& cam_from_body, const LocalFrame& frame);
+  ~WindowStamper();
 
   // GPS/INS in time order; bad samples are rejected and counted (see GpsInsHistory).
   Status AddGpsIns(const GpsInsSample& s) { return gps_.Add(s); }
@@ -130,9 +141,18 @@ class WindowStamper {
     bool initialised = false;
   };
 
+  struct OwnedFactor {
+    std::unique_ptr<ceres::CostFunction> cost;
+    bool robust = false;  // Huber on the reprojection
+    std::vector<double*> blocks;
+  };
+
   void GpsPrior(FrameState* f) const;
   void Triangulate();
+  // Every factor over the active frames and the landmarks chosen for the solve.
+  void BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out) const;
   void Solve();
+  void Marginalize();
   StampResult Result(const FrameState& f) const;
   static Rigid3d Pose(const FrameState& f);
 
@@ -142,6 +162,11 @@ class WindowStamper {
   GpsInsHistory gps_;
   std::deque<FrameState> frames_;
   std::map<uint64_t, Landmark> landmarks_;
+  std::set<uint64_t> used_;  // landmarks in the last solve
+  std::unique_ptr<ceres::LossFunction> huber_;
+  // What the marginalised frames left: a prior over (frame index, 0 = q / 1 = p) blocks.
+  std::optional<MarginalPrior> prior_;
+  std::vector<std::pair<uint64_t, int>> prior_keys_;
   double last_solve_ms_ = 0;
   int resets_ = 0;
 };

@@ -70,7 +70,7 @@ TEST(WindowStamper, GpsInsVelocitiesHoldTheRelativeMotion) {
     std::normal_distribution<double> n(0, 1);
     double t_gps = 0;
     std::vector<StampResult> results;
-    const int frames = 50;
+    const int frames = 60;
     for (int k = 0; k < frames; ++k) {
       const double t = k / 2.5;
       for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
@@ -87,7 +87,7 @@ TEST(WindowStamper, GpsInsVelocitiesHoldTheRelativeMotion) {
     EXPECT_EQ(results.size(), static_cast<size_t>(frames));
     double se = 0;
     int n_pairs = 0;
-    for (size_t k = 0; k + 10 < results.size(); ++k) {
+    for (size_t k = 20; k + 10 < results.size(); ++k) {  // after start-up (the first solves have no past to hold them)
       const Eigen::Vector3d d = results[k + 10].world_from_cam.t - results[k].world_from_cam.t;
       const Eigen::Vector3d dt = s.WorldFromCam(results[k + 10].t_s).t - s.WorldFromCam(results[k].t_s).t;
       se += (d - dt).squaredNorm();
@@ -99,6 +99,47 @@ TEST(WindowStamper, GpsInsVelocitiesHoldTheRelativeMotion) {
   std::cout << "window: 4-s relative translation error " << with << " m with velocities, " << without << " m without\n";
   EXPECT_LT(with, 0.5 * without);
   EXPECT_LT(with, 0.1);
+}
+
+TEST(WindowStamper, MarginalisingTheFramesThatLeaveBeatsAnchoringThem) {
+  // The same noisy flight, the frames leaving the window marginalised (a
+  // prior that keeps their information) or held as anchors at their final
+  // pose: rotation error after start-up.
+  auto rot_rmse = [](bool marginalize) {
+    Synthetic s;
+    WindowOptions o;
+    o.marginalize = marginalize;
+    WindowStamper w(o, s.cam, s.cam_from_body, Frame());
+    std::normal_distribution<double> n(0, 1);
+    double t_gps = 0;
+    std::vector<StampResult> results;
+    const int frames = 60;
+    for (int k = 0; k < frames; ++k) {
+      const double t = k / 2.5;
+      for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
+        Rigid3d wb = s.WorldFromBody(t_gps);
+        wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
+        const Eigen::Vector3d v = s.BodyVelocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
+      }
+      for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
+    }
+    for (auto& r : w.Flush()) results.push_back(r);
+    EXPECT_EQ(results.size(), static_cast<size_t>(frames));
+    double se = 0;
+    int count = 0;
+    for (const auto& r : results) {
+      if (r.frame_index < 20) continue;
+      se += std::pow(RotationAngleDeg(r.world_from_cam.R, s.WorldFromCam(r.t_s).R), 2);
+      ++count;
+    }
+    return std::sqrt(se / std::max(count, 1));
+  };
+  const double marginalised = rot_rmse(true), anchored = rot_rmse(false);
+  std::cout << "window: rotation rmse after start-up " << marginalised << " deg marginalised, " << anchored << " deg anchored\n";
+  EXPECT_LT(marginalised, 0.8 * anchored);
 }
 
 TEST(WindowStamper, GpsGapIsBridgedByTracksAndNoPoseIsEverNaN) {
