@@ -58,6 +58,30 @@ TEST(WindowStamper, NoisyGpsInsAndTracksGiveMetreLevelPosesAndAJumpIsRejectedAnd
   EXPECT_LT(rot_rmse, 0.3);
 }
 
+// 60 frames of the synthetic flight with noisy GPS/INS (3 m, 0.02 rad,
+// 0.05 m/s per sample) and 0.5 px tracks, stamped with these options.
+std::vector<StampResult> FlyNoisy(Synthetic& s, const WindowOptions& o, int frames = 60) {
+  WindowStamper w(o, s.cam, s.cam_from_body, Frame());
+  std::normal_distribution<double> n(0, 1);
+  double t_gps = 0;
+  std::vector<StampResult> results;
+  for (int k = 0; k < frames; ++k) {
+    const double t = k / 2.5;
+    for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
+      Rigid3d wb = s.WorldFromBody(t_gps);
+      wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
+      const Eigen::Vector3d v = s.BodyVelocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+      EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
+    }
+    for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
+  }
+  for (auto& r : w.Flush()) results.push_back(r);
+  EXPECT_EQ(results.size(), static_cast<size_t>(frames));
+  return results;
+}
+
 TEST(WindowStamper, GpsInsVelocitiesHoldTheRelativeMotion) {
   // The same noisy flight stamped with and without the samples' velocities
   // (0.05 m/s white noise): the displacement between frames 10 apart (4 s)
@@ -66,25 +90,7 @@ TEST(WindowStamper, GpsInsVelocitiesHoldTheRelativeMotion) {
     Synthetic s;
     WindowOptions o;
     o.gps_velocity_sigma_mps = use_velocity ? 0.05 : 0.0;
-    WindowStamper w(o, s.cam, s.cam_from_body, Frame());
-    std::normal_distribution<double> n(0, 1);
-    double t_gps = 0;
-    std::vector<StampResult> results;
-    const int frames = 60;
-    for (int k = 0; k < frames; ++k) {
-      const double t = k / 2.5;
-      for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
-        Rigid3d wb = s.WorldFromBody(t_gps);
-        wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-        const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-        wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
-        const Eigen::Vector3d v = s.BodyVelocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-        EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
-      }
-      for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
-    }
-    for (auto& r : w.Flush()) results.push_back(r);
-    EXPECT_EQ(results.size(), static_cast<size_t>(frames));
+    const std::vector<StampResult> results = FlyNoisy(s, o);
     double se = 0;
     int n_pairs = 0;
     for (size_t k = 20; k + 10 < results.size(); ++k) {  // after start-up (the first solves have no past to hold them)
@@ -109,28 +115,9 @@ TEST(WindowStamper, MarginalisingTheFramesThatLeaveBeatsAnchoringThem) {
     Synthetic s;
     WindowOptions o;
     o.marginalize = marginalize;
-    WindowStamper w(o, s.cam, s.cam_from_body, Frame());
-    std::normal_distribution<double> n(0, 1);
-    double t_gps = 0;
-    std::vector<StampResult> results;
-    const int frames = 60;
-    for (int k = 0; k < frames; ++k) {
-      const double t = k / 2.5;
-      for (; t_gps <= t + o.gps_window_s; t_gps += 1 / 33.3) {
-        Rigid3d wb = s.WorldFromBody(t_gps);
-        wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-        const Eigen::Vector3d e = 0.02 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-        wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
-        const Eigen::Vector3d v = s.BodyVelocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-        EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
-      }
-      for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
-    }
-    for (auto& r : w.Flush()) results.push_back(r);
-    EXPECT_EQ(results.size(), static_cast<size_t>(frames));
     double se = 0;
     int count = 0;
-    for (const auto& r : results) {
+    for (const auto& r : FlyNoisy(s, o)) {
       if (r.frame_index < 20) continue;
       se += std::pow(RotationAngleDeg(r.world_from_cam.R, s.WorldFromCam(r.t_s).R), 2);
       ++count;
