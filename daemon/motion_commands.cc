@@ -13,6 +13,7 @@ int EvalMotionCommand(int argc, char** argv) {
                             {"analytic-refine", false}, {"rho", true}, {"max-frames", true},
                             {"accel-sigma", true}, {"angular-accel-sigma", true}, {"gps-attitude-sigma-rad", true},
                             {"tracker-features", true}, {"derotate-min-deg", true}, {"no-templates", false}, {"anchors", false},
+                            {"pixel-sigma", true},
                             {"iekf-features", true}, {"iekf-iterations", true}, {"iekf-accel-sigma", true},
                             {"iekf-angular-accel-sigma", true}, {"iekf-mount-sigma-rad", true}, {"iekf-seed-promotion", false},
                             {"iekf-reference-walk-m", true}, {"iekf-reference-walk-rad", true}});
@@ -31,6 +32,9 @@ int EvalMotionCommand(int argc, char** argv) {
   if (args.Has("sparse")) o.window.sparse_schur = true;
   if (args.Has("no-templates")) o.tracker.anchor_templates = false;
   if (args.Has("anchors")) o.window.marginalize = false;
+  if (!args.Num("pixel-sigma", &o.window.pixel_sigma)) {
+    return UsageError(args.error());
+  }
   if (!args.Int("tracker-features", &o.tracker.max_features) || !args.Num("derotate-min-deg", &o.tracker.derotate_min_deg)) {
     return UsageError(args.error());
   }

@@ -69,6 +69,7 @@ Status AnalyticOptions::Validate() const {
     if (!(v > 0 && std::isfinite(v))) return Status::Error("analytic: sigmas, rho and tau must be > 0");
   }
   if (features < 0 || features > 5000) return Status::Error("analytic.features must be in [0, 5000]");
+  if (!(max_feature_shift_m > 0)) return Status::Error("analytic.max_feature_shift_m must be > 0");
   if (!(gps_rotation_weight > 0 && feature_rotation_weight >= 0)) return Status::Error("analytic rotation weights must be >= 0 (GPS/INS > 0)");
   return Status::Ok();
 }
@@ -199,6 +200,17 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
     x = A.colPivHouseholderQr().solve(bb);
     if (x.allFinite()) T = Eigen::Vector3d(x(k), x(nc + k), x(2 * nc + k));
   }
+  // Beyond the seed (whose method drifted to 100 m in altitude): the feature
+  // rows tie the location to the past stamps, so their errors feed back. A
+  // location further than max_feature_shift_m from the polynomial fit alone
+  // is that feedback running away (turns, where the tracks carry little
+  // translation): the frame takes the polynomial fit, flagged.
+  bool feature_shift_rejected = false;
+  if ((T - T_poly).norm() > o_.max_feature_shift_m) {
+    T = T_poly;
+    x.resize(0);  // nor are its feature depths trusted
+    feature_shift_rejected = true;
+  }
 
   // 5.2.3 Nonlinear refinement: the current pose and the features, past poses fixed.
   Rigid3d pose(R, T);
@@ -276,6 +288,7 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
   r.ok = pose.IsFinite();
   r.world_from_cam = pose;
   r.status = past_.empty() ? "GPS/INS only (first frame)" : (track_rotations == 0 ? "no feature rotations" : "ok");
+  if (feature_shift_rejected) r.status = "feature location rejected (polynomial fit)";
   if (!r.ok) return r;
   Past p{f.frame_index, t, pose, cur};
   past_.push_back(std::move(p));

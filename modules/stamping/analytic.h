@@ -47,6 +47,10 @@ struct AnalyticOptions {
   double feature_rotation_weight = 1.0;
   double rotation_weight_tau_s = 2.0;  // w = weight * exp(-dt^2 / 2 tau^2)
   double pixel_sigma = 0.5;
+  // Beyond the seed: a stacked location further than this from the
+  // polynomial fit alone is rejected for it (the feature rows' feedback
+  // through the past stamps running away).
+  double max_feature_shift_m = 5.0;
   // 5.2.3. Off by default: with the past poses fixed it drifts (measured, as the
   // seed found: altitude errors of tens of metres) even with the priors below.
   bool refine = false;

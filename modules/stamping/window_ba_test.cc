@@ -256,5 +256,35 @@ TEST(AnalyticStamper, PolarFactorOrientationAndStackedLeastSquaresBeatRawGpsIns)
   EXPECT_LT(std::abs(z[z.size() / 2]), 10.0);  // within 8 % of the 120 m range
 }
 
+TEST(AnalyticStamper, ALocationRunningAwayFromThePolynomialFitFallsBackToIt) {
+  // The stacked location is held within max_feature_shift_m of the
+  // polynomial fit: on good data nothing is flagged; with a gate of 1 mm
+  // every frame with past stamps takes the polynomial fit, flagged, and
+  // stays within a few metres of the truth.
+  for (const double gate : {5.0, 1e-3}) {
+    Synthetic s;
+    AnalyticOptions o;
+    o.max_feature_shift_m = gate;
+    AnalyticStamper a(o, s.cam, s.cam_from_body, Frame());
+    std::normal_distribution<double> n(0, 1);
+    double t_gps = 0;
+    int flagged = 0;
+    for (int k = 0; k < 15; ++k) {
+      const double t = k / 2.5;
+      for (; t_gps <= t + o.future_frames / 2.5 + 1e-9; t_gps += 1 / 33.3) {
+        Rigid3d wb = s.WorldFromBody(t_gps);
+        wb.t += 3.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        ASSERT_TRUE(a.AddGpsIns(SampleOf(t_gps, wb)).ok());
+      }
+      const StampResult r = a.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.3));
+      ASSERT_TRUE(r.ok);
+      flagged += r.status == "feature location rejected (polynomial fit)";
+      EXPECT_LT(PosErr(r.world_from_cam, s.WorldFromCam(t)), 4.0) << k;
+    }
+    if (gate > 1) EXPECT_EQ(flagged, 0);
+    else EXPECT_GE(flagged, 13);
+  }
+}
+
 }  // namespace
 }  // namespace touchdown::stamping
