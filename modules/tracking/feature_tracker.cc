@@ -12,6 +12,50 @@
 
 namespace touchdown::tracking {
 
+namespace {
+
+// The rotation and translation (unit scale) that best map points a onto b
+// in image coordinates, over the pairs `use` marks (all when empty).
+struct Turn {
+  double theta = 0;
+  Eigen::Matrix2d R = Eigen::Matrix2d::Identity();
+  Eigen::Vector2d t = Eigen::Vector2d::Zero();
+  int pairs = 0;
+  double deg() const { return std::abs(theta) * 180 / M_PI; }
+  cv::Mat Affine() const { return (cv::Mat_<double>(2, 3) << R(0, 0), R(0, 1), t.x(), R(1, 0), R(1, 1), t.y()); }
+  cv::Point2f Apply(const cv::Point2f& p) const {
+    const Eigen::Vector2d q = R * Eigen::Vector2d(p.x, p.y) + t;
+    return cv::Point2f(static_cast<float>(q.x()), static_cast<float>(q.y()));
+  }
+};
+
+Turn FitTurn(const std::vector<cv::Point2f>& a, const std::vector<cv::Point2f>& b, const std::vector<bool>& use = {}) {
+  Turn out;
+  Eigen::Vector2d ma = Eigen::Vector2d::Zero(), mb = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!use.empty() && !use[i]) continue;
+    ma += Eigen::Vector2d(a[i].x, a[i].y);
+    mb += Eigen::Vector2d(b[i].x, b[i].y);
+    ++out.pairs;
+  }
+  if (out.pairs < 3) return out;
+  ma /= out.pairs;
+  mb /= out.pairs;
+  double sc = 0, ss = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!use.empty() && !use[i]) continue;
+    const Eigen::Vector2d u = Eigen::Vector2d(a[i].x, a[i].y) - ma, v = Eigen::Vector2d(b[i].x, b[i].y) - mb;
+    sc += u.dot(v);
+    ss += u.x() * v.y() - u.y() * v.x();
+  }
+  out.theta = std::atan2(ss, sc);
+  out.R = Eigen::Rotation2Dd(out.theta).toRotationMatrix();
+  out.t = mb - out.R * ma;
+  return out;
+}
+
+}  // namespace
+
 Status TrackerOptions::Validate() const {
   if (max_features < 8 || max_features > 20000) return Status::Error("tracker.max_features must be in [8, 20000]");
   if (grid_cols < 1 || grid_rows < 1 || grid_cols > 64 || grid_rows > 64) return Status::Error("tracker grid must be 1..64 cells per side");
@@ -72,40 +116,21 @@ void FeatureTracker::RefineAgainstTemplates(const cv::Mat& grey, const std::vect
     }
     // How far the image has turned since the template: the rotation of the
     // group's best-fitting similarity, anchor -> now.
-    Eigen::Vector2d ma = Eigen::Vector2d::Zero(), mb = Eigen::Vector2d::Zero();
-    for (size_t k = 0; k < src.size(); ++k) {
-      ma += Eigen::Vector2d(src[k].x, src[k].y);
-      mb += Eigen::Vector2d(dst[k].x, dst[k].y);
-    }
-    ma /= static_cast<double>(src.size());
-    mb /= static_cast<double>(src.size());
-    double sc = 0, ss = 0;
-    for (size_t k = 0; k < src.size(); ++k) {
-      const Eigen::Vector2d a = Eigen::Vector2d(src[k].x, src[k].y) - ma, b = Eigen::Vector2d(dst[k].x, dst[k].y) - mb;
-      sc += a.dot(b);
-      ss += a.x() * b.y() - a.y() * b.x();
-    }
-    const double theta = src.size() >= 3 ? std::atan2(ss, sc) : 0.0;
-    if (std::abs(theta) * 180 / M_PI > o_.anchor_max_rotation_deg) {
+    const Turn turn = FitTurn(src, dst);
+    if (turn.deg() > o_.anchor_max_rotation_deg) {
       for (size_t i : idx) anchors_[(*kept)[i].track_id] = {now, (*kept)[i].px};
       continue;
     }
     const Template& tpl = templates_.at(frame);
-    if (std::abs(theta) * 180 / M_PI > o_.anchor_warp_deg) {
+    if (turn.deg() > o_.anchor_warp_deg) {
       // Turned since: the template is rotated onto this frame by the
       // group's similarity first (a rotated patch biases the fit; a little,
       // once, so small turns go without).
-      const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta).toRotationMatrix();
-      const Eigen::Vector2d t = mb - R * ma;
-      const cv::Mat M = (cv::Mat_<double>(2, 3) << R(0, 0), R(0, 1), t.x(), R(1, 0), R(1, 1), t.y());
       cv::Mat turned;
-      cv::warpAffine(tpl.grey, turned, M, tpl.grey.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+      cv::warpAffine(tpl.grey, turned, turn.Affine(), tpl.grey.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
       std::vector<cv::Mat> turned_pyramid;
       cv::buildOpticalFlowPyramid(turned, turned_pyramid, win, 0);
-      for (auto& p : src) {
-        const Eigen::Vector2d q = R * Eigen::Vector2d(p.x, p.y) + t;
-        p = cv::Point2f(static_cast<float>(q.x()), static_cast<float>(q.y()));
-      }
+      for (auto& p : src) p = turn.Apply(p);
       cv::calcOpticalFlowPyrLK(turned_pyramid, pyramid, src, dst, st, err, win, 0, term, cv::OPTFLOW_USE_INITIAL_FLOW);
     } else {
       cv::calcOpticalFlowPyrLK(tpl.pyramid, pyramid, src, dst, st, err, win, 0, term, cv::OPTFLOW_USE_INITIAL_FLOW);
@@ -193,50 +218,30 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
     back = p0;
     cv::calcOpticalFlowPyrLK(pyramid, prev_pyramid_, p1, back, st_back, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
     // In a turn the patches rotate between frames and KLT's translation-only
-    // fit is biased (0.78 px after 25 frames at 0.6 deg per frame). Then the
+    // fit is biased (0.68 px after 25 frames at 0.57 deg per frame). Then the
     // previous frame is turned onto this one by the similarity the tracks
     // themselves show, and the tracks are fitted again from there.
     if (o_.derotate_min_deg > 0) {
-      Eigen::Vector2d m0 = Eigen::Vector2d::Zero(), m1 = Eigen::Vector2d::Zero();
-      int good = 0;
-      for (size_t i = 0; i < p0.size(); ++i) {
-        if (!st[i] || !st_back[i] || !(std::hypot(back[i].x - p0[i].x, back[i].y - p0[i].y) <= o_.max_fb_error_px)) continue;
-        m0 += Eigen::Vector2d(p0[i].x, p0[i].y);
-        m1 += Eigen::Vector2d(p1[i].x, p1[i].y);
-        ++good;
-      }
-      if (good >= 8) {
-        m0 /= good;
-        m1 /= good;
-        double sc = 0, ss = 0;
+      std::vector<bool> good(p0.size());
+      for (size_t i = 0; i < p0.size(); ++i)
+        good[i] = st[i] && st_back[i] && std::hypot(back[i].x - p0[i].x, back[i].y - p0[i].y) <= o_.max_fb_error_px;
+      const Turn turn = FitTurn(p0, p1, good);
+      if (turn.pairs >= 8 && turn.deg() > o_.derotate_min_deg) {
+        cv::Mat turned;
+        cv::warpAffine(prev_grey_, turned, turn.Affine(), prev_grey_.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+        std::vector<cv::Mat> turned_pyramid;
+        cv::buildOpticalFlowPyramid(turned, turned_pyramid, pad, o_.pyramid_levels);
+        std::vector<cv::Point2f> q0(p0.size());
         for (size_t i = 0; i < p0.size(); ++i) {
-          if (!st[i] || !st_back[i] || !(std::hypot(back[i].x - p0[i].x, back[i].y - p0[i].y) <= o_.max_fb_error_px)) continue;
-          const Eigen::Vector2d a = Eigen::Vector2d(p0[i].x, p0[i].y) - m0, b = Eigen::Vector2d(p1[i].x, p1[i].y) - m1;
-          sc += a.dot(b);
-          ss += a.x() * b.y() - a.y() * b.x();
+          q0[i] = turn.Apply(p0[i]);
+          if (!st[i]) p1[i] = q0[i];  // lost in the first pass: start from the turned position
         }
-        const double theta = std::atan2(ss, sc);
-        if (std::abs(theta) * 180 / M_PI > o_.derotate_min_deg) {
-          const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta).toRotationMatrix();
-          const Eigen::Vector2d t = m1 - R * m0;
-          cv::Mat M = (cv::Mat_<double>(2, 3) << R(0, 0), R(0, 1), t.x(), R(1, 0), R(1, 1), t.y());
-          cv::Mat turned;
-          cv::warpAffine(prev_grey_, turned, M, prev_grey_.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-          std::vector<cv::Mat> turned_pyramid;
-          cv::buildOpticalFlowPyramid(turned, turned_pyramid, pad, o_.pyramid_levels);
-          std::vector<cv::Point2f> q0(p0.size());
-          for (size_t i = 0; i < p0.size(); ++i) {
-            const Eigen::Vector2d q = R * Eigen::Vector2d(p0[i].x, p0[i].y) + t;
-            q0[i] = cv::Point2f(static_cast<float>(q.x()), static_cast<float>(q.y()));
-            if (!st[i]) p1[i] = q0[i];  // lost in the first pass: start from the turned position
-          }
-          cv::calcOpticalFlowPyrLK(turned_pyramid, pyramid, q0, p1, st, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
-          back = q0;
-          cv::calcOpticalFlowPyrLK(pyramid, turned_pyramid, p1, back, st_back, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
-          for (size_t i = 0; i < p0.size(); ++i) {  // the forward-backward check below compares with p0
-            back[i].x += p0[i].x - q0[i].x;
-            back[i].y += p0[i].y - q0[i].y;
-          }
+        cv::calcOpticalFlowPyrLK(turned_pyramid, pyramid, q0, p1, st, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+        back = q0;
+        cv::calcOpticalFlowPyrLK(pyramid, turned_pyramid, p1, back, st_back, err, win, o_.pyramid_levels, term, cv::OPTFLOW_USE_INITIAL_FLOW);
+        for (size_t i = 0; i < p0.size(); ++i) {  // the forward-backward check below compares with p0
+          back[i].x += p0[i].x - q0[i].x;
+          back[i].y += p0[i].y - q0[i].y;
         }
       }
     }
