@@ -46,8 +46,6 @@ class MarginalPrior {
   ceres::CostFunction* NewCost() const;
   // Half the squared norm of the prior's residual at these blocks.
   double Cost(const std::vector<const double*>& blocks) const;
-  // Hessian of the prior in the kept blocks' tangent spaces (J^T J).
-  Eigen::MatrixXd Information() const { return J_.transpose() * J_; }
 
  private:
   std::vector<double*> kept_;

@@ -204,7 +204,7 @@ void WindowStamper::Triangulate() {
   }
 }
 
-void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out) const {
+void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out) {
   const double inv_px = camera_.fx() / o_.pixel_sigma;
   const Eigen::Quaterniond q_cb(cam_from_body_.R);
   // cam_from_body maps body to camera; world_from_body = world_from_cam * cam_from_body.
@@ -233,7 +233,7 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
       if (!used_.count(id)) continue;
       auto it = landmarks_.find(id);
       if (it == landmarks_.end()) continue;
-      double* X = const_cast<double*>(it->second.X);
+      double* X = it->second.X;
       if ((Pose(*f).Inverse() * Eigen::Vector3d(X[0], X[1], X[2])).z() < 1.0) continue;  // behind this camera at the current estimate
       add(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{xy, inv_px}), true, {f->q, f->p, X});
     }
@@ -348,6 +348,7 @@ void WindowStamper::Solve() {
     return c != count.end() && c->second >= o_.min_observations && it != landmarks_.end() && it->second.initialised;
   };
   auto rank = [&](uint64_t id) { return count[id] + (o_.sticky_landmarks && used_.count(id) ? 1000000 : 0); };
+  const auto best_first = [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); };
   std::set<uint64_t> chosen;
   const size_t budget = static_cast<size_t>(o_.max_landmarks);
   if (o_.batch) {
@@ -363,13 +364,13 @@ void WindowStamper::Solve() {
         if (chosen.count(id)) ++have;
         else if (eligible(id)) cand.emplace_back(rank(id), id);
       }
-      std::sort(cand.begin(), cand.end(), [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+      std::sort(cand.begin(), cand.end(), best_first);
       for (size_t k = 0; k < cand.size() && have < quota && chosen.size() < budget; ++k, ++have) chosen.insert(cand[k].second);
     }
     cand.clear();
     for (const auto& [id, c] : count)
       if (!chosen.count(id) && eligible(id)) cand.emplace_back(rank(id), id);
-    std::sort(cand.begin(), cand.end(), [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+    std::sort(cand.begin(), cand.end(), best_first);
     for (size_t k = 0; k < cand.size() && chosen.size() < budget; ++k) chosen.insert(cand[k].second);
   }
   used_ = std::move(chosen);

@@ -150,7 +150,7 @@ class WindowStamper {
   void GpsPrior(FrameState* f) const;
   void Triangulate();
   // Every factor over the active frames and the landmarks chosen for the solve.
-  void BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out) const;
+  void BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out);
   void Solve();
   void Marginalize();
   StampResult Result(const FrameState& f) const;

@@ -262,6 +262,9 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
       ++out.tracked;
     }
   }
+  // One copy of this frame (the caller may reuse its buffer) serves as the
+  // next frame's turned re-fit source and as a template.
+  const cv::Mat own = (o_.derotate_min_deg > 0 || o_.anchor_templates) ? grey.clone() : cv::Mat();
   if (o_.anchor_templates) RefineAgainstTemplates(grey, pyramid, &kept);
   if (kept.size() < static_cast<size_t>(o_.redetect_fraction * o_.max_features)) Detect(grey, &kept, &out.detected);
   if (o_.anchor_templates) {
@@ -302,14 +305,14 @@ StatusOr<TrackedFrame> FeatureTracker::Track(
     }
     if (here) {  // this frame's grey image and its level-0 gradient, shared with the pyramid
       Template& t = templates_[now];
-      t.grey = grey.clone();  // the caller may reuse its buffer
+      t.grey = own;
       t.pyramid.assign(pyramid.begin(), pyramid.begin() + std::min<std::ptrdiff_t>(2, static_cast<std::ptrdiff_t>(pyramid.size())));
     }
   }
   out.features = kept;
   prev_features_ = std::move(kept);
   prev_pyramid_ = std::move(pyramid);
-  if (o_.derotate_min_deg > 0) prev_grey_ = grey.clone();
+  if (o_.derotate_min_deg > 0) prev_grey_ = own;
   return out;
 }
 
