@@ -45,7 +45,7 @@ std::string CandidatesJson(const map::ElevationMap& m, const map::LandingScorer&
     j.Key("lat_deg").Value(g.lat_deg).Key("lon_deg").Value(g.lon_deg);
     j.Key("elevation_m").Value(q->elevation_m + frame.origin().height_m);
     j.Key("score").Value(q->score);
-    j.Key("slope_deg").Value(q->slope_deg).Key("plane_rms_m").Value(q->rms_m).Key("unknown_fraction").Value(q->unknown_fraction);
+    j.Key("slope_deg").Value(q->slope_deg).Key("slope_sigma_deg").Value(q->slope_sigma_deg).Key("plane_rms_m").Value(q->rms_m).Key("unknown_fraction").Value(q->unknown_fraction);
     j.Key("obstacle_m").Value(q->obstacle_m).Key("appearance_mean").Value(q->appearance_mean);
     j.Key("appearance_var").Value(q->appearance_var).Key("target_quality").Value(q->target_quality);
     j.EndObject();
@@ -146,21 +146,43 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   int false_safe = 0, safe_sites = 0, safe_found = 0;
   int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0;
   int false_safe_mask_any = 0;
+  struct FalseSafe {  // a false-safe candidate: the map's terms beside the truth's
+    Eigen::Vector2d xy;
+    map::SiteQuality q;
+    std::optional<sim::SiteStats> truth;
+  };
+  std::vector<FalseSafe> fs_sites;
   for (const auto& c : scorer.Candidates()) {
-    false_safe += !centre_safe(m.BlockCentre(c.key));
-    false_safe_mask_any += mask_any_unsafe(m.BlockCentre(c.key));
+    const Eigen::Vector2d xy = m.BlockCentre(c.key);
+    false_safe_mask_any += mask_any_unsafe(xy);
+    if (centre_safe(xy)) continue;
+    ++false_safe;
+    FalseSafe f{xy, *scorer.Quality(c.key), std::nullopt};
+    if (truth_grid.nx > 0) f.truth = sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
+    fs_sites.push_back(f);
   }
   // Recall: truth-safe sites the map has seen whole (every block of the
   // site present, the unknown fraction within the limit) that became
   // candidates.
+  // Site terms against the truth's over every complete site (map minus
+  // truth): how far the map's judgement can be trusted near a threshold.
+  std::vector<double> slope_err, slope_err_sigmas, obstacle_err;
   for (const map::Block* b : m.Blocks()) {
     const map::SiteQuality* q = scorer.Quality(b->key);
     if (!q || !q->complete || q->unknown_fraction > lc.max_unknown_fraction) continue;
-    if (!centre_safe(m.BlockCentre(b->key))) continue;
+    const Eigen::Vector2d xy = m.BlockCentre(b->key);
+    if (truth_grid.nx > 0 && xy.x() - smo.site_radius_m >= truth_grid.x0 && xy.x() + smo.site_radius_m <= truth_grid.x_max() &&
+        xy.y() - smo.site_radius_m >= truth_grid.y0 && xy.y() + smo.site_radius_m <= truth_grid.y_max()) {
+      const sim::SiteStats t = sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
+      slope_err.push_back(q->slope_deg - t.slope_deg);
+      if (q->slope_sigma_deg > 0) slope_err_sigmas.push_back((q->slope_deg - t.slope_deg) / q->slope_sigma_deg);
+      obstacle_err.push_back(q->obstacle_m - t.max_residual_m);
+    }
+    if (!centre_safe(xy)) continue;
     ++safe_sites;
     safe_found += q->candidate;
     if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
-      miss_slope += q->slope_deg > lc.max_slope_deg;
+      miss_slope += q->slope_deg + lc.slope_margin_sigmas * q->slope_sigma_deg > lc.max_slope_deg;
       miss_rms += q->rms_m > lc.max_rms_m;
       miss_obstacle += q->obstacle_m > lc.max_obstacle_m;
       miss_unknown += q->unknown_fraction > lc.max_unknown_fraction;
@@ -169,10 +191,34 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   std::sort(abs_err.begin(), abs_err.end());
   j->Key("false_safe").Value(false_safe);
   j->Key("false_safe_mask_any").Value(false_safe_mask_any);
+  j->Key("false_safe_sites").BeginArray();
+  for (const FalseSafe& f : fs_sites) {
+    j->BeginObject().Key("east_m").Value(f.xy.x()).Key("north_m").Value(f.xy.y());
+    j->Key("slope_deg").Value(f.q.slope_deg).Key("slope_sigma_deg").Value(f.q.slope_sigma_deg).Key("plane_rms_m").Value(f.q.rms_m).Key("obstacle_m").Value(f.q.obstacle_m);
+    if (f.truth) {
+      j->Key("truth_slope_deg").Value(f.truth->slope_deg).Key("truth_plane_rms_m").Value(f.truth->rms_m);
+      j->Key("truth_obstacle_m").Value(f.truth->max_residual_m);
+    }
+    j->EndObject();
+  }
+  j->EndArray();
   j->Key("truth_safe_sites").Value(safe_sites);
   j->Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
   j->Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
   j->Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
+  auto error_summary = [&](const char* key, std::vector<double> e) {
+    std::sort(e.begin(), e.end());
+    double sum = 0, sum2 = 0;
+    for (double x : e) { sum += x; sum2 += x * x; }
+    const double n = static_cast<double>(e.size()), mean = n > 0 ? sum / n : NAN;
+    j->Key(key).BeginObject().Key("sites").Value(n).Key("mean").Value(mean);
+    j->Key("sd").Value(n > 1 ? std::sqrt(std::max(0.0, sum2 / n - mean * mean)) : NAN);
+    j->Key("p5").Value(n > 0 ? e[static_cast<size_t>(0.05 * (n - 1))] : NAN);
+    j->Key("p95").Value(n > 0 ? e[static_cast<size_t>(0.95 * (n - 1))] : NAN).EndObject();
+  };
+  error_summary("site_slope_err_deg", slope_err);      // map's site slope minus the truth disc's
+  error_summary("site_slope_err_sigmas", slope_err_sigmas);  // the same over the map's slope sigma
+  error_summary("site_obstacle_err_m", obstacle_err);  // map's obstacle height minus the truth disc's
   j->Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
   j->Key("elev_median_abs_m").Value(abs_err.empty() ? NAN : abs_err[abs_err.size() / 2]);
   j->Key("known_cells_compared").Value(static_cast<double>(abs_err.size()));
@@ -236,6 +282,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
           TerrainPoint p;
           p.xyz = Eigen::Vector3d(X.x(), X.y(), X.z() + sz * n01(rng)).cast<float>();
           p.var_z = static_cast<float>(sz * sz);
+          p.footprint_m = static_cast<float>(z / std::sqrt(cam.K()(0, 0) * cam.K()(1, 1)));  // one pixel (a point sample)
           p.appearance = static_cast<float>(img->at<uint8_t>(v, u) / 255.0);
           b.points.push_back(p);
         }

@@ -63,6 +63,9 @@ void ReadPipelineConfig(ConfigNode& root, PipelineOptions* o) {
     l.Get("max_rms_m", &o->landing.max_rms_m);
     l.Get("max_obstacle_m", &o->landing.max_obstacle_m);
     l.Get("max_unknown_fraction", &o->landing.max_unknown_fraction);
+    l.Get("slope_margin_sigmas", &o->landing.slope_margin_sigmas);
+    l.Get("error_correlation_m", &o->landing.error_correlation_m);
+    l.Get("max_cell_m", &o->landing.max_cell_m);
     l.RejectUnknownKeys();
   }
   p.RejectUnknownKeys();

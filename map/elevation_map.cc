@@ -23,12 +23,12 @@ inline void QuadSpan(int i, int n, int* lo, int* hi) {
 // cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
 // dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
 struct CellDelta {
-  double dk, dw, dwz, dwzz, da, daa;
+  double dk, dw, dwz, dwzz, da, daa, dn;
 };
 inline void ApplyDelta(LevelStats& S, const CellDelta& d, double x, double y) {
   S.known += d.dk; S.w += d.dw; S.wx += d.dw * x; S.wy += d.dw * y; S.wz += d.dwz;
   S.wxx += d.dw * x * x; S.wxy += d.dw * x * y; S.wxz += d.dwz * x; S.wyy += d.dw * y * y; S.wyz += d.dwz * y;
-  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa;
+  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn;
 }
 // The delta to the quadrant(s) holding cell (i, j) of a side of n cells.
 inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, CellDelta d, double x, double y) {
@@ -41,7 +41,7 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
   QuadSpan(i, n, &i0, &i1);
   QuadSpan(j, n, &j0, &j1);
   const double f = 1.0 / ((i1 - i0 + 1) * (j1 - j0 + 1));
-  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa};
+  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn};
   for (int qj = j0; qj <= j1; ++qj)
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
 }
@@ -59,13 +59,13 @@ LevelStats Level::Stats() const {
 LevelStats& LevelStats::operator+=(const LevelStats& o) {
   known += o.known; total += o.total; target_count += o.target_count; target_quality += o.target_quality;
   w += o.w; wx += o.wx; wy += o.wy; wz += o.wz; wxx += o.wxx; wxy += o.wxy; wxz += o.wxz; wyy += o.wyy; wyz += o.wyz;
-  wzz += o.wzz; a += o.a; aa += o.aa;
+  wzz += o.wzz; a += o.a; aa += o.aa; points += o.points;
   return *this;
 }
 LevelStats& LevelStats::operator-=(const LevelStats& o) {
   known -= o.known; total -= o.total; target_count -= o.target_count; target_quality -= o.target_quality;
   w -= o.w; wx -= o.wx; wy -= o.wy; wz -= o.wz; wxx -= o.wxx; wxy -= o.wxy; wxz -= o.wxz; wyy -= o.wyy; wyz -= o.wyz;
-  wzz -= o.wzz; a -= o.a; aa -= o.aa;
+  wzz -= o.wzz; a -= o.a; aa -= o.aa; points -= o.points;
   return *this;
 }
 
@@ -90,8 +90,15 @@ PlaneFit FitPlane(const LevelStats& s, const Eigen::Vector2d& c) {
   const double sse = std::max(0.0, s.wzz - p.dot(rhs));
   f.rms_m = std::sqrt(sse / W);
   f.terrain_rms_m = std::sqrt(std::max(0.0, sse - std::max(0.0, s.known - 3)) / W);
-  f.slope_deg = std::atan(std::hypot(f.a, f.b)) * 180 / M_PI;
-  f.ok = std::isfinite(f.slope_deg) && std::isfinite(f.rms_m);
+  const double g = std::hypot(f.a, f.b);
+  f.slope_deg = std::atan(g) * 180 / M_PI;
+  // With weights 1 / variance, cov(a, b, c) = A^-1; the slope's variance is
+  // that of |(a, b)| along the gradient (either axis's larger when flat).
+  const Eigen::Matrix2d cov = lu.inverse().topLeftCorner<2, 2>();
+  const double var_g = g > 1e-9 ? Eigen::Vector2d(f.a / g, f.b / g).dot(cov * Eigen::Vector2d(f.a / g, f.b / g))
+                                : std::max(cov(0, 0), cov(1, 1));
+  f.slope_sigma_deg = std::sqrt(std::max(0.0, var_g)) / (1 + g * g) * 180 / M_PI;
+  f.ok = std::isfinite(f.slope_deg) && std::isfinite(f.rms_m) && std::isfinite(f.slope_sigma_deg);
   return f;
 }
 
@@ -112,13 +119,16 @@ Status MapOptions::Validate() const {
   else if (min_points_per_block < 1) e << "map.min_points_per_block must be >= 1, got " << min_points_per_block;
   else if (!(gate_sigmas > 0)) e << "map.gate_sigmas must be > 0, got " << gate_sigmas;
   else if (!(min_evidence_sigma_m > 0)) e << "map.min_evidence_sigma_m must be > 0, got " << min_evidence_sigma_m;
+  else if (!(fine_obstacle_sigma_m > 0)) e << "map.fine_obstacle_sigma_m must be > 0, got " << fine_obstacle_sigma_m;
   else if (!(known_fraction_for_level > 0 && known_fraction_for_level <= 1)) e << "map.known_fraction_for_level must be in (0, 1], got " << known_fraction_for_level;
   else if (!(max_abs_coordinate_m > 0)) e << "map.max_abs_coordinate_m must be > 0";
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
 }
 
 ElevationMap::ElevationMap(const MapOptions& o)
-    : options_(o), w_min_(static_cast<float>(1.0 / (o.min_evidence_sigma_m * o.min_evidence_sigma_m))) {}
+    : options_(o),
+      w_min_(static_cast<float>(1.0 / (o.min_evidence_sigma_m * o.min_evidence_sigma_m))),
+      w_fine_obstacle_(std::max(w_min_, static_cast<float>(1.0 / (o.fine_obstacle_sigma_m * o.fine_obstacle_sigma_m)))) {}
 
 BlockKey ElevationMap::KeyOf(double x, double y) const {
   return {static_cast<int32_t>(std::floor(x / options_.block_size_m)), static_cast<int32_t>(std::floor(y / options_.block_size_m))};
@@ -148,7 +158,7 @@ size_t ElevationMap::bytes_per_block() const {
     const int n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
     cells += static_cast<size_t>(n) * n;
   }
-  return sizeof(Block) + cells * (3 * sizeof(float) + sizeof(uint8_t) + sizeof(float));
+  return sizeof(Block) + cells * (3 * sizeof(float) + sizeof(uint8_t) + sizeof(float) + sizeof(uint16_t));
 }
 
 void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std::array<LevelStats, 4>* q) const {
@@ -170,8 +180,8 @@ void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std:
   const double cs = options_.cell_size_m[level];
   const Eigen::Vector2d o = BlockOrigin(b.key);
   const double sw = sign * w, z = L.z[idx], a = L.a[idx];
-  ApplyDeltaToQuads(*q, i, j, L.n, {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a}, o.x() + (i + 0.5) * cs,
-                    o.y() + (j + 0.5) * cs);
+  ApplyDeltaToQuads(*q, i, j, L.n, {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * L.points[idx]},
+                    o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
 }
 
 std::array<LevelStats, 4> ElevationMap::RecomputeQuadStats(const Block& b, int level) const {
@@ -201,6 +211,7 @@ void ElevationMap::ResetBlock(Block* b) {
     L.a.assign(n2, 0.0f);
     L.targets.assign(n2, 0);
     L.target_quality.assign(n2, 0.0f);
+    L.points.assign(n2, 0);
     for (LevelStats& q : L.quad) {
       q = LevelStats();
       q.total = 0.25 * static_cast<double>(n2);
@@ -274,8 +285,9 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
   }
   b->chosen_level = chosen;
   // Obstacle height per quadrant: the highest known cell above the block's
-  // own plane, over every level from the finest (small rocks survive there;
-  // coarser cells average them away) to the chosen one.
+  // own plane, over every level (small rocks survive in the finest cells;
+  // coarser cells average them away), the finer levels' cells only where
+  // they are precise enough to tell (fine_obstacle_sigma_m).
   const Eigen::Vector2d c = BlockCentre(b->key);
   const PlaneFit f = FitPlane(b->levels[chosen].Stats(), c);
   std::array<float, 4> mr{};
@@ -285,16 +297,17 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
   b->plane_c = static_cast<float>(f.c);
   if (f.ok) {
     const Eigen::Vector2d o = BlockOrigin(b->key);
-    for (int l = 0; l <= chosen; ++l) {
+    for (int l = 0; l < kLevels; ++l) {
       const Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];
+      const float w_need = obstacle_weight(l);
       for (int j = 0; j < L.n; ++j) {
         int j0, j1;
         QuadSpan(j, L.n, &j0, &j1);
         const double y = o.y() + (j + 0.5) * cs - c.y();
         for (int i = 0; i < L.n; ++i) {
           const int idx = j * L.n + i;
-          if (L.w[idx] < w_min_) continue;
+          if (L.w[idx] < w_need) continue;
           const double x = o.x() + (i + 0.5) * cs - c.x();
           const float r = static_cast<float>(L.z[idx] - (f.a * x + f.b * y + f.c));
           int i0, i1;
@@ -320,7 +333,7 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
   const double lim = options_.max_abs_coordinate_m;
   for (size_t k = 0; k < batch.points.size(); ++k) {
     const TerrainPoint& p = batch.points[k];
-    if (!p.xyz.allFinite() || !std::isfinite(p.appearance)) {
+    if (!p.xyz.allFinite() || !std::isfinite(p.appearance) || !(p.footprint_m >= 0) || !std::isfinite(p.footprint_m)) {
       ++st.rejected_nonfinite;
       continue;
     }
@@ -375,7 +388,7 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       grid[gi] = b;
       if (b) st.modified.push_back(key);
     }
-  // 3. Fuse every point into the nearest cell of every level.
+  // 3. Fuse every point into the nearest cell of every level its pixel resolves.
   const float gate2 = static_cast<float>(options_.gate_sigmas * options_.gate_sigmas);
   double inv_cs[kLevels];
   for (int l = 0; l < kLevels; ++l) inv_cs[l] = 1.0 / options_.cell_size_m[l];
@@ -389,7 +402,9 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     const TerrainPoint& p = batch.points[good[g]];
     const Eigen::Vector2d o = BlockOrigin(b->key);
     const float wp = 1.0f / p.var_z;
-    for (int l = 0; l < kLevels; ++l) {
+    int l_first = 0;  // the finest level whose cells are at least the point's pixel (the coarsest at worst)
+    while (l_first < kLevels - 1 && options_.cell_size_m[l_first] * (1 + 1e-6) < p.footprint_m) ++l_first;
+    for (int l = l_first; l < kLevels; ++l) {
       Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];
       const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
@@ -398,19 +413,22 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       float& z = L.z[idx];
       float& w = L.w[idx];
       float& a = L.a[idx];
+      uint16_t& np = L.points[idx];
       const float z0 = z, w0 = w, a0 = a;
+      const double n0 = np;
       if (w <= 0) {
-        z = p.xyz.z(); w = wp; a = p.appearance;
+        z = p.xyz.z(); w = wp; a = p.appearance; np = 1;
       } else {
         const float dz = p.xyz.z() - z;
         if (dz * dz > gate2 * (1.0f / w + 1.0f / wp)) {  // gross conflict: the scene changed
-          z = p.xyz.z(); w = wp; a = p.appearance;
+          z = p.xyz.z(); w = wp; a = p.appearance; np = 1;
           if (l == 0) ++st.cells_reset;
         } else {  // inverse-variance fusion
           const float wn = w + wp;
           z = (w * z + wp * p.xyz.z()) / wn;
           a = (w * a + wp * p.appearance) / wn;
           w = wn;
+          if (np < 65535) ++np;
         }
       }
       // Statistics: the cell's old contribution out, the new one in (known
@@ -419,7 +437,7 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       if (k0 + k1 == 0) continue;
       const double ew0 = k0 * w0, ew1 = k1 * w, zd0 = z0, zd1 = z, ad0 = k0 * a0, ad1 = k1 * a;
       const CellDelta d{k1 - k0, ew1 - ew0, ew1 * zd1 - ew0 * zd0, ew1 * zd1 * zd1 - ew0 * zd0 * zd0, ad1 - ad0,
-                        ad1 * ad1 - ad0 * ad0};
+                        ad1 * ad1 - ad0 * ad0, k1 * np - k0 * n0};
       ApplyDeltaToQuads(L.quad, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
     }
     ++st.points_used;

@@ -32,6 +32,11 @@ struct MapOptions {
   double gate_sigmas = 5.0;                              // Mahalanobis gate: larger conflicts reset the cell
   double min_evidence_sigma_m = 0.5;                     // cells with sigma_z above this count as unknown
   double known_fraction_for_level = 0.8;                 // a block uses its finest level with this known fraction
+  // Cells of every level but the coarsest count towards the obstacle height
+  // only with sigma_z at most this: a noisier fine cell cannot tell a 0.3 m
+  // rock from noise, and its coarser parent, which averages more points,
+  // stands in for it. Every known cell of the coarsest level counts.
+  double fine_obstacle_sigma_m = 0.1;
   double max_abs_coordinate_m = 1e6;                     // points beyond are rejected (insane)
   Status Validate() const;
 };
@@ -44,6 +49,7 @@ struct LevelStats {
   double target_count = 0, target_quality = 0;
   double w = 0, wx = 0, wy = 0, wz = 0, wxx = 0, wxy = 0, wxz = 0, wyy = 0, wyz = 0, wzz = 0;
   double a = 0, aa = 0;
+  double points = 0;  // points fused into the known cells (their density sizes the correlated-error margin)
   LevelStats& operator+=(const LevelStats& o);
   LevelStats& operator-=(const LevelStats& o);
 };
@@ -62,6 +68,7 @@ struct Level {
   int n = 0;                 // cells per side
   std::vector<float> z, w, a;  // elevation [m], information [1/m^2], appearance [0, 1]
   std::vector<uint8_t> targets;  // target detections per cell (count, saturating)
+  std::vector<uint16_t> points;  // points fused per cell since its last reset (saturating)
   std::vector<float> target_quality;
   // Statistics of the block's four half-block quadrants (SW, SE, NW, NE:
   // index 2 * north + east), so that landing sites can be windows centred on
@@ -81,7 +88,7 @@ struct Block {
   int chosen_level = kLevels - 1;
   // The block's own best-fit plane (chosen level) about its centre,
   // z = a (x - cx) + b (y - cy) + c, and per quadrant the highest known
-  // cell above it (cells of every level up to the chosen one).
+  // cell above it (every level; see MapOptions::fine_obstacle_sigma_m).
   float plane_a = 0, plane_b = 0, plane_c = 0;
   bool plane_ok = false;
   std::array<float, 4> max_residual_m{};
@@ -107,6 +114,9 @@ struct PlaneFit {
   // w = 1/var, noise alone contributes (known - 3) to the weighted squared
   // residual sum; what is left is the terrain's departure from the plane.
   double terrain_rms_m = 0;
+  // 1-sigma of slope_deg from the cells' variances taken as independent
+  // (the least-squares covariance of the gradient, along it).
+  double slope_sigma_deg = 0;
 };
 PlaneFit FitPlane(const LevelStats& s, const Eigen::Vector2d& centre);
 
@@ -116,6 +126,8 @@ class ElevationMap {
   const MapOptions& options() const { return options_; }
   // Cells with less information (1 / sigma^2, from min_evidence_sigma_m) count as unknown.
   float min_known_weight() const { return w_min_; }
+  // The weight a cell of level `level` needs to count towards the obstacle height.
+  float obstacle_weight(int level) const { return level < kLevels - 1 ? w_fine_obstacle_ : w_min_; }
 
   // Fuses one batch (world xyz, vertical variance, appearance). `now_s`
   // drives staleness. Bad points are skipped and counted; an empty batch is fine.
@@ -166,6 +178,7 @@ class ElevationMap {
   uint64_t clock_ = 0;
   uint64_t stats_batch_start_ = 0;  // blocks accessed at or after this belong to the current batch
   float w_min_;
+  float w_fine_obstacle_;
 };
 
 }  // namespace touchdown::map

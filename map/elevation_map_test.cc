@@ -24,6 +24,7 @@ void ExpectStatsNear(const LevelStats& a, const LevelStats& b) {
   EXPECT_TRUE(near(a.wxx, b.wxx) && near(a.wxy, b.wxy) && near(a.wxz, b.wxz));
   EXPECT_TRUE(near(a.wyy, b.wyy) && near(a.wyz, b.wyz) && near(a.wzz, b.wzz)) << a.wzz << " vs " << b.wzz;
   EXPECT_TRUE(near(a.a, b.a) && near(a.aa, b.aa));
+  EXPECT_TRUE(near(a.points, b.points)) << a.points << " vs " << b.points;
   EXPECT_TRUE(near(a.target_count, b.target_count) && near(a.target_quality, b.target_quality));
 }
 
@@ -186,6 +187,31 @@ TEST(ElevationMap, LowEvidenceCellsCountAsUnknown) {
   EXPECT_FALSE(map.Cell(1, 1, 0).known);
 }
 
+TEST(ElevationMap, PointsFeedOnlyCellsAtLeastTheirPixel) {
+  PointBatch b = testing::SurfacePoints(0, 0, 5, 5, 0.1, 0.01, [](double, double) { return 3.0; });
+  for (TerrainPoint& p : b.points) p.footprint_m = 0.3f;  // coarser than 0.25 m cells, finer than 0.5 m
+  ElevationMap map({});
+  auto st = map.Insert(b, 0);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->points_used, b.points.size());
+  EXPECT_FALSE(map.Cell(2.6, 2.6, 0).known);
+  EXPECT_TRUE(map.Cell(2.6, 2.6, 1).known);
+  EXPECT_TRUE(map.Cell(2.6, 2.6, 2).known);
+  // A footprint beyond the coarsest cell still feeds the coarsest level.
+  for (TerrainPoint& p : b.points) p.footprint_m = 3.0f;
+  ElevationMap coarse({});
+  ASSERT_TRUE(coarse.Insert(b, 0).ok());
+  EXPECT_FALSE(coarse.Cell(2.6, 2.6, 1).known);
+  EXPECT_TRUE(coarse.Cell(2.6, 2.6, 2).known);
+  // NaN or negative footprints are bad points.
+  b.points[0].footprint_m = NAN;
+  b.points[1].footprint_m = -1;
+  ElevationMap bad({});
+  auto sb = bad.Insert(b, 0);
+  ASSERT_TRUE(sb.ok());
+  EXPECT_EQ(sb->rejected_nonfinite, 2u);
+}
+
 TEST(MapOptions, Validation) {
   EXPECT_TRUE(MapOptions().Validate().ok());
   MapOptions o;
@@ -203,6 +229,9 @@ TEST(MapOptions, Validation) {
   o = {};
   o.gate_sigmas = 0;
   EXPECT_NE(o.Validate().message().find("map.gate_sigmas"), std::string::npos);
+  o = {};
+  o.fine_obstacle_sigma_m = -0.1;
+  EXPECT_NE(o.Validate().message().find("map.fine_obstacle_sigma_m"), std::string::npos);
 }
 
 }  // namespace

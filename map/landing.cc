@@ -32,6 +32,9 @@ Status LandingCriteria::Validate() const {
   else if (!(max_rms_m > 0)) e << "landing.max_rms_m must be > 0";
   else if (!(max_obstacle_m > 0)) e << "landing.max_obstacle_m must be > 0";
   else if (!(max_unknown_fraction >= 0 && max_unknown_fraction <= 1)) e << "landing.max_unknown_fraction must be in [0, 1]";
+  else if (!(max_cell_m > 0)) e << "landing.max_cell_m must be > 0, got " << max_cell_m;
+  else if (!(slope_margin_sigmas >= 0 && slope_margin_sigmas <= 10)) e << "landing.slope_margin_sigmas must be in [0, 10], got " << slope_margin_sigmas;
+  else if (!(error_correlation_m >= 0 && error_correlation_m <= 100)) e << "landing.error_correlation_m must be in [0, 100], got " << error_correlation_m;
   else if (!(w_slope >= 0 && w_rms >= 0 && w_unknown >= 0 && w_appearance >= 0 && w_appearance_var >= 0 && w_target >= 0 && w_obstacle >= 0)) {
     e << "landing weights must be >= 0";
   }
@@ -40,21 +43,44 @@ Status LandingCriteria::Validate() const {
 
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
 
+LevelStats LandingScorer::QuadStats(const Block& b, int quadrant) const {
+  const LevelStats& s = b.levels[b.chosen_level].quad[quadrant];
+  if (map_.options().cell_size_m[b.chosen_level] <= criteria_.max_cell_m * (1 + 1e-9)) return s;
+  LevelStats unknown;
+  unknown.total = s.total;
+  return unknown;
+}
+
 SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre,
-                                 bool complete, PlaneFit* site_plane) const {
+                                 double site_area_m2, bool complete, PlaneFit* site_plane) const {
   SiteQuality q;
   q.complete = complete;
   q.unknown_fraction = s.total > 0 ? 1.0 - s.known / s.total : 1.0;
+  const LandingCriteria& c = criteria_;
+  // Correlated errors: the map fuses every point as independent, so its
+  // sigma is that of (points) samples; errors shared over
+  // error_correlation_m leave (known area / L^2) independent ones. The
+  // sigma grows by the square root of the ratio: L times the square root
+  // of the points per square metre.
+  auto correlated_sigma = [&](const PlaneFit& f, const LevelStats& st, double area) {
+    const double known_area = st.total > 0 ? area * st.known / st.total : 0;
+    const double inflate =
+        known_area > 0 && st.points > 0 ? std::max(1.0, c.error_correlation_m * std::sqrt(st.points / known_area)) : 1.0;
+    return f.slope_sigma_deg * inflate;
+  };
   PlaneFit f = FitPlane(s, centre);
   if (site_plane) *site_plane = f;
   if (f.ok) {
     q.slope_deg = f.slope_deg;
+    q.slope_sigma_deg = correlated_sigma(f, s, site_area_m2);
     q.rms_m = f.terrain_rms_m;
     q.elevation_m = f.c;
     if (cross) {
       const PlaneFit fc = FitPlane(*cross, centre);
       f.ok = fc.ok;
+      // The worse of the two (the cross, the smaller, has the larger sigma).
       q.slope_deg = std::max(q.slope_deg, fc.slope_deg);
+      q.slope_sigma_deg = std::max(q.slope_sigma_deg, correlated_sigma(fc, *cross, 0.75 * site_area_m2));
       q.rms_m = std::max(q.rms_m, fc.terrain_rms_m);
     }
   }
@@ -64,11 +90,11 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, c
   }
   q.target_count = s.target_count;
   q.target_quality = s.target_count > 0 ? s.target_quality / s.target_count : 1.0;
-  const LandingCriteria& c = criteria_;
   const double app_diff = std::abs(q.appearance_mean - c.desired_appearance);
   q.score = c.w_slope * q.slope_deg + c.w_rms * q.rms_m + c.w_unknown * q.unknown_fraction + c.w_appearance * app_diff +
             c.w_appearance_var * q.appearance_var + c.w_target * q.target_quality;
-  q.candidate = complete && f.ok && q.slope_deg <= c.max_slope_deg && q.rms_m <= c.max_rms_m &&
+  q.candidate = complete && f.ok && q.slope_deg + c.slope_margin_sigmas * q.slope_sigma_deg <= c.max_slope_deg &&
+                q.rms_m <= c.max_rms_m &&
                 q.unknown_fraction <= c.max_unknown_fraction && app_diff <= c.max_appearance_diff &&
                 q.appearance_var <= c.max_appearance_var;
   return q;
@@ -96,8 +122,8 @@ double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) con
   if (!plane.ok) return 0;
   const MapOptions& mo = map_.options();
   const double half = SiteHalfWidth() * 0.5 * mo.block_size_m;
+  const double r2 = half * half * (1 + 1e-9);
   const Eigen::Vector2d c = map_.BlockCentre(k);
-  const float w_min = map_.min_known_weight();
   const double eps = 1e-9;
   const int r = criteria_.site_radius_blocks;
   double top = 0;
@@ -106,9 +132,10 @@ double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) con
       const Block* b = map_.Find({k.x + dx, k.y + dy});
       if (!b) continue;
       const Eigen::Vector2d o = map_.BlockOrigin(b->key);
-      for (int l = 0; l <= b->chosen_level; ++l) {  // small rocks survive in the finest cells
+      for (int l = 0; l < kLevels; ++l) {  // small rocks survive in the finest cells
         const Level& L = b->levels[l];
         const double cs = mo.cell_size_m[l];
+        const float w_need = map_.obstacle_weight(l);
         // Cells whose centres lie in the site square (its closed edges: a
         // cell centred on one is in).
         const int i0 = std::max(0, static_cast<int>(std::ceil((c.x() - half - o.x()) / cs - 0.5 - eps)));
@@ -120,8 +147,9 @@ double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) con
           const double base = plane.b * y + plane.c;
           for (int i = i0; i <= i1; ++i) {
             const int idx = j * L.n + i;
-            if (L.w[idx] < w_min) continue;
-            top = std::max(top, L.z[idx] - (plane.a * (o.x() + (i + 0.5) * cs - c.x()) + base));
+            const double x = o.x() + (i + 0.5) * cs - c.x();
+            if (L.w[idx] < w_need || x * x + y * y > r2) continue;  // the disc the vehicle needs
+            top = std::max(top, L.z[idx] - (plane.a * x + base));
           }
         }
       }
@@ -153,7 +181,7 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       const Block* b = blocks[static_cast<size_t>(y / 2) * bw + x / 2];
       if (b) {
         const int q = 2 * (y % 2) + x % 2;
-        row += b->levels[b->chosen_level].quad[q];
+        row += QuadStats(*b, q);
         ++row_present;
         resid[static_cast<size_t>(y) * w + x] = b->max_residual_m[q];
       }
@@ -195,7 +223,8 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       // Obstacle height for the score: the highest cell above its own
       // block's plane, over the site (sliding max, O(1)).
       PlaneFit fs;  // the square's plane
-      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, n == site_quads, &fs);
+      const double side_m = len * 0.5 * map_.options().block_size_m;
+      SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, side_m * side_m, n == site_quads, &fs);
       if (!q.candidate) {
         SetObstacle(rmax[static_cast<size_t>(ya) * w + xa], &q);
       } else {
@@ -299,6 +328,7 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
       if (!b) continue;
       const Level& L = b->levels[b->chosen_level];
       const double cs = mo.cell_size_m[b->chosen_level];
+      const bool vouches = cs <= criteria_.max_cell_m * (1 + 1e-9);
       const Eigen::Vector2d o = map_.BlockOrigin(b->key);
       for (int j = 0; j < L.n; ++j)
         for (int i = 0; i < L.n; ++i) {
@@ -313,6 +343,7 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
           if (f <= 0) continue;
           const int idx = j * L.n + i;
           s.total += f;
+          if (!vouches) continue;
           s.target_count += f * L.targets[idx];
           s.target_quality += f * L.target_quality[idx];
           if (L.w[idx] < w_min) continue;
@@ -320,7 +351,7 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
           s.known += f;
           s.w += sw; s.wx += sw * x; s.wy += sw * y; s.wz += sw * z;
           s.wxx += sw * x * x; s.wxy += sw * x * y; s.wxz += sw * x * z; s.wyy += sw * y * y; s.wyz += sw * y * z;
-          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a;
+          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a; s.points += f * L.points[idx];
         }
     }
   return s;

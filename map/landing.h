@@ -30,9 +30,21 @@ namespace touchdown::map {
 struct LandingCriteria {
   int site_radius_blocks = 1;         // site = square of 2r blocks a side centred on the block: 10 m for 5 m blocks (holds a 5 m-radius disc)
   double max_slope_deg = 4.0;         // best-fit plane from horizontal
+  // A site passes the slope test only when slope + slope_margin_sigmas x its
+  // sigma is within max_slope_deg. The sigma treats the map's errors as
+  // correlated over error_correlation_m (depth errors are: one reference's
+  // window estimates share frames, poses and plane): the plane fit's sigma
+  // (every point independent) times error_correlation_m x sqrt(points per m^2),
+  // at least 1.
+  double slope_margin_sigmas = 2.0;
+  double error_correlation_m = 2.0;
   double max_rms_m = 0.1;             // plane-fit error
   double max_obstacle_m = 0.3;        // highest cell above its block's plane
   double max_unknown_fraction = 0.2;  // unknown or low-evidence cells
+  // Blocks resolved no finer than this (their chosen level's cell) count as
+  // unknown: a coarser cell averages a 0.3 m rock away, so it cannot vouch
+  // for the site (e.g. from 300 m, where a 640-pixel camera's pixel is 0.5 m).
+  double max_cell_m = 0.5;
   double desired_appearance = 0.5;
   double max_appearance_diff = 1.0;   // |mean appearance - desired|; 1 = any
   double max_appearance_var = 1.0;    // 1 = any
@@ -47,6 +59,7 @@ struct SiteQuality {
   // the two): angle from horizontal and the terrain's RMS departure from
   // the plane (measurement noise taken out).
   double slope_deg = 90, rms_m = 0;
+  double slope_sigma_deg = 0;  // of slope_deg (the larger of the two planes'), errors correlated over LandingCriteria::error_correlation_m
   double unknown_fraction = 1, appearance_mean = 0, appearance_var = 0;
   double target_quality = 1;  // mean detection quality (lower = more confident); 1 without detections
   double target_count = 0;
@@ -85,13 +98,18 @@ class LandingScorer {
   void Rescore(int kx0, int ky0, int kx1, int ky1);
   // Every term but the obstacle height, which SetObstacle adds.
   // `site_plane`, when given, gets the square's plane fit.
-  SiteQuality Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre, bool complete,
-                    PlaneFit* site_plane = nullptr) const;
+  // `site_area_m2`: the square's area (the cross's is 3/4 of it).
+  SiteQuality Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre, double site_area_m2,
+                    bool complete, PlaneFit* site_plane = nullptr) const;
   void SetObstacle(double obstacle, SiteQuality* q) const;
   int SiteHalfWidth() const;  // in half-block quadrants
-  // The highest known cell of the site above `plane` (the site's own).
+  // The highest known cell inside the site's inscribed disc (the vehicle's) above `plane` (the site's own).
   double SiteObstacle(const BlockKey& k, const PlaneFit& plane) const;
   void SetCandidate(const BlockKey& k, const SiteQuality& q);
+
+  // A block's chosen-level quadrant statistics as the site sees them (only
+  // the cell count when the block is too coarse to vouch: max_cell_m).
+  LevelStats QuadStats(const Block& b, int quadrant) const;
 
   const ElevationMap& map_;
   LandingCriteria criteria_;

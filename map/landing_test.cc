@@ -66,6 +66,119 @@ TEST(Landing, SlopeOfATiltedPlaneWithin0p1Deg) {
   EXPECT_TRUE(q->candidate);  // 3 deg < 4 deg, smooth, complete
 }
 
+TEST(Landing, SlopeSigmaIsCalibratedForIndependentNoise) {
+  // 200 noisy tilted planes: the plane fit's slope sigma (points
+  // independent) against the scatter of the fitted slopes.
+  const double slope_deg = 3.0, k = std::tan(slope_deg * M_PI / 180);
+  double sum2 = 0, sigma = 0;
+  const int runs = 200;
+  for (int run = 0; run < runs; ++run) {
+    ElevationMap map({});
+    ASSERT_TRUE(map.Insert(SurfacePoints(0, 0, 20, 20, 0.25, 0.05, [&](double x, double) { return 5 + k * x; }, 100 + run), 0).ok());
+    LandingScorer scorer(map, {});
+    const BlockKey key = map.KeyOf(10, 10);
+    const PlaneFit f = FitPlane(scorer.SiteStatsBruteForce(key), map.BlockCentre(key));
+    ASSERT_TRUE(f.ok);
+    sum2 += (f.slope_deg - slope_deg) * (f.slope_deg - slope_deg);
+    sigma += f.slope_sigma_deg / runs;
+  }
+  const double scatter = std::sqrt(sum2 / runs);
+  EXPECT_NEAR(scatter / sigma, 1.0, 0.15) << "scatter " << scatter << " deg, predicted " << sigma << " deg";
+}
+
+TEST(Landing, SlopeMarginGrowsWithNoiseAndCorrelation) {
+  // A 3.7 deg plane: a candidate on precise points; with 0.1 m points whose
+  // errors are taken as correlated over 2 m, the margin (2 sigma) takes it
+  // past 4 deg; no margin, or independent errors, keep it.
+  const double k = std::tan(3.7 * M_PI / 180);
+  auto quality = [&](double sigma, double margin, double correlation_m) {
+    ElevationMap map({});
+    EXPECT_TRUE(map.Insert(SurfacePoints(0, 0, 20, 20, 0.125, sigma, [&](double x, double) { return 5 + k * x; }, 3), 0).ok());
+    LandingCriteria c;
+    c.slope_margin_sigmas = margin;
+    c.error_correlation_m = correlation_m;
+    LandingScorer scorer(map, c);
+    scorer.UpdateAll();
+    return *scorer.Quality(map.KeyOf(10, 10));
+  };
+  const SiteQuality precise = quality(0.005, 2, 2), noisy = quality(0.1, 2, 2);
+  EXPECT_TRUE(precise.candidate) << precise.slope_deg << " + 2 x " << precise.slope_sigma_deg;
+  EXPECT_FALSE(noisy.candidate) << noisy.slope_deg << " + 2 x " << noisy.slope_sigma_deg;
+  EXPECT_GT(noisy.slope_sigma_deg, 10 * precise.slope_sigma_deg);
+  EXPECT_TRUE(quality(0.1, 0, 2).candidate);
+  const SiteQuality independent = quality(0.1, 2, 0);
+  // Correlated over 2 m with 64 points per square metre: 16 times the independent sigma.
+  EXPECT_NEAR(noisy.slope_sigma_deg / independent.slope_sigma_deg, 16.0, 0.5);
+}
+
+TEST(Landing, ObstaclesOutsideTheLandingDiscDoNotBlockIt) {
+  // Flat ground, one 0.5 m rock. The block [20, 25) x [10, 15) has its site
+  // centred on (22.5, 12.5): a rock in the site square's corner (6 m from
+  // the centre) is outside the 5 m disc the vehicle needs, one 3 m away is not.
+  for (const double dx : {4.3, 3.0}) {
+    const double rx = 22.5 + dx, ry = 12.5 + (dx > 4 ? 4.3 : 0.0);
+    ElevationMap map({});
+    auto st = map.Insert(SurfacePoints(0, 0, 50, 30, 0.2, 0.01, [&](double x, double y) {
+                           return std::hypot(x - rx, y - ry) < 0.35 ? 10.5 : 10.0;
+                         }), 0);
+    ASSERT_TRUE(st.ok());
+    LandingScorer scorer(map, {});
+    scorer.Update(*st);
+    const SiteQuality* q = scorer.Quality(map.KeyOf(22, 12));
+    ASSERT_NE(q, nullptr);
+    EXPECT_EQ(q->candidate, dx > 4) << "rock at (" << rx << ", " << ry << "): obstacle " << q->obstacle_m;
+  }
+}
+
+TEST(Landing, CoarselyResolvedBlocksCannotVouchForASite) {
+  // The same flat ground seen in 0.3 m pixels (the 0.5 m level resolves it)
+  // and in 0.7 m pixels (only the 1 m level: a 0.3 m rock would vanish there).
+  for (const float footprint : {0.3f, 0.7f}) {
+    ElevationMap map({});
+    PointBatch b = SurfacePoints(0, 0, 40, 30, 0.1, 0.01, [](double, double) { return 10.0; });
+    for (TerrainPoint& p : b.points) p.footprint_m = footprint;
+    auto st = map.Insert(b, 0);
+    ASSERT_TRUE(st.ok());
+    LandingScorer scorer(map, {});
+    scorer.Update(*st);
+    const Block* blk = map.Find(map.KeyOf(22, 12));
+    ASSERT_NE(blk, nullptr);
+    EXPECT_EQ(blk->chosen_level, footprint < 0.5f ? 1 : 2);
+    const SiteQuality* q = scorer.Quality(map.KeyOf(22, 12));
+    EXPECT_EQ(q->candidate, footprint < 0.5f);
+    if (footprint > 0.5f) {
+      EXPECT_DOUBLE_EQ(q->unknown_fraction, 1.0);
+    }
+  }
+}
+
+TEST(Landing, NoisyFineCellsDoNotRaiseObstacles) {
+  // Precise ground, one fine cell per point, except one cell measured by a
+  // single 0.15 m point reading 0.45 m high: too noisy to tell a rock, it
+  // counts only through its 0.5 m parent (where the good points outweigh it).
+  auto run = [](double fine_obstacle_sigma_m) {
+    MapOptions mo;
+    mo.fine_obstacle_sigma_m = fine_obstacle_sigma_m;
+    ElevationMap map(mo);
+    PointBatch b = SurfacePoints(0, 0, 40, 30, 0.25, 0.01, [](double, double) { return 10.0; });
+    for (TerrainPoint& p : b.points)
+      if (std::abs(p.xyz.x() - 22.625f) < 0.01f && std::abs(p.xyz.y() - 12.625f) < 0.01f) {
+        p.xyz.z() += 0.45f;
+        p.var_z = 0.15f * 0.15f;
+      }
+    auto st = map.Insert(b, 0);
+    EXPECT_TRUE(st.ok());
+    LandingScorer scorer(map, {});
+    scorer.Update(*st);
+    return *scorer.Quality(map.KeyOf(22, 12));
+  };
+  const SiteQuality q = run(0.1), strict = run(0.2);
+  EXPECT_TRUE(q.candidate) << "obstacle " << q.obstacle_m;
+  EXPECT_LT(q.obstacle_m, 0.1);
+  EXPECT_FALSE(strict.candidate);
+  EXPECT_GT(strict.obstacle_m, 0.4);
+}
+
 TEST(Landing, TheSiteIsTheTenMetreSquareCentredOnTheBlock) {
   // Flat ground with a step up beyond x = edge. The block [20, 25) has its
   // centre at 22.5 and its site reaches x = 27.5: a candidate when the step
@@ -141,6 +254,15 @@ TEST(Landing, CriteriaValidation) {
   c = {};
   c.w_rms = -1;
   EXPECT_FALSE(c.Validate().ok());
+  c = {};
+  c.slope_margin_sigmas = -1;
+  EXPECT_NE(c.Validate().message().find("landing.slope_margin_sigmas"), std::string::npos);
+  c = {};
+  c.error_correlation_m = NAN;
+  EXPECT_NE(c.Validate().message().find("landing.error_correlation_m"), std::string::npos);
+  c = {};
+  c.max_cell_m = 0;
+  EXPECT_NE(c.Validate().message().find("landing.max_cell_m"), std::string::npos);
 }
 
 TEST(PlaneFit, TerrainRmsTakesOutTheMeasurementNoise) {

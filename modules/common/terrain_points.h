@@ -15,6 +15,10 @@ struct TerrainPoint {
   Eigen::Vector3f xyz;     // [m] world (ENU)
   float var_z = 0;         // [m^2] vertical variance
   float appearance = 0;    // reference intensity in [0, 1]
+  // [m] ground size of the pixel the point was measured in (0 = unknown).
+  // The map feeds a point only into cells at least this large: a sparse
+  // sample of coarse pixels must not pass for a finely resolved cell.
+  float footprint_m = 0;
 };
 
 struct PointBatch {

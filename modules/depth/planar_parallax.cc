@@ -31,14 +31,14 @@ double RobustSigma(const std::vector<uint32_t>& hist, uint64_t count) {
   return 1.4826 * hist.size() / 16.0;
 }
 
-// One row of the exact warp w = pi(G p + gamma e), its validity (1/0) and
-// J = grad_p I_r (dw/dp)^-1 . dw/dgamma. The warp Jacobian dw/dp varies
+// One row of the exact warp w = pi(G p + gamma e), its validity (1/0),
+// dw/dgamma and J = grad_p I_r (dw/dp)^-1 . dw/dgamma. The warp Jacobian dw/dp varies
 // slowly, so its inverse is taken once per 16-pixel segment (at the
 // segment's centre); the per-pixel loop is straight-line float code over
 // restrict pointers, so the compiler vectorises it.
 void WarpRow(const float* __restrict gam, const float* __restrict rgx, const float* __restrict rgy, int w, float fv,
              const float* G, const float* e, float wmax, float hmax, float* __restrict wxs, float* __restrict wys,
-             float* __restrict ok_out, float* __restrict j_out) {
+             float* __restrict ok_out, float* __restrict j_out, float* __restrict dwx_out, float* __restrict dwy_out) {
   const float g00 = G[0], g01 = G[1], g02 = G[2], g10 = G[3], g11 = G[4], g12 = G[5], g20 = G[6], g21 = G[7], g22 = G[8];
   const float ex = e[0], ey = e[1], ez = e[2];
   const float bx = g01 * fv + g02, by = g11 * fv + g12, bz = g21 * fv + g22;
@@ -71,6 +71,8 @@ void WarpRow(const float* __restrict gam, const float* __restrict rgx, const flo
       // grad_w I = grad_p I_r (dw/dp)^-1 (row vector times matrix).
       const float rx = rgx[u] * m11 + rgy[u] * m21, ry = rgx[u] * m12 + rgy[u] * m22;
       j_out[u] = (rx * dwx + ry * dwy) * ok;
+      dwx_out[u] = dwx * ok;
+      dwy_out[u] = dwy * ok;
       wxs[u] = wx * ok;
       wys[u] = wy * ok;
       ok_out[u] = ok;
@@ -259,6 +261,143 @@ void GatherRowReference(int w, int nbx, const float* __restrict base, int stride
   *count = tc;
 }
 
+// The frame interleaved with its 3x3 Sobel gradient (scaled 1/8, replicated
+// border, as cv::Sobel): quad[v w + u] = (I, dI/dx, dI/dy, 0), one pass,
+// four pixels at a time (SSE2).
+void InterleaveWithSobel(const cv::Mat& img, std::array<float, 4>* __restrict quad) {
+  const int w = img.cols, h = img.rows;
+  const __m128 two = _mm_set1_ps(2.0f), eighth = _mm_set1_ps(0.125f), zero = _mm_setzero_ps();
+  auto scalar = [&](const float* rm, const float* r0, const float* rp, int u, std::array<float, 4>* q) {
+    const int um = std::max(u - 1, 0), up = std::min(u + 1, w - 1);
+    const float gx = ((rm[up] - rm[um]) + 2 * (r0[up] - r0[um]) + (rp[up] - rp[um])) * 0.125f;
+    const float gy = ((rp[um] + 2 * rp[u] + rp[up]) - (rm[um] + 2 * rm[u] + rm[up])) * 0.125f;
+    *q = {r0[u], gx, gy, 0.0f};
+  };
+  for (int v = 0; v < h; ++v) {
+    const float* rm = img.ptr<float>(std::max(v - 1, 0));
+    const float* r0 = img.ptr<float>(v);
+    const float* rp = img.ptr<float>(std::min(v + 1, h - 1));
+    std::array<float, 4>* out = quad + static_cast<size_t>(v) * w;
+    scalar(rm, r0, rp, 0, &out[0]);
+    int u = 1;
+    for (; u + 4 < w; u += 4) {  // pixels u .. u + 3, neighbours u - 1 .. u + 4 inside the row
+      const __m128 m_l = _mm_loadu_ps(rm + u - 1), m_c = _mm_loadu_ps(rm + u), m_r = _mm_loadu_ps(rm + u + 1);
+      const __m128 c_l = _mm_loadu_ps(r0 + u - 1), c_c = _mm_loadu_ps(r0 + u), c_r = _mm_loadu_ps(r0 + u + 1);
+      const __m128 p_l = _mm_loadu_ps(rp + u - 1), p_c = _mm_loadu_ps(rp + u), p_r = _mm_loadu_ps(rp + u + 1);
+      __m128 gx = _mm_add_ps(_mm_add_ps(_mm_sub_ps(m_r, m_l), _mm_sub_ps(p_r, p_l)), _mm_mul_ps(two, _mm_sub_ps(c_r, c_l)));
+      __m128 gy = _mm_sub_ps(_mm_add_ps(_mm_add_ps(p_l, p_r), _mm_mul_ps(two, p_c)),
+                             _mm_add_ps(_mm_add_ps(m_l, m_r), _mm_mul_ps(two, m_c)));
+      gx = _mm_mul_ps(gx, eighth);
+      gy = _mm_mul_ps(gy, eighth);
+      __m128 i = c_c, z = zero;
+      _MM_TRANSPOSE4_PS(i, gx, gy, z);  // now one pixel per register
+      _mm_storeu_ps(out[u].data(), i);
+      _mm_storeu_ps(out[u + 1].data(), gx);
+      _mm_storeu_ps(out[u + 2].data(), gy);
+      _mm_storeu_ps(out[u + 3].data(), z);
+    }
+    for (; u < w; ++u) scalar(rm, r0, rp, u, &out[u]);
+  }
+}
+
+// Pass 1's gather for the frame-gradient modes, one row, four pixels at a
+// time (SSE2): one bilinear lookup of the interleaved (I, dI/dx, dI/dy, 0)
+// frame per pixel, transposed to four pixels per channel; J = cf grad I(w) .
+// dw/dgamma + cr J_ref (kFrame: 1, 0; kEsm: 1/2, 1/2). Outputs as
+// GatherRowReference.
+void GatherRowFrame(int w, int nbx, const std::array<float, 4>* __restrict quad, int stride, float cf, float cr,
+                    const float* __restrict okr, const float* __restrict jr, const float* __restrict dwxr,
+                    const float* __restrict dwyr, const float* __restrict ref, float* __restrict wxs,
+                    float* __restrict wys, uint8_t* __restrict val, float* __restrict rb, double* sum_x, double* sum_y,
+                    int* count) {
+  constexpr int kBlock = 16;
+  const __m128 zero = _mm_setzero_ps(), vcf = _mm_set1_ps(cf), vcr = _mm_set1_ps(cr);
+  const __m128 fstride = _mm_set1_ps(static_cast<float>(stride)), four_f = _mm_set1_ps(4.0f);
+  const float* base = quad[0].data();
+  const size_t row = 4 * static_cast<size_t>(stride);
+  double tx = 0, ty = 0;
+  int tc = 0;
+  int u = 0;
+  alignas(16) float lanes[4];
+  auto hsum = [&](__m128 x) {
+    _mm_store_ps(lanes, x);
+    return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+  };
+  auto four = [&](int u0, __m128* smp_out) {
+    const __m128 ok = _mm_loadu_ps(okr + u0);
+    const __m128 wx = _mm_loadu_ps(wxs + u0), wy = _mm_loadu_ps(wys + u0);
+    const __m128 xf = _mm_cvtepi32_ps(_mm_cvttps_epi32(wx)), yf = _mm_cvtepi32_ps(_mm_cvttps_epi32(wy));
+    const __m128 a = _mm_sub_ps(wx, xf), b = _mm_sub_ps(wy, yf);
+    alignas(16) int id[4];  // float offsets of the top-left samples, exact below 2^24
+    _mm_store_si128(reinterpret_cast<__m128i*>(id), _mm_cvtps_epi32(_mm_mul_ps(_mm_add_ps(_mm_mul_ps(yf, fstride), xf), four_f)));
+    __m128 c[4];
+    auto lerp4 = [&](int k, __m128 ak, __m128 bk) {
+      const float* q0 = base + id[k];
+      const float* q1 = q0 + row;
+      const __m128 p00 = _mm_loadu_ps(q0), p01 = _mm_loadu_ps(q0 + 4), p10 = _mm_loadu_ps(q1), p11 = _mm_loadu_ps(q1 + 4);
+      const __m128 top = _mm_add_ps(p00, _mm_mul_ps(ak, _mm_sub_ps(p01, p00)));
+      const __m128 bot = _mm_add_ps(p10, _mm_mul_ps(ak, _mm_sub_ps(p11, p10)));
+      c[k] = _mm_add_ps(top, _mm_mul_ps(bk, _mm_sub_ps(bot, top)));
+    };
+    lerp4(0, _mm_shuffle_ps(a, a, 0x00), _mm_shuffle_ps(b, b, 0x00));
+    lerp4(1, _mm_shuffle_ps(a, a, 0x55), _mm_shuffle_ps(b, b, 0x55));
+    lerp4(2, _mm_shuffle_ps(a, a, 0xAA), _mm_shuffle_ps(b, b, 0xAA));
+    lerp4(3, _mm_shuffle_ps(a, a, 0xFF), _mm_shuffle_ps(b, b, 0xFF));
+    _MM_TRANSPOSE4_PS(c[0], c[1], c[2], c[3]);  // c[0] = I, c[1] = dI/dx, c[2] = dI/dy of the four pixels
+    const __m128 smp = _mm_mul_ps(c[0], ok);
+    const __m128 jf = _mm_add_ps(_mm_mul_ps(c[1], _mm_loadu_ps(dwxr + u0)), _mm_mul_ps(c[2], _mm_loadu_ps(dwyr + u0)));
+    const __m128 J = _mm_mul_ps(_mm_add_ps(_mm_mul_ps(vcf, jf), _mm_mul_ps(vcr, _mm_loadu_ps(jr + u0))), ok);
+    _mm_storeu_ps(wys + u0, smp);
+    _mm_storeu_ps(wxs + u0, J);
+    const int m = _mm_movemask_ps(_mm_cmpneq_ps(ok, zero));
+    val[u0] = m & 1;
+    val[u0 + 1] = (m >> 1) & 1;
+    val[u0 + 2] = (m >> 2) & 1;
+    val[u0 + 3] = (m >> 3) & 1;
+    *smp_out = smp;
+    return ok;
+  };
+  for (int bk = 0; bk < nbx; ++bk) {
+    __m128 vx = zero, vy = zero, vc = zero;
+    for (int k = 0; k < kBlock; k += 4, u += 4) {
+      __m128 smp;
+      const __m128 ok = four(u, &smp);
+      vx = _mm_add_ps(vx, smp);
+      vy = _mm_add_ps(vy, _mm_mul_ps(_mm_loadu_ps(ref + u), ok));
+      vc = _mm_add_ps(vc, ok);
+    }
+    const float bx = hsum(vx), by = hsum(vy), bc = hsum(vc);
+    rb[3 * bk] = bx;
+    rb[3 * bk + 1] = by;
+    rb[3 * bk + 2] = bc;
+    tx += bx;
+    ty += by;
+    tc += static_cast<int>(bc);
+  }
+  for (; u < w; ++u) {  // past the last whole block
+    val[u] = okr[u] != 0.0f;
+    if (!val[u]) continue;
+    const float wx = wxs[u], wy = wys[u];
+    const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
+    const float a = wx - x0, b = wy - y0;
+    const float* q0 = base + 4 * (static_cast<size_t>(y0) * stride + x0);
+    const float* q1 = q0 + 4 * static_cast<size_t>(stride);
+    float ch[3];
+    for (int c = 0; c < 3; ++c) {
+      const float top = q0[c] + a * (q0[4 + c] - q0[c]), bot = q1[c] + a * (q1[4 + c] - q1[c]);
+      ch[c] = top + b * (bot - top);
+    }
+    wys[u] = ch[0];
+    wxs[u] = cf * (ch[1] * dwxr[u] + ch[2] * dwyr[u]) + cr * jr[u];
+    tx += ch[0];
+    ty += ref[u];
+    ++tc;
+  }
+  *sum_x = tx;
+  *sum_y = ty;
+  *count = tc;
+}
+
 }  // namespace
 
 Status PlanarParallax::Options::Validate() const {
@@ -345,13 +484,8 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   const bool frame_gradient = options_.gradient != Options::Gradient::kReference;
   auto& quad = sc.quad;
   if (frame_gradient) {
-    cv::Sobel(img, sc.gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-    cv::Sobel(img, sc.gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
     quad.resize(n);
-    for (int v = 0; v < h; ++v) {
-      const float *pi = img.ptr<float>(v), *px = sc.gx.ptr<float>(v), *py = sc.gy.ptr<float>(v);
-      for (int u = 0; u < w; ++u) quad[static_cast<size_t>(v) * w + u] = {pi[u], px[u], py[u], 0.0f};
-    }
+    InterleaveWithSobel(img, quad.data());
   }
 
   // Pass 1: warp every reference pixel with the current gamma; sample the
@@ -376,78 +510,36 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   sc.row_blocks.assign(static_cast<size_t>(h) * nbx * 3, 0.0f);
   float* row_blocks = sc.row_blocks.data();
   ParallelFor(0, h, threads, [&](int v) {
-    // Row-local warp validity and reference-gradient J (stay in L1).
-    thread_local std::vector<float> okrow, jrowbuf;
+    // Row-local warp validity, dw/dgamma and reference-gradient J (stay in L1).
+    thread_local std::vector<float> okrow, jrowbuf, dwxbuf, dwybuf;
     okrow.resize(static_cast<size_t>(w));
     jrowbuf.resize(static_cast<size_t>(w));
+    dwxbuf.resize(static_cast<size_t>(w));
+    dwybuf.resize(static_cast<size_t>(w));
     const float* gam = gamma_.ptr<float>(v);
     const float* ref = ref_.ptr<float>(v);
     const float *rgx = ref_gx_.ptr<float>(v), *rgy = ref_gy_.ptr<float>(v);
     float* wxs = &jraw[static_cast<size_t>(v) * w];  // reuse jraw/iw rows as scratch for w
     float* wys = &iw[static_cast<size_t>(v) * w];
     uint8_t* val = &valid[static_cast<size_t>(v) * w];
-    // (a) Branch-free arithmetic (vectorises): warp, validity, J from the
-    // reference gradient mapped through dw/dp = (G_xy - w G_z) / q_z.
-    WarpRow(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okrow.data(), jrowbuf.data());
-    const float* jr = jrowbuf.data();
-    const float* okr = okrow.data();
-    const float fv = static_cast<float>(v);
-    // (b) Gather: bilinear samples of the frame (and its gradient), with the
-    // row's share of the 16x16 block means (sample, reference, count) for the
-    // gain/bias fit taken as differences of the running sums at block ends.
+    // (a) Branch-free arithmetic (vectorises): warp, validity, dw/dgamma, J
+    // from the reference gradient mapped through dw/dp = (G_xy - w G_z) / q_z.
+    WarpRow(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okrow.data(), jrowbuf.data(),
+            dwxbuf.data(), dwybuf.data());
+    // (b) Gather: bilinear samples of the frame (and its gradient) and J, with
+    // the row's share of the 16x16 block means (sample, reference, count) for
+    // the gain/bias fit.
     RowSums s;
-    float sum_x = 0, sum_y = 0;
+    double sum_x = 0, sum_y = 0;
     int count = 0;
     float* rb = row_blocks + static_cast<size_t>(v) * nbx * 3;
-    auto gather = [&](auto&& sample_at) {
-      int u = 0;
-      for (int bx = 0; bx <= nbx; ++bx) {
-        const int u_end = bx < nbx ? (bx + 1) * kBlock : w;
-        const float sx0 = sum_x, sy0 = sum_y;
-        const int c0 = count;
-        for (; u < u_end; ++u) {
-          const bool ok = okr[u] != 0.0f;
-          val[u] = ok;
-          if (!ok) continue;  // wxs/wys/jr are already 0 there
-          const float smp = sample_at(u);
-          sum_x += smp;
-          sum_y += ref[u];
-          ++count;
-        }
-        if (bx < nbx) {
-          rb[3 * bx] = sum_x - sx0;
-          rb[3 * bx + 1] = sum_y - sy0;
-          rb[3 * bx + 2] = static_cast<float>(count - c0);
-        }
-      }
-    };
     if (mode == Options::Gradient::kReference) {
-      double tx = 0, ty = 0;
-      GatherRowReference(w, nbx, img.ptr<float>(0), static_cast<int>(img.step1()), okr, jr, ref, wxs, wys, val, rb, &tx, &ty, &count);
-      sum_x = static_cast<float>(tx);
-      sum_y = static_cast<float>(ty);
+      GatherRowReference(w, nbx, img.ptr<float>(0), static_cast<int>(img.step1()), okrow.data(), jrowbuf.data(), ref, wxs,
+                         wys, val, rb, &sum_x, &sum_y, &count);
     } else {
-      gather([&](int u) {
-        const float wx = wxs[u], wy = wys[u];
-        const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
-        const float a = wx - x0, b = wy - y0;
-        // One 4-wide bilinear interpolation of (I, dI/dx, dI/dy, 0).
-        const float* q00 = quad[static_cast<size_t>(y0) * w + x0].data();
-        const float* q01 = quad[static_cast<size_t>(y0 + 1) * w + x0].data();
-        const __m128 top = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q00), _mm_set1_ps((1 - a) * (1 - b))),
-                                      _mm_mul_ps(_mm_loadu_ps(q00 + 4), _mm_set1_ps(a * (1 - b))));
-        const __m128 bot = _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(q01), _mm_set1_ps((1 - a) * b)),
-                                      _mm_mul_ps(_mm_loadu_ps(q01 + 4), _mm_set1_ps(a * b)));
-        alignas(16) float smp[4];
-        _mm_store_ps(smp, _mm_add_ps(top, bot));
-        const float fu = static_cast<float>(u), g = gam[u];
-        const float qz = g20 * fu + g21 * fv + g22 + g * ez, iz = 1.0f / qz;
-        const float dwx = (ex - wx * ez) * iz, dwy = (ey - wy * ez) * iz;
-        const float jf = smp[1] * dwx + smp[2] * dwy;
-        wys[u] = smp[0];
-        wxs[u] = mode == Options::Gradient::kFrame ? jf : 0.5f * (jf + jr[u]);
-        return smp[0];
-      });
+      const float cf = mode == Options::Gradient::kFrame ? 1.0f : 0.5f;
+      GatherRowFrame(w, nbx, quad.data(), w, cf, 1.0f - cf, okrow.data(), jrowbuf.data(), dwxbuf.data(), dwybuf.data(), ref,
+                     wxs, wys, val, rb, &sum_x, &sum_y, &count);
     }
     s.n = count;
     s.x = sum_x;
@@ -680,6 +772,7 @@ PointBatch PlanarParallax::Points(const FilterOptions& f) const {
   batch.timestamp = timestamp_;
   const Estimate est = Current(f);
   const Eigen::Matrix3d& R = world_from_ref_.R;
+  const double f_pix = std::sqrt(K_(0, 0) * K_(1, 1));
   for (int v = 0; v < height_; ++v) {
     const uint8_t* pk = est.known.ptr<uint8_t>(v);
     const float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v), *pi = ref_.ptr<float>(v);
@@ -692,6 +785,9 @@ PointBatch PlanarParallax::Points(const FilterOptions& f) const {
       TerrainPoint p;
       p.xyz = X.cast<float>();
       p.var_z = static_cast<float>(vz * vz);
+      // The pixel on level ground: range / f, stretched by the ray's slant.
+      const Eigen::Vector3d ray = R * x;
+      p.footprint_m = static_cast<float>(pd[u] * x.norm() / f_pix / std::max(std::abs(ray.z()) / ray.norm(), 0.05));
       p.appearance = static_cast<float>(std::clamp(pi[u] / full_scale_, 0.0, 1.0));
       batch.points.push_back(p);
     }

@@ -33,7 +33,7 @@ class PlanarParallax {
     // Image gradient in J = grad I . dw/dgamma: the new frame's at w, the
     // reference's mapped through the local warp Jacobian, or their mean (ESM).
     enum class Gradient { kFrame, kReference, kEsm };
-    Gradient gradient = Gradient::kReference;
+    Gradient gradient = Gradient::kEsm;
     double huber_k = 2.5;            // Huber threshold [residual sigmas]; larger residuals are down-weighted
     double gross_outlier_k = 15;     // residuals beyond this [residual sigmas] get no weight at all
     double noise_sigma = 0;          // image noise [grey levels, 8-bit units]; 0 = estimate from residuals
@@ -110,7 +110,7 @@ class PlanarParallax {
   cv::Mat sr2_;          // per-pixel sum over frames of rho * r^2 (after each update)
   // Per-frame scratch, kept so frames do not allocate (page faults cost more than the maths).
   struct Scratch {
-    cv::Mat img, gx, gy, a, b, rho, box_b;
+    cv::Mat img, a, b, rho, box_b;
     std::vector<std::array<float, 4>> quad;
     std::vector<float> iw, jraw, r, row_blocks;
     std::vector<uint8_t> valid;

@@ -134,6 +134,41 @@ TEST_F(RmfppFlight, RecoversDepthOfTiltedPlanePlusBumps) {
   EXPECT_NEAR(pp.noise_sigma(), 1.0, 0.25);  // estimated from the residuals
 }
 
+TEST_F(RmfppFlight, EveryGradientModeRecoversTheSurface) {
+  // kFrame and kEsm run the SSE gather of the interleaved frame gradient,
+  // kReference the reference's gradient mapped through the warp.
+  double rel[3];
+  int i = 0;
+  for (const auto mode : {PlanarParallax::Options::Gradient::kReference, PlanarParallax::Options::Gradient::kFrame,
+                          PlanarParallax::Options::Gradient::kEsm}) {
+    PlanarParallax::Options o;
+    o.gradient = mode;
+    const Errors e = Evaluate(RunParallax(*flight_, 40, o).Current({}), flight_->depths[0]);
+    std::printf("gradient mode %d: median rel err %.5f%%, coverage %.3f, within 2 sigma %.3f\n", i, 100 * e.median_rel,
+                e.coverage, e.within2);
+    EXPECT_LT(e.median_rel, 0.0008);
+    EXPECT_GT(e.coverage, 0.8);
+    rel[i++] = e.median_rel;
+  }
+  // (ESM, the default, pays off where the parallax is large: from 60 m its
+  // map has a tenth of the false obstacles of kReference's; see eval landing.)
+  EXPECT_LE(rel[2], std::min(rel[0], rel[1]) * 1.02);
+}
+
+TEST_F(RmfppFlight, PointsCarryTheirPixelsGroundFootprint) {
+  const PointBatch batch = RunParallax(*flight_, 40).Points({});
+  ASSERT_FALSE(batch.points.empty());
+  // 120 m above a gently tilted plane, f = 277 px: 0.43 m at nadir, a little
+  // more off nadir (range and slant).
+  float lo = 1e9f, hi = 0;
+  for (const TerrainPoint& p : batch.points) {
+    lo = std::min(lo, p.footprint_m);
+    hi = std::max(hi, p.footprint_m);
+  }
+  EXPECT_GT(lo, 0.38f);
+  EXPECT_LT(hi, 0.75f);
+}
+
 TEST_F(RmfppFlight, ErrorFallsAsFramesAreAdded) {
   double prev = 1;
   for (int frames : {6, 15, 40}) {
