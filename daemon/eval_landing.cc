@@ -47,7 +47,7 @@ std::string CandidatesJson(const map::ElevationMap& m, const map::LandingScorer&
     j.Key("score").Value(q->score);
     j.Key("slope_deg").Value(q->slope_deg).Key("slope_sigma_deg").Value(q->slope_sigma_deg).Key("plane_rms_m").Value(q->rms_m).Key("unknown_fraction").Value(q->unknown_fraction);
     j.Key("obstacle_m").Value(q->obstacle_m).Key("appearance_mean").Value(q->appearance_mean);
-    j.Key("appearance_var").Value(q->appearance_var).Key("target_quality").Value(q->target_quality);
+    j.Key("edge_cells").Value(q->edge_cells).Key("appearance_var").Value(q->appearance_var).Key("target_quality").Value(q->target_quality);
     j.EndObject();
   }
   j.EndArray();
@@ -144,7 +144,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
     return false;
   };
   int false_safe = 0, safe_sites = 0, safe_found = 0;
-  int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0;
+  int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0, miss_edge = 0;
   int false_safe_mask_any = 0;
   struct FalseSafe {  // a false-safe candidate: the map's terms beside the truth's
     Eigen::Vector2d xy;
@@ -186,6 +186,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
       miss_rms += q->rms_m > lc.max_rms_m;
       miss_obstacle += q->obstacle_m > lc.max_obstacle_m;
       miss_unknown += q->unknown_fraction > lc.max_unknown_fraction;
+      miss_edge += q->edge_cells > 0;
     }
   }
   std::sort(abs_err.begin(), abs_err.end());
@@ -205,7 +206,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   j->Key("truth_safe_sites").Value(safe_sites);
   j->Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
   j->Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
-  j->Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).EndObject();
+  j->Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).Key("edge").Value(miss_edge).EndObject();
   auto error_summary = [&](const char* key, std::vector<double> e) {
     std::sort(e.begin(), e.end());
     double sum = 0, sum2 = 0;
@@ -243,10 +244,10 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   map::ElevationMap m(o.map);
   map::LandingScorer scorer(m, o.landing);
   double insert_s = 0, sigma_sum = 0;
-  size_t points = 0, sigma_n = 0, cells_reset = 0, batches = 0;
+  size_t points = 0, sigma_n = 0, cells_reset = 0, edge_points = 0, batches = 0;
   auto insert = [&](const PointBatch& b, double t) -> Status {
     for (const TerrainPoint& p : b.points)
-      if (p.var_z > 0 && std::isfinite(p.var_z)) {
+      if (!p.edge && p.var_z > 0 && std::isfinite(p.var_z)) {
         sigma_sum += std::sqrt(p.var_z);
         ++sigma_n;
       }
@@ -257,6 +258,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
     insert_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     points += st->points_used;
     cells_reset += st->cells_reset;
+    edge_points += st->edge_points;
     ++batches;
     return Status::Ok();
   };
@@ -335,6 +337,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   j.Key("points_inserted").Value(static_cast<double>(points));
   j.Key("batches").Value(static_cast<double>(batches));
   j.Key("cells_reset").Value(static_cast<double>(cells_reset));  // gross conflicts (finest level)
+  j.Key("edge_points").Value(static_cast<double>(edge_points));  // height-discontinuity points (obstacle evidence)
   j.Key("input_mean_sigma_z_m").Value(sigma_n ? sigma_sum / sigma_n : NAN);
   // Coverage: known cells over the cells of the blocks that exist (chosen level).
   double known = 0, total = 0;

@@ -366,8 +366,13 @@ struct Pipeline::Impl {
     auto insert = [&](const std::vector<PointBatch>& batches, double now) -> Status {
       for (const PointBatch& b : batches) {
         double zs = 0;
-        for (const TerrainPoint& q : b.points) zs += q.xyz.z();
-        if (!b.points.empty()) ground_z.store(zs / static_cast<double>(b.points.size()));
+        size_t nz = 0;
+        for (const TerrainPoint& q : b.points) {
+          if (q.edge) continue;  // obstacle evidence, no height
+          zs += q.xyz.z();
+          ++nz;
+        }
+        if (nz > 0) ground_z.store(zs / static_cast<double>(nz));
         std::lock_guard lock(p.map_mutex_);
         auto st = p.map_->Insert(b, now);
         if (!st.ok()) return st.status();

@@ -65,7 +65,7 @@ void ReadPipelineConfig(ConfigNode& root, PipelineOptions* o) {
     l.Get("max_unknown_fraction", &o->landing.max_unknown_fraction);
     l.Get("slope_margin_sigmas", &o->landing.slope_margin_sigmas);
     l.Get("error_correlation_m", &o->landing.error_correlation_m);
-    l.Get("max_cell_m", &o->landing.max_cell_m);
+    l.Get("min_fine_known_fraction", &o->landing.min_fine_known_fraction);
     l.RejectUnknownKeys();
   }
   p.RejectUnknownKeys();

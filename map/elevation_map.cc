@@ -23,12 +23,12 @@ inline void QuadSpan(int i, int n, int* lo, int* hi) {
 // cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
 // dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
 struct CellDelta {
-  double dk, dw, dwz, dwzz, da, daa, dn;
+  double dk, dw, dwz, dwzz, da, daa, dn, de = 0;
 };
 inline void ApplyDelta(LevelStats& S, const CellDelta& d, double x, double y) {
   S.known += d.dk; S.w += d.dw; S.wx += d.dw * x; S.wy += d.dw * y; S.wz += d.dwz;
   S.wxx += d.dw * x * x; S.wxy += d.dw * x * y; S.wxz += d.dwz * x; S.wyy += d.dw * y * y; S.wyz += d.dwz * y;
-  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn;
+  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn; S.edges += d.de;
 }
 // The delta to the quadrant(s) holding cell (i, j) of a side of n cells.
 inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, CellDelta d, double x, double y) {
@@ -41,7 +41,7 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
   QuadSpan(i, n, &i0, &i1);
   QuadSpan(j, n, &j0, &j1);
   const double f = 1.0 / ((i1 - i0 + 1) * (j1 - j0 + 1));
-  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn};
+  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn, f * d.de};
   for (int qj = j0; qj <= j1; ++qj)
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
 }
@@ -59,13 +59,13 @@ LevelStats Level::Stats() const {
 LevelStats& LevelStats::operator+=(const LevelStats& o) {
   known += o.known; total += o.total; target_count += o.target_count; target_quality += o.target_quality;
   w += o.w; wx += o.wx; wy += o.wy; wz += o.wz; wxx += o.wxx; wxy += o.wxy; wxz += o.wxz; wyy += o.wyy; wyz += o.wyz;
-  wzz += o.wzz; a += o.a; aa += o.aa; points += o.points;
+  wzz += o.wzz; a += o.a; aa += o.aa; points += o.points; edges += o.edges;
   return *this;
 }
 LevelStats& LevelStats::operator-=(const LevelStats& o) {
   known -= o.known; total -= o.total; target_count -= o.target_count; target_quality -= o.target_quality;
   w -= o.w; wx -= o.wx; wy -= o.wy; wz -= o.wz; wxx -= o.wxx; wxy -= o.wxy; wxz -= o.wxz; wyy -= o.wyy; wyz -= o.wyz;
-  wzz -= o.wzz; a -= o.a; aa -= o.aa; points -= o.points;
+  wzz -= o.wzz; a -= o.a; aa -= o.aa; points -= o.points; edges -= o.edges;
   return *this;
 }
 
@@ -158,7 +158,7 @@ size_t ElevationMap::bytes_per_block() const {
     const int n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
     cells += static_cast<size_t>(n) * n;
   }
-  return sizeof(Block) + cells * (3 * sizeof(float) + sizeof(uint8_t) + sizeof(float) + sizeof(uint16_t));
+  return sizeof(Block) + cells * (3 * sizeof(float) + 2 * sizeof(uint8_t) + sizeof(float) + sizeof(uint16_t));
 }
 
 void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std::array<LevelStats, 4>* q) const {
@@ -175,10 +175,15 @@ void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std:
         (*q)[2 * qj + qi].target_quality += f * L.target_quality[idx];
       }
   }
-  const float w = L.w[idx];
-  if (w < w_min_) return;  // unknown or too little evidence
   const double cs = options_.cell_size_m[level];
   const Eigen::Vector2d o = BlockOrigin(b.key);
+  if (L.edges[idx]) {
+    CellDelta d{};
+    d.de = sign * L.edges[idx];
+    ApplyDeltaToQuads(*q, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
+  }
+  const float w = L.w[idx];
+  if (w < w_min_) return;  // unknown or too little evidence
   const double sw = sign * w, z = L.z[idx], a = L.a[idx];
   ApplyDeltaToQuads(*q, i, j, L.n, {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * L.points[idx]},
                     o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
@@ -212,6 +217,7 @@ void ElevationMap::ResetBlock(Block* b) {
     L.targets.assign(n2, 0);
     L.target_quality.assign(n2, 0.0f);
     L.points.assign(n2, 0);
+    L.edges.assign(n2, 0);
     for (LevelStats& q : L.quad) {
       q = LevelStats();
       q.total = 0.25 * static_cast<double>(n2);
@@ -404,6 +410,23 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     const float wp = 1.0f / p.var_z;
     int l_first = 0;  // the finest level whose cells are at least the point's pixel (the coarsest at worst)
     while (l_first < kLevels - 1 && options_.cell_size_m[l_first] * (1 + 1e-6) < p.footprint_m) ++l_first;
+    if (p.edge) {  // obstacle evidence only: counted, never fused
+      for (int l = l_first; l < kLevels; ++l) {
+        Level& L = b->levels[l];
+        const double cs = options_.cell_size_m[l];
+        const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
+        const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) * inv_cs[l]), 0, L.n - 1);
+        uint8_t& e = L.edges[j * L.n + i];
+        if (e == 255) continue;
+        ++e;
+        CellDelta d{};
+        d.de = 1;
+        ApplyDeltaToQuads(L.quad, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
+      }
+      ++st.points_used;
+      ++st.edge_points;
+      continue;
+    }
     for (int l = l_first; l < kLevels; ++l) {
       Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];

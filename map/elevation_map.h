@@ -50,6 +50,7 @@ struct LevelStats {
   double w = 0, wx = 0, wy = 0, wz = 0, wxx = 0, wxy = 0, wxz = 0, wyy = 0, wyz = 0, wzz = 0;
   double a = 0, aa = 0;
   double points = 0;  // points fused into the known cells (their density sizes the correlated-error margin)
+  double edges = 0;   // height-discontinuity points (TerrainPoint::edge) in the cells, known or not
   LevelStats& operator+=(const LevelStats& o);
   LevelStats& operator-=(const LevelStats& o);
 };
@@ -69,6 +70,7 @@ struct Level {
   std::vector<float> z, w, a;  // elevation [m], information [1/m^2], appearance [0, 1]
   std::vector<uint8_t> targets;  // target detections per cell (count, saturating)
   std::vector<uint16_t> points;  // points fused per cell since its last reset (saturating)
+  std::vector<uint8_t> edges;    // height-discontinuity points per cell (saturating)
   std::vector<float> target_quality;
   // Statistics of the block's four half-block quadrants (SW, SE, NW, NE:
   // index 2 * north + east), so that landing sites can be windows centred on
@@ -98,6 +100,7 @@ struct InsertStats {
   size_t points_in = 0, points_used = 0;
   size_t rejected_nonfinite = 0, rejected_variance = 0, rejected_far = 0, rejected_sparse_block = 0;
   size_t cells_reset = 0;  // gross conflicts
+  size_t edge_points = 0;  // height-discontinuity points (obstacle evidence, not fused)
   size_t blocks_created = 0, blocks_recycled = 0, blocks_reset_stale = 0;
   size_t rejected_cap = 0;  // points in blocks the cap could not make room for
   std::vector<BlockKey> modified;  // blocks this batch touched

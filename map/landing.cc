@@ -32,7 +32,9 @@ Status LandingCriteria::Validate() const {
   else if (!(max_rms_m > 0)) e << "landing.max_rms_m must be > 0";
   else if (!(max_obstacle_m > 0)) e << "landing.max_obstacle_m must be > 0";
   else if (!(max_unknown_fraction >= 0 && max_unknown_fraction <= 1)) e << "landing.max_unknown_fraction must be in [0, 1]";
-  else if (!(max_cell_m > 0)) e << "landing.max_cell_m must be > 0, got " << max_cell_m;
+  else if (!(min_fine_known_fraction >= 0 && min_fine_known_fraction <= 1)) {
+    e << "landing.min_fine_known_fraction must be in [0, 1], got " << min_fine_known_fraction;
+  }
   else if (!(slope_margin_sigmas >= 0 && slope_margin_sigmas <= 10)) e << "landing.slope_margin_sigmas must be in [0, 10], got " << slope_margin_sigmas;
   else if (!(error_correlation_m >= 0 && error_correlation_m <= 100)) e << "landing.error_correlation_m must be in [0, 100], got " << error_correlation_m;
   else if (!(w_slope >= 0 && w_rms >= 0 && w_unknown >= 0 && w_appearance >= 0 && w_appearance_var >= 0 && w_target >= 0 && w_obstacle >= 0)) {
@@ -43,11 +45,17 @@ Status LandingCriteria::Validate() const {
 
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
 
+bool LandingScorer::Vouches(const Block& b) const {
+  const LevelStats fine = b.levels[0].Stats();
+  return fine.known >= criteria_.min_fine_known_fraction * fine.total;
+}
+
 LevelStats LandingScorer::QuadStats(const Block& b, int quadrant) const {
   const LevelStats& s = b.levels[b.chosen_level].quad[quadrant];
-  if (map_.options().cell_size_m[b.chosen_level] <= criteria_.max_cell_m * (1 + 1e-9)) return s;
+  if (Vouches(b)) return s;
   LevelStats unknown;
   unknown.total = s.total;
+  unknown.edges = s.edges;
   return unknown;
 }
 
@@ -93,7 +101,8 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, c
   const double app_diff = std::abs(q.appearance_mean - c.desired_appearance);
   q.score = c.w_slope * q.slope_deg + c.w_rms * q.rms_m + c.w_unknown * q.unknown_fraction + c.w_appearance * app_diff +
             c.w_appearance_var * q.appearance_var + c.w_target * q.target_quality;
-  q.candidate = complete && f.ok && q.slope_deg + c.slope_margin_sigmas * q.slope_sigma_deg <= c.max_slope_deg &&
+  q.edge_cells = s.edges;
+  q.candidate = complete && f.ok && s.edges < 1e-9 && q.slope_deg + c.slope_margin_sigmas * q.slope_sigma_deg <= c.max_slope_deg &&
                 q.rms_m <= c.max_rms_m &&
                 q.unknown_fraction <= c.max_unknown_fraction && app_diff <= c.max_appearance_diff &&
                 q.appearance_var <= c.max_appearance_var;
@@ -328,7 +337,7 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
       if (!b) continue;
       const Level& L = b->levels[b->chosen_level];
       const double cs = mo.cell_size_m[b->chosen_level];
-      const bool vouches = cs <= criteria_.max_cell_m * (1 + 1e-9);
+      const bool vouches = Vouches(*b);
       const Eigen::Vector2d o = map_.BlockOrigin(b->key);
       for (int j = 0; j < L.n; ++j)
         for (int i = 0; i < L.n; ++i) {
@@ -343,6 +352,7 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
           if (f <= 0) continue;
           const int idx = j * L.n + i;
           s.total += f;
+          s.edges += f * L.edges[idx];
           if (!vouches) continue;
           s.target_count += f * L.targets[idx];
           s.target_quality += f * L.target_quality[idx];

@@ -41,10 +41,12 @@ struct LandingCriteria {
   double max_rms_m = 0.1;             // plane-fit error
   double max_obstacle_m = 0.3;        // highest cell above its block's plane
   double max_unknown_fraction = 0.2;  // unknown or low-evidence cells
-  // Blocks resolved no finer than this (their chosen level's cell) count as
-  // unknown: a coarser cell averages a 0.3 m rock away, so it cannot vouch
-  // for the site (e.g. from 300 m, where a 640-pixel camera's pixel is 0.5 m).
-  double max_cell_m = 0.5;
+  // A block vouches for a site only with at least this fraction of its
+  // finest-level (0.25 m) cells known; otherwise its cells count as unknown. Coarser cells average a 0.3 m rock away, and points
+  // whose pixels are coarser than the finest cell never reach it (from
+  // 200 m a 640-pixel camera's pixel is 0.36 m), so this is the test that
+  // the ground was seen finely enough to find the rocks at all.
+  double min_fine_known_fraction = 0.5;
   double desired_appearance = 0.5;
   double max_appearance_diff = 1.0;   // |mean appearance - desired|; 1 = any
   double max_appearance_var = 1.0;    // 1 = any
@@ -64,6 +66,7 @@ struct SiteQuality {
   double target_quality = 1;  // mean detection quality (lower = more confident); 1 without detections
   double target_count = 0;
   double obstacle_m = 0, elevation_m = 0;
+  double edge_cells = 0;  // cells of the site square holding height-discontinuity points (any: not a candidate)
   double score = 0;
   bool complete = false;  // every block of the site exists
   bool candidate = false;
@@ -108,8 +111,9 @@ class LandingScorer {
   void SetCandidate(const BlockKey& k, const SiteQuality& q);
 
   // A block's chosen-level quadrant statistics as the site sees them (only
-  // the cell count when the block is too coarse to vouch: max_cell_m).
+  // the cell count when it was not seen finely enough: min_fine_known_fraction).
   LevelStats QuadStats(const Block& b, int quadrant) const;
+  bool Vouches(const Block& b) const;
 
   const ElevationMap& map_;
   LandingCriteria criteria_;

@@ -131,25 +131,69 @@ TEST(Landing, ObstaclesOutsideTheLandingDiscDoNotBlockIt) {
 }
 
 TEST(Landing, CoarselyResolvedBlocksCannotVouchForASite) {
-  // The same flat ground seen in 0.3 m pixels (the 0.5 m level resolves it)
-  // and in 0.7 m pixels (only the 1 m level: a 0.3 m rock would vanish there).
-  for (const float footprint : {0.3f, 0.7f}) {
+  // The same flat ground seen in 0.2 m pixels (the finest level resolves
+  // it), in 0.3 m pixels (they never reach the 0.25 m cells: the 0.5 m level
+  // is chosen and nothing could find a 0.3 m rock) and in 0.3 m pixels with
+  // the resolution rule off.
+  struct Case {
+    float footprint;
+    double min_fine;
+    int level;
+    bool candidate;
+  };
+  for (const Case& c : {Case{0.2f, 0.5, 0, true}, Case{0.3f, 0.5, 1, false}, Case{0.3f, 0.0, 1, true}}) {
     ElevationMap map({});
     PointBatch b = SurfacePoints(0, 0, 40, 30, 0.1, 0.01, [](double, double) { return 10.0; });
-    for (TerrainPoint& p : b.points) p.footprint_m = footprint;
+    for (TerrainPoint& p : b.points) p.footprint_m = c.footprint;
     auto st = map.Insert(b, 0);
     ASSERT_TRUE(st.ok());
-    LandingScorer scorer(map, {});
+    LandingCriteria lc;
+    lc.min_fine_known_fraction = c.min_fine;
+    LandingScorer scorer(map, lc);
     scorer.Update(*st);
     const Block* blk = map.Find(map.KeyOf(22, 12));
     ASSERT_NE(blk, nullptr);
-    EXPECT_EQ(blk->chosen_level, footprint < 0.5f ? 1 : 2);
+    EXPECT_EQ(blk->chosen_level, c.level);
     const SiteQuality* q = scorer.Quality(map.KeyOf(22, 12));
-    EXPECT_EQ(q->candidate, footprint < 0.5f);
-    if (footprint > 0.5f) {
+    EXPECT_EQ(q->candidate, c.candidate) << c.footprint << " m pixels";
+    if (!c.candidate) {
       EXPECT_DOUBLE_EQ(q->unknown_fraction, 1.0);
     }
   }
+}
+
+TEST(Landing, HeightDiscontinuitiesRuleOutTheirSites) {
+  // Flat precise ground; a few edge points (a tree's rim, whose heights the
+  // depth could not give) at (32, 12): they are not fused (the elevation
+  // there stays the ground's) but every site whose square holds them fails.
+  ElevationMap map({});
+  PointBatch b = SurfacePoints(0, 0, 50, 30, 0.2, 0.01, [](double, double) { return 10.0; });
+  for (int k = 0; k < 5; ++k) {
+    TerrainPoint p;
+    p.xyz = Eigen::Vector3f(32.0f + 0.1f * k, 12.0f, 25.0f);
+    p.var_z = 1;
+    p.edge = true;
+    b.points.push_back(p);
+  }
+  auto st = map.Insert(b, 0);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->edge_points, 5u);
+  EXPECT_NEAR(map.Cell(32.1, 12.0, 0).z, 10.0, 0.05);
+  LandingScorer scorer(map, {});
+  scorer.Update(*st);
+  for (const Block* blk : map.Blocks()) {
+    const SiteQuality* q = scorer.Quality(blk->key);
+    const Eigen::Vector2d c = map.BlockCentre(blk->key);
+    const bool holds = std::abs(c.x() - 32.2) < 5 && std::abs(c.y() - 12) < 5;
+    EXPECT_EQ(q->edge_cells > 0, holds) << c.transpose();
+    if (holds) {
+      EXPECT_FALSE(q->candidate) << c.transpose();
+    }
+  }
+  EXPECT_TRUE(scorer.Quality(map.KeyOf(17, 12))->candidate);
+  // The brute-force site statistics count the same edges.
+  const BlockKey k = map.KeyOf(32, 12);
+  EXPECT_NEAR(scorer.SiteStatsBruteForce(k).edges, scorer.Quality(k)->edge_cells, 1e-9);
 }
 
 TEST(Landing, NoisyFineCellsDoNotRaiseObstacles) {
@@ -261,8 +305,8 @@ TEST(Landing, CriteriaValidation) {
   c.error_correlation_m = NAN;
   EXPECT_NE(c.Validate().message().find("landing.error_correlation_m"), std::string::npos);
   c = {};
-  c.max_cell_m = 0;
-  EXPECT_NE(c.Validate().message().find("landing.max_cell_m"), std::string::npos);
+  c.min_fine_known_fraction = 1.5;
+  EXPECT_NE(c.Validate().message().find("landing.min_fine_known_fraction"), std::string::npos);
 }
 
 TEST(PlaneFit, TerrainRmsTakesOutTheMeasurementNoise) {

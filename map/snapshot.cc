@@ -90,6 +90,7 @@ Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geod
       w.PutArray(L.targets);
       w.PutArray(L.target_quality);
       w.PutArray(L.points);
+      w.PutArray(L.edges);
     }
   }
   w.Put(Fnv1a(w.buf.data(), w.buf.size()));
@@ -178,7 +179,7 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
       if (!r.Get(&n) || n != L.n) return Status::Error(path + ": snapshot block geometry is inconsistent");
       const size_t n2 = static_cast<size_t>(n) * n;
       if (!r.GetArray(&L.z, n2) || !r.GetArray(&L.w, n2) || !r.GetArray(&L.a, n2) || !r.GetArray(&L.targets, n2) ||
-          !r.GetArray(&L.target_quality, n2) || !r.GetArray(&L.points, n2)) {
+          !r.GetArray(&L.target_quality, n2) || !r.GetArray(&L.points, n2) || !r.GetArray(&L.edges, n2)) {
         return Status::Error(path + ": snapshot is truncated");
       }
       for (size_t i = 0; i < n2; ++i) {

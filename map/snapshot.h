@@ -12,7 +12,7 @@
 
 namespace touchdown::map {
 
-constexpr uint32_t kSnapshotVersion = 2;  // 2: per-cell point counts
+constexpr uint32_t kSnapshotVersion = 2;  // 2: per-cell point and edge counts
 
 Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geodetic& origin);
 

@@ -55,12 +55,17 @@ TEST_F(PipelineTest, ReplayWithTruthPosesReproducesEvalLanding) {
   r.pipeline.poses = "truth";
   r.pipeline.depth.max_frames_per_reference = 20;
   r.pipeline.depth.reference_stride = 10;
+  // 320 pixels from 100 m are 0.36 m on the ground: no block would vouch
+  // for a site (landing.min_fine_known_fraction); this test compares the
+  // two paths, so the resolution rule is off in both.
+  r.pipeline.landing.min_fine_known_fraction = 0;
   ASSERT_TRUE(RunReplay(r, {}).ok());
   EvalLandingOptions e;
   e.sequence_dir = Seq();
   e.out_dir = Out("eval_landing");
   e.frames_per_reference = 20;
   e.reference_stride = 10;
+  e.landing.min_fine_known_fraction = 0;
   ASSERT_TRUE(RunEvalLanding(e, {}).ok());
   const YAML::Node a = YAML::LoadFile(Out("replay_truth") + "/report.json");
   const YAML::Node b = YAML::LoadFile(Out("eval_landing") + "/report.json");

@@ -19,6 +19,10 @@ struct TerrainPoint {
   // The map feeds a point only into cells at least this large: a sparse
   // sample of coarse pixels must not pass for a finely resolved cell.
   float footprint_m = 0;
+  // The point's depth window straddles a height discontinuity (a tree, a
+  // wall, a boulder's flank): its height is unreliable, but the ground there
+  // is certainly not flat. The map keeps it as obstacle evidence only.
+  bool edge = false;
 };
 
 struct PointBatch {

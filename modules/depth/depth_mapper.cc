@@ -21,11 +21,14 @@ DepthMapper::DepthMapper(const Eigen::Matrix3d& K, int width, int height, const 
 
 PointBatch DepthMapper::Retire(Active& a) {
   PointBatch batch = a.parallax->Points(options_.filter);
-  if (!batch.points.empty()) {
-    double sum = 0;
-    for (const auto& p : batch.points) sum += p.xyz.z();
-    last_ground_z_ = sum / batch.points.size();
+  double sum = 0;
+  size_t n = 0;
+  for (const auto& p : batch.points) {
+    if (p.edge) continue;  // obstacle evidence, no height
+    sum += p.xyz.z();
+    ++n;
   }
+  if (n > 0) last_ground_z_ = sum / n;
   return batch;
 }
 

@@ -419,6 +419,7 @@ Status PlanarParallax::FilterOptions::Validate() const {
   else if (!(max_median_sigmas > 0)) e << "depth.max_median_sigmas must be > 0, got " << max_median_sigmas;
   else if (!(min_parallax_deg >= 0 && min_parallax_deg < 90)) e << "depth.min_parallax_deg must be in [0, 90), got " << min_parallax_deg;
   else if (!(min_texture_snr >= 0)) e << "depth.min_texture_snr must be >= 0, got " << min_texture_snr;
+  else if (!(max_window_relief_m >= 0)) e << "depth.max_window_relief_m must be >= 0, got " << max_window_relief_m;
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
 }
 
@@ -715,6 +716,7 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   est.depth = cv::Mat(h, w, CV_32F, cv::Scalar(nan));
   est.depth_sigma = cv::Mat(h, w, CV_32F, cv::Scalar(nan));
   est.known = cv::Mat::zeros(h, w, CV_8U);
+  est.edge = cv::Mat::zeros(h, w, CV_8U);
   if (!have_reference_ || frames_ == 0) return est;
   const int ksize = 2 * options_.window_radius + 1;
   // Window mean of the per-pixel mean robust squared residual.
@@ -736,12 +738,14 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   const Eigen::Vector3d c_last = -last.R.transpose() * last.T;  // last camera centre in the reference frame
   const double cos_min_parallax = std::cos(f.min_parallax_deg * M_PI / 180);
   const float prior = static_cast<float>(options_.prior_information);
+  // Pass 1: depth and sigma wherever gamma is determined at all (texture,
+  // information, in front, variance and parallax gates); the rest stays NaN.
+  cv::Mat determined = cv::Mat::zeros(h, w, CV_8U);
   for (int v = 0; v < h; ++v) {
     const uint8_t* ptex = textured.ptr<uint8_t>(v);
-    const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v), *pm = med.ptr<float>(v),
-                *pr = res2.ptr<float>(v);
+    const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v);
     float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v);
-    uint8_t* pk = est.known.ptr<uint8_t>(v);
+    uint8_t* pdet = determined.ptr<uint8_t>(v);
     for (int u = 0; u < w; ++u) {
       const double info = pA[u] + prior;
       if (!(pA[u] > 0) || !(info > 0) || !ptex[u]) continue;
@@ -752,15 +756,51 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
       const double z = -d / denom;
       const double sigma_z = z * z / d * std::sqrt(var_g);
       if (!std::isfinite(z) || !std::isfinite(sigma_z)) continue;
-      if (sigma_z / z > f.max_rel_sigma) continue;                                  // variance gate
-      if (std::sqrt(pr[u]) > f.max_residual_sigmas * sigma_r) continue;            // residual gate
-      if (std::abs(pg[u] - pm[u]) > f.max_median_sigmas * std::sqrt(var_g) + 1e-6 * std::abs(pg[u])) continue;  // spatial
+      if (sigma_z / z > f.max_rel_sigma) continue;  // variance gate
       const Eigen::Vector3d X = z * x;
       const Eigen::Vector3d to_last = X - c_last;
       if (X.dot(to_last) / (X.norm() * to_last.norm()) > cos_min_parallax) continue;  // minimum parallax
       pd[u] = static_cast<float>(z);
       ps[u] = static_cast<float>(sigma_z);
-      pk[u] = 255;
+      pdet[u] = 255;
+    }
+  }
+  // Discontinuity gate: gamma's range over the window's determined pixels,
+  // as height (h = gamma z).
+  cv::Mat gmax, gmin;
+  if (f.max_window_relief_m > 0) {
+    cv::Mat hi(h, w, CV_32F, cv::Scalar(-std::numeric_limits<float>::max()));
+    cv::Mat lo(h, w, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
+    gamma_.copyTo(hi, determined);
+    gamma_.copyTo(lo, determined);
+    const cv::Mat box = cv::getStructuringElement(cv::MORPH_RECT, {ksize, ksize});
+    cv::dilate(hi, gmax, box, {-1, -1}, 1, cv::BORDER_CONSTANT, cv::Scalar(-std::numeric_limits<float>::max()));
+    cv::erode(lo, gmin, box, {-1, -1}, 1, cv::BORDER_CONSTANT, cv::Scalar(std::numeric_limits<float>::max()));
+  }
+  // Pass 2: edges, then the residual and spatial-consistency gates.
+  for (int v = 0; v < h; ++v) {
+    const uint8_t* pdet = determined.ptr<uint8_t>(v);
+    const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v), *pm = med.ptr<float>(v), *pr = res2.ptr<float>(v);
+    float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v);
+    uint8_t *pk = est.known.ptr<uint8_t>(v), *pe = est.edge.ptr<uint8_t>(v);
+    const float* pgmax = gmax.empty() ? nullptr : gmax.ptr<float>(v);
+    const float* pgmin = gmin.empty() ? nullptr : gmin.ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      if (!pdet[u]) continue;
+      const double var_g = sigma_w * sigma_w / (pA[u] + prior);
+      bool pass = true;
+      // (the range of the window's noisy estimates alone reaches a few sigma)
+      if (pgmax && (static_cast<double>(pgmax[u]) - pgmin[u]) * pd[u] > f.max_window_relief_m + 4 * ps[u]) {
+        pe[u] = 255;  // straddles a discontinuity: obstacle evidence, no depth
+        pass = false;
+      }
+      pass = pass && std::sqrt(pr[u]) <= f.max_residual_sigmas * sigma_r;  // residual gate
+      pass = pass && std::abs(pg[u] - pm[u]) <= f.max_median_sigmas * std::sqrt(var_g) + 1e-6 * std::abs(pg[u]);  // spatial
+      if (pass) {
+        pk[u] = 255;
+      } else {
+        pd[u] = ps[u] = nan;
+      }
     }
   }
   return est;
@@ -774,11 +814,23 @@ PointBatch PlanarParallax::Points(const FilterOptions& f) const {
   const Eigen::Matrix3d& R = world_from_ref_.R;
   const double f_pix = std::sqrt(K_(0, 0) * K_(1, 1));
   for (int v = 0; v < height_; ++v) {
-    const uint8_t* pk = est.known.ptr<uint8_t>(v);
-    const float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v), *pi = ref_.ptr<float>(v);
+    const uint8_t *pk = est.known.ptr<uint8_t>(v), *pe = est.edge.ptr<uint8_t>(v);
+    const float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v), *pi = ref_.ptr<float>(v),
+                *pg = gamma_.ptr<float>(v);
     for (int u = 0; u < width_; ++u) {
-      if (!pk[u]) continue;
+      if (!pk[u] && !pe[u]) continue;
       const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
+      if (pe[u]) {  // obstacle evidence where the window's depth is placed
+        const double z = -plane_.d / (plane_.N.dot(x) - pg[u]);
+        const Eigen::Vector3d ray = R * x;
+        TerrainPoint p;
+        p.xyz = (world_from_ref_ * (z * x)).cast<float>();
+        p.var_z = 1;
+        p.edge = true;
+        p.footprint_m = static_cast<float>(z * x.norm() / f_pix / std::max(std::abs(ray.z()) / ray.norm(), 0.05));
+        batch.points.push_back(p);
+        continue;
+      }
       const Eigen::Vector3d X = world_from_ref_ * (pd[u] * x);
       // Appendix 3.A: cov(X) = J var J^T with J along the ray; here via sigma_z.
       const double vz = (R * x).z() * ps[u];

@@ -50,6 +50,12 @@ class PlanarParallax {
     double max_median_sigmas = 4.0;    // spatial consistency: |gamma - median3x3(gamma)| / sigma_gamma
     double min_parallax_deg = 0.5;     // minimum angle between reference and last ray
     double min_texture_snr = 4.0;      // texture gate: window gradient energy / noise-only energy
+    // Discontinuity gate: a pixel whose window spans more relief than this
+    // plus 4 of its sigma_z (gamma's range over the window's determined
+    // pixels, as height) straddles an occlusion edge (a tree, a wall) where
+    // one gamma per window fits neither side; it becomes an edge (obstacle
+    // evidence, Estimate::edge) instead of a depth [m]. 0 = off.
+    double max_window_relief_m = 1.0;
     Status Validate() const;
   };
 
@@ -84,6 +90,7 @@ class PlanarParallax {
     cv::Mat depth;        // CV_32F [m], NaN where unknown
     cv::Mat depth_sigma;  // CV_32F [m] predicted 1-sigma, NaN where unknown
     cv::Mat known;        // CV_8U, 255 where the filter passed
+    cv::Mat edge;         // CV_8U, 255 where the window straddles a height discontinuity (depth NaN)
   };
   // Depth and its predicted sigma where every gate passes; unknown elsewhere.
   Estimate Current(const FilterOptions& filter) const;
@@ -92,7 +99,8 @@ class PlanarParallax {
   // filter.min_texture_snr (Current's texture gate; eval depth's
   // "textured terrain").
   cv::Mat Textured(const FilterOptions& filter) const;
-  // The known pixels as world points with vertical variance and appearance.
+  // The known pixels as world points with vertical variance and appearance,
+  // plus the edge pixels as obstacle evidence (TerrainPoint::edge).
   PointBatch Points(const FilterOptions& filter) const;
 
  private:

@@ -20,8 +20,8 @@ using sim::Grid;
 using sim::HeightGrid;
 
 // A tilted plane with Gaussian bumps, textured with fractal noise; an
-// optional square untextured patch.
-std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false) {
+// optional square untextured patch, and an optional 5 m box (8 x 8 m at (20, -10)).
+std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = false) {
   const int n = 1601;
   const double s = 0.25;
   HeightGrid h(n, n, -200, -200, s);
@@ -32,6 +32,7 @@ std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false) {
       double z = 0.05 * x + 0.03 * y;
       z += 6 * std::exp(-((x - 10) * (x - 10) + (y - 20) * (y - 20)) / (2 * 12 * 12));
       z += 4 * std::exp(-((x + 20) * (x + 20) + (y - 60) * (y - 60)) / (2 * 8 * 8));
+      if (box && std::abs(x - 20) < 4 && std::abs(y + 10) < 4) z += 5;
       h.at(i, j) = static_cast<float>(z);
       double a = 0.5 + 0.22 * sim::Fbm(x / 5, y / 5, 5, 0.65, 3) + 0.1 * sim::Fbm(x / 40, y / 40, 2, 0.5, 4);
       if (flat_patch && std::abs(x - 0) < 6 && std::abs(y - 40) < 6) a = 0.5;
@@ -259,6 +260,43 @@ TEST(Rmfpp, PureRotationGivesNoDepth) {
   rotated.R = rotated.R * Eigen::AngleAxisd(0.02, Eigen::Vector3d::UnitY()).toRotationMatrix();
   ASSERT_TRUE(pp.AddFrame(f.images[1], rotated).ok());
   EXPECT_EQ(cv::countNonZero(pp.Current({}).known), 0);
+}
+
+TEST(Rmfpp, ABoxsRimIsAnEdgeNotADepth) {
+  // A 5 m box: windows straddling its rim fit neither the roof nor the
+  // ground; they are flagged as edges (obstacle evidence), not given depth.
+  const auto world = TiltedWorld(false, /*box=*/true);
+  const Flight f = Fly(*world, 40, 120);
+  const auto est = RunParallax(f, 40).Current({});
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(320, 240, 60);
+  int rim = 0, rim_edges = 0, far_known = 0, far_edges = 0, rim_bad = 0;
+  for (int v = 0; v < 240; ++v)
+    for (int u = 0; u < 320; ++u) {
+      const float zt = f.depths[0].at<float>(v, u);
+      const Eigen::Vector3d X = f.poses[0] * (cam.Unproject({double(u), double(v)}) * zt);
+      const double out = std::max(std::abs(X.x() - 20), std::abs(X.y() + 10)) - 4;  // > 0 outside the box
+      const bool edge = est.edge.at<uint8_t>(v, u) != 0, known = est.known.at<uint8_t>(v, u) != 0;
+      EXPECT_FALSE(edge && known);
+      if (std::abs(out) < 0.6) {
+        ++rim;
+        rim_edges += edge;
+        rim_bad += known && std::abs(est.depth.at<float>(v, u) - zt) > 1.0;
+      } else if (std::abs(out) > 3) {
+        far_known += known;
+        far_edges += edge;
+      }
+    }
+  std::printf("box rim: %d pixels, %d edges, %d known more than 1 m off; elsewhere %d edges of %d known\n", rim, rim_edges,
+              rim_bad, far_edges, far_known);
+  ASSERT_GT(rim, 100);
+  EXPECT_GT(rim_edges, rim / 3);
+  EXPECT_LT(rim_bad, rim / 50 + 1);
+  EXPECT_LT(far_edges, far_known / 500 + 1);
+  // Points() hands the edges on as obstacle evidence.
+  PlanarParallax pp = RunParallax(f, 40);
+  int edge_points = 0;
+  for (const TerrainPoint& p : pp.Points({}).points) edge_points += p.edge;
+  EXPECT_EQ(edge_points, cv::countNonZero(pp.Current({}).edge));
 }
 
 TEST(Rmfpp, UntexturedPatchStaysUnknown) {
