@@ -365,14 +365,7 @@ struct Pipeline::Impl {
     const int total = static_cast<int>(source.size_hint());
     auto insert = [&](const std::vector<PointBatch>& batches, double now) -> Status {
       for (const PointBatch& b : batches) {
-        double zs = 0;
-        size_t nz = 0;
-        for (const TerrainPoint& q : b.points) {
-          if (q.edge) continue;  // obstacle evidence, no height
-          zs += q.xyz.z();
-          ++nz;
-        }
-        if (nz > 0) ground_z.store(zs / static_cast<double>(nz));
+        if (const auto z = MeanHeight(b)) ground_z.store(*z);
         std::lock_guard lock(p.map_mutex_);
         auto st = p.map_->Insert(b, now);
         if (!st.ok()) return st.status();

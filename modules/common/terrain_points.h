@@ -3,6 +3,7 @@
 // them for one retired reference image and the map consumes them (DESIGN §5, §7).
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -30,5 +31,19 @@ struct PointBatch {
   Timestamp timestamp;              // reference image time
   std::vector<TerrainPoint> points;
 };
+
+// The mean height of the batch's points that have one (edge points have
+// none); nullopt when there are none.
+inline std::optional<double> MeanHeight(const PointBatch& b) {
+  double sum = 0;
+  size_t n = 0;
+  for (const TerrainPoint& p : b.points) {
+    if (p.edge) continue;
+    sum += p.xyz.z();
+    ++n;
+  }
+  if (n == 0) return std::nullopt;
+  return sum / static_cast<double>(n);
+}
 
 }  // namespace touchdown

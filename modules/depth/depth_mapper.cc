@@ -21,14 +21,7 @@ DepthMapper::DepthMapper(const Eigen::Matrix3d& K, int width, int height, const 
 
 PointBatch DepthMapper::Retire(Active& a) {
   PointBatch batch = a.parallax->Points(options_.filter);
-  double sum = 0;
-  size_t n = 0;
-  for (const auto& p : batch.points) {
-    if (p.edge) continue;  // obstacle evidence, no height
-    sum += p.xyz.z();
-    ++n;
-  }
-  if (n > 0) last_ground_z_ = sum / n;
+  if (const auto z = MeanHeight(batch)) last_ground_z_ = *z;
   return batch;
 }
 

@@ -184,6 +184,25 @@ void UpdateRow(int w, float prior, const float* __restrict pA, const float* __re
   }
 }
 
+// Horizontal sum of four lanes.
+inline float HSum(__m128 x) {
+  alignas(16) float l[4];
+  _mm_store_ps(l, x);
+  return (l[0] + l[1]) + (l[2] + l[3]);
+}
+
+// The end of one 16-pixel block of a gather row: its (sample, reference,
+// count) sums for the gain/bias fit, and the row totals.
+inline void EndBlock(__m128 vx, __m128 vy, __m128 vc, float* rb3, double* tx, double* ty, int* tc) {
+  const float bx = HSum(vx), by = HSum(vy), bc = HSum(vc);
+  rb3[0] = bx;
+  rb3[1] = by;
+  rb3[2] = bc;
+  *tx += bx;
+  *ty += by;
+  *tc += static_cast<int>(bc);
+}
+
 // Pass 1's gather for the reference-gradient mode, one row, four pixels at
 // a time (SSE2): bilinear samples of the frame at the warped positions into
 // wys (iw), J from the reference gradient into wxs (jraw), validity bytes,
@@ -199,7 +218,6 @@ void GatherRowReference(int w, int nbx, const float* __restrict base, int stride
   double tx = 0, ty = 0;
   int tc = 0;
   int u = 0;
-  alignas(16) float lanes[4];
   alignas(16) int id[4];
   for (int b = 0; b < nbx; ++b) {
     __m128 vx = zero, vy = zero, vc = zero;
@@ -229,17 +247,7 @@ void GatherRowReference(int w, int nbx, const float* __restrict base, int stride
       val[u + 2] = (m >> 2) & 1;
       val[u + 3] = (m >> 3) & 1;
     }
-    auto hsum = [&](__m128 x) {
-      _mm_store_ps(lanes, x);
-      return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-    };
-    const float bx = hsum(vx), by = hsum(vy), bc = hsum(vc);
-    rb[3 * b] = bx;
-    rb[3 * b + 1] = by;
-    rb[3 * b + 2] = bc;
-    tx += bx;
-    ty += by;
-    tc += static_cast<int>(bc);
+    EndBlock(vx, vy, vc, rb + 3 * b, &tx, &ty, &tc);
   }
   for (; u < w; ++u) {  // past the last whole block
     val[u] = okr[u] != 0.0f;
@@ -318,11 +326,6 @@ void GatherRowFrame(int w, int nbx, const std::array<float, 4>* __restrict quad,
   double tx = 0, ty = 0;
   int tc = 0;
   int u = 0;
-  alignas(16) float lanes[4];
-  auto hsum = [&](__m128 x) {
-    _mm_store_ps(lanes, x);
-    return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-  };
   auto four = [&](int u0, __m128* smp_out) {
     const __m128 ok = _mm_loadu_ps(okr + u0);
     const __m128 wx = _mm_loadu_ps(wxs + u0), wy = _mm_loadu_ps(wys + u0);
@@ -366,13 +369,7 @@ void GatherRowFrame(int w, int nbx, const std::array<float, 4>* __restrict quad,
       vy = _mm_add_ps(vy, _mm_mul_ps(_mm_loadu_ps(ref + u), ok));
       vc = _mm_add_ps(vc, ok);
     }
-    const float bx = hsum(vx), by = hsum(vy), bc = hsum(vc);
-    rb[3 * bk] = bx;
-    rb[3 * bk + 1] = by;
-    rb[3 * bk + 2] = bc;
-    tx += bx;
-    ty += by;
-    tc += static_cast<int>(bc);
+    EndBlock(vx, vy, vc, rb + 3 * bk, &tx, &ty, &tc);
   }
   for (; u < w; ++u) {  // past the last whole block
     val[u] = okr[u] != 0.0f;
