@@ -23,12 +23,12 @@ inline void QuadSpan(int i, int n, int* lo, int* hi) {
 // cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
 // dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
 struct CellDelta {
-  double dk, dw, dwz, dwzz, da, daa, dn, de = 0;
+  double dk, dw, dwz, dwzz, da, daa, dn;
 };
 inline void ApplyDelta(LevelStats& S, const CellDelta& d, double x, double y) {
   S.known += d.dk; S.w += d.dw; S.wx += d.dw * x; S.wy += d.dw * y; S.wz += d.dwz;
   S.wxx += d.dw * x * x; S.wxy += d.dw * x * y; S.wxz += d.dwz * x; S.wyy += d.dw * y * y; S.wyz += d.dwz * y;
-  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn; S.edges += d.de;
+  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn;
 }
 // The delta to the quadrant(s) holding cell (i, j) of a side of n cells.
 inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, CellDelta d, double x, double y) {
@@ -41,9 +41,18 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
   QuadSpan(i, n, &i0, &i1);
   QuadSpan(j, n, &j0, &j1);
   const double f = 1.0 / ((i1 - i0 + 1) * (j1 - j0 + 1));
-  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn, f * d.de};
+  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn};
   for (int qj = j0; qj <= j1; ++qj)
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
+}
+// Edge points (counts only) to the quadrant(s) holding cell (i, j).
+inline void AddEdgesToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, double de) {
+  int i0, i1, j0, j1;
+  QuadSpan(i, n, &i0, &i1);
+  QuadSpan(j, n, &j0, &j1);
+  const double f = de / ((i1 - i0 + 1) * (j1 - j0 + 1));
+  for (int qj = j0; qj <= j1; ++qj)
+    for (int qi = i0; qi <= i1; ++qi) Q[2 * qj + qi].edges += f;
 }
 
 }  // namespace
@@ -177,11 +186,7 @@ void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std:
   }
   const double cs = options_.cell_size_m[level];
   const Eigen::Vector2d o = BlockOrigin(b.key);
-  if (L.edges[idx]) {
-    CellDelta d{};
-    d.de = sign * L.edges[idx];
-    ApplyDeltaToQuads(*q, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
-  }
+  if (L.edges[idx]) AddEdgesToQuads(*q, i, j, L.n, sign * L.edges[idx]);
   const float w = L.w[idx];
   if (w < w_min_) return;  // unknown or too little evidence
   const double sw = sign * w, z = L.z[idx], a = L.a[idx];
@@ -410,18 +415,15 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     const float wp = 1.0f / p.var_z;
     int l_first = 0;  // the finest level whose cells are at least the point's pixel (the coarsest at worst)
     while (l_first < kLevels - 1 && options_.cell_size_m[l_first] * (1 + 1e-6) < p.footprint_m) ++l_first;
-    if (p.edge) {  // obstacle evidence only: counted, never fused
+    if (p.edge) [[unlikely]] {  // obstacle evidence only: counted, never fused
       for (int l = l_first; l < kLevels; ++l) {
         Level& L = b->levels[l];
-        const double cs = options_.cell_size_m[l];
         const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
         const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) * inv_cs[l]), 0, L.n - 1);
         uint8_t& e = L.edges[j * L.n + i];
         if (e == 255) continue;
         ++e;
-        CellDelta d{};
-        d.de = 1;
-        ApplyDeltaToQuads(L.quad, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
+        AddEdgesToQuads(L.quad, i, j, L.n, 1.0);
       }
       ++st.points_used;
       ++st.edge_points;
