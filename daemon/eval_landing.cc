@@ -125,13 +125,16 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
       }
     }
   }
-  auto centre_safe = [&](const Eigen::Vector2d& xy) {
+  // The truth disc at a landing point (nullopt where the truth DEM does not hold it; such a site is unsafe).
+  auto truth_site = [&](const Eigen::Vector2d& xy) -> std::optional<sim::SiteStats> {
     if (truth_grid.nx == 0 || xy.x() - smo.site_radius_m < truth_grid.x0 || xy.x() + smo.site_radius_m > truth_grid.x_max() ||
         xy.y() - smo.site_radius_m < truth_grid.y0 || xy.y() + smo.site_radius_m > truth_grid.y_max()) {
-      return false;
+      return std::nullopt;
     }
-    const sim::SiteStats t = sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
-    return t.slope_deg <= smo.max_slope_deg && t.rms_m <= smo.max_rms_m && t.max_residual_m <= smo.max_obstacle_m;
+    return sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
+  };
+  auto safe = [&](const std::optional<sim::SiteStats>& t) {
+    return t && t->slope_deg <= smo.max_slope_deg && t->rms_m <= smo.max_rms_m && t->max_residual_m <= smo.max_obstacle_m;
   };
   auto mask_any_unsafe = [&](const Eigen::Vector2d& xy) {
     const double* gt = mask->info().geotransform;
@@ -155,11 +158,10 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   for (const auto& c : scorer.Candidates()) {
     const Eigen::Vector2d xy = m.BlockCentre(c.key);
     false_safe_mask_any += mask_any_unsafe(xy);
-    if (centre_safe(xy)) continue;
+    const std::optional<sim::SiteStats> t = truth_site(xy);
+    if (safe(t)) continue;
     ++false_safe;
-    FalseSafe f{xy, *scorer.Quality(c.key), std::nullopt};
-    if (truth_grid.nx > 0) f.truth = sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
-    fs_sites.push_back(f);
+    fs_sites.push_back({xy, *scorer.Quality(c.key), t});
   }
   // Recall: truth-safe sites the map has seen whole (every block of the
   // site present, the unknown fraction within the limit) that became
@@ -171,14 +173,13 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
     const map::SiteQuality* q = scorer.Quality(b->key);
     if (!q || !q->complete || q->unknown_fraction > lc.max_unknown_fraction) continue;
     const Eigen::Vector2d xy = m.BlockCentre(b->key);
-    if (truth_grid.nx > 0 && xy.x() - smo.site_radius_m >= truth_grid.x0 && xy.x() + smo.site_radius_m <= truth_grid.x_max() &&
-        xy.y() - smo.site_radius_m >= truth_grid.y0 && xy.y() + smo.site_radius_m <= truth_grid.y_max()) {
-      const sim::SiteStats t = sim::EvaluateSite(truth_grid, xy.x(), xy.y(), smo.site_radius_m);
-      slope_err.push_back(q->slope_deg - t.slope_deg);
-      if (q->slope_sigma_deg > 0) slope_err_sigmas.push_back((q->slope_deg - t.slope_deg) / q->slope_sigma_deg);
-      obstacle_err.push_back(q->obstacle_m - t.max_residual_m);
+    const std::optional<sim::SiteStats> t = truth_site(xy);
+    if (t) {
+      slope_err.push_back(q->slope_deg - t->slope_deg);
+      if (q->slope_sigma_deg > 0) slope_err_sigmas.push_back((q->slope_deg - t->slope_deg) / q->slope_sigma_deg);
+      obstacle_err.push_back(q->obstacle_m - t->max_residual_m);
     }
-    if (!centre_safe(xy)) continue;
+    if (!safe(t)) continue;
     ++safe_sites;
     safe_found += q->candidate;
     if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)

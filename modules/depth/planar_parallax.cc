@@ -36,6 +36,7 @@ double RobustSigma(const std::vector<uint32_t>& hist, uint64_t count) {
 // slowly, so its inverse is taken once per 16-pixel segment (at the
 // segment's centre); the per-pixel loop is straight-line float code over
 // restrict pointers, so the compiler vectorises it.
+template <bool kStoreDw>  // dw/dgamma is wanted only by the frame-gradient gathers
 void WarpRow(const float* __restrict gam, const float* __restrict rgx, const float* __restrict rgy, int w, float fv,
              const float* G, const float* e, float wmax, float hmax, float* __restrict wxs, float* __restrict wys,
              float* __restrict ok_out, float* __restrict j_out, float* __restrict dwx_out, float* __restrict dwy_out) {
@@ -71,8 +72,10 @@ void WarpRow(const float* __restrict gam, const float* __restrict rgx, const flo
       // grad_w I = grad_p I_r (dw/dp)^-1 (row vector times matrix).
       const float rx = rgx[u] * m11 + rgy[u] * m21, ry = rgx[u] * m12 + rgy[u] * m22;
       j_out[u] = (rx * dwx + ry * dwy) * ok;
-      dwx_out[u] = dwx * ok;
-      dwy_out[u] = dwy * ok;
+      if constexpr (kStoreDw) {
+        dwx_out[u] = dwx * ok;
+        dwy_out[u] = dwy * ok;
+      }
       wxs[u] = wx * ok;
       wys[u] = wy * ok;
       ok_out[u] = ok;
@@ -522,8 +525,13 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     uint8_t* val = &valid[static_cast<size_t>(v) * w];
     // (a) Branch-free arithmetic (vectorises): warp, validity, dw/dgamma, J
     // from the reference gradient mapped through dw/dp = (G_xy - w G_z) / q_z.
-    WarpRow(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okrow.data(), jrowbuf.data(),
-            dwxbuf.data(), dwybuf.data());
+    if (mode == Options::Gradient::kReference) {
+      WarpRow<false>(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okrow.data(), jrowbuf.data(),
+                     nullptr, nullptr);
+    } else {
+      WarpRow<true>(gam, rgx, rgy, w, static_cast<float>(v), Gf, ef, wmax, hmax, wxs, wys, okrow.data(), jrowbuf.data(),
+                    dwxbuf.data(), dwybuf.data());
+    }
     // (b) Gather: bilinear samples of the frame (and its gradient) and J, with
     // the row's share of the 16x16 block means (sample, reference, count) for
     // the gain/bias fit.
