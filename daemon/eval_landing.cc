@@ -80,11 +80,11 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
     const Eigen::Vector2d org = m.BlockOrigin(b->key);
     const float w_min = m.min_known_weight();
     for (int i = 0; i < L.n * L.n; ++i) {
-      if (L.w[i] < w_min) continue;
+      if (L.cells[i].w < w_min) continue;
       const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;
       const auto h = sample(*dem, x, y, false);
       if (!h) continue;
-      const double e = L.z[i] + seq.origin().height_m - *h;
+      const double e = L.cells[i].z + seq.origin().height_m - *h;
       abs_err.push_back(std::abs(e));
       sq += e * e;
     }

@@ -45,6 +45,34 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
   for (int qj = j0; qj <= j1; ++qj)
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
 }
+// A known cell's whole contribution, times sign.
+inline CellDelta Contribution(const MapCell& c, double sign) {
+  const double sw = sign * c.w, z = c.z, a = c.a;
+  return {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * c.points};
+}
+
+// Fuses point p (information wp) into cell c: inverse-variance weighted, or
+// reset to the point when they conflict by more than the gate (counted in
+// *resets when given).
+inline void Fuse(const TerrainPoint& p, float wp, float gate2, MapCell* c, size_t* resets) {
+  if (c->w <= 0) {
+    c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1;
+    return;
+  }
+  const float dz = p.xyz.z() - c->z;
+  const float wn = c->w + wp;
+  if (dz * dz * (c->w * wp) > gate2 * wn) {  // dz^2 > gate^2 (1/w + 1/wp): gross conflict, the scene changed
+    c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1;
+    if (resets) ++*resets;
+    return;
+  }
+  const float f = wp / wn;
+  c->z += f * dz;
+  c->a += f * (p.appearance - c->a);
+  c->w = wn;
+  if (c->points < 65535) ++c->points;
+}
+
 // Edge points (counts only) to the quadrant(s) holding cell (i, j).
 inline void AddEdgesToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, double de) {
   int i0, i1, j0, j1;
@@ -167,30 +195,35 @@ size_t ElevationMap::bytes_per_block() const {
     const int n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
     cells += static_cast<size_t>(n) * n;
   }
-  return sizeof(Block) + cells * (3 * sizeof(float) + 2 * sizeof(uint8_t) + sizeof(float) + sizeof(uint16_t));
+  return sizeof(Block) + cells * (sizeof(MapCell) + sizeof(float)) + cells / 8;
+}
+
+int ElevationMap::FirstLevel(float footprint_m) const {
+  int l = 0;  // the finest level whose cells are at least the point's pixel (the coarsest at worst)
+  while (l < kLevels - 1 && options_.cell_size_m[l] * (1 + 1e-6) < footprint_m) ++l;
+  return l;
 }
 
 void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std::array<LevelStats, 4>* q) const {
   const Level& L = b.levels[level];
   const int i = idx % L.n, j = idx / L.n;
-  if (L.targets[idx]) {
+  const MapCell& c = L.cells[idx];
+  if (c.targets) {
     int i0, i1, j0, j1;
     QuadSpan(i, L.n, &i0, &i1);
     QuadSpan(j, L.n, &j0, &j1);
     const double f = sign / ((i1 - i0 + 1) * (j1 - j0 + 1));
     for (int qj = j0; qj <= j1; ++qj)
       for (int qi = i0; qi <= i1; ++qi) {
-        (*q)[2 * qj + qi].target_count += f * L.targets[idx];
+        (*q)[2 * qj + qi].target_count += f * c.targets;
         (*q)[2 * qj + qi].target_quality += f * L.target_quality[idx];
       }
   }
   const double cs = options_.cell_size_m[level];
   const Eigen::Vector2d o = BlockOrigin(b.key);
-  if (L.edges[idx]) AddEdgesToQuads(*q, i, j, L.n, sign * L.edges[idx]);
-  const float w = L.w[idx];
-  if (w < w_min_) return;  // unknown or too little evidence
-  const double sw = sign * w, z = L.z[idx], a = L.a[idx];
-  ApplyDeltaToQuads(*q, i, j, L.n, {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * L.points[idx]},
+  if (c.edges) AddEdgesToQuads(*q, i, j, L.n, sign * c.edges);
+  if (c.w < w_min_) return;  // unknown or too little evidence
+  ApplyDeltaToQuads(*q, i, j, L.n, Contribution(c, sign),
                     o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
 }
 
@@ -216,13 +249,9 @@ void ElevationMap::ResetBlock(Block* b) {
     Level& L = b->levels[l];
     L.n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
     const size_t n2 = static_cast<size_t>(L.n) * L.n;
-    L.z.assign(n2, 0.0f);
-    L.w.assign(n2, 0.0f);
-    L.a.assign(n2, 0.0f);
-    L.targets.assign(n2, 0);
+    L.cells.assign(n2, MapCell());
+    L.touched.assign((n2 + 63) / 64, 0);
     L.target_quality.assign(n2, 0.0f);
-    L.points.assign(n2, 0);
-    L.edges.assign(n2, 0);
     for (LevelStats& q : L.quad) {
       q = LevelStats();
       q.total = 0.25 * static_cast<double>(n2);
@@ -318,9 +347,9 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
         const double y = o.y() + (j + 0.5) * cs - c.y();
         for (int i = 0; i < L.n; ++i) {
           const int idx = j * L.n + i;
-          if (L.w[idx] < w_need) continue;
+          if (L.cells[idx].w < w_need) continue;
           const double x = o.x() + (i + 0.5) * cs - c.x();
-          const float r = static_cast<float>(L.z[idx] - (f.a * x + f.b * y + f.c));
+          const float r = static_cast<float>(L.cells[idx].z - (f.a * x + f.b * y + f.c));
           int i0, i1;
           QuadSpan(i, L.n, &i0, &i1);
           for (int qj = j0; qj <= j1; ++qj)
@@ -372,13 +401,17 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
   std::vector<uint32_t> count(static_cast<size_t>(gw) * gh, 0);
   std::vector<uint32_t> cell_of(good.size());
   const double bs = options_.block_size_m;
+  std::array<double, kLevels> level_points{};  // points each level will fuse (for the deferral rule below)
   for (size_t g = 0; g < good.size(); ++g) {
-    const auto& p = batch.points[good[g]].xyz;
+    const TerrainPoint& tp = batch.points[good[g]];
+    const auto& p = tp.xyz;
     const int bx = std::clamp(static_cast<int>(std::floor(p.x() / bs)) - k0.x, 0, gw - 1);
     const int by = std::clamp(static_cast<int>(std::floor(p.y() / bs)) - k0.y, 0, gh - 1);
     cell_of[g] = static_cast<uint32_t>(by * gw + bx);
     ++count[cell_of[g]];
+    if (!tp.edge) ++level_points[FirstLevel(tp.footprint_m)];
   }
+  for (int l = 1; l < kLevels; ++l) level_points[l] += level_points[l - 1];
   std::vector<Block*> grid(count.size(), nullptr);
   for (int by = 0; by < gh; ++by)
     for (int bx = 0; bx < gw; ++bx) {
@@ -403,6 +436,18 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
   const float gate2 = static_cast<float>(options_.gate_sigmas * options_.gate_sigmas);
   double inv_cs[kLevels];
   for (int l = 0; l < kLevels; ++l) inv_cs[l] = 1.0 / options_.cell_size_m[l];
+  // A level whose cells get at least two points each in this batch on
+  // average defers its statistics: a cell's old contribution comes out when
+  // the batch first touches it, its final one goes in once after the batch
+  // (two updates per touched cell instead of one per point). The sums are
+  // the same as updating them on every point: the intermediate values cancel.
+  std::array<bool, kLevels> defer{};
+  for (int l = 0; l < kLevels; ++l) {
+    double cells = 0;
+    for (const BlockKey& k : st.modified) cells += static_cast<double>(blocks_.find(k)->second->levels[l].cells.size());
+    defer[l] = level_points[l] >= 2 * cells;
+  }
+  st.deferred_levels = defer;
   for (size_t g = 0; g < good.size(); ++g) {
     Block* b = grid[cell_of[g]];
     if (!b) {
@@ -413,14 +458,13 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     const TerrainPoint& p = batch.points[good[g]];
     const Eigen::Vector2d o = BlockOrigin(b->key);
     const float wp = 1.0f / p.var_z;
-    int l_first = 0;  // the finest level whose cells are at least the point's pixel (the coarsest at worst)
-    while (l_first < kLevels - 1 && options_.cell_size_m[l_first] * (1 + 1e-6) < p.footprint_m) ++l_first;
+    const int l_first = FirstLevel(p.footprint_m);
     if (p.edge) [[unlikely]] {  // obstacle evidence only: counted, never fused
       for (int l = l_first; l < kLevels; ++l) {
         Level& L = b->levels[l];
         const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
         const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) * inv_cs[l]), 0, L.n - 1);
-        uint8_t& e = L.edges[j * L.n + i];
+        uint8_t& e = L.cells[j * L.n + i].edges;
         if (e == 255) continue;
         ++e;
         AddEdgesToQuads(L.quad, i, j, L.n, 1.0);
@@ -435,40 +479,50 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
       const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) * inv_cs[l]), 0, L.n - 1);
       const int idx = j * L.n + i;
-      float& z = L.z[idx];
-      float& w = L.w[idx];
-      float& a = L.a[idx];
-      uint16_t& np = L.points[idx];
-      const float z0 = z, w0 = w, a0 = a;
-      const double n0 = np;
-      if (w <= 0) {
-        z = p.xyz.z(); w = wp; a = p.appearance; np = 1;
-      } else {
-        const float dz = p.xyz.z() - z;
-        if (dz * dz > gate2 * (1.0f / w + 1.0f / wp)) {  // gross conflict: the scene changed
-          z = p.xyz.z(); w = wp; a = p.appearance; np = 1;
-          if (l == 0) ++st.cells_reset;
-        } else {  // inverse-variance fusion
-          const float wn = w + wp;
-          z = (w * z + wp * p.xyz.z()) / wn;
-          a = (w * a + wp * p.appearance) / wn;
-          w = wn;
-          if (np < 65535) ++np;
+      MapCell& c = L.cells[idx];
+      const double x = o.x() + (i + 0.5) * cs, y = o.y() + (j + 0.5) * cs;  // the cell's centre
+      if (defer[l]) {
+        uint64_t& word = L.touched[idx >> 6];
+        const uint64_t bit = uint64_t{1} << (idx & 63);
+        if (!(word & bit)) {  // first touch in this batch: the old contribution out
+          word |= bit;
+          if (c.w >= w_min_) ApplyDeltaToQuads(L.quad, i, j, L.n, Contribution(c, -1.0), x, y);
         }
+        Fuse(p, wp, gate2, &c, l == 0 ? &st.cells_reset : nullptr);
+        continue;
       }
+      const MapCell old = c;
+      Fuse(p, wp, gate2, &c, l == 0 ? &st.cells_reset : nullptr);
       // Statistics: the cell's old contribution out, the new one in (known
       // cells only), as one difference.
-      const double k0 = w0 >= w_min_, k1 = w >= w_min_;
+      const double k0 = old.w >= w_min_, k1 = c.w >= w_min_;
       if (k0 + k1 == 0) continue;
-      const double ew0 = k0 * w0, ew1 = k1 * w, zd0 = z0, zd1 = z, ad0 = k0 * a0, ad1 = k1 * a;
+      const double ew0 = k0 * old.w, ew1 = k1 * c.w, zd0 = old.z, zd1 = c.z, ad0 = k0 * old.a, ad1 = k1 * c.a;
       const CellDelta d{k1 - k0, ew1 - ew0, ew1 * zd1 - ew0 * zd0, ew1 * zd1 * zd1 - ew0 * zd0 * zd0, ad1 - ad0,
-                        ad1 * ad1 - ad0 * ad0, k1 * np - k0 * n0};
-      ApplyDeltaToQuads(L.quad, i, j, L.n, d, o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
+                        ad1 * ad1 - ad0 * ad0, k1 * c.points - k0 * old.points};
+      ApplyDeltaToQuads(L.quad, i, j, L.n, d, x, y);
     }
     ++st.points_used;
   }
   for (const BlockKey& k : st.modified) {
     Block* b = blocks_.find(k)->second.get();
+    // The deferred levels' touched cells: their final contributions in.
+    const Eigen::Vector2d o = BlockOrigin(k);
+    for (int l = 0; l < kLevels; ++l) {
+      if (!defer[l]) continue;
+      Level& L = b->levels[l];
+      const double cs = options_.cell_size_m[l];
+      for (size_t wi = 0; wi < L.touched.size(); ++wi) {
+        for (uint64_t word = L.touched[wi]; word; word &= word - 1) {
+          const int idx = static_cast<int>(64 * wi) + __builtin_ctzll(word);
+          const MapCell& c = L.cells[idx];
+          if (c.w < w_min_) continue;
+          const int i = idx % L.n, j = idx / L.n;
+          ApplyDeltaToQuads(L.quad, i, j, L.n, Contribution(c, 1.0), o.x() + (i + 0.5) * cs, o.y() + (j + 0.5) * cs);
+        }
+        L.touched[wi] = 0;
+      }
+    }
     b->last_update_s = now_s;
     UpdateChosenLevel(b);
   }
@@ -486,8 +540,8 @@ void ElevationMap::AddTargetDetection(const Eigen::Vector2d& xy, float quality) 
     const int idx = std::clamp(static_cast<int>((xy.y() - o.y()) / cs), 0, L.n - 1) * L.n +
                     std::clamp(static_cast<int>((xy.x() - o.x()) / cs), 0, L.n - 1);
     AddCell(*b, l, idx, -1.0, &L.quad);
-    if (L.targets[idx] < 255) {
-      ++L.targets[idx];
+    if (L.cells[idx].targets < 255) {
+      ++L.cells[idx].targets;
       L.target_quality[idx] += quality;
     }
     AddCell(*b, l, idx, 1.0, &L.quad);
@@ -503,10 +557,11 @@ ElevationMap::CellValue ElevationMap::Cell(double x, double y, int level) const 
   const double cs = options_.cell_size_m[level];
   const int idx = std::clamp(static_cast<int>((y - o.y()) / cs), 0, L.n - 1) * L.n +
                   std::clamp(static_cast<int>((x - o.x()) / cs), 0, L.n - 1);
-  v.known = L.w[idx] >= w_min_;
-  v.z = L.z[idx];
-  v.var = L.w[idx] > 0 ? 1.0f / L.w[idx] : std::numeric_limits<float>::infinity();
-  v.a = L.a[idx];
+  const MapCell& c = L.cells[idx];
+  v.known = c.w >= w_min_;
+  v.z = c.z;
+  v.var = c.w > 0 ? 1.0f / c.w : std::numeric_limits<float>::infinity();
+  v.a = c.a;
   return v;
 }
 

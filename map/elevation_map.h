@@ -26,7 +26,7 @@ constexpr int kLevels = 3;
 struct MapOptions {
   double block_size_m = 5.0;                             // side of a block
   std::array<double, kLevels> cell_size_m = {0.25, 0.5, 1.0};  // finest first; each divides the block
-  int max_blocks = 50000;                                // memory bound (~9 KB each); least recently accessed recycled
+  int max_blocks = 50000;                                // memory bound (~12.6 KB each); least recently accessed recycled
   double stale_after_s = 1800;                           // a block not updated this long is reset on revisit
   int min_points_per_block = 20;                         // a batch creates/updates a block only with this many points in it
   double gate_sigmas = 5.0;                              // Mahalanobis gate: larger conflicts reset the cell
@@ -65,13 +65,22 @@ struct BlockKeyHash {
   }
 };
 
+// One cell, 16 bytes: a point's update reads and writes one cache line.
+struct MapCell {
+  float z = 0;            // elevation [m]
+  float w = 0;            // information [1/m^2] (0: never observed)
+  float a = 0;            // appearance [0, 1]
+  uint16_t points = 0;    // points fused since the cell's last reset (saturating)
+  uint8_t edges = 0;      // height-discontinuity points (saturating)
+  uint8_t targets = 0;    // target detections (saturating)
+};
+static_assert(sizeof(MapCell) == 16);
+
 struct Level {
-  int n = 0;                 // cells per side
-  std::vector<float> z, w, a;  // elevation [m], information [1/m^2], appearance [0, 1]
-  std::vector<uint8_t> targets;  // target detections per cell (count, saturating)
-  std::vector<uint16_t> points;  // points fused per cell since its last reset (saturating)
-  std::vector<uint8_t> edges;    // height-discontinuity points per cell (saturating)
-  std::vector<float> target_quality;
+  int n = 0;                   // cells per side
+  std::vector<MapCell> cells;     // row-major from the south-west corner
+  std::vector<float> target_quality;  // summed detection quality per cell (rarely touched)
+  std::vector<uint64_t> touched;      // one bit per cell: touched by the batch being fused (always clear between batches)
   // Statistics of the block's four half-block quadrants (SW, SE, NW, NE:
   // index 2 * north + east), so that landing sites can be windows centred on
   // a block; a cell on the middle line of an odd-sized grid counts half to
@@ -103,6 +112,9 @@ struct InsertStats {
   size_t edge_points = 0;  // height-discontinuity points (obstacle evidence, not fused)
   size_t blocks_created = 0, blocks_recycled = 0, blocks_reset_stale = 0;
   size_t rejected_cap = 0;  // points in blocks the cap could not make room for
+  // Levels whose statistics this batch updated once per touched cell rather
+  // than once per point (dense batches; the sums come out the same).
+  std::array<bool, kLevels> deferred_levels{};
   std::vector<BlockKey> modified;  // blocks this batch touched
   std::vector<BlockKey> recycled;  // blocks removed to make room
 };
@@ -172,6 +184,8 @@ class ElevationMap {
   void Link(Block* b);
   void Unlink(Block* b);
   void UpdateChosenLevel(Block* b);
+  // The finest level whose cells are at least a point's pixel footprint.
+  int FirstLevel(float footprint_m) const;
   // Contribution of one cell to its level's statistics.
   void AddCell(const Block& b, int level, int idx, double sign, std::array<LevelStats, 4>* q) const;
 

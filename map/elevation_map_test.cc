@@ -35,21 +35,29 @@ TEST(ElevationMap, IncrementalStatisticsEqualBruteForceAfterRandomInserts) {
   ElevationMap map(o);
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(0, 1);
+  // Sparse and dense batches alternate, so that every level's statistics are
+  // updated both per point and per touched cell (InsertStats::deferred_levels).
+  std::array<int, kLevels> per_point{}, per_cell{};
   for (int batch = 0; batch < 30; ++batch) {
     PointBatch b;
     const double cx = 20 * u(rng), cy = 20 * u(rng);
-    for (int k = 0; k < 2000; ++k) {
+    const int n = batch % 3 == 0 ? 300 : batch % 3 == 1 ? 2000 : 12000;
+    for (int k = 0; k < n; ++k) {
       TerrainPoint p;
       p.xyz = Eigen::Vector3f(cx + 8 * u(rng), cy + 8 * u(rng), 100 + 0.3 * cx + (u(rng) < 0.02 ? 5.0 : 0.0) + 0.05 * u(rng));
       p.var_z = static_cast<float>(0.001 + 0.05 * u(rng));
       p.appearance = static_cast<float>(u(rng));
+      p.footprint_m = static_cast<float>(u(rng) < 0.2 ? 0.4 : 0.1);  // some points skip the finest level
+      p.edge = u(rng) < 0.01;
       b.points.push_back(p);
     }
     auto st = map.Insert(b, batch);
     ASSERT_TRUE(st.ok()) << st.status().message();
+    for (int l = 0; l < kLevels; ++l) ++(st->deferred_levels[l] ? per_cell : per_point)[l];
     if (batch % 5 == 0) map.AddTargetDetection({cx + 2, cy + 2}, 0.3f);
   }
   ASSERT_GT(map.block_count(), 10u);
+  for (int l = 0; l < kLevels; ++l) EXPECT_TRUE(per_point[l] > 0 && per_cell[l] > 0) << "level " << l;
   for (const Block* b : map.Blocks())
     for (int l = 0; l < kLevels; ++l) {
       const auto q = map.RecomputeQuadStats(*b, l);

@@ -56,10 +56,11 @@ MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const 
           r.score[k] = static_cast<float>(q->score);
           r.candidate[k] = q->candidate ? 1.0f : 0.0f;
         }
-        if (L.w[idx] < w_min) continue;
-        r.elevation[k] = L.z[idx];
-        r.variance[k] = 1.0f / L.w[idx];
-        r.appearance[k] = L.a[idx];
+        const MapCell& cell = L.cells[idx];
+        if (cell.w < w_min) continue;
+        r.elevation[k] = cell.z;
+        r.variance[k] = 1.0f / cell.w;
+        r.appearance[k] = cell.a;
       }
   }
   return r;

@@ -157,8 +157,9 @@ double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) con
           for (int i = i0; i <= i1; ++i) {
             const int idx = j * L.n + i;
             const double x = o.x() + (i + 0.5) * cs - c.x();
-            if (L.w[idx] < w_need || x * x + y * y > r2) continue;  // the disc the vehicle needs
-            top = std::max(top, L.z[idx] - (plane.a * x + base));
+            const MapCell& cell = L.cells[idx];
+            if (cell.w < w_need || x * x + y * y > r2) continue;  // the disc the vehicle needs
+            top = std::max(top, cell.z - (plane.a * x + base));
           }
         }
       }
@@ -352,16 +353,17 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
           if (f <= 0) continue;
           const int idx = j * L.n + i;
           s.total += f;
-          s.edges += f * L.edges[idx];
+          const MapCell& cell = L.cells[idx];
+          s.edges += f * cell.edges;
           if (!vouches) continue;
-          s.target_count += f * L.targets[idx];
+          s.target_count += f * cell.targets;
           s.target_quality += f * L.target_quality[idx];
-          if (L.w[idx] < w_min) continue;
-          const double x = x0 + 0.5 * cs, y = y0 + 0.5 * cs, z = L.z[idx], a = L.a[idx], sw = f * L.w[idx];
+          if (cell.w < w_min) continue;
+          const double x = x0 + 0.5 * cs, y = y0 + 0.5 * cs, z = cell.z, a = cell.a, sw = f * cell.w;
           s.known += f;
           s.w += sw; s.wx += sw * x; s.wy += sw * y; s.wz += sw * z;
           s.wxx += sw * x * x; s.wxy += sw * x * y; s.wxz += sw * x * z; s.wyy += sw * y * y; s.wyz += sw * y * z;
-          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a; s.points += f * L.points[idx];
+          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a; s.points += f * cell.points;
         }
     }
   return s;

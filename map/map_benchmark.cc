@@ -14,7 +14,8 @@
 namespace touchdown::map {
 namespace {
 
-// One reference's worth of points: 300k over a 140 x 100 m footprint.
+// One reference's worth of points: 300k over a 140 x 100 m footprint, in
+// random order (the worst case for the cache).
 PointBatch Footprint(double y0, uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
@@ -39,6 +40,37 @@ void BM_InsertPoints(benchmark::State& state) {
   state.counters["bytes_per_block"] = static_cast<double>(map.bytes_per_block());
 }
 BENCHMARK(BM_InsertPoints)->Unit(benchmark::kMillisecond);
+
+// The same footprint in the order RMFPP emits it: one reference image's
+// 640 x 480 pixels row by row (0.22 x 0.21 m each), as a nadir camera at
+// 120 m AGL sees them.
+PointBatch RasterFootprint(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> jitter(0, 0.02);
+  PointBatch b;
+  b.points.reserve(640 * 480);
+  for (int v = 0; v < 480; ++v)
+    for (int u = 0; u < 640; ++u) {
+      const double x = (u + 0.5) * 140.0 / 640 + jitter(rng), y = (v + 0.5) * 100.0 / 480 + jitter(rng);
+      TerrainPoint p;
+      p.xyz = Eigen::Vector3f(x, y, 20 + 0.02 * x + 0.3 * std::sin(0.1 * y));
+      p.var_z = 0.0025f;
+      p.appearance = 0.5f;
+      p.footprint_m = 0.22f;
+      b.points.push_back(p);
+    }
+  return b;
+}
+
+void BM_InsertRasterPoints(benchmark::State& state) {
+  ElevationMap map({});
+  const PointBatch b = RasterFootprint(3);
+  double t = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(map.Insert(b, t += 1));
+  state.SetItemsProcessed(state.iterations() * b.points.size());
+  state.counters["blocks"] = static_cast<double>(map.block_count());
+}
+BENCHMARK(BM_InsertRasterPoints)->Unit(benchmark::kMillisecond);
 
 void BM_LandingUpdate(benchmark::State& state) {
   ElevationMap map({});

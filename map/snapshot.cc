@@ -35,6 +35,11 @@ class Writer {
     const char* p = reinterpret_cast<const char*>(v.data());
     buf.insert(buf.end(), p, p + v.size() * sizeof(T));
   }
+  // One field of every cell, as a contiguous array (the file stores planes).
+  template <typename T>
+  void PutField(const std::vector<MapCell>& cells, T MapCell::*field) {
+    for (const MapCell& c : cells) Put(c.*field);
+  }
   std::vector<char> buf;
 };
 
@@ -54,6 +59,12 @@ class Reader {
     v->resize(count);
     std::memcpy(v->data(), d_ + pos_, count * sizeof(T));
     pos_ += count * sizeof(T);
+    return true;
+  }
+  template <typename T>
+  bool GetField(std::vector<MapCell>* cells, T MapCell::*field) {
+    if (pos_ + cells->size() * sizeof(T) > n_) return false;
+    for (MapCell& c : *cells) Get(&(c.*field));
     return true;
   }
   size_t pos() const { return pos_; }
@@ -84,13 +95,13 @@ Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geod
     w.Put(b->last_update_s);
     for (const Level& L : b->levels) {
       w.Put(static_cast<int32_t>(L.n));
-      w.PutArray(L.z);
-      w.PutArray(L.w);
-      w.PutArray(L.a);
-      w.PutArray(L.targets);
+      w.PutField(L.cells, &MapCell::z);
+      w.PutField(L.cells, &MapCell::w);
+      w.PutField(L.cells, &MapCell::a);
+      w.PutField(L.cells, &MapCell::targets);
       w.PutArray(L.target_quality);
-      w.PutArray(L.points);
-      w.PutArray(L.edges);
+      w.PutField(L.cells, &MapCell::points);
+      w.PutField(L.cells, &MapCell::edges);
     }
   }
   w.Put(Fnv1a(w.buf.data(), w.buf.size()));
@@ -178,12 +189,14 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
       int32_t n = 0;
       if (!r.Get(&n) || n != L.n) return Status::Error(path + ": snapshot block geometry is inconsistent");
       const size_t n2 = static_cast<size_t>(n) * n;
-      if (!r.GetArray(&L.z, n2) || !r.GetArray(&L.w, n2) || !r.GetArray(&L.a, n2) || !r.GetArray(&L.targets, n2) ||
-          !r.GetArray(&L.target_quality, n2) || !r.GetArray(&L.points, n2) || !r.GetArray(&L.edges, n2)) {
+      L.cells.resize(n2);
+      if (!r.GetField(&L.cells, &MapCell::z) || !r.GetField(&L.cells, &MapCell::w) || !r.GetField(&L.cells, &MapCell::a) ||
+          !r.GetField(&L.cells, &MapCell::targets) || !r.GetArray(&L.target_quality, n2) ||
+          !r.GetField(&L.cells, &MapCell::points) || !r.GetField(&L.cells, &MapCell::edges)) {
         return Status::Error(path + ": snapshot is truncated");
       }
-      for (size_t i = 0; i < n2; ++i) {
-        if (!std::isfinite(L.z[i]) || !(L.w[i] >= 0) || !std::isfinite(L.w[i]) || !std::isfinite(L.a[i])) {
+      for (const MapCell& c : L.cells) {
+        if (!std::isfinite(c.z) || !(c.w >= 0) || !std::isfinite(c.w) || !std::isfinite(c.a)) {
           return Status::Error(path + ": snapshot has invalid cell values");
         }
       }
