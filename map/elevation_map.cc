@@ -23,12 +23,12 @@ inline void QuadSpan(int i, int n, int* lo, int* hi) {
 // cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
 // dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
 struct CellDelta {
-  double dk, dw, dwz, dwzz, da, daa, dn;
+  double dk, dw, dwz, dwzz, da, daa, dn, db;
 };
 inline void ApplyDelta(LevelStats& S, const CellDelta& d, double x, double y) {
   S.known += d.dk; S.w += d.dw; S.wx += d.dw * x; S.wy += d.dw * y; S.wz += d.dwz;
   S.wxx += d.dw * x * x; S.wxy += d.dw * x * y; S.wxz += d.dwz * x; S.wyy += d.dw * y * y; S.wyz += d.dwz * y;
-  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn;
+  S.wzz += d.dwzz; S.a += d.da; S.aa += d.daa; S.points += d.dn; S.batches += d.db;
 }
 // The delta to the quadrant(s) holding cell (i, j) of a side of n cells.
 inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n, CellDelta d, double x, double y) {
@@ -41,28 +41,28 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
   QuadSpan(i, n, &i0, &i1);
   QuadSpan(j, n, &j0, &j1);
   const double f = 1.0 / ((i1 - i0 + 1) * (j1 - j0 + 1));
-  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn};
+  d = {f * d.dk, f * d.dw, f * d.dwz, f * d.dwzz, f * d.da, f * d.daa, f * d.dn, f * d.db};
   for (int qj = j0; qj <= j1; ++qj)
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
 }
 // A known cell's whole contribution, times sign.
 inline CellDelta Contribution(const MapCell& c, double sign) {
   const double sw = sign * c.w, z = c.z, a = c.a;
-  return {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * c.points};
+  return {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * c.points, sign * c.batches};
 }
 
 // Fuses point p (information wp) into cell c: inverse-variance weighted, or
 // reset to the point when they conflict by more than the gate (counted in
-// *resets when given).
-inline void Fuse(const TerrainPoint& p, float wp, float gate2, MapCell* c, size_t* resets) {
+// *resets when given). `first` is the batch's first point in the cell.
+inline void Fuse(const TerrainPoint& p, float wp, float gate2, bool first, MapCell* c, size_t* resets) {
   if (c->w <= 0) {
-    c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1;
+    c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1; c->batches = 1;
     return;
   }
   const float dz = p.xyz.z() - c->z;
   const float wn = c->w + wp;
   if (dz * dz * (c->w * wp) > gate2 * wn) {  // dz^2 > gate^2 (1/w + 1/wp): gross conflict, the scene changed
-    c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1;
+    c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1; c->batches = 1;
     if (resets) ++*resets;
     return;
   }
@@ -71,6 +71,7 @@ inline void Fuse(const TerrainPoint& p, float wp, float gate2, MapCell* c, size_
   c->a += f * (p.appearance - c->a);
   c->w = wn;
   if (c->points < 65535) ++c->points;
+  if (first && c->batches < 255) ++c->batches;
 }
 
 // Edge points (counts only) to the quadrant(s) holding cell (i, j).
@@ -96,13 +97,13 @@ LevelStats Level::Stats() const {
 LevelStats& LevelStats::operator+=(const LevelStats& o) {
   known += o.known; total += o.total; target_count += o.target_count; target_quality += o.target_quality;
   w += o.w; wx += o.wx; wy += o.wy; wz += o.wz; wxx += o.wxx; wxy += o.wxy; wxz += o.wxz; wyy += o.wyy; wyz += o.wyz;
-  wzz += o.wzz; a += o.a; aa += o.aa; points += o.points; edges += o.edges;
+  wzz += o.wzz; a += o.a; aa += o.aa; points += o.points; batches += o.batches; edges += o.edges;
   return *this;
 }
 LevelStats& LevelStats::operator-=(const LevelStats& o) {
   known -= o.known; total -= o.total; target_count -= o.target_count; target_quality -= o.target_quality;
   w -= o.w; wx -= o.wx; wy -= o.wy; wz -= o.wz; wxx -= o.wxx; wxy -= o.wxy; wxz -= o.wxz; wyy -= o.wyy; wyz -= o.wyz;
-  wzz -= o.wzz; a -= o.a; aa -= o.aa; points -= o.points; edges -= o.edges;
+  wzz -= o.wzz; a -= o.a; aa -= o.aa; points -= o.points; batches -= o.batches; edges -= o.edges;
   return *this;
 }
 
@@ -195,7 +196,7 @@ size_t ElevationMap::bytes_per_block() const {
     const int n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
     cells += static_cast<size_t>(n) * n;
   }
-  return sizeof(Block) + cells * (sizeof(MapCell) + sizeof(float)) + cells / 8;
+  return sizeof(Block) + cells * (sizeof(MapCell) + sizeof(uint8_t) + sizeof(float)) + cells / 8;
 }
 
 int ElevationMap::FirstLevel(float footprint_m) const {
@@ -208,14 +209,14 @@ void ElevationMap::AddCell(const Block& b, int level, int idx, double sign, std:
   const Level& L = b.levels[level];
   const int i = idx % L.n, j = idx / L.n;
   const MapCell& c = L.cells[idx];
-  if (c.targets) {
+  if (L.targets[idx]) {
     int i0, i1, j0, j1;
     QuadSpan(i, L.n, &i0, &i1);
     QuadSpan(j, L.n, &j0, &j1);
     const double f = sign / ((i1 - i0 + 1) * (j1 - j0 + 1));
     for (int qj = j0; qj <= j1; ++qj)
       for (int qi = i0; qi <= i1; ++qi) {
-        (*q)[2 * qj + qi].target_count += f * c.targets;
+        (*q)[2 * qj + qi].target_count += f * L.targets[idx];
         (*q)[2 * qj + qi].target_quality += f * L.target_quality[idx];
       }
   }
@@ -250,6 +251,7 @@ void ElevationMap::ResetBlock(Block* b) {
     L.n = static_cast<int>(std::lround(options_.block_size_m / options_.cell_size_m[l]));
     const size_t n2 = static_cast<size_t>(L.n) * L.n;
     L.cells.assign(n2, MapCell());
+    L.targets.assign(n2, 0);
     L.touched.assign((n2 + 63) / 64, 0);
     L.target_quality.assign(n2, 0.0f);
     for (LevelStats& q : L.quad) {
@@ -481,25 +483,25 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       const int idx = j * L.n + i;
       MapCell& c = L.cells[idx];
       const double x = o.x() + (i + 0.5) * cs, y = o.y() + (j + 0.5) * cs;  // the cell's centre
+      uint64_t& word = L.touched[idx >> 6];
+      const uint64_t bit = uint64_t{1} << (idx & 63);
+      const bool first = !(word & bit);  // the batch's first point in this cell
+      word |= bit;
       if (defer[l]) {
-        uint64_t& word = L.touched[idx >> 6];
-        const uint64_t bit = uint64_t{1} << (idx & 63);
-        if (!(word & bit)) {  // first touch in this batch: the old contribution out
-          word |= bit;
-          if (c.w >= w_min_) ApplyDeltaToQuads(L.quad, i, j, L.n, Contribution(c, -1.0), x, y);
-        }
-        Fuse(p, wp, gate2, &c, l == 0 ? &st.cells_reset : nullptr);
+        // First touch: the old contribution out (the final one goes in after the batch).
+        if (first && c.w >= w_min_) ApplyDeltaToQuads(L.quad, i, j, L.n, Contribution(c, -1.0), x, y);
+        Fuse(p, wp, gate2, first, &c, l == 0 ? &st.cells_reset : nullptr);
         continue;
       }
       const MapCell old = c;
-      Fuse(p, wp, gate2, &c, l == 0 ? &st.cells_reset : nullptr);
+      Fuse(p, wp, gate2, first, &c, l == 0 ? &st.cells_reset : nullptr);
       // Statistics: the cell's old contribution out, the new one in (known
       // cells only), as one difference.
       const double k0 = old.w >= w_min_, k1 = c.w >= w_min_;
       if (k0 + k1 == 0) continue;
       const double ew0 = k0 * old.w, ew1 = k1 * c.w, zd0 = old.z, zd1 = c.z, ad0 = k0 * old.a, ad1 = k1 * c.a;
       const CellDelta d{k1 - k0, ew1 - ew0, ew1 * zd1 - ew0 * zd0, ew1 * zd1 * zd1 - ew0 * zd0 * zd0, ad1 - ad0,
-                        ad1 * ad1 - ad0 * ad0, k1 * c.points - k0 * old.points};
+                        ad1 * ad1 - ad0 * ad0, k1 * c.points - k0 * old.points, k1 * c.batches - k0 * old.batches};
       ApplyDeltaToQuads(L.quad, i, j, L.n, d, x, y);
     }
     ++st.points_used;
@@ -509,8 +511,11 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
     // The deferred levels' touched cells: their final contributions in.
     const Eigen::Vector2d o = BlockOrigin(k);
     for (int l = 0; l < kLevels; ++l) {
-      if (!defer[l]) continue;
       Level& L = b->levels[l];
+      if (!defer[l]) {
+        std::fill(L.touched.begin(), L.touched.end(), 0);
+        continue;
+      }
       const double cs = options_.cell_size_m[l];
       for (size_t wi = 0; wi < L.touched.size(); ++wi) {
         for (uint64_t word = L.touched[wi]; word; word &= word - 1) {
@@ -540,8 +545,8 @@ void ElevationMap::AddTargetDetection(const Eigen::Vector2d& xy, float quality) 
     const int idx = std::clamp(static_cast<int>((xy.y() - o.y()) / cs), 0, L.n - 1) * L.n +
                     std::clamp(static_cast<int>((xy.x() - o.x()) / cs), 0, L.n - 1);
     AddCell(*b, l, idx, -1.0, &L.quad);
-    if (L.cells[idx].targets < 255) {
-      ++L.cells[idx].targets;
+    if (L.targets[idx] < 255) {
+      ++L.targets[idx];
       L.target_quality[idx] += quality;
     }
     AddCell(*b, l, idx, 1.0, &L.quad);

@@ -50,6 +50,7 @@ struct LevelStats {
   double w = 0, wx = 0, wy = 0, wz = 0, wxx = 0, wxy = 0, wxz = 0, wyy = 0, wyz = 0, wzz = 0;
   double a = 0, aa = 0;
   double points = 0;  // points fused into the known cells (their density sizes the correlated-error margin)
+  double batches = 0; // per known cell, the batches that fused into it (independent references: they shrink that margin)
   double edges = 0;   // height-discontinuity points (TerrainPoint::edge) in the cells, known or not
   LevelStats& operator+=(const LevelStats& o);
   LevelStats& operator-=(const LevelStats& o);
@@ -72,14 +73,15 @@ struct MapCell {
   float a = 0;            // appearance [0, 1]
   uint16_t points = 0;    // points fused since the cell's last reset (saturating)
   uint8_t edges = 0;      // height-discontinuity points (saturating)
-  uint8_t targets = 0;    // target detections (saturating)
+  uint8_t batches = 0;    // batches (one per RMFPP reference) that fused points since the last reset (saturating)
 };
 static_assert(sizeof(MapCell) == 16);
 
 struct Level {
   int n = 0;                   // cells per side
   std::vector<MapCell> cells;     // row-major from the south-west corner
-  std::vector<float> target_quality;  // summed detection quality per cell (rarely touched)
+  std::vector<uint8_t> targets;       // target detections per cell (saturating; rarely touched)
+  std::vector<float> target_quality;  // their summed quality
   std::vector<uint64_t> touched;      // one bit per cell: touched by the batch being fused (always clear between batches)
   // Statistics of the block's four half-block quadrants (SW, SE, NW, NE:
   // index 2 * north + east), so that landing sites can be windows centred on
@@ -146,6 +148,9 @@ class ElevationMap {
 
   // Fuses one batch (world xyz, vertical variance, appearance). `now_s`
   // drives staleness. Bad points are skipped and counted; an empty batch is fine.
+  // A batch should be one source of errors (one RMFPP reference): each cell
+  // counts the batches it fused, and the landing scorer takes their errors as
+  // independent of each other's.
   StatusOr<InsertStats> Insert(const PointBatch& batch, double now_s);
   // Target detections at world positions with quality (lower = more confident).
   void AddTargetDetection(const Eigen::Vector2d& xy, float quality);

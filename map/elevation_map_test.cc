@@ -25,6 +25,7 @@ void ExpectStatsNear(const LevelStats& a, const LevelStats& b) {
   EXPECT_TRUE(near(a.wyy, b.wyy) && near(a.wyz, b.wyz) && near(a.wzz, b.wzz)) << a.wzz << " vs " << b.wzz;
   EXPECT_TRUE(near(a.a, b.a) && near(a.aa, b.aa));
   EXPECT_TRUE(near(a.points, b.points)) << a.points << " vs " << b.points;
+  EXPECT_TRUE(near(a.batches, b.batches)) << a.batches << " vs " << b.batches;
   EXPECT_TRUE(near(a.edges, b.edges)) << a.edges << " vs " << b.edges;
   EXPECT_TRUE(near(a.target_count, b.target_count) && near(a.target_quality, b.target_quality));
 }

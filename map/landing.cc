@@ -66,14 +66,18 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, c
   q.unknown_fraction = s.total > 0 ? 1.0 - s.known / s.total : 1.0;
   const LandingCriteria& c = criteria_;
   // Correlated errors: the map fuses every point as independent, so its
-  // sigma is that of (points) samples; errors shared over
-  // error_correlation_m leave (known area / L^2) independent ones. The
-  // sigma grows by the square root of the ratio: L times the square root
-  // of the points per square metre.
+  // sigma is that of (points) samples. One reference's errors are shared
+  // over error_correlation_m, leaving (known area / L^2) independent ones
+  // per reference, and the references' errors are independent of each
+  // other's. The sigma grows by the square root of the ratio: L times the
+  // square root of the points per square metre per reference (each known
+  // cell counts the batches, one per reference, that fused into it).
   auto correlated_sigma = [&](const PlaneFit& f, const LevelStats& st, double area) {
     const double known_area = st.total > 0 ? area * st.known / st.total : 0;
-    const double inflate =
-        known_area > 0 && st.points > 0 ? std::max(1.0, c.error_correlation_m * std::sqrt(st.points / known_area)) : 1.0;
+    const double references = st.known > 0 ? std::max(1.0, st.batches / st.known) : 1.0;
+    const double inflate = known_area > 0 && st.points > 0
+                               ? std::max(1.0, c.error_correlation_m * std::sqrt(st.points / (known_area * references)))
+                               : 1.0;
     return f.slope_sigma_deg * inflate;
   };
   PlaneFit f = FitPlane(s, centre);
@@ -356,14 +360,14 @@ LevelStats LandingScorer::SiteStatsBruteForce(const BlockKey& k, bool cross) con
           const MapCell& cell = L.cells[idx];
           s.edges += f * cell.edges;
           if (!vouches) continue;
-          s.target_count += f * cell.targets;
+          s.target_count += f * L.targets[idx];
           s.target_quality += f * L.target_quality[idx];
           if (cell.w < w_min) continue;
           const double x = x0 + 0.5 * cs, y = y0 + 0.5 * cs, z = cell.z, a = cell.a, sw = f * cell.w;
           s.known += f;
           s.w += sw; s.wx += sw * x; s.wy += sw * y; s.wz += sw * z;
           s.wxx += sw * x * x; s.wxy += sw * x * y; s.wxz += sw * x * z; s.wyy += sw * y * y; s.wyz += sw * y * z;
-          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a; s.points += f * cell.points;
+          s.wzz += sw * z * z; s.a += f * a; s.aa += f * a * a; s.points += f * cell.points; s.batches += f * cell.batches;
         }
     }
   return s;

@@ -33,11 +33,12 @@ struct LandingCriteria {
   // A site passes the slope test only when slope + slope_margin_sigmas x its
   // sigma is within max_slope_deg. The sigma treats the map's errors as
   // correlated over error_correlation_m (depth errors are: one reference's
-  // window estimates share frames, poses and plane): the plane fit's sigma
-  // (every point independent) times error_correlation_m x sqrt(points per m^2),
-  // at least 1.
+  // window estimates share frames, poses and plane) and independent between
+  // references: the plane fit's sigma (every point independent) times
+  // error_correlation_m x sqrt(points per m^2 per reference), at least 1
+  // (the references per cell: the batches it fused, ElevationMap::Insert).
   double slope_margin_sigmas = 2.0;
-  double error_correlation_m = 2.0;
+  double error_correlation_m = 2.4;  // calibrated on seq120: normalised site-slope errors p5/p95 -1.59 / +1.75
   double max_rms_m = 0.1;             // plane-fit error
   double max_obstacle_m = 0.3;        // highest cell above its block's plane
   double max_unknown_fraction = 0.2;  // unknown or low-evidence cells

@@ -111,6 +111,36 @@ TEST(Landing, SlopeMarginGrowsWithNoiseAndCorrelation) {
   EXPECT_NEAR(noisy.slope_sigma_deg / independent.slope_sigma_deg, 16.0, 0.5);
 }
 
+TEST(Landing, IndependentReferencesShrinkTheSlopeMargin) {
+  // The same 64 points per square metre on a 2 deg plane, once as one batch
+  // and once as four (four references, independent errors): each cell counts
+  // the batches it fused, and the correlated-error sigma of four references
+  // is half that of one (sqrt(64) vs sqrt(64 / 4) samples per L^2).
+  const double k = std::tan(2.0 * M_PI / 180);
+  auto plane = [&](double x, double) { return 5 + k * x; };
+  auto sigma_of = [&](const std::vector<PointBatch>& batches) {
+    ElevationMap map({});
+    for (const PointBatch& b : batches) EXPECT_TRUE(map.Insert(b, 0).ok());
+    LandingScorer scorer(map, {});
+    scorer.UpdateAll();
+    const SiteQuality* q = scorer.Quality(map.KeyOf(10, 10));
+    EXPECT_NE(q, nullptr);
+    return q ? q->slope_sigma_deg : 0.0;
+  };
+  const double one = sigma_of({SurfacePoints(0, 0, 20, 20, 0.125, 0.05, plane, 3)});
+  std::vector<PointBatch> four;
+  for (uint64_t seed = 4; seed < 8; ++seed) four.push_back(SurfacePoints(0, 0, 20, 20, 0.25, 0.05, plane, seed));
+  EXPECT_NEAR(sigma_of(four) / one, 0.5, 0.05) << "one reference " << one << " deg";
+  // A cell's batch count restarts when a gross conflict resets it.
+  ElevationMap map({});
+  for (const PointBatch& b : four) ASSERT_TRUE(map.Insert(b, 0).ok());
+  const Block* blk = map.Find(map.KeyOf(10, 10));
+  ASSERT_NE(blk, nullptr);
+  EXPECT_EQ(blk->levels[0].cells[0].batches, 4);
+  ASSERT_TRUE(map.Insert(SurfacePoints(0, 0, 20, 20, 0.25, 0.05, [](double, double) { return 50.0; }, 9), 0).ok());
+  EXPECT_EQ(blk->levels[0].cells[0].batches, 1);
+}
+
 TEST(Landing, ObstaclesOutsideTheLandingDiscDoNotBlockIt) {
   // Flat ground, one 0.5 m rock. The block [20, 25) x [10, 15) has its site
   // centred on (22.5, 12.5): a rock in the site square's corner (6 m from

@@ -98,10 +98,11 @@ Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geod
       w.PutField(L.cells, &MapCell::z);
       w.PutField(L.cells, &MapCell::w);
       w.PutField(L.cells, &MapCell::a);
-      w.PutField(L.cells, &MapCell::targets);
+      w.PutArray(L.targets);
       w.PutArray(L.target_quality);
       w.PutField(L.cells, &MapCell::points);
       w.PutField(L.cells, &MapCell::edges);
+      w.PutField(L.cells, &MapCell::batches);
     }
   }
   w.Put(Fnv1a(w.buf.data(), w.buf.size()));
@@ -152,8 +153,9 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
   for (char& c : magic) r.Get(&c);
   uint32_t version = 0;
   r.Get(&version);
-  if (version != kSnapshotVersion) {
-    return Status::Error(path + ": snapshot version " + std::to_string(version) + ", this build reads version " + std::to_string(kSnapshotVersion));
+  if (version != kSnapshotVersion && version != 2) {
+    return Status::Error(path + ": snapshot version " + std::to_string(version) + ", this build reads versions 2 and " +
+                         std::to_string(kSnapshotVersion));
   }
   if (Fnv1a(data.data(), data.size() - sizeof(uint64_t)) != stored) return Status::Error(path + ": snapshot checksum mismatch (corrupt or truncated)");
   LoadedSnapshot out;
@@ -191,9 +193,13 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
       const size_t n2 = static_cast<size_t>(n) * n;
       L.cells.resize(n2);
       if (!r.GetField(&L.cells, &MapCell::z) || !r.GetField(&L.cells, &MapCell::w) || !r.GetField(&L.cells, &MapCell::a) ||
-          !r.GetField(&L.cells, &MapCell::targets) || !r.GetArray(&L.target_quality, n2) ||
-          !r.GetField(&L.cells, &MapCell::points) || !r.GetField(&L.cells, &MapCell::edges)) {
+          !r.GetArray(&L.targets, n2) || !r.GetArray(&L.target_quality, n2) ||
+          !r.GetField(&L.cells, &MapCell::points) || !r.GetField(&L.cells, &MapCell::edges) ||
+          (version >= 3 && !r.GetField(&L.cells, &MapCell::batches))) {
         return Status::Error(path + ": snapshot is truncated");
+      }
+      if (version == 2) {  // no batch counts: one per observed cell (the cautious reading)
+        for (MapCell& c : L.cells) c.batches = c.points > 0 ? 1 : 0;
       }
       for (const MapCell& c : L.cells) {
         if (!std::isfinite(c.z) || !(c.w >= 0) || !std::isfinite(c.w) || !std::isfinite(c.a)) {

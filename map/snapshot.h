@@ -12,7 +12,7 @@
 
 namespace touchdown::map {
 
-constexpr uint32_t kSnapshotVersion = 2;  // 2: per-cell point and edge counts
+constexpr uint32_t kSnapshotVersion = 3;  // 2: per-cell point and edge counts; 3: per-cell batch counts (2 still loads)
 
 Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geodetic& origin);
 

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -55,6 +56,50 @@ TEST(Snapshot, RoundTripIsBitIdentical) {
   }
   fs::remove(a);
   fs::remove(b);
+}
+
+// A version-2 snapshot (no per-cell batch counts) still loads, reading one
+// batch per observed cell.
+TEST(Snapshot, VersionTwoLoadsWithOneBatchPerObservedCell) {
+  ElevationMap map({});
+  ASSERT_TRUE(map.Insert(Surface(0, 0, 20, 20, 0.2, 0.03, 0.02, 1), 5).ok());
+  ASSERT_TRUE(map.Insert(Surface(0, 0, 20, 20, 0.2, 0.03, 0.02, 2), 6).ok());
+  const std::string path = Tmp("v3.tdmap");
+  ASSERT_TRUE(SaveSnapshot(path, map, kOrigin).ok());
+  const std::string v3 = Bytes(path);
+  // The same file as version 2 wrote it: each level without its batch plane.
+  const size_t header = 8 + 4 + 3 * 8 + 8 + kLevels * 8 + 8;
+  std::string v2 = v3.substr(0, header);
+  v2[8] = 2;
+  size_t pos = header;
+  for (size_t blk = 0; blk < map.block_count(); ++blk) {
+    v2 += v3.substr(pos, 16);
+    pos += 16;
+    for (int l = 0; l < kLevels; ++l) {
+      int32_t n;
+      std::memcpy(&n, v3.data() + pos, 4);
+      const size_t n2 = static_cast<size_t>(n) * n, planes = n2 * (4 + 4 + 4 + 1 + 4 + 2 + 1);
+      v2 += v3.substr(pos, 4 + planes);
+      pos += 4 + planes + n2;
+    }
+  }
+  ASSERT_EQ(pos, v3.size() - 8);
+  uint64_t h = 1469598103934665603ull;  // FNV-1a, as the snapshot's checksum
+  for (const char c : v2) h = (h ^ static_cast<uint8_t>(c)) * 1099511628211ull;
+  v2.append(reinterpret_cast<const char*>(&h), 8);
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << v2;
+  ElevationMap loaded({});
+  auto info = LoadSnapshot(path, &loaded, &kOrigin);
+  ASSERT_TRUE(info.ok()) << info.status().message();
+  EXPECT_EQ(info->blocks, map.block_count());
+  const Block* orig = map.Find(map.KeyOf(10, 10));
+  const Block* back = loaded.Find(map.KeyOf(10, 10));
+  ASSERT_TRUE(orig && back);
+  EXPECT_EQ(orig->levels[0].cells[0].batches, 2);
+  EXPECT_EQ(back->levels[0].cells[0].batches, 1);
+  EXPECT_EQ(back->levels[0].cells[0].z, orig->levels[0].cells[0].z);
+  EXPECT_EQ(back->levels[0].Stats().batches, back->levels[0].Stats().known);
+  fs::remove(path);
 }
 
 TEST(Snapshot, BadSnapshotsAreRejectedAndLeaveTheMapUntouched) {
