@@ -72,8 +72,27 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
     }
     return r.SampleBilinear(col, row);
   };
+  // A cell holds the mean height of the surface over its square (its points
+  // sample that square), so its truth is the truth surface's mean over the
+  // square, not the height at its centre: on a canopy's rim the two differ
+  // by metres. The truth surface is bilinear between the DEM's posts, and a
+  // bilinear patch's mean over a rectangle inside it is its value at the
+  // rectangle's centre: the midpoint rule on squares half a post spacing
+  // wide (aligned with the posts, as the map's cells are) is exact.
+  const double post = std::abs(dem->info().geotransform[1]);
+  auto area_mean = [&](double x, double y, double side) -> std::optional<double> {
+    const int n = std::max(2, static_cast<int>(std::ceil(2 * side / post - 1e-9)));
+    double sum = 0;
+    for (int v = 0; v < n; ++v)
+      for (int u = 0; u < n; ++u) {
+        const auto h = sample(*dem, x + side * ((u + 0.5) / n - 0.5), y + side * ((v + 0.5) / n - 0.5), false);
+        if (!h) return std::nullopt;
+        sum += *h;
+      }
+    return sum / (n * n);
+  };
   std::vector<double> abs_err;
-  double sq = 0;
+  double sq = 0, sq_centre = 0;
   for (const map::Block* b : m.Blocks()) {
     const map::Level& L = b->levels[b->chosen_level];
     const double cs = mo.cell_size_m[b->chosen_level];
@@ -82,11 +101,12 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
     for (int i = 0; i < L.n * L.n; ++i) {
       if (L.cells[i].w < w_min) continue;
       const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;
-      const auto h = sample(*dem, x, y, false);
-      if (!h) continue;
-      const double e = L.cells[i].z + seq.origin().height_m - *h;
+      const auto h = area_mean(x, y, cs), hc = sample(*dem, x, y, false);
+      if (!h || !hc) continue;
+      const double e = L.cells[i].z + seq.origin().height_m - *h, ec = L.cells[i].z + seq.origin().height_m - *hc;
       abs_err.push_back(std::abs(e));
       sq += e * e;
+      sq_centre += ec * ec;
     }
   }
   // A site's truth is the truth mask's test (sim/safe_mask.h, the
@@ -222,6 +242,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   error_summary("site_slope_err_sigmas", slope_err_sigmas);  // the same over the map's slope sigma
   error_summary("site_obstacle_err_m", obstacle_err);  // map's obstacle height minus the truth disc's
   j->Key("elev_rmse_m").Value(abs_err.empty() ? NAN : std::sqrt(sq / abs_err.size()));
+  j->Key("elev_rmse_centre_m").Value(abs_err.empty() ? NAN : std::sqrt(sq_centre / abs_err.size()));
   j->Key("elev_median_abs_m").Value(abs_err.empty() ? NAN : abs_err[abs_err.size() / 2]);
   j->Key("known_cells_compared").Value(static_cast<double>(abs_err.size()));
   return Status::Ok();

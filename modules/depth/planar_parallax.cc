@@ -808,6 +808,25 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
       }
     }
   }
+  // A window overlapping a straddling one shares part of its rim: its gamma
+  // is pulled by the other side though its own range stays under the gate
+  // (on seq60, cells within a window of an edge held most of the map's
+  // gross height errors). Those pixels give no depth either.
+  if (f.max_window_relief_m > 0 && cv::countNonZero(est.edge) > 0) {
+    cv::Mat near;
+    cv::dilate(est.edge, near, cv::getStructuringElement(cv::MORPH_RECT, {ksize, ksize}));
+    for (int v = 0; v < h; ++v) {
+      const uint8_t *pn = near.ptr<uint8_t>(v), *pe = est.edge.ptr<uint8_t>(v);
+      uint8_t* pk = est.known.ptr<uint8_t>(v);
+      float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v);
+      for (int u = 0; u < w; ++u) {
+        if (pn[u] && !pe[u] && pk[u]) {
+          pk[u] = 0;
+          pd[u] = ps[u] = nan;
+        }
+      }
+    }
+  }
   return est;
 }
 

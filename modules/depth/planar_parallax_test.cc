@@ -5,6 +5,7 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <gtest/gtest.h>
 
@@ -292,6 +293,10 @@ TEST(Rmfpp, ABoxsRimIsAnEdgeNotADepth) {
   EXPECT_GT(rim_edges, rim / 3);
   EXPECT_LT(rim_bad, rim / 50 + 1);
   EXPECT_LT(far_edges, far_known / 500 + 1);
+  // No depth within a window (2 pixels) of an edge: such windows share part of the rim.
+  cv::Mat near;
+  cv::dilate(est.edge, near, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+  EXPECT_EQ(cv::countNonZero(near & est.known), 0);
   // Points() hands the edges on as obstacle evidence.
   PlanarParallax pp = RunParallax(f, 40);
   int edge_points = 0;
