@@ -21,7 +21,7 @@ inline void QuadSpan(int i, int n, int* lo, int* hi) {
 
 // A known cell's change, as differences of its contributions (an unknown
 // cell contributes nothing): dk known count, dw weight, dwz = Δ(w z),
-// dwzz = Δ(w z²), da = Δa, daa = Δ(a²).
+// dwzz = Δ(w z²), da = Δa, daa = Δ(a²), dn points, db batches.
 struct CellDelta {
   double dk, dw, dwz, dwzz, da, daa, dn, db;
 };
@@ -445,9 +445,8 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
   // the same as updating them on every point: the intermediate values cancel.
   std::array<bool, kLevels> defer{};
   for (int l = 0; l < kLevels; ++l) {
-    double cells = 0;
-    for (const BlockKey& k : st.modified) cells += static_cast<double>(blocks_.find(k)->second->levels[l].cells.size());
-    defer[l] = level_points[l] >= 2 * cells;
+    const double n = std::round(options_.block_size_m / options_.cell_size_m[l]);  // cells per side
+    defer[l] = level_points[l] >= 2 * n * n * static_cast<double>(st.modified.size());
   }
   st.deferred_levels = defer;
   for (size_t g = 0; g < good.size(); ++g) {
