@@ -256,6 +256,11 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
     if (progress) progress(static_cast<int>(ri) + 1, static_cast<int>(refs.size()));
   }
   refs_csv.close();
+  if (truth && rmfpp.visible == 0) {
+    return Status::Error(o.sequence_dir + ": no reference pixel is still seen by its reference's last frame: " +
+                         std::to_string(N) + " frames per reference fly the camera past its footprint at this altitude " +
+                         "and speed (try a smaller --frames-per-reference)");
+  }
 
   Json j;
   j.BeginObject();

@@ -84,6 +84,27 @@ TEST(EvalDepth, WritesTheContractFilesWithAndWithoutTruth) {
   // --poses truth without truth/ is an error naming the need.
   o.poses = "truth";
   EXPECT_NE(RunEvalDepth(o, {}).message().find("needs truth/poses.tum"), std::string::npos);
+  // References whose last frame no longer sees them (here: stamps that fly
+  // 100 m per frame) leave nothing to score: an error naming the cause, not
+  // a report of nulls.
+  {
+    std::ifstream in((root / "seq/truth/poses.tum").string());
+    std::ofstream out((root / "far.tum").string());
+    std::string line;
+    for (int k = 0; std::getline(in, line); ) {
+      if (line.empty() || line[0] == '#') continue;
+      std::istringstream ls(line);
+      double t, x, y, z, qx, qy, qz, qw;
+      ls >> t >> x >> y >> z >> qx >> qy >> qz >> qw;
+      out.precision(17);
+      out << t << " " << x + 100.0 * k++ << " " << y << " " << z << " " << qx << " " << qy << " " << qz << " " << qw << "\n";
+    }
+  }
+  o.sequence_dir = (root / "seq").string();
+  o.out_dir = (root / "out3").string();
+  o.poses = (root / "far.tum").string();
+  const Status s3 = RunEvalDepth(o, {});
+  EXPECT_NE(s3.message().find("try a smaller --frames-per-reference"), std::string::npos) << s3.message();
   fs::remove_all(root);
 }
 
