@@ -26,7 +26,7 @@ constexpr int kLevels = 3;
 struct MapOptions {
   double block_size_m = 5.0;                             // side of a block
   std::array<double, kLevels> cell_size_m = {0.25, 0.5, 1.0};  // finest first; each divides the block
-  int max_blocks = 50000;                                // memory bound (~12.6 KB each); least recently accessed recycled
+  int max_blocks = 50000;                                // memory bound (~13.4 KB each); least recently accessed recycled
   double stale_after_s = 1800;                           // a block not updated this long is reset on revisit
   int min_points_per_block = 20;                         // a batch creates/updates a block only with this many points in it
   double gate_sigmas = 5.0;                              // Mahalanobis gate: larger conflicts reset the cell
