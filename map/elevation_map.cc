@@ -45,7 +45,10 @@ inline void ApplyDeltaToQuads(std::array<LevelStats, 4>& Q, int i, int j, int n,
   for (int qj = j0; qj <= j1; ++qj)
     for (int qi = i0; qi <= i1; ++qi) ApplyDelta(Q[2 * qj + qi], d, x, y);
 }
-// A known cell's whole contribution, times sign.
+inline CellDelta operator+(const CellDelta& a, const CellDelta& b) {
+  return {a.dk + b.dk, a.dw + b.dw, a.dwz + b.dwz, a.dwzz + b.dwzz, a.da + b.da, a.daa + b.daa, a.dn + b.dn, a.db + b.db};
+}
+// A known cell's whole contribution, times sign (0 for none).
 inline CellDelta Contribution(const MapCell& c, double sign) {
   const double sw = sign * c.w, z = c.z, a = c.a;
   return {sign, sw, sw * z, sw * z * z, sign * a, sign * a * a, sign * c.points, sign * c.batches};
@@ -498,10 +501,7 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       // cells only), as one difference.
       const double k0 = old.w >= w_min_, k1 = c.w >= w_min_;
       if (k0 + k1 == 0) continue;
-      const double ew0 = k0 * old.w, ew1 = k1 * c.w, zd0 = old.z, zd1 = c.z, ad0 = k0 * old.a, ad1 = k1 * c.a;
-      const CellDelta d{k1 - k0, ew1 - ew0, ew1 * zd1 - ew0 * zd0, ew1 * zd1 * zd1 - ew0 * zd0 * zd0, ad1 - ad0,
-                        ad1 * ad1 - ad0 * ad0, k1 * c.points - k0 * old.points, k1 * c.batches - k0 * old.batches};
-      ApplyDeltaToQuads(L.quad, i, j, L.n, d, x, y);
+      ApplyDeltaToQuads(L.quad, i, j, L.n, Contribution(c, k1) + Contribution(old, -k0), x, y);
     }
     ++st.points_used;
   }
