@@ -55,8 +55,13 @@ inline CellDelta Contribution(const MapCell& c, double sign) {
 }
 
 // Fuses point p (information wp) into cell c: inverse-variance weighted, or
-// reset to the point when they conflict by more than the gate (counted in
-// *resets when given). `first` is the batch's first point in the cell.
+// reset to the point when the batch's first point in the cell (`first`)
+// conflicts with what earlier batches left by more than the gate (the scene
+// changed, or the earlier estimate was wrong; counted in *resets when given).
+// Points of one batch are one observation of the cell's square: a conflict
+// among them is relief inside the square (a wall, a canopy rim), so they are
+// averaged, and the cell holds the mean of what its square showed, not
+// whichever side the raster order visited last.
 inline void Fuse(const TerrainPoint& p, float wp, float gate2, bool first, MapCell* c, size_t* resets) {
   if (c->w <= 0) {
     c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1; c->batches = 1;
@@ -64,7 +69,7 @@ inline void Fuse(const TerrainPoint& p, float wp, float gate2, bool first, MapCe
   }
   const float dz = p.xyz.z() - c->z;
   const float wn = c->w + wp;
-  if (dz * dz * (c->w * wp) > gate2 * wn) {  // dz^2 > gate^2 (1/w + 1/wp): gross conflict, the scene changed
+  if (first && dz * dz * (c->w * wp) > gate2 * wn) {  // dz^2 > gate^2 (1/w + 1/wp): gross conflict, the scene changed
     c->z = p.xyz.z(); c->w = wp; c->a = p.appearance; c->points = 1; c->batches = 1;
     if (resets) ++*resets;
     return;

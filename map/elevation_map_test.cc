@@ -96,6 +96,35 @@ TEST(ElevationMap, FusesByInverseVarianceAndResetsOnGrossConflict) {
   EXPECT_NEAR(map.Cell(1.1, 1.1, 0).z, 13.0, 1e-6);
 }
 
+TEST(ElevationMap, PointsOfOneBatchStraddlingAStepAreAveragedNotReset) {
+  // One batch sees both sides of a 3 m wall inside one 0.25 m cell, in
+  // alternating order: the cell holds their mean (what its square showed),
+  // not the last side visited, and nothing counts as a reset.
+  MapOptions o;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  PointBatch b;
+  TerrainPoint p;
+  p.var_z = 0.01f;
+  p.footprint_m = 0.05f;
+  for (int k = 0; k < 6; ++k) {
+    p.xyz = Eigen::Vector3f(1.05f + 0.02f * k, 1.1f, k % 2 ? 13.0f : 10.0f);
+    b.points.push_back(p);
+  }
+  b.points.push_back(b.points[0]);  // ground last: a reset would leave 10 m
+  auto st = map.Insert(b, 0);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->cells_reset, 0u);
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 0).z, (4 * 10.0 + 3 * 13.0) / 7, 1e-5);
+  // The next batch's first point conflicts with that mean: a reset, as ever.
+  b.points = {p};
+  b.points[0].xyz.z() = 20.0f;
+  st = map.Insert(b, 1);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->cells_reset, 1u);
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 0).z, 20.0, 1e-6);
+}
+
 TEST(ElevationMap, MinimumPointsRuleAndBadPoints) {
   MapOptions o;
   o.min_points_per_block = 20;
