@@ -167,16 +167,12 @@ void FeatureTracker::Detect(const cv::Mat& grey, std::vector<Observation>* kept,
     cv::circle(mask, cv::Point(static_cast<int>(std::lround(f.px.x())), static_cast<int>(std::lround(f.px.y()))),
                static_cast<int>(o_.min_distance_px), cv::Scalar(0), -1);
   }
-  std::vector<cv::Point2f> corners;
   const int want = o_.max_features - static_cast<int>(kept->size());
   if (want <= 0) return;
-  cv::goodFeaturesToTrack(grey, corners, std::min(4 * want, 4 * o_.max_features), o_.quality_level, o_.min_distance_px, mask, 5);
-  // Fill the emptiest cells first: strongest corners in order, at most `per_cell` per cell.
-  for (const cv::Point2f& c : corners) {
-    if (static_cast<int>(kept->size()) >= o_.max_features) break;
+  auto accept = [&](const cv::Point2f& c) {
     const Eigen::Vector2d p(c.x, c.y);
     int& n = count[static_cast<size_t>(cell_of(p))];
-    if (n >= per_cell) continue;
+    if (n >= per_cell) return false;
     ++n;
     Observation f;
     f.track_id = next_id_++;
@@ -184,6 +180,52 @@ void FeatureTracker::Detect(const cv::Mat& grey, std::vector<Observation>* kept,
     f.xy = camera_.Unproject(p).head<2>();
     kept->push_back(f);
     ++*detected;
+    return true;
+  };
+  std::vector<int> needy;
+  for (int k = 0; k < o_.grid_cols * o_.grid_rows; ++k)
+    if (count[static_cast<size_t>(k)] < per_cell) needy.push_back(k);
+  std::vector<cv::Point2f> corners;
+  std::vector<float> quality;
+  if (strongest_corner_ <= 0 || 2 * needy.size() > count.size()) {
+    // Most of the image wants features (the first frame, a jump): one pass
+    // over it all, the strongest corners first, at most `per_cell` per cell.
+    cv::goodFeaturesToTrack(grey, corners, std::min(4 * want, 4 * o_.max_features), o_.quality_level, o_.min_distance_px,
+                            mask, quality, 5, 3, false, 0.04);
+    if (!quality.empty()) strongest_corner_ = *std::max_element(quality.begin(), quality.end());
+    for (const cv::Point2f& c : corners) {
+      if (static_cast<int>(kept->size()) >= o_.max_features) break;
+      accept(c);
+    }
+    return;
+  }
+  // Only the cells short of features (in steady flight, the band the motion
+  // brings in): the corner response is computed over them alone (plus its
+  // 3-pixel support), with the full image's quality threshold (relative to
+  // the strongest corner of the last full pass), and each accepted corner
+  // masks its neighbourhood for the cells after it.
+  const float min_quality = static_cast<float>(o_.quality_level * strongest_corner_);
+  cv::Mat cell_mask;
+  for (int k : needy) {
+    const int cx = k % o_.grid_cols, cy = k / o_.grid_cols;
+    const cv::Rect cell(static_cast<int>(std::lround(cx * cw)), static_cast<int>(std::lround(cy * ch)),
+                        static_cast<int>(std::lround((cx + 1) * cw)) - static_cast<int>(std::lround(cx * cw)),
+                        static_cast<int>(std::lround((cy + 1) * ch)) - static_cast<int>(std::lround(cy * ch)));
+    const cv::Rect roi = (cell + cv::Size(6, 6) - cv::Point(3, 3)) & cv::Rect(0, 0, W, H);
+    cell_mask = cv::Mat::zeros(roi.size(), CV_8U);
+    const cv::Rect inner = (cell & roi) - roi.tl();
+    mask(cell & roi).copyTo(cell_mask(inner));
+    if (cv::countNonZero(cell_mask) == 0) continue;
+    const int need = per_cell - count[static_cast<size_t>(k)];
+    cv::goodFeaturesToTrack(grey(roi), corners, 4 * need, o_.quality_level, o_.min_distance_px, cell_mask, quality, 5, 3,
+                            false, 0.04);
+    for (size_t i = 0; i < corners.size() && count[static_cast<size_t>(k)] < per_cell; ++i) {
+      if (quality[i] < min_quality || static_cast<int>(kept->size()) >= o_.max_features) continue;
+      const cv::Point2f c = corners[i] + cv::Point2f(static_cast<float>(roi.x), static_cast<float>(roi.y));
+      if (cell_of(Eigen::Vector2d(c.x, c.y)) != k || !accept(c)) continue;
+      cv::circle(mask, cv::Point(static_cast<int>(std::lround(c.x)), static_cast<int>(std::lround(c.y))),
+                 static_cast<int>(o_.min_distance_px), cv::Scalar(0), -1);
+    }
   }
 }
 

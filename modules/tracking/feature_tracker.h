@@ -103,6 +103,7 @@ class FeatureTracker {
   cv::Mat prev_grey_;  // for the turned re-fit
   std::vector<Observation> prev_features_;
   uint64_t next_id_ = 1, frames_ = 0;
+  double strongest_corner_ = 0;  // min-eigenvalue response of the last full detection's strongest corner
 };
 
 // Feature repository: every track's observations by frame, for stamping.
