@@ -409,6 +409,7 @@ Status PlanarParallax::Options::Validate() const {
   else if (!(prior_information >= 0)) e << "depth.prior_information must be >= 0, got " << prior_information;
   else if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1)) e << "depth.min_valid_fraction must be in [0, 1], got " << min_valid_fraction;
   else if (threads < 0 || threads > 256) e << "depth.threads must be in [0, 256], got " << threads;
+  else if (!(initial_search_px >= 0 && initial_search_px <= 64)) e << "depth.initial_search_px must be in [0, 64], got " << initial_search_px;
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
 }
 
@@ -466,6 +467,97 @@ Status PlanarParallax::Reset(const cv::Mat& image, const Rigid3d& world_from_ref
   return Status::Ok();
 }
 
+void PlanarParallax::InitialSearch(const Eigen::Matrix3d& G_full, const Eigen::Vector3d& e_full, int threads) {
+  // At half resolution (a quarter of the pixels; pyrDown's blur widens the
+  // basin too): full-resolution p = 2 p' + 0.5, so G' = A^-1 G A, e' = A^-1 e.
+  cv::Mat ref, img;
+  cv::pyrDown(ref_, ref);
+  cv::pyrDown(scratch_.img, img);
+  const int w = ref.cols, h = ref.rows;
+  Eigen::Matrix3d A;
+  A << 2, 0, 0.5, 0, 2, 0.5, 0, 0, 1;
+  const Eigen::Matrix3d G = A.inverse() * G_full * A;
+  const Eigen::Vector3d e = A.inverse() * e_full;
+  // The parallax per unit gamma at the image centre sets the step (0.5 px here, 1 px at full resolution).
+  const Eigen::Vector3d c = G * Eigen::Vector3d((w - 1) / 2.0, (h - 1) / 2.0, 1);
+  if (!(c.z() > 1e-9)) return;
+  const Eigen::Vector2d wc = c.head<2>() / c.z();
+  const double px_per_gamma = (e.head<2>() - wc * e.z()).norm() / c.z();
+  if (!(px_per_gamma > 1e-9)) return;  // no baseline
+  const double step = 0.5 / px_per_gamma;
+  const int K = static_cast<int>(std::floor(options_.initial_search_px));  // full-resolution pixels = half-resolution half-pixels
+  const int ksize = 2 * options_.window_radius + 1;
+  // Global photometric offset (the gain/bias fit comes later, per frame).
+  const float offset = static_cast<float>(cv::mean(ref)[0] - cv::mean(img)[0]);
+  const float wmax = static_cast<float>(w - 1), hmax = static_cast<float>(h - 1);
+  const float big = 1e6f;  // squared difference charged where the warp leaves the frame
+  const float g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1), g12 = G(1, 2), g20 = G(2, 0),
+              g21 = G(2, 1), g22 = G(2, 2), ex = e.x(), ey = e.y(), ez = e.z();
+  cv::Mat diff(h, w, CV_32F), cost, best(h, w, CV_32F, cv::Scalar(std::numeric_limits<float>::max())), cost0;
+  cv::Mat best_k(h, w, CV_32S, cv::Scalar(0));
+  for (int k = -K; k <= K; ++k) {
+    const float g = static_cast<float>(k * step);
+    ParallelFor(0, h, threads, [&](int v) {
+      float* __restrict pd = diff.ptr<float>(v);
+      const float* __restrict pr = ref.ptr<float>(v);
+      const float fv = static_cast<float>(v);
+      const float bx = g01 * fv + g02 + g * ex, by = g11 * fv + g12 + g * ey, bz = g21 * fv + g22 + g * ez;
+      for (int u = 0; u < w; ++u) {
+        const float fu = static_cast<float>(u);
+        const float qx = g00 * fu + bx, qy = g10 * fu + by, qz = g20 * fu + bz;
+        if (!(qz > 1e-6f)) { pd[u] = big; continue; }
+        const float wx = qx / qz, wy = qy / qz;
+        if (!(wx >= 0 && wy >= 0 && wx < wmax && wy < hmax)) { pd[u] = big; continue; }
+        const int x0 = static_cast<int>(wx), y0 = static_cast<int>(wy);
+        const float a = wx - x0, b = wy - y0;
+        const float* r0 = img.ptr<float>(y0) + x0;
+        const float* r1 = img.ptr<float>(y0 + 1) + x0;
+        const float top = r0[0] + a * (r0[1] - r0[0]), bot = r1[0] + a * (r1[1] - r1[0]);
+        const float dd = top + b * (bot - top) + offset - pr[u];
+        pd[u] = dd * dd;
+      }
+    });
+    cv::boxFilter(diff, cost, CV_32F, {ksize, ksize}, {-1, -1}, false, cv::BORDER_REPLICATE);
+    if (k == 0) cost0 = cost.clone();
+    for (int v = 0; v < h; ++v) {
+      const float* pc = cost.ptr<float>(v);
+      float* pb = best.ptr<float>(v);
+      int* pk = best_k.ptr<int>(v);
+      for (int u = 0; u < w; ++u)
+        if (pc[u] < pb[u]) {
+          pb[u] = pc[u];
+          pk[u] = k;
+        }
+    }
+  }
+  // The noise level from the data: most windows' best hypothesis leaves noise alone.
+  std::vector<float> sample;
+  for (int v = 0; v < h; v += 2)
+    for (int u = 0; u < w; u += 2)
+      if (best.at<float>(v, u) < big) sample.push_back(best.at<float>(v, u));
+  if (sample.size() < 100) return;
+  std::nth_element(sample.begin(), sample.begin() + sample.size() / 2, sample.end());
+  const float noise_window = std::max(sample[sample.size() / 2], 1e-3f);  // about (2r+1)^2 sigma_d^2
+  // Keep a hypothesis only where the plane is plainly inconsistent with the
+  // frame (its window SSD over 10 times the typical best), the hypothesis
+  // explains the window (under a quarter of the plane's SSD), and it is not
+  // at the search's end. (Looser rules start textured ground off its plane:
+  // 3 and a half took seq60's median depth error from 0.049 to 0.053 %.)
+  constexpr float kp = 10.0f, kb = 0.25f;
+  for (int v = 0; v < height_; ++v) {
+    const int vh = std::min(v / 2, h - 1);
+    const float *pb = best.ptr<float>(vh), *p0 = cost0.ptr<float>(vh);
+    const int* pk = best_k.ptr<int>(vh);
+    float* gam = gamma_.ptr<float>(v);
+    for (int u = 0; u < width_; ++u) {
+      const int uh = std::min(u / 2, w - 1);
+      const bool take = pk[uh] != 0 && std::abs(pk[uh]) < K && p0[uh] < big && p0[uh] > kp * noise_window &&
+                        pb[uh] < kb * p0[uh];
+      gam[u] = take ? static_cast<float>(pk[uh] * step) : 0.0f;
+    }
+  }
+}
+
 StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& image, const Rigid3d& world_from_cam) {
   if (!have_reference_) return Status::Error("no reference image (call Reset first)");
   TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("frame"));
@@ -489,6 +581,9 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     InterleaveWithSobel(img, quad.data());
   }
 
+  const int threads = ResolveThreads(options_.threads);
+  if (frames_ == 0 && options_.initial_search_px > 0) InitialSearch(G, e, threads);
+
   // Pass 1: warp every reference pixel with the current gamma; sample the
   // frame (and, for kFrame/kEsm, its gradient) there; J_raw = grad I(w) . dw/dgamma.
   sc.iw.resize(n);
@@ -498,7 +593,6 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   auto& valid = sc.valid;
   struct RowSums { double n = 0, x = 0, y = 0; };
   std::vector<RowSums> sums(h);
-  const int threads = ResolveThreads(options_.threads);
   const float g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1), g12 = G(1, 2),
               g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
   const float ex = e.x(), ey = e.y(), ez = e.z();

@@ -39,6 +39,14 @@ class PlanarParallax {
     double noise_sigma = 0;          // image noise [grey levels, 8-bit units]; 0 = estimate from residuals
     double prior_information = 1.0;  // weak prior pulling gamma to 0 (the plane) [grey^2 per gamma^2]
     double min_valid_fraction = 0.05;  // a frame overlapping less of the reference is skipped
+    // Initial search: before the first frame is folded in, each pixel's gamma
+    // starts at the best of a sweep of hypotheses 1 px of parallax apart,
+    // out to this many pixels from the plane (window SSD at half
+    // resolution), where the plane itself plainly fails that frame. The
+    // Gauss-Newton updates converge only within about a pixel, and a roof
+    // 11 m up seen from 60 m is already 3 px off the plane in the first
+    // frame; started on the plane it never recovers [px]. 0 = off.
+    double initial_search_px = 12;
     int threads = 1;                 // rows split over threads; 0 = all cores
     Status Validate() const;
   };
@@ -124,6 +132,8 @@ class PlanarParallax {
     std::vector<uint8_t> valid;
   };
   Scratch scratch_;
+  // Sets gamma_ from the initial search against the first frame (scratch_.img).
+  void InitialSearch(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads);
   Rigid3d world_from_ref_, world_from_last_;
   ReferencePlane plane_;
   Timestamp timestamp_;

@@ -21,8 +21,8 @@ using sim::Grid;
 using sim::HeightGrid;
 
 // A tilted plane with Gaussian bumps, textured with fractal noise; an
-// optional square untextured patch, and an optional 5 m box (8 x 8 m at (20, -10)).
-std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = false) {
+// optional square untextured patch, and an optional box (8 x 8 m at (20, -10), box_m high).
+std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = false, double box_m = 5) {
   const int n = 1601;
   const double s = 0.25;
   HeightGrid h(n, n, -200, -200, s);
@@ -33,7 +33,7 @@ std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = fals
       double z = 0.05 * x + 0.03 * y;
       z += 6 * std::exp(-((x - 10) * (x - 10) + (y - 20) * (y - 20)) / (2 * 12 * 12));
       z += 4 * std::exp(-((x + 20) * (x + 20) + (y - 60) * (y - 60)) / (2 * 8 * 8));
-      if (box && std::abs(x - 20) < 4 && std::abs(y + 10) < 4) z += 5;
+      if (box && std::abs(x - 20) < 4 && std::abs(y + 10) < 4) z += box_m;
       h.at(i, j) = static_cast<float>(z);
       double a = 0.5 + 0.22 * sim::Fbm(x / 5, y / 5, 5, 0.65, 3) + 0.1 * sim::Fbm(x / 40, y / 40, 2, 0.5, 4);
       if (flat_patch && std::abs(x - 0) < 6 && std::abs(y - 40) < 6) a = 0.5;
@@ -304,6 +304,45 @@ TEST(Rmfpp, ABoxsRimIsAnEdgeNotADepth) {
   EXPECT_EQ(edge_points, cv::countNonZero(pp.Current({}).edge));
 }
 
+TEST(Rmfpp, ATallRoofOutsideTheFirstFramesBasinIsFoundByTheInitialSearch) {
+  // A 15 m roof seen from 60 m: in the first frame (3.2 m on) it is 5 px
+  // off the reference plane, beyond where the Gauss-Newton updates converge.
+  // Started on the plane its pixels settle on wrong depths or none; the
+  // initial search starts them near the roof, and adds no wrong depths elsewhere.
+  const auto world = TiltedWorld(false, /*box=*/true, /*box_m=*/15);
+  const Flight f = Fly(*world, 30, 60, 1.0, /*speed=*/16);
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(320, 240, 60);
+  struct Count { int roof = 0, roof_right = 0, wrong = 0, known = 0; };
+  auto count = [&](double search_px) {
+    PlanarParallax::Options o;
+    o.initial_search_px = search_px;
+    const auto est = RunParallax(f, 30, o).Current({});
+    Count c;
+    for (int v = 0; v < 240; ++v)
+      for (int u = 0; u < 320; ++u) {
+        const float zt = f.depths[0].at<float>(v, u);
+        const Eigen::Vector3d X = f.poses[0] * (cam.Unproject({double(u), double(v)}) * zt);
+        const double out = std::max(std::abs(X.x() - 20), std::abs(X.y() + 10)) - 4;  // < 0 on the roof
+        const bool known = est.known.at<uint8_t>(v, u) != 0;
+        const bool right = known && std::abs(est.depth.at<float>(v, u) - zt) < 0.005 * zt;  // a quarter of the variance gate
+        c.known += known;
+        c.wrong += known && !right;
+        if (out < -1) {
+          ++c.roof;
+          c.roof_right += right;
+        }
+      }
+    return c;
+  };
+  const Count off = count(0), on = count(12);
+  std::printf("roof %d pixels: %d within 0.5 %% without the initial search (%d of %d known pixels off), %d with it (%d of %d off)\n",
+              on.roof, off.roof_right, off.wrong, off.known, on.roof_right, on.wrong, on.known);
+  ASSERT_GT(on.roof, 300);
+  EXPECT_GT(on.roof_right, on.roof / 2);
+  EXPECT_LT(off.roof_right, on.roof_right / 10);  // the search is what finds the roof
+  EXPECT_LT(on.wrong, 1.05 * off.wrong + 10);
+}
+
 TEST(Rmfpp, UntexturedPatchStaysUnknown) {
   const auto world = TiltedWorld(/*flat_patch=*/true);
   const Flight f = Fly(*world, 25, 120);
@@ -364,6 +403,11 @@ TEST(Rmfpp, OptionsValidation) {
   o = {};
   o.noise_sigma = -1;
   EXPECT_NE(o.Validate().message().find("depth.noise_sigma"), std::string::npos);
+  o = {};
+  o.initial_search_px = std::nan("");
+  EXPECT_NE(o.Validate().message().find("depth.initial_search_px"), std::string::npos);
+  o.initial_search_px = 65;
+  EXPECT_NE(o.Validate().message().find("depth.initial_search_px"), std::string::npos);
   PlanarParallax::FilterOptions fo;
   EXPECT_TRUE(fo.Validate().ok());
   fo.max_rel_sigma = 0;
