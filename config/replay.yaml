@@ -18,3 +18,4 @@ pipeline:
     frames_per_reference: 40
     reference_stride: 20
     max_rel_sigma: 0.001           # emit only points with sigma_z / z below this
+    initial_search_px: 12          # first-frame parallax search off the reference plane [px] (0 = off)

@@ -32,6 +32,7 @@ TEST(DaemonConfig, ShippedReplayFileHoldsTheDefaultsAndValidates) {
   EXPECT_EQ(c->pipeline.depth.max_frames_per_reference, d.depth.max_frames_per_reference);
   EXPECT_EQ(c->pipeline.depth.reference_stride, d.depth.reference_stride);
   EXPECT_EQ(c->pipeline.depth.filter.max_rel_sigma, d.depth.filter.max_rel_sigma);
+  EXPECT_EQ(c->pipeline.depth.parallax.initial_search_px, d.depth.parallax.initial_search_px);
   EXPECT_EQ(c->snapshot_interval_s, DaemonConfig().snapshot_interval_s);
   EXPECT_TRUE(c->Validate().ok()) << c->Validate().message();
 }
@@ -43,6 +44,9 @@ TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
   c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {frames_per_reference: many}}\n"));
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.status().message().find("pipeline.depth.frames_per_reference"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {initial_search_px: 100}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("depth.initial_search_px"), std::string::npos) << c->Validate().message();
   c = LoadDaemonConfig(WriteConfig("mode: orbit\ncamera: replay:/x\n"));
   ASSERT_TRUE(c.ok());
   EXPECT_NE(c->Validate().message().find("mode must be replay|sim|flight, got 'orbit'"), std::string::npos);

@@ -48,6 +48,7 @@ void ReadPipelineConfig(ConfigNode& root, PipelineOptions* o) {
     d.Get("min_overlap", &o->depth.min_overlap);
     d.Get("max_active", &o->depth.max_active);
     d.Get("max_rel_sigma", &o->depth.filter.max_rel_sigma);
+    d.Get("initial_search_px", &o->depth.parallax.initial_search_px);
     d.RejectUnknownKeys();
   }
   if (p.Has("map")) {
