@@ -84,6 +84,7 @@ void FeatureTracker::Reset() {
   prev_features_.clear();
   anchors_.clear();
   templates_.clear();
+  strongest_corner_ = 0;  // the next detection is a full pass again
 }
 
 // Frame-to-frame results refined against each track's template (one
