@@ -29,7 +29,7 @@ struct MapOptions {
   int max_blocks = 50000;                                // memory bound (~13.4 KB each); least recently accessed recycled
   double stale_after_s = 1800;                           // a block not updated this long is reset on revisit
   int min_points_per_block = 20;                         // a batch creates/updates a block only with this many points in it
-  double gate_sigmas = 5.0;                              // Mahalanobis gate: larger conflicts reset the cell
+  double gate_sigmas = 5.0;                              // Mahalanobis gate between batches: a larger conflict resets the cell
   double min_evidence_sigma_m = 0.5;                     // cells with sigma_z above this count as unknown
   double known_fraction_for_level = 0.8;                 // a block uses its finest level with this known fraction
   // Cells of every level but the coarsest count towards the obstacle height

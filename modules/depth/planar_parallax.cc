@@ -476,8 +476,9 @@ void PlanarParallax::InitialSearch(const Eigen::Matrix3d& G_full, const Eigen::V
   const int w = ref.cols, h = ref.rows;
   Eigen::Matrix3d A;
   A << 2, 0, 0.5, 0, 2, 0.5, 0, 0, 1;
-  const Eigen::Matrix3d G = A.inverse() * G_full * A;
-  const Eigen::Vector3d e = A.inverse() * e_full;
+  const Eigen::Matrix3d A_inv = A.inverse();
+  const Eigen::Matrix3d G = A_inv * G_full * A;
+  const Eigen::Vector3d e = A_inv * e_full;
   // The parallax per unit gamma at the image centre sets the step (0.5 px here, 1 px at full resolution).
   const Eigen::Vector3d c = G * Eigen::Vector3d((w - 1) / 2.0, (h - 1) / 2.0, 1);
   if (!(c.z() > 1e-9)) return;
