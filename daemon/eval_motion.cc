@@ -12,16 +12,13 @@
 
 #include "daemon/report.h"
 #include "modules/capture/sequence.h"
-#include "modules/stamping/gpsins_history.h"
+#include "modules/stamping/stamper.h"
 #include "modules/tracking/sift_tracks.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
 
-const std::vector<std::string>& MotionMethods() {
-  static const std::vector<std::string> m = {"gpsins", "iekf", "analytic", "window", "offline"};
-  return m;
-}
+const std::vector<std::string>& MotionMethods() { return stamping::StampingMethods(); }
 
 Status EvalMotionOptions::Validate() const {
   if (methods.empty()) return Status::Error("eval motion: no method");
@@ -130,88 +127,51 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     run.name = method;
     run.poses.assign(n, std::nullopt);
     run.status.assign(n, "");
-    if (method == "gpsins") {
-      stamping::GpsInsHistory h(frame);
-      for (const auto& s : gps) (void)h.Add(s);
+    // Every method through the pipeline's own driver: the GPS/INS fed up to
+    // the method's fixed delay past each frame, the stamp's predictions given
+    // to the tracker, the stamps taken as they become final.
+    stamping::StamperOptions so;
+    so.method = method;
+    so.iekf = o.iekf;
+    so.analytic = o.analytic;
+    so.window = o.window;
+    auto stamper = stamping::MakeStamper(so, cam, cam_from_body, frame);
+    if (!stamper.ok()) return stamper.status();
+    stamping::StampingDriver driver(**stamper, seq.mean_frame_interval_s(n));
+    for (const auto& s : gps) driver.AddGpsIns(s);
+    // Online KLT tracks; the offline method's one full bundle adjustment takes SIFT tracks.
+    tracking::FeatureTracker tracker(o.tracker, cam);
+    tracking::SiftTracker sift(tracking::SiftOptions{}, cam);
+    const bool offline = method == "offline";
+    auto take = [&](const std::vector<stamping::StampResult>& rs) {
+      for (const auto& r : rs) {
+        if (r.frame_index >= n) continue;
+        if (r.ok) run.poses[r.frame_index] = r.world_from_cam;
+        run.status[r.frame_index] = r.status;
+      }
+    };
+    for (size_t k = 0; k < n; ++k) {
+      StatusOr<Frame> img = Frame{};
+      if ((*stamper)->uses_tracks()) img = seq.ReadFrame(k);
+      if (!img.ok()) return img.status();
       const auto t0 = SteadyClock::now();
-      for (size_t k = 0; k < n; ++k) {
-        const auto wb = h.WorldFromBodyAt(times[k]);
-        if (wb) run.poses[k] = *wb * cam_from_body.Inverse();
-        run.status[k] = wb ? "ok" : "no GPS/INS";
-        if (progress) progress(++step, total);
+      const auto predict = driver.BeginFrame(times[k]);
+      StatusOr<tracking::TrackedFrame> tf = tracking::TrackedFrame{};
+      if (!(*stamper)->uses_tracks()) {
+        tf->timestamp = seq.frames()[k].timestamp;
+      } else {
+        tf = offline ? sift.Track(img->image, img->timestamp) : tracker.Track(img->image, img->timestamp, predict);
       }
-      run.total_ms = std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
-    } else if (method == "iekf" || method == "analytic") {
-      // One frame at a time on the online KLT tracks, the GPS/INS fed up to a
-      // fixed delay past each frame: iekf (seed ch. 4) has none and predicts
-      // the tracker's search starts; analytic (seed ch. 5) waits M_f frames.
-      tracking::FeatureTracker tracker(o.tracker, cam);
-      const bool iekf = method == "iekf";
-      stamping::IekfStamper kalman(o.iekf, cam, cam_from_body, frame);
-      stamping::AnalyticStamper analytic(o.analytic, cam, cam_from_body, frame);
-      const double dt = n > 1 ? (times[n - 1] - times[0]) / static_cast<double>(n - 1) : 0.4;
-      const double delay = iekf ? 0.0 : o.analytic.future_frames * dt + 1e-6;
-      size_t g = 0;
-      for (size_t k = 0; k < n; ++k) {
-        auto img = seq.ReadFrame(k);
-        if (!img.ok()) return img.status();
-        const auto t0 = SteadyClock::now();
-        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + delay; ++g) {
-          (void)(iekf ? kalman.AddGpsIns(gps[g]) : analytic.AddGpsIns(gps[g]));
-        }
-        std::function<std::optional<Eigen::Vector2d>(uint64_t, const Eigen::Vector2d&)> predict;
-        if (iekf) {
-          (void)kalman.EvolveTo(times[k]);  // feature evolution: predicted positions for the tracker
-          predict = [&](uint64_t id, const Eigen::Vector2d&) { return kalman.PredictPixel(id); };
-        }
-        auto tf = tracker.Track(img->image, img->timestamp, predict);
-        if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
-        tf->frame_index = k;
-        const stamping::StampResult r = iekf ? kalman.AddFrame(*tf) : analytic.AddFrame(*tf);
-        if (r.ok) run.poses[k] = r.world_from_cam;
-        run.status[k] = r.status;
-        run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
-        if (progress) progress(++step, total);
-      }
-      if (iekf) run.resets = static_cast<int>(kalman.counters().reinitialised);
-    } else {  // window (online KLT tracks, sliding window) or offline (SIFT tracks, one full bundle adjustment)
-      const bool offline = method == "offline";
-      tracking::FeatureTracker tracker(o.tracker, cam);
-      tracking::SiftTracker sift(tracking::SiftOptions{}, cam);
-      stamping::WindowOptions wopt = o.window;
-      wopt.batch = offline;
-      stamping::WindowStamper stamper(wopt, cam, cam_from_body, frame);
-      size_t g = 0;
-      auto take = [&](const std::vector<stamping::StampResult>& rs) {
-        for (const auto& r : rs) {
-          if (r.frame_index >= n) continue;
-          if (r.ok) run.poses[r.frame_index] = r.world_from_cam;
-          run.status[r.frame_index] = r.status;
-        }
-      };
-      for (size_t k = 0; k < n; ++k) {
-        auto img = seq.ReadFrame(k);
-        if (!img.ok()) return img.status();
-        const auto t0 = SteadyClock::now();
-        // GPS/INS up to just past the frame (the window prior looks gps_window_s ahead: a fixed delay).
-        for (; g < gps.size() && gps[g].timestamp.seconds() <= times[k] + o.window.gps_window_s; ++g) (void)stamper.AddGpsIns(gps[g]);
-        // The motion stamp predicts where each track's landmark appears: the KLT search starts there.
-        const std::optional<Rigid3d> pred = stamper.PredictPose(times[k]);
-        auto predict = [&](uint64_t id, const Eigen::Vector2d&) -> std::optional<Eigen::Vector2d> {
-          return pred ? stamper.PredictPixel(id, *pred) : std::nullopt;
-        };
-        auto tf = offline ? sift.Track(img->image, img->timestamp) : tracker.Track(img->image, img->timestamp, predict);
-        if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
-        tf->frame_index = k;
-        take(stamper.AddFrame(*tf));
-        run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
-        if (progress) progress(++step, total);
-      }
-      const auto t0 = SteadyClock::now();
-      take(stamper.Flush());
-      run.resets = stamper.resets();
+      if (!tf.ok()) return tf.status().WithContext("frame " + std::to_string(k));
+      tf->frame_index = k;
+      take(driver.AddFrame(*tf));
       run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+      if (progress) progress(++step, total);
     }
+    const auto t0 = SteadyClock::now();
+    take(driver.Flush());
+    run.resets = (*stamper)->resets();
+    run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
     std::vector<StampedPose> tum;
     for (size_t k = 0; k < n; ++k)
       if (run.poses[k]) tum.push_back({seq.frames()[k].timestamp, *run.poses[k]});

@@ -149,8 +149,11 @@ class LateCandidates final : public planner::CandidateSource {
 // first GPS/INS sample the pipeline has cannot be stamped: dropped, counted.
 class FlightSource final : public FrameSource {
  public:
-  FlightSource(capture::Camera& camera, StateFeed& feed, double latency_s, SequenceRecorder* recorder, const std::atomic<bool>& done)
-      : camera_(camera), feed_(feed), latency_s_(latency_s), recorder_(recorder), done_(done) {}
+  FlightSource(capture::Camera& camera, StateFeed& feed, double latency_s, double frame_rate_hz, SequenceRecorder* recorder,
+               const std::atomic<bool>& done)
+      : camera_(camera), feed_(feed), latency_s_(latency_s), frame_rate_hz_(frame_rate_hz), recorder_(recorder), done_(done) {}
+  // The configured rate (capture.frame_rate_hz); 0 leaves it to the stamping driver's estimate.
+  double frame_interval_s() const override { return frame_rate_hz_ > 0 ? 1 / frame_rate_hz_ : 0; }
 
   StatusOr<std::optional<SourceItem>> Next() override {
     while (!done_.load()) {
@@ -191,7 +194,7 @@ class FlightSource final : public FrameSource {
  private:
   capture::Camera& camera_;
   StateFeed& feed_;
-  double latency_s_;
+  double latency_s_, frame_rate_hz_;
   SequenceRecorder* recorder_;
   const std::atomic<bool>& done_;
   uint64_t next_ = 0;
@@ -304,7 +307,7 @@ Status RunFlight(const FlightOptions& o) {
   candidates.Set(&map_candidates);
 
   std::atomic<bool> done{false};
-  FlightSource source(*camera, feed, o.camera_latency_s, recorder.get(), done);
+  FlightSource source(*camera, feed, o.camera_latency_s, co.frame_rate_hz, recorder.get(), done);
   Status pipeline_status = Status::Ok();
   std::thread vision([&] { pipeline_status = pipeline.Run(source); });
 

@@ -14,7 +14,7 @@
 #include "modules/common/bounded_queue.h"
 #include "modules/depth/reference_plane.h"
 #include "map/snapshot.h"
-#include "modules/stamping/gpsins_history.h"
+#include "modules/stamping/stamper.h"
 
 namespace touchdown {
 namespace {
@@ -24,12 +24,6 @@ using SteadyClock = std::chrono::steady_clock;
 double MsSince(SteadyClock::time_point t0) {
   return std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
 }
-
-struct Tracked {
-  std::shared_ptr<const Frame> frame;
-  tracking::TrackedFrame tracks;
-  std::optional<Rigid3d> truth;
-};
 
 struct Stamped {
   std::shared_ptr<const Frame> frame;
@@ -78,9 +72,7 @@ Status PipelineOptions::Validate() const {
     return Status::Error("poses must be truth|gpsins|iekf|analytic|window, got '" + poses + "'");
   }
   TD_RETURN_IF_ERROR(tracker.Validate());
-  TD_RETURN_IF_ERROR(iekf.Validate());
-  TD_RETURN_IF_ERROR(analytic.Validate());
-  TD_RETURN_IF_ERROR(window.Validate());
+  TD_RETURN_IF_ERROR(Stamping().Validate());
   TD_RETURN_IF_ERROR(depth.Validate());
   TD_RETURN_IF_ERROR(map.Validate());
   TD_RETURN_IF_ERROR(landing.Validate());
@@ -91,13 +83,21 @@ Status PipelineOptions::Validate() const {
   return Status::Ok();
 }
 
+stamping::StamperOptions PipelineOptions::Stamping() const {
+  stamping::StamperOptions s;
+  s.method = poses == "truth" ? "window" : poses;  // truth: no stamper runs; its options are still validated
+  s.iekf = iekf;
+  s.analytic = analytic;
+  s.window = window;
+  return s;
+}
+
 // Everything that lives only while Run() runs: queues, stage state, threads.
 struct Pipeline::Impl {
   Pipeline& p;
   FrameSource& source;
   std::function<void(int, int)> progress;
   BoundedQueue<std::shared_ptr<const SourceItem>> frames;
-  BoundedQueue<std::shared_ptr<const Tracked>> tracked;
   BoundedQueue<std::shared_ptr<const Stamped>> detect;
   BoundedQueue<MapItem> to_map;
   GpsRepository gps;
@@ -111,7 +111,6 @@ struct Pipeline::Impl {
         source(src),
         progress(std::move(prog)),
         frames(static_cast<size_t>(pipeline.o_.frame_queue), src.live() ? Overflow::kDropOldest : Overflow::kBlock),
-        tracked(static_cast<size_t>(pipeline.o_.stage_queue), Overflow::kBlock),
         detect(2, Overflow::kDropOldest),
         to_map(static_cast<size_t>(pipeline.o_.stage_queue), Overflow::kBlock) {}
 
@@ -170,29 +169,6 @@ struct Pipeline::Impl {
     frames.Shutdown();
   }
 
-  void Track() {
-    tracking::FeatureTracker tracker(p.o_.tracker, p.camera_);
-    while (auto item = frames.Pop()) {
-      std::shared_ptr<Tracked> out;
-      Work(1, frames.size() + 1, [&]() -> Status {
-        auto tf = tracker.Track((*item)->frame.image, (*item)->frame.timestamp);
-        if (!tf.ok()) {
-          tracker.Reset();
-          return tf.status();
-        }
-        auto t = std::make_shared<Tracked>();
-        t->frame = std::make_shared<const Frame>((*item)->frame);
-        tf->frame_index = (*item)->frame.sequence;
-        t->tracks = std::move(*tf);
-        t->truth = (*item)->truth_world_from_cam;
-        out = std::move(t);
-        return Status::Ok();
-      });
-      if (out) tracked.Push(std::move(out));  // outside the timing (back-pressure is not work)
-    }
-    tracked.Shutdown();
-  }
-
   // Stamped frames wait here until the stage's timed work is done.
   std::vector<std::shared_ptr<const Stamped>> outbox;
   void Emit(const std::shared_ptr<const Frame>& f, const Rigid3d& pose, std::optional<Rigid3d> truth,
@@ -214,116 +190,107 @@ struct Pipeline::Impl {
     outbox.clear();
   }
 
-  void Stamp() {
+  // Tracking and stamping, one frame at a time on one thread, through the
+  // same StampingDriver as `eval motion`: a frame waits until the GPS/INS
+  // reaches the method's lookahead past it, then the stamp's prediction
+  // (from the frames before it) starts the tracker's search, and the tracks
+  // go to the stamper. Both are timed as their own stages.
+  struct Held {
+    std::shared_ptr<const Frame> frame;
+    std::optional<Rigid3d> truth;
+  };
+  void TrackAndStamp() {
     const PipelineOptions& o = p.o_;
-    const LocalFrame frame(p.origin_);
-    stamping::GpsInsHistory raw(frame);
-    std::unique_ptr<stamping::IekfStamper> iekf;
-    std::unique_ptr<stamping::AnalyticStamper> analytic;
-    std::unique_ptr<stamping::WindowStamper> window;
-    if (o.poses == "iekf") iekf = std::make_unique<stamping::IekfStamper>(o.iekf, p.camera_, p.cam_from_body_, frame);
-    if (o.poses == "analytic") analytic = std::make_unique<stamping::AnalyticStamper>(o.analytic, p.camera_, p.cam_from_body_, frame);
-    if (o.poses == "window") window = std::make_unique<stamping::WindowStamper>(o.window, p.camera_, p.cam_from_body_, frame);
-    std::deque<GpsInsSample> gps_pending;
-    std::deque<std::shared_ptr<const Tracked>> pending;  // waiting for GPS/INS past their time
-    std::map<uint64_t, std::shared_ptr<const Tracked>> held;  // window: in the window, not final yet
-    double frame_dt = 0.4, last_t = NAN;
-    // How far past a frame the GPS/INS must reach before it is stamped (the method's fixed delay).
-    auto lookahead = [&] {
-      if (o.poses == "window") return o.window.gps_window_s;
-      if (o.poses == "analytic") return o.analytic.future_frames * frame_dt;
-      return 0.0;  // gpsins: the first sample at or after the frame (see feed_gps)
-    };
-    // Feeds the stampers the GPS/INS up to `until`; for gpsins also the first
-    // sample after it, which the interpolation needs (the others must not see
-    // a sample from after the frame before the frame itself).
-    auto feed_gps = [&](double until) {
-      for (const auto& s : gps.Take()) gps_pending.push_back(s);
-      const bool through_next = o.poses == "gpsins";
-      while (!gps_pending.empty() &&
-             (gps_pending.front().timestamp.seconds() <= until ||
-              (through_next && (raw.entries().empty() || raw.entries().back().t < until)))) {
-        const GpsInsSample& s = gps_pending.front();
-        (void)raw.Add(s);
-        if (iekf) (void)iekf->AddGpsIns(s);
-        if (analytic) (void)analytic->AddGpsIns(s);
-        if (window) (void)window->AddGpsIns(s);
-        gps_pending.pop_front();
+    const LocalFrame world(p.origin_);
+    const bool truth = o.poses == "truth";
+    std::unique_ptr<stamping::Stamper> stamper;
+    if (!truth) {
+      auto s = stamping::MakeStamper(o.Stamping(), p.camera_, p.cam_from_body_, world);
+      if (!s.ok()) {  // Validate() ran: not reached
+        source_status = s.status();
+        detect.Shutdown();
+        return;
       }
-    };
-    auto stamp_one = [&](const std::shared_ptr<const Tracked>& t) -> Status {
-      const double tf = t->frame->timestamp.seconds();
-      feed_gps(tf + lookahead());
-      raw.DropBefore(tf - stamping::kGpsHistoryHorizonS);
-      if (o.poses == "truth") {
-        if (!t->truth) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no truth pose (poses: truth)");
-        Emit(t->frame, *t->truth, t->truth);
-      } else if (o.poses == "gpsins") {
-        const auto wb = raw.WorldFromBodyAt(tf);
-        if (!wb && source_done.load() && (raw.entries().empty() || tf > raw.entries().back().t)) {
+      stamper = std::move(*s);
+    }
+    std::optional<stamping::StampingDriver> driver;
+    if (stamper) driver.emplace(*stamper, source.frame_interval_s());
+    tracking::FeatureTracker tracker(o.tracker, p.camera_);
+    std::deque<std::shared_ptr<const SourceItem>> pending;  // waiting for GPS/INS past their time
+    std::map<uint64_t, Held> held;  // tracked; the stamper has not made their stamp final yet
+    auto take = [&](const std::vector<stamping::StampResult>& results) -> Status {
+      Status first = Status::Ok();
+      for (const auto& r : results) {
+        const auto it = held.find(r.frame_index);
+        if (it == held.end()) continue;
+        const Held h = it->second;
+        held.erase(it);
+        if (r.ok) {
+          Emit(h.frame, r.world_from_cam, h.truth, r.status);
+        } else if (o.poses == "gpsins" && source_done.load() && r.t_s > driver->latest_gps_s()) {
           // A live run's last frames, after the last GPS/INS sample: never stampable; dropped, not an error.
           std::lock_guard lock(p.stats_mutex_);
           ++p.stats_[2].drops;
+        } else if (o.poses != "window" && first.ok()) {
+          // The window holds a frame it cannot estimate (before any GPS/INS) without a stamp: not an error.
+          first = Status::Error("frame " + std::to_string(r.frame_index) + ": " + r.status);
+        }
+      }
+      return first;
+    };
+    auto process = [&](const std::shared_ptr<const SourceItem>& item) {
+      const Frame& f = item->frame;
+      const double t = f.timestamp.seconds();
+      const tracking::FeatureTracker::Predictor predict = driver ? driver->BeginFrame(t) : tracking::FeatureTracker::Predictor();
+      std::optional<tracking::TrackedFrame> tracks;
+      Work(1, frames.size() + pending.size() + 1, [&]() -> Status {
+        auto tf = tracker.Track(f.image, f.timestamp, predict);
+        if (!tf.ok()) {
+          tracker.Reset();
+          return tf.status();
+        }
+        tf->frame_index = f.sequence;
+        tracks = std::move(*tf);
+        return Status::Ok();
+      });
+      if (!tracks) return;  // a frame the tracker could not use is not stamped
+      Work(2, frames.size() + pending.size(), [&]() -> Status {
+        auto frame = std::make_shared<const Frame>(f);
+        if (truth) {
+          if (!item->truth_world_from_cam) return Status::Error("frame " + std::to_string(f.sequence) + ": no truth pose (poses: truth)");
+          Emit(frame, *item->truth_world_from_cam, item->truth_world_from_cam);
           return Status::Ok();
         }
-        if (!wb) {
-          const auto& e = raw.entries();
-          char range[128];
-          std::snprintf(range, sizeof range, " (frame t = %.3f s; GPS/INS covers %s)", tf,
-                        e.empty() ? "nothing" : (std::to_string(e.front().t) + " .. " + std::to_string(e.back().t) + " s").c_str());
-          return Status::Error("frame " + std::to_string(t->frame->sequence) + ": no GPS/INS around it" + range);
-        }
-        Emit(t->frame, *wb * p.cam_from_body_.Inverse(), t->truth);
-      } else if (iekf) {
-        const stamping::StampResult r = iekf->AddFrame(t->tracks);
-        if (!r.ok) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": " + r.status);
-        Emit(t->frame, r.world_from_cam, t->truth, r.status);
-      } else if (analytic) {
-        const stamping::StampResult r = analytic->AddFrame(t->tracks);
-        if (!r.ok) return Status::Error("frame " + std::to_string(t->frame->sequence) + ": " + r.status);
-        Emit(t->frame, r.world_from_cam, t->truth, r.status);
-      } else if (window) {
-        held[t->frame->sequence] = t;
-        for (const auto& r : window->AddFrame(t->tracks)) {
-          const auto it = held.find(r.frame_index);
-          if (it == held.end()) continue;
-          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth, r.status);
-          held.erase(it);
-        }
-      }
-      return Status::Ok();
+        held[f.sequence] = Held{frame, item->truth_world_from_cam};
+        return take(driver->AddFrame(*tracks));
+      });
+      SendOutbox();
     };
-    while (auto t = tracked.Pop()) {
-      const double tf = (*t)->frame->timestamp.seconds();
-      if (std::isfinite(last_t) && tf > last_t) frame_dt = 0.9 * frame_dt + 0.1 * (tf - last_t);
-      last_t = tf;
-      pending.push_back(*t);
+    auto ready = [&](const SourceItem& head) {
+      if (!driver) return true;
+      const bool done = source_done.load();  // read first: every sample is in the repository once it is set
+      for (const auto& s : gps.Take()) driver->AddGpsIns(s);
+      return done || driver->Ready(head.frame.timestamp.seconds());
+    };
+    while (auto item = frames.Pop()) {
+      pending.push_back(*item);
       // Stamp what the GPS/INS now covers (everything once the source has ended).
-      while (!pending.empty()) {
-        const double head = pending.front()->frame->timestamp.seconds();
-        if (!source_done.load() && gps.latest() < head + lookahead()) break;
+      while (!pending.empty() && ready(*pending.front())) {
         const auto next = pending.front();
         pending.pop_front();
-        Work(2, tracked.size() + pending.size(), [&] { return stamp_one(next); });
-        SendOutbox();
+        process(next);
       }
+    }
+    if (driver) {
+      for (const auto& s : gps.Take()) driver->AddGpsIns(s);  // the source has ended: all of it
     }
     while (!pending.empty()) {
       const auto next = pending.front();
       pending.pop_front();
-      Work(2, pending.size(), [&] { return stamp_one(next); });
-      SendOutbox();
+      process(next);
     }
-    if (window) {
-      Work(2, 0, [&] {
-        for (const auto& r : window->Flush()) {
-          const auto it = held.find(r.frame_index);
-          if (it == held.end()) continue;
-          if (r.ok) Emit(it->second->frame, r.world_from_cam, it->second->truth, r.status);
-          held.erase(it);
-        }
-        return Status::Ok();
-      });
+    if (driver) {
+      Work(2, 0, [&] { return take(driver->Flush()); });
       SendOutbox();
     }
     detect.Shutdown();
@@ -470,12 +437,10 @@ Status Pipeline::Run(FrameSource& source, const std::function<void(int, int)>& p
   // Start downstream first; shut down and join upstream first.
   std::thread mapping([&] { impl.Map(); });
   std::thread detecting([&] { impl.Detect(); });
-  std::thread stamping([&] { impl.Stamp(); });
-  std::thread tracking([&] { impl.Track(); });
+  std::thread motion([&] { impl.TrackAndStamp(); });
   std::thread capture([&] { impl.Capture(); });
   capture.join();
-  tracking.join();
-  stamping.join();
+  motion.join();
   detecting.join();
   impl.to_map.Shutdown();
   mapping.join();

@@ -1,18 +1,22 @@
 #pragma once
 // The touchdownd vision pipeline (DESIGN §1, seed fig. 2.1): one thread per
-// stage — capture, feature tracking, motion stamping, mapping (RMFPP + map
-// update), target detection — joined by bounded queues:
+// stage — capture, motion (feature tracking and stamping), mapping (RMFPP +
+// map update), target detection — joined by bounded queues:
 //
-//   capture ─frames─▶ tracking ─tracks─▶ stamping ─stamped─▶ mapping ◀─targets─ detection
-//                                                   └──────stamped (latest)─────▶┘
+//   capture ─frames─▶ motion ─stamped─▶ mapping ◀─targets─ detection
+//                      │  ▲    └───────stamped (latest)──────▶┘
+//                      └──┘ the stamp's prediction starts the next frame's tracking
 //
-// The camera-fed queue drops the oldest frame when full (latest wins) for a
-// live camera and blocks for replay (deterministic, nothing lost); the map
-// queue always blocks. Each stage's work is a plain member function of its
-// input, timed into StageStats. A stage that throws or fails is reported,
-// keeps draining its input so nothing upstream stalls, and the pipeline
-// degrades instead of dying. Stop() ends the source; the stages drain and
-// exit upstream first; Run() returns when the map holds everything.
+// Tracking and stamping share one thread because each frame's tracking
+// starts from the stamp of the frames before it (modules/stamping/stamper.h:
+// the same driver as `eval motion`, so both give the same stamps); they are
+// timed as the separate stages "tracking" and "stamping". The camera-fed
+// queue drops the oldest frame when full (latest wins) for a live camera and
+// blocks for replay (deterministic, nothing lost); the map queue always
+// blocks. A stage that throws or fails is reported, keeps draining its input
+// so nothing upstream stalls, and the pipeline degrades instead of dying.
+// Stop() ends the source; the stages drain and exit upstream first; Run()
+// returns when the map holds everything.
 
 #include <atomic>
 #include <functional>
@@ -33,9 +37,7 @@
 #include "modules/common/vehicle_state.h"
 #include "modules/depth/depth_mapper.h"
 #include "modules/detection/target_detector.h"
-#include "modules/stamping/analytic.h"
-#include "modules/stamping/iekf.h"
-#include "modules/stamping/window_ba.h"
+#include "modules/stamping/stamper.h"
 #include "modules/tracking/feature_tracker.h"
 
 namespace touchdown {
@@ -56,6 +58,9 @@ class FrameSource {
   virtual StatusOr<std::optional<SourceItem>> Next() = 0;
   // Approximate number of frames (0 unknown), for progress.
   virtual size_t size_hint() const { return 0; }
+  // The nominal frame interval, when the source knows it (0: unknown; the
+  // stamping driver then estimates it from the frames).
+  virtual double frame_interval_s() const { return 0; }
   // A live camera drops frames when the pipeline falls behind; a replay never does.
   virtual bool live() const { return false; }
 };
@@ -75,6 +80,8 @@ struct PipelineOptions {
   int frame_queue = 8;       // capacity of the camera-fed queue
   int stage_queue = 16;      // capacity of the others
   Status Validate() const;
+  // The stamping method's options (for "truth", those of the default method: no stamper runs).
+  stamping::StamperOptions Stamping() const;
 };
 
 struct StageStats {

@@ -21,6 +21,7 @@ class SequenceSource final : public FrameSource {
   explicit SequenceSource(const SequenceReader& seq);
   StatusOr<std::optional<SourceItem>> Next() override;
   size_t size_hint() const override { return seq_.frames().size(); }
+  double frame_interval_s() const override { return seq_.mean_frame_interval_s(); }
 
  private:
   const SequenceReader& seq_;

@@ -64,6 +64,7 @@ class SimCamera final : public FrameSource {
       : job_(job), renderer_(world, job.camera, job.image), fc_(fc), clock_(clock), frames_(frames), done_(done),
         body_from_cam_(sim::JobCamFromBody(job).Inverse()), rng_(job.world.seed + 17) {}
 
+  double frame_interval_s() const override { return 1 / job_.frame_rate_hz; }
   StatusOr<std::optional<SourceItem>> Next() override {
     if (done_.load()) return std::optional<SourceItem>();
     const Timestamp due = start_ + static_cast<double>(k_) / job_.frame_rate_hz;

@@ -14,6 +14,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "daemon/eval_landing.h"
+#include "daemon/eval_motion.h"
 #include "daemon/pipeline.h"
 #include "daemon/replay.h"
 #include "sim/render_sequence.h"
@@ -107,6 +108,35 @@ TEST_F(PipelineTest, ReplayWithWindowStampsBeatsTheGpsIns) {
   EXPECT_LT(a["pos_rmse_m"].as<double>(), 0.5 * b["pos_rmse_m"].as<double>());
   std::printf("replay (320x240, 48 frames): window pos %.3f m at %.1f frames/s; gpsins %.3f m\n", a["pos_rmse_m"].as<double>(),
               a["fps"].as<double>(), b["pos_rmse_m"].as<double>());
+}
+
+// One stamping path: the pipeline's motion stage and `eval motion` drive the
+// same Stamper through the same StampingDriver (predictions into the tracker
+// included), so every online method stamps every frame identically.
+TEST_F(PipelineTest, PipelineAndEvalMotionGiveTheSameStamps) {
+  EvalMotionOptions e;
+  e.sequence_dir = Seq();
+  e.out_dir = Out("same_stamps_eval");
+  e.methods = {"gpsins", "iekf", "analytic", "window"};
+  ASSERT_TRUE(RunEvalMotion(e, {}).ok());
+  for (const std::string& method : e.methods) {
+    ReplayOptions r;
+    r.sequence_dir = Seq();
+    r.out_dir = Out("same_stamps_" + method);
+    r.pipeline.poses = method;
+    ASSERT_TRUE(RunReplay(r, {}).ok()) << method;
+    auto a = ReadTum(r.out_dir + "/poses.tum");
+    auto b = ReadTum(e.out_dir + "/poses_" + method + ".tum");
+    ASSERT_TRUE(a.ok() && b.ok()) << method;
+    ASSERT_EQ(a->size(), b->size()) << method;
+    ASSERT_GT(a->size(), 40u) << method;
+    for (size_t k = 0; k < a->size(); ++k) {
+      EXPECT_NEAR((*a)[k].timestamp.seconds(), (*b)[k].timestamp.seconds(), 1e-9) << method << " pose " << k;
+      // TUM files carry 9 significant digits or so: identical stamps agree to well under a millimetre.
+      EXPECT_LT(((*a)[k].world_from_cam.t - (*b)[k].world_from_cam.t).norm(), 1e-4) << method << " pose " << k;
+      EXPECT_LT(RotationAngleDeg((*a)[k].world_from_cam.R, (*b)[k].world_from_cam.R), 1e-5) << method << " pose " << k;
+    }
+  }
 }
 
 // A camera that delivers frames as fast as it is asked (no pacing): far

@@ -73,6 +73,11 @@ class SequenceReader {
   const SequenceCamera& camera() const { return camera_; }
   const Geodetic& origin() const { return origin_; }
   const std::vector<FrameRecord>& frames() const { return frames_; }
+  // Mean interval between the first `n` frames' time stamps (n = 0: all); 0 with fewer than two.
+  double mean_frame_interval_s(size_t n = 0) const {
+    if (n == 0 || n > frames_.size()) n = frames_.size();
+    return n > 1 ? (frames_[n - 1].timestamp.seconds() - frames_[0].timestamp.seconds()) / static_cast<double>(n - 1) : 0;
+  }
   const std::vector<GpsInsSample>& gpsins() const { return gpsins_; }
   bool has_truth() const { return !truth_poses_.empty(); }
   const std::vector<StampedPose>& truth_poses() const { return truth_poses_; }

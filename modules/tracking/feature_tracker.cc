@@ -230,8 +230,7 @@ void FeatureTracker::Detect(const cv::Mat& grey, std::vector<Observation>* kept,
   }
 }
 
-StatusOr<TrackedFrame> FeatureTracker::Track(
-    const cv::Mat& image, Timestamp t, const std::function<std::optional<Eigen::Vector2d>(uint64_t, const Eigen::Vector2d&)>& predict) {
+StatusOr<TrackedFrame> FeatureTracker::Track(const cv::Mat& image, Timestamp t, const Predictor& predict) {
   TD_RETURN_IF_ERROR(o_.Validate());
   TD_RETURN_IF_ERROR(ValidateMonoImage(image, camera_.width(), camera_.height()));
   cv::Mat grey;

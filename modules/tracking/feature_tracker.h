@@ -72,13 +72,15 @@ struct TrackedFrame {
 
 class FeatureTracker {
  public:
+  // A track's id and previous pixel -> where the motion stamp expects it now.
+  using Predictor = std::function<std::optional<Eigen::Vector2d>(uint64_t, const Eigen::Vector2d&)>;
+
   FeatureTracker(const TrackerOptions& options, const PinholeCamera& camera);
 
   // Next frame (mono 8/16-bit, the camera's size). `predict`, when given,
   // maps a track's previous pixel position to where the motion stamp
   // expects it now (the search starts there).
-  StatusOr<TrackedFrame> Track(const cv::Mat& image, Timestamp t,
-                               const std::function<std::optional<Eigen::Vector2d>(uint64_t, const Eigen::Vector2d&)>& predict = {});
+  StatusOr<TrackedFrame> Track(const cv::Mat& image, Timestamp t, const Predictor& predict = {});
 
   // Resets all tracks (e.g. after a camera stall).
   void Reset();
