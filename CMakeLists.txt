@@ -63,12 +63,18 @@ enable_testing()
 get_filename_component(TOUCHDOWN_SHARED_DIR_DEFAULT "${PROJECT_SOURCE_DIR}/../shared" ABSOLUTE)
 set(TOUCHDOWN_SHARED_DIR "${TOUCHDOWN_SHARED_DIR_DEFAULT}" CACHE PATH "Read-only shared reference data")
 
-# touchdown_library(NAME SOURCES ... DEPS ...): one library per component folder.
+# touchdown_library(NAME SOURCES ... DEPS ... [PRIVATE_DEPS ...]): one library per
+# component folder. DEPS are what its headers expose (consumers get them too);
+# PRIVATE_DEPS what only its sources use (GDAL, Ceres, yaml-cpp behind small
+# headers): linked, but their headers and flags do not spread to consumers.
 function(touchdown_library name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(${name} STATIC ${ARG_SOURCES})
   target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(${name} PUBLIC ${ARG_DEPS})
+  if(ARG_PRIVATE_DEPS)
+    target_link_libraries(${name} PRIVATE ${ARG_PRIVATE_DEPS})
+  endif()
 endfunction()
 
 # touchdown_test(NAME SOURCES ... DEPS ...): a GoogleTest binary, one ctest entry per test.

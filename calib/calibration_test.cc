@@ -16,17 +16,16 @@
 namespace touchdown::calib {
 namespace {
 namespace fs = std::filesystem;
-constexpr double kDeg = M_PI / 180;
 
 Eigen::Matrix3d Rot(double x, double y, double z) {
-  return (Eigen::AngleAxisd(z * kDeg, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(y * kDeg, Eigen::Vector3d::UnitY()) *
-          Eigen::AngleAxisd(x * kDeg, Eigen::Vector3d::UnitX()))
+  return (Eigen::AngleAxisd(z * kRadPerDeg, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(y * kRadPerDeg, Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(x * kRadPerDeg, Eigen::Vector3d::UnitX()))
       .toRotationMatrix();
 }
 
 // Roll/pitch/yaw noise of sigma_deg per axis, as a unit reports it.
 Eigen::Matrix3d Noisy(const Eigen::Matrix3d& R, double sigma_deg, std::mt19937_64& rng) {
-  std::normal_distribution<double> n(0, sigma_deg * kDeg);
+  std::normal_distribution<double> n(0, sigma_deg * kRadPerDeg);
   double r, p, y;
   RollPitchYawFromNedFromBody(R, &r, &p, &y);
   return NedFromBody(r + n(rng), p + n(rng), y + n(rng));

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "modules/common/pose.h"
+#include "modules/common/stats.h"
 
 namespace touchdown::calib {
 namespace {
@@ -28,11 +29,6 @@ bool ParseFinite(const std::string& s, double* v) {
   char* end = nullptr;
   *v = std::strtod(s.c_str(), &end);
   return end != s.c_str() && *end == '\0' && std::isfinite(*v);
-}
-
-double Median(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
 }
 
 // Residuals, then drop outliers and refit once.

@@ -1,6 +1,7 @@
 #include "map/export.h"
 
 #include <gdal_priv.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <fstream>
@@ -172,6 +173,41 @@ Status WriteMapPly(const std::string& path, const MapRaster& r) {
     }
   out.close();
   return out ? Status::Ok() : Status::Error(path + ": cannot write PLY");
+}
+
+std::string CandidatesJson(const ElevationMap& m, const LandingScorer& scorer, const LocalFrame& frame) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& c : scorer.Candidates()) {
+    const SiteQuality* q = scorer.Quality(c.key);
+    const Eigen::Vector2d xy = m.BlockCentre(c.key);
+    const Geodetic g = frame.ToGeodetic({xy.x(), xy.y(), q->elevation_m});
+    nlohmann::json j;
+    j["east_m"] = xy.x();
+    j["north_m"] = xy.y();
+    j["lat_deg"] = g.lat_deg;
+    j["lon_deg"] = g.lon_deg;
+    j["elevation_m"] = q->elevation_m + frame.origin().height_m;
+    j["score"] = q->score;
+    j["slope_deg"] = q->slope_deg;
+    j["slope_sigma_deg"] = q->slope_sigma_deg;
+    j["plane_rms_m"] = q->rms_m;
+    j["unknown_fraction"] = q->unknown_fraction;
+    j["obstacle_m"] = q->obstacle_m;
+    j["appearance_mean"] = q->appearance_mean;
+    j["edge_cells"] = q->edge_cells;
+    j["appearance_var"] = q->appearance_var;
+    j["target_quality"] = q->target_quality;
+    out.push_back(std::move(j));
+  }
+  return out.dump();  // NaN and infinities are written as null
+}
+
+Status WriteCandidatesJson(const std::string& path, const ElevationMap& m, const LandingScorer& scorer, const LocalFrame& frame) {
+  std::ofstream f(path);
+  f << CandidatesJson(m, scorer, frame) << "\n";
+  f.close();
+  if (!f) return Status::Error(path + ": cannot write candidates");
+  return Status::Ok();
 }
 
 }  // namespace touchdown::map

@@ -41,4 +41,11 @@ std::vector<uint8_t> MapPngBytes(const MapRaster& raster, const ElevationMap& ma
 // ASCII PLY: one vertex per known cell, grey from appearance.
 Status WriteMapPly(const std::string& path, const MapRaster& raster);
 
+// `candidates.json`: the scorer's candidates, best first, each an object of
+// east_m, north_m (ENU), lat_deg, lon_deg, elevation_m (ENU up + origin
+// height), score and every score term; doubles round-trip exactly, unknown
+// values are null.
+std::string CandidatesJson(const ElevationMap& map, const LandingScorer& scorer, const LocalFrame& frame);
+Status WriteCandidatesJson(const std::string& path, const ElevationMap& map, const LandingScorer& scorer, const LocalFrame& frame);
+
 }  // namespace touchdown::map

@@ -15,11 +15,15 @@
 #include <Eigen/Core>
 
 #include "modules/common/status.h"
+#include "modules/link/protocol.h"
 
 namespace touchdown::planner {
 
-// Wire values of the WAYPOINT FlightMode field (DESIGN §10).
-enum class FlightMode : uint16_t { kAbort = 0, kBoxSearch = 1, kSpiralSearch = 2, kLanding = 3, kHold = 4 };
+// The wire's enums and waypoint (DESIGN §10), shared with the link so no
+// conversion can drift: the planner's commands are the link's EnuWaypoint.
+using FlightMode = link::FlightMode;
+using OperatorCommand = link::OperatorCommand;
+using WaypointCommand = link::EnuWaypoint;
 
 enum class Phase { kDisabled, kBoxSearch, kSpiral, kHoldForApproval, kDescent, kFinalDescent, kLanded, kStateLossHold, kAbort };
 std::string PhaseName(Phase p);
@@ -70,13 +74,6 @@ struct VehicleFix {
   Eigen::Vector3d enu = Eigen::Vector3d::Zero();
 };
 
-struct WaypointCommand {
-  Eigen::Vector3d past, current, next;  // [m] world ENU
-  float v_cruise1 = 0, v_cruise2 = 0, v_vert = 0, yaw_rate = 0;
-  FlightMode mode = FlightMode::kHold;
-};
-
-enum class OperatorCommand : uint8_t { kApproveLanding = 1, kRejectSite = 2, kAbort = 3, kResumeSearch = 4 };
 
 class Planner {
  public:

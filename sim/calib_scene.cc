@@ -12,15 +12,15 @@
 #include "modules/capture/sequence.h"
 #include "sim/noise.h"
 #include "sim/trajectory.h"
+#include "modules/common/pose.h"
 
 namespace touchdown::sim {
 namespace fs = std::filesystem;
 namespace {
-constexpr double kDeg = M_PI / 180.0;
 Eigen::Matrix3d RotXyz(const Eigen::Vector3d& deg) {
-  return (Eigen::AngleAxisd(deg.z() * kDeg, Eigen::Vector3d::UnitZ()) *
-          Eigen::AngleAxisd(deg.y() * kDeg, Eigen::Vector3d::UnitY()) *
-          Eigen::AngleAxisd(deg.x() * kDeg, Eigen::Vector3d::UnitX()))
+  return (Eigen::AngleAxisd(deg.z() * kRadPerDeg, Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(deg.y() * kRadPerDeg, Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(deg.x() * kRadPerDeg, Eigen::Vector3d::UnitX()))
       .toRotationMatrix();
 }
 std::string Fmt(double v) {
@@ -106,7 +106,7 @@ StatusOr<CalibSessionTruth> WriteCalibSession(const CalibSessionOptions& o, cons
   truth.camera = PinholeCamera::FromHorizontalFov(o.width, o.height, o.hfov_deg, o.distortion);
   TD_RETURN_IF_ERROR(truth.camera.Validate());
   truth.cam_from_body = CamFromBodyTilted(0).R * RotXyz(o.misalignment_deg);
-  truth.a_from_b = NedFromBody(o.a_from_b_deg.x() * kDeg, o.a_from_b_deg.y() * kDeg, o.a_from_b_deg.z() * kDeg);
+  truth.a_from_b = NedFromBody(o.a_from_b_deg.x() * kRadPerDeg, o.a_from_b_deg.y() * kRadPerDeg, o.a_from_b_deg.z() * kRadPerDeg);
   const BoardRenderer renderer(truth.camera, o.board);
   std::mt19937_64 rng(Hash64(o.seed * 131 + 7));
   std::uniform_real_distribution<double> u(-1, 1);
@@ -159,7 +159,7 @@ StatusOr<CalibSessionTruth> WriteCalibSession(const CalibSessionOptions& o, cons
       for (int s = -25; s <= 25; ++s) {
         double r, p, y;
         RollPitchYawFromNedFromBody(world_from_unit, &r, &p, &y);
-        const double sg = o.gpsins_attitude_sigma_deg * kDeg;
+        const double sg = o.gpsins_attitude_sigma_deg * kRadPerDeg;
         gps << Fmt(t + 0.02 * s) << "," << Fmt(r + sg * n01(rng)) << "," << Fmt(p + sg * n01(rng)) << "," << Fmt(y + sg * n01(rng)) << "\n";
       }
       break;
@@ -169,9 +169,9 @@ StatusOr<CalibSessionTruth> WriteCalibSession(const CalibSessionOptions& o, cons
   std::ofstream a(dir + "/gpsins_a.csv"), b(dir + "/gpsins_b.csv");
   a << "timestamp_s,roll_rad,pitch_rad,yaw_rad,status\n";
   b << "timestamp_s,roll_rad,pitch_rad,yaw_rad,status\n";
-  const double sg = o.unit_attitude_sigma_deg * kDeg;
+  const double sg = o.unit_attitude_sigma_deg * kRadPerDeg;
   auto attitude = [](double t) {
-    return NedFromBody(20 * kDeg * std::sin(0.3 * t), 15 * kDeg * std::sin(0.23 * t + 1), 170 * kDeg * std::sin(0.05 * t));
+    return NedFromBody(20 * kRadPerDeg * std::sin(0.3 * t), 15 * kRadPerDeg * std::sin(0.23 * t + 1), 170 * kRadPerDeg * std::sin(0.05 * t));
   };
   for (int k = 0; k < o.unit_samples; ++k) {
     const double ta = 0.1 * k, tb = ta + 0.003;

@@ -274,16 +274,7 @@ void FlightComputerSim::Loop() {
     for (const link::Message& m : link.Poll(0.002)) {
       const auto* w = std::get_if<link::WaypointMsg>(&m);
       if (!w) continue;  // heartbeats and anything else from vision: nothing to do
-      auto enu = [&](const link::GeoPoint& g) { return frame_.ToEnu(link::ToGeodetic(g)); };
-      FlightCommand c;
-      c.mode = w->mode;
-      c.past = enu(w->past);
-      c.current = enu(w->current);
-      c.next = enu(w->next);
-      c.v_cruise1 = w->v_cruise1;
-      c.v_cruise2 = w->v_cruise2;
-      c.v_vert = w->v_vert;
-      c.yaw_rate = w->yaw_rate;
+      const FlightCommand c = link::FromWaypointMsg(*w, frame_);
       // The flight computer's own sanity limit: no waypoint more than 50 km away.
       if (c.past.norm() > 5e4 || c.current.norm() > 5e4 || c.next.norm() > 5e4) {
         ++rejected;

@@ -49,11 +49,8 @@ struct FlightModelOptions {
 };
 
 // One WAYPOINT in the local ENU frame.
-struct FlightCommand {
-  link::FlightMode mode = link::FlightMode::kHold;
-  Eigen::Vector3d past = Eigen::Vector3d::Zero(), current = Eigen::Vector3d::Zero(), next = Eigen::Vector3d::Zero();
-  double v_cruise1 = 0, v_cruise2 = 0, v_vert = 0, yaw_rate = 0;
-};
+// What the flight computer flies: the WAYPOINT in its local ENU frame.
+using FlightCommand = link::EnuWaypoint;
 
 class FlightModel {
  public:

@@ -24,6 +24,12 @@ struct GeoRasterInfo {
   double first_post_lon_deg = 0, first_post_lat_deg = 0;
   double last_post_lon_deg = 0, last_post_lat_deg = 0;
   double pixel_size_x = 0, pixel_size_y = 0;  // CRS units (deg or m), positive
+
+  // Pixel-centre coordinates (col, row; 0, 0 = centre of the first pixel) of
+  // a point in the raster's own CRS, for north-up rasters (no rotation terms).
+  Eigen::Vector2d PixelOfCrs(double x, double y) const {
+    return {(x - geotransform[0]) / geotransform[1] - 0.5, (y - geotransform[3]) / geotransform[5] - 0.5};
+  }
 };
 
 class GeoRaster {

@@ -1,4 +1,5 @@
 #include "sim/trajectory.h"
+#include "modules/common/pose.h"
 
 #include <algorithm>
 #include <cmath>
@@ -6,7 +7,6 @@
 
 namespace touchdown::sim {
 namespace {
-constexpr double kDeg = M_PI / 180.0;
 constexpr double kG = 9.80665;
 
 // Dense samples of a polyline with circular fillets of radius r at corners.
@@ -96,7 +96,7 @@ Rigid3d LookingDown(const Eigen::Vector3d& position, double yaw_rad, double tilt
 }
 
 Rigid3d CamFromBodyTilted(double tilt_deg) {
-  const double a = tilt_deg * kDeg;
+  const double a = tilt_deg * kRadPerDeg;
   Eigen::Matrix3d R;
   R << 0, 1, 0,                          // camera x = body right
       -std::cos(a), 0, std::sin(a),      // camera y (image down) = backward when nadir
@@ -110,7 +110,7 @@ StatusOr<Trajectory> Trajectory::Create(const FlightOptions& o, double z, double
   tr.options_ = o;
   const double length = o.speed_mps * std::max(duration_s, 1.0) + 50;  // a little spare
   const Eigen::Vector2d start(o.start_east_m, o.start_north_m);
-  const double hd = o.heading_deg * kDeg;
+  const double hd = o.heading_deg * kRadPerDeg;
   const Eigen::Vector2d fwd(std::sin(hd), std::cos(hd)), right(std::cos(hd), -std::sin(hd));
   const double step = 0.25;
   std::vector<Eigen::Vector2d> pts;
@@ -204,7 +204,7 @@ BodyState Trajectory::At(double t) const {
     const double cross = v0.x() * v1.y() - v0.y() * v1.x();
     yaw_rate = -std::atan2(cross, v0.dot(v1)) / dt;  // clockwise positive
   }
-  const double w = options_.attitude_wobble_deg * kDeg;
+  const double w = options_.attitude_wobble_deg * kRadPerDeg;
   st.roll = std::atan(options_.speed_mps * yaw_rate / kG) + w * std::sin(2 * M_PI * 0.23 * t);
   st.pitch = w * std::sin(2 * M_PI * 0.17 * t + 1.0);
   st.world_from_body = Rigid3d(EnuFromNed() * NedFromBody(st.roll, st.pitch, st.yaw), st.position);

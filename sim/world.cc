@@ -8,11 +8,11 @@
 #include "modules/common/parallel.h"
 #include "sim/georaster.h"
 #include "sim/noise.h"
+#include "modules/common/pose.h"
 
 namespace touchdown::sim {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
 
 template <typename T>
 std::string Str(const T& v) {
@@ -95,7 +95,7 @@ HeightGrid BuildProceduralCoarse(const WorldOptions& o, double x0, double y0, do
     const double half = 0.5 * p.ramp_size_m;
     double x, y;
     if (!place(half * 2.2, &x, &y)) continue;
-    const double yaw = u01(rng) * 2 * M_PI, grade = kGrades[k % 9] * kDeg;
+    const double yaw = u01(rng) * 2 * M_PI, grade = kGrades[k % 9] * kRadPerDeg;
     ramps.push_back({x, y, half, yaw, grade, 0, std::tan(grade) * std::cos(yaw), std::tan(grade) * std::sin(yaw)});
   }
   for (Plateau& pl : *plateaus) pl.z = NaturalRelief(p, pl.x, pl.y, seed);
@@ -365,7 +365,7 @@ float ObstacleAlbedo(const Obstacle& ob, size_t index, double x, double y, uint6
 // Checkerboard coverage of texel (x, y): returns albedo to paint and the
 // weight of the board over the texel (4x4 supersampling, so edges are anti-aliased).
 bool TargetAlbedo(const TargetOptions& t, double x, double y, double texel, float* albedo, float* weight) {
-  const double c = std::cos(t.yaw_deg * kDeg), s = std::sin(t.yaw_deg * kDeg);
+  const double c = std::cos(t.yaw_deg * kRadPerDeg), s = std::sin(t.yaw_deg * kRadPerDeg);
   const double w = t.squares_x * t.square_m, h = t.squares_y * t.square_m;
   int inside = 0, white = 0;
   for (int b = 0; b < 4; ++b)
@@ -583,7 +583,7 @@ StatusOr<std::unique_ptr<World>> World::Build(const WorldOptions& o, const Progr
       roads.push_back({(u01(rng) - 0.5) * o.size_east_m * 0.8, (u01(rng) - 0.5) * o.size_north_m * 0.8,
                        std::cos(th), std::sin(th), 4 + 3 * u01(rng), 5 + 25 * u01(rng), 60 + 100 * u01(rng)});
     }
-    const double az = o.appearance.sun_azimuth_deg * kDeg, el = o.appearance.sun_elevation_deg * kDeg;
+    const double az = o.appearance.sun_azimuth_deg * kRadPerDeg, el = o.appearance.sun_elevation_deg * kRadPerDeg;
     const Eigen::Vector3d sun(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
     const double ambient = 0.35;
     const double flat = ambient + (1 - ambient) * sun.z();

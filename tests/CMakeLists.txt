@@ -1,9 +1,9 @@
 touchdown_test(td_integration_test
   SOURCES sim_integration_test.cc eval_depth_test.cc eval_motion_test.cc gdal_inputs_test.cc detection_map_test.cc
           pipeline_test.cc
-  DEPS td_pipeline td_sim td_capture td_eval td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
+  DEPS td_mission td_eval td_sim td_capture td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
 
-touchdown_test(td_sim_mission_test SOURCES sim_mission_test.cc DEPS td_pipeline yaml-cpp Boost::headers)
+touchdown_test(td_sim_mission_test SOURCES sim_mission_test.cc DEPS td_mission yaml-cpp Boost::headers)
 
 # Command-line bad input: clear message naming the problem, non-zero exit.
 add_test(NAME cli.render_missing_world
@@ -72,7 +72,7 @@ add_test(NAME cli.eval_motion_missing_sequence COMMAND touchdown eval motion /no
 set_tests_properties(cli.eval_motion_missing_sequence PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/seq")
 
 # touchdownd flight mode against the fake GigE camera and the flight-computer simulator.
-touchdown_test(td_flight_mode_test SOURCES flight_mode_test.cc DEPS td_pipeline td_camera td_sim yaml-cpp
+touchdown_test(td_flight_mode_test SOURCES flight_mode_test.cc DEPS td_mission td_camera td_sim yaml-cpp
   PROPERTIES RESOURCE_LOCK fake_gige_camera)
 
 # make soak's report checker (scripts/soak).

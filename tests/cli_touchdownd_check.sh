@@ -5,6 +5,7 @@
 # the last periodic snapshot still loads.
 # Usage: cli_touchdownd_check.sh TOUCHDOWN TOUCHDOWND SOURCE_DIR
 set -u
+. "$(dirname "$0")/wait_for.sh"
 td="$1"; tdd="$2"; src="$3"
 d=$(mktemp -d)
 trap 'rm -rf "$d"' EXIT
@@ -27,13 +28,15 @@ printf 'mode: replay\ncamera: replay:%s\npipeline: {poses: kalman}\n' "$d/seq" >
 grep -q "got 'kalman'" "$d/bad2.log" || fail "bad value not named"
 # SIGTERM mid-run: exit 0, map saved, outputs written.
 "$tdd" --config "$d/replay.yaml" > "$d/run1.log" 2>&1 & p=$!
-sleep 2; kill -TERM $p; wait $p; rc=$?
+wait_for 60 grep -q "%)" "$d/run1.log" || fail "no progress before SIGTERM"
+kill -TERM $p; wait $p; rc=$?
 [ $rc -eq 0 ] || fail "SIGTERM exit code $rc"
 [ -s "$d/state/map.tdmap" ] || fail "no snapshot after SIGTERM"
 [ -s "$d/out/report.json" ] || fail "no report after SIGTERM"
 # Restart: continues from the snapshot.
 "$tdd" --config "$d/replay.yaml" > "$d/run2.log" 2>&1 & p=$!
-sleep 2; kill -KILL $p; wait $p
+wait_for 60 grep -q "%)" "$d/run2.log" || fail "no progress before SIGKILL"
+kill -KILL $p; wait $p
 grep -q "continuing from" "$d/run2.log" || fail "restart did not load the snapshot"
 # After SIGKILL the last periodic snapshot loads (it is never half-written).
 "$tdd" --config "$d/replay.yaml" > "$d/run3.log" 2>&1 || fail "run after SIGKILL"

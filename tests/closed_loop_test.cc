@@ -10,7 +10,7 @@
 
 #include <gtest/gtest.h>
 
-#include "daemon/planner_stage.h"
+#include "daemon/pipeline/planner_stage.h"
 #include "modules/link/pty_bridge.h"
 #include "sim/flight_sim.h"
 

@@ -10,7 +10,7 @@
 
 #include <gtest/gtest.h>
 
-#include "daemon/eval_depth.h"
+#include "daemon/eval/eval_depth.h"
 #include "sim/render_sequence.h"
 
 namespace touchdown {

@@ -10,7 +10,7 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
-#include "daemon/eval_motion.h"
+#include "daemon/eval/eval_motion.h"
 #include "sim/render_sequence.h"
 
 namespace touchdown {

@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <future>
 #include <fstream>
 #include <functional>
 #include <sstream>
@@ -16,7 +17,7 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
-#include "daemon/flight_mission.h"
+#include "daemon/mission/flight_mission.h"
 #include "modules/capture/fake_camera_test_support.h"
 #include "modules/capture/sequence.h"
 #include "modules/common/clock.h"
@@ -76,17 +77,14 @@ class FlightModeTest : public ::testing::Test {
     o.planner.serial.device = bridge.path_b();
     o.planner.enable_ground_height_m = 60;
     o.max_run_s = seconds;
-    Status result;
-    std::thread run([&] { result = RunFlight(o); });
+    // RunFlight ends itself at max_run_s: wait on its future, calling `during` meanwhile.
+    std::future<Status> run = std::async(std::launch::async, [&] { return RunFlight(o); });
     const auto t0 = std::chrono::steady_clock::now();
-    while (true) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    while (run.wait_for(std::chrono::milliseconds(50)) != std::future_status::ready) {
       const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      if (t > seconds + 20) break;  // RunFlight ends itself at max_run_s
       if (during) during(t);
-      if (t > seconds + 1 && fs::exists(o.out_dir + "/report.json")) break;
     }
-    run.join();
+    const Status result = run.get();
     fc.Stop();
     bridge.Stop();
     return result;

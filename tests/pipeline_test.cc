@@ -13,10 +13,10 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
-#include "daemon/eval_landing.h"
-#include "daemon/eval_motion.h"
-#include "daemon/pipeline.h"
-#include "daemon/replay.h"
+#include "daemon/eval/eval_landing.h"
+#include "daemon/eval/eval_motion.h"
+#include "daemon/pipeline/pipeline.h"
+#include "daemon/mission/replay.h"
 #include "sim/render_sequence.h"
 
 namespace touchdown {
@@ -220,8 +220,12 @@ TEST_F(PipelineTest, StopEndsARunPromptlyAndKeepsWhatWasMapped) {
   ASSERT_TRUE(seq.ok());
   FastCamera cam(*seq, 1000000);
   Pipeline p(TruthOptions(), seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  // Stop once the map holds something (a condition, not a guess at how long that takes).
   std::thread stopper([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+    while (p.points_inserted() == 0 && std::chrono::steady_clock::now() < give_up) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
     p.Stop();
   });
   const auto t0 = std::chrono::steady_clock::now();

@@ -19,7 +19,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 
-#include "daemon/sim_mission.h"
+#include "daemon/mission/sim_mission.h"
 
 namespace touchdown {
 namespace {

@@ -1,6 +1,7 @@
 touchdown_library(td_capture
-  SOURCES sequence.cc recorder.cc
-  DEPS td_common opencv_imgcodecs yaml-cpp)
+  SOURCES sequence.cc recorder.cc undistort.cc
+  DEPS td_common opencv_imgcodecs opencv_calib3d
+  PRIVATE_DEPS yaml-cpp)
 
 touchdown_test(td_capture_test SOURCES sequence_test.cc DEPS td_capture)
 

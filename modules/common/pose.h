@@ -3,6 +3,8 @@
 // coordinates to world coordinates, X_w = R X_c + t (DESIGN §3). Composition
 // reads right to left: world_from_cam = world_from_body * body_from_cam.
 
+#include <cmath>
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -49,5 +51,15 @@ Eigen::Matrix3d PolarFactor(const Eigen::Matrix3d& m);
 
 // Angle of the rotation a^T b [deg].
 double RotationAngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b);
+
+// Radians per degree.
+constexpr double kRadPerDeg = M_PI / 180.0;
+
+// The cross-product matrix: Skew(a) * b = a x b.
+inline Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
 
 }  // namespace touchdown

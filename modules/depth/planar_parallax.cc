@@ -10,6 +10,7 @@
 #include <sstream>
 #include <vector>
 
+#include "modules/common/stats.h"
 #include "modules/common/image.h"
 #include "modules/common/parallel.h"
 
@@ -537,8 +538,7 @@ void PlanarParallax::InitialSearch(const Eigen::Matrix3d& G_full, const Eigen::V
     for (int u = 0; u < w; u += 2)
       if (best.at<float>(v, u) < big) sample.push_back(best.at<float>(v, u));
   if (sample.size() < 100) return;
-  std::nth_element(sample.begin(), sample.begin() + sample.size() / 2, sample.end());
-  const float noise_window = std::max(sample[sample.size() / 2], 1e-3f);  // about (2r+1)^2 sigma_d^2
+  const float noise_window = std::max(Median(std::move(sample)), 1e-3f);  // about (2r+1)^2 sigma_d^2
   // Keep a hypothesis only where the plane is plainly inconsistent with the
   // frame (its window SSD over 10 times the typical best), the hypothesis
   // explains the window (under a quarter of the plane's SSD), and it is not
@@ -681,14 +681,11 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     if (blocks.size() >= 8) {
       std::vector<double> off;
       for (const auto& b : blocks) off.push_back(b.y - b.x);
-      std::nth_element(off.begin(), off.begin() + off.size() / 2, off.end());
-      double g = 1, c = off[off.size() / 2];
+      double g = 1, c = Median(std::move(off));
       for (int pass = 0; pass < 2; ++pass) {
         std::vector<double> res;
         for (const auto& b : blocks) res.push_back(std::abs(g * b.x + c - b.y));
-        std::vector<double> sorted = res;
-        std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-        const double cut = 3 * 1.4826 * std::max(sorted[sorted.size() / 2], 0.1);
+        const double cut = 3 * 1.4826 * std::max(Median(res), 0.1);
         double sn = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
         for (size_t k = 0; k < blocks.size(); ++k) {
           if (res[k] > cut) continue;

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "modules/common/image.h"
+#include "modules/common/stats.h"
 
 namespace touchdown::detection {
 namespace {
@@ -584,11 +585,7 @@ std::optional<Eigen::Vector3d> LocateInWorld(const Detection& d, const cv::Mat& 
     z.push_back(w.z());
   }
   if (x.empty()) return std::nullopt;
-  auto median = [](std::vector<double>& v) {
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-    return v[v.size() / 2];
-  };
-  return Eigen::Vector3d(median(x), median(y), median(z));
+  return Eigen::Vector3d(Median(std::move(x)), Median(std::move(y)), Median(std::move(z)));
 }
 
 }  // namespace touchdown::detection

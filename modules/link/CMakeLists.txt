@@ -1,4 +1,4 @@
-touchdown_library(td_link SOURCES protocol.cc serial_port.cc pty_bridge.cc DEPS td_common Boost::headers Threads::Threads)
+touchdown_library(td_link SOURCES protocol.cc serial_port.cc pty_bridge.cc waypoint.cc DEPS td_common Boost::headers Threads::Threads)
 touchdown_test(td_link_test SOURCES protocol_test.cc serial_port_test.cc DEPS td_link)
 
 # libFuzzer target for the decoder (clang only): `make fuzz`.

@@ -41,6 +41,17 @@ struct WaypointMsg {
   // DataChecksum (sum of the preceding 98 payload bytes mod 65536) is computed on encode, checked on decode.
 };
 
+// A WAYPOINT in the local world frame (ENU metres): what the planner
+// commands and the flight computer flies. The one conversion to and from the
+// wire (waypoint.cc; GeographicLib through LocalFrame).
+struct EnuWaypoint {
+  Eigen::Vector3d past = Eigen::Vector3d::Zero(), current = Eigen::Vector3d::Zero(), next = Eigen::Vector3d::Zero();
+  float v_cruise1 = 0, v_cruise2 = 0, v_vert = 0, yaw_rate = 0;
+  FlightMode mode = FlightMode::kHold;
+};
+WaypointMsg ToWaypointMsg(const EnuWaypoint& w, const LocalFrame& frame, double gps_time);
+EnuWaypoint FromWaypointMsg(const WaypointMsg& m, const LocalFrame& frame);
+
 // 0x02, flight computer -> vision, 10 Hz.
 struct StateMsg {
   double gps_time = 0, lat_rad = 0, lon_rad = 0, height_m = 0;

@@ -12,12 +12,6 @@
 namespace touchdown::stamping {
 namespace {
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
-
 Eigen::Matrix3d ToEigen(const cv::Mat& R) {
   Eigen::Matrix3d m;
   for (int i = 0; i < 3; ++i)
@@ -71,6 +65,18 @@ Status AnalyticOptions::Validate() const {
   if (features < 0 || features > 5000) return Status::Error("analytic.features must be in [0, 5000]");
   if (!(max_feature_shift_m > 0)) return Status::Error("analytic.max_feature_shift_m must be > 0");
   if (!(gps_rotation_weight > 0 && feature_rotation_weight >= 0)) return Status::Error("analytic rotation weights must be >= 0 (GPS/INS > 0)");
+  if (!(refine_huber_sigmas > 0 && refine_huber_sigmas < 100)) {
+    return Status::Error("analytic.refine_huber_sigmas must be in (0, 100), got " + std::to_string(refine_huber_sigmas));
+  }
+  if (refine_min_residuals < 1 || refine_min_residuals > 100000) {
+    return Status::Error("analytic.refine_min_residuals must be in [1, 100000], got " + std::to_string(refine_min_residuals));
+  }
+  if (refine_max_iterations < 1 || refine_max_iterations > 1000) {
+    return Status::Error("analytic.refine_max_iterations must be in [1, 1000], got " + std::to_string(refine_max_iterations));
+  }
+  if (!(refine_max_gps_distance_m > 0 && refine_max_gps_distance_m < 1e4)) {
+    return Status::Error("analytic.refine_max_gps_distance_m must be in (0, 10000), got " + std::to_string(refine_max_gps_distance_m));
+  }
   return Status::Ok();
 }
 
@@ -84,25 +90,11 @@ std::optional<Rigid3d> AnalyticStamper::GpsCameraPose(double t) const {
   return *wb * cam_from_body_.Inverse();
 }
 
-StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
-  StampResult r;
-  r.frame_index = f.frame_index;
-  r.t_s = f.timestamp.seconds();
-  const double t = r.t_s;
-  gps_.DropBefore(t - kGpsHistoryHorizonS);  // a long flight keeps only what stamping can still use
-  if (!past_.empty() && t > past_.back().t) frame_dt_ = 0.7 * frame_dt_ + 0.3 * (t - past_.back().t);
-  const auto gps_pose = GpsCameraPose(t);
-  if (!gps_pose) {
-    r.status = "no GPS/INS";
-    return r;
-  }
-  std::map<uint64_t, Eigen::Vector2d> cur;
-  for (const auto& o : f.features) cur[o.track_id] = o.xy;
-
-  // 5.2.1 Orientation: polar factor of the weighted sum of preliminary rotations.
-  Eigen::Matrix3d Q = o_.gps_rotation_weight * gps_pose->R;  // eq. 5.3 (slerp between the bracketing samples)
+Eigen::Matrix3d AnalyticStamper::Orientation(double t, const Rigid3d& gps_pose, const std::map<uint64_t, Eigen::Vector2d>& cur,
+                                             int* track_rotations) const {
+  Eigen::Matrix3d Q = o_.gps_rotation_weight * gps_pose.R;  // eq. 5.3 (slerp between the bracketing samples)
   const double tau2 = 2 * o_.rotation_weight_tau_s * o_.rotation_weight_tau_s;
-  int track_rotations = 0;
+  *track_rotations = 0;
   for (const Past& p : past_) {
     std::vector<cv::Point2d> a, b;
     for (const auto& [id, xy] : cur) {
@@ -111,22 +103,25 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
       a.emplace_back(it->second.x(), it->second.y());
       b.emplace_back(xy.x(), xy.y());
     }
-    const Eigen::Matrix3d predicted = gps_pose->R.transpose() * p.world_from_cam.R;  // X_cur = R_rel X_past
+    const Eigen::Matrix3d predicted = gps_pose.R.transpose() * p.world_from_cam.R;  // X_cur = R_rel X_past
     const auto rel = RelativeRotation(a, b, 1.0 / camera_.fx(), predicted);
     if (!rel) continue;
     const double dt = t - p.t;
     Q += o_.feature_rotation_weight * std::exp(-dt * dt / tau2) * (p.world_from_cam.R * rel->transpose());
-    ++track_rotations;
+    ++*track_rotations;
   }
-  const Eigen::Matrix3d R = PolarFactor(Q);
+  return PolarFactor(Q);
+}
 
-  // 5.2.2 Location: polynomial fit (eq. 5.4) + feature equations (eq. 5.5), one least-squares system.
+AnalyticStamper::Location AnalyticStamper::Locate(const tracking::TrackedFrame& f, double t, const Rigid3d& gps_pose,
+                                                  const Eigen::Matrix3d& R) const {
+  Location loc;
   const int k = o_.poly_order, nc = k + 1;
   const double lo = t - o_.past_frames * frame_dt_, hi = t + std::max(o_.future_frames, 0) * frame_dt_ + 1e-6;
   const auto samples = gps_.Between(lo, hi);
   const Eigen::Vector3d t_bc = cam_from_body_.Inverse().t;
   // The N longest-tracked current features seen in past stamped frames.
-  std::vector<const tracking::Observation*> feats;
+  std::vector<const tracking::Observation*>& feats = loc.features;
   for (const auto& o : f.features) {
     for (const Past& p : past_)
       if (p.obs.count(o.track_id)) {
@@ -140,7 +135,7 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
   std::vector<Eigen::VectorXd> rows;
   std::vector<double> rhs;
   const double s1 = 2 * o_.sigma1_s * o_.sigma1_s, s2 = 2 * o_.sigma2_s * o_.sigma2_s;
-  for (const auto& e : samples) {
+  for (const auto& e : samples) {  // eq. 5.4
     const double dt = e.t - t;
     const Eigen::Vector3d T = e.world_from_body.t + e.world_from_body.R * t_bc;  // calibrated camera location
     for (int d = 0; d < 3; ++d) {
@@ -151,7 +146,7 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
       rhs.push_back(T[d] * scale);
     }
   }
-  for (int i = 0; i < nl; ++i) {
+  for (int i = 0; i < nl; ++i) {  // eq. 5.5
     const Eigen::Vector3d xi = feats[static_cast<size_t>(i)]->xy.homogeneous();
     for (const Past& p : past_) {
       const auto it = p.obs.find(feats[static_cast<size_t>(i)]->track_id);
@@ -171,12 +166,9 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
       }
     }
   }
-  Eigen::Vector3d T = gps_pose->t;
+  loc.world_t_cam = loc.poly_world_t_cam = gps_pose.t;
   Eigen::VectorXd x;
-  // The polynomial fit alone (eq. 5.4 rows only): the refinement's location prior.
-  Eigen::Vector3d T_poly = gps_pose->t;
-  double n_eff = 0;
-  if (!samples.empty()) {
+  if (!samples.empty()) {  // the polynomial fit alone (eq. 5.4 rows only): the refinement's location prior
     const int np = 3 * nc;
     Eigen::MatrixXd A(static_cast<Eigen::Index>(3 * samples.size()), np);
     Eigen::VectorXd bb(A.rows());
@@ -186,9 +178,9 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
     }
     if (A.rows() >= np) {
       const Eigen::VectorXd xp = A.colPivHouseholderQr().solve(bb);
-      if (xp.allFinite()) T_poly = Eigen::Vector3d(xp(k), xp(nc + k), xp(2 * nc + k));
+      if (xp.allFinite()) loc.poly_world_t_cam = Eigen::Vector3d(xp(k), xp(nc + k), xp(2 * nc + k));
     }
-    for (const auto& e : samples) n_eff += std::exp(-(e.t - t) * (e.t - t) / s1);
+    for (const auto& e : samples) loc.gps_weight += std::exp(-(e.t - t) * (e.t - t) / s1);
   }
   if (static_cast<int>(rows.size()) >= nu && !samples.empty()) {
     Eigen::MatrixXd A(static_cast<Eigen::Index>(rows.size()), nu);
@@ -198,100 +190,125 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
       bb(static_cast<Eigen::Index>(i)) = rhs[i];
     }
     x = A.colPivHouseholderQr().solve(bb);
-    if (x.allFinite()) T = Eigen::Vector3d(x(k), x(nc + k), x(2 * nc + k));
+    if (x.allFinite()) loc.world_t_cam = Eigen::Vector3d(x(k), x(nc + k), x(2 * nc + k));
   }
   // Beyond the seed (whose method drifted to 100 m in altitude): the feature
   // rows tie the location to the past stamps, so their errors feed back. A
   // location further than max_feature_shift_m from the polynomial fit alone
   // is that feedback running away (turns, where the tracks carry little
   // translation): the frame takes the polynomial fit, flagged.
-  bool feature_shift_rejected = false;
-  if ((T - T_poly).norm() > o_.max_feature_shift_m) {
-    T = T_poly;
+  if ((loc.world_t_cam - loc.poly_world_t_cam).norm() > o_.max_feature_shift_m) {
+    loc.world_t_cam = loc.poly_world_t_cam;
     x.resize(0);  // nor are its feature depths trusted
-    feature_shift_rejected = true;
+    loc.shift_rejected = true;
   }
+  loc.depth.assign(static_cast<size_t>(nl), -1);
+  if (x.size() == nu)
+    for (int i = 0; i < nl; ++i) loc.depth[static_cast<size_t>(i)] = x(3 * nc + i);
+  return loc;
+}
 
-  // 5.2.3 Nonlinear refinement: the current pose and the features, past poses fixed.
-  Rigid3d pose(R, T);
-  points_.clear();
-  std::vector<std::array<double, 3>> X(static_cast<size_t>(nl));
-  std::vector<bool> use(static_cast<size_t>(nl), false);
-  for (int i = 0; i < nl; ++i) {
-    const double lambda = x.size() == nu ? x(3 * nc + i) : -1;
+Rigid3d AnalyticStamper::Refine(const Rigid3d& pose, const Location& loc, const Rigid3d& gps_pose,
+                                std::vector<Eigen::Vector3d>* points, const std::vector<bool>& use) const {
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  ceres::EigenQuaternionManifold quat;
+  ceres::HuberLoss huber(o_.refine_huber_sigmas);
+  const double inv = camera_.fx() / o_.pixel_sigma;
+  const Eigen::Quaterniond q(pose.R);
+  double qd[4] = {q.x(), q.y(), q.z(), q.w()}, pd[3] = {pose.t.x(), pose.t.y(), pose.t.z()};
+  std::vector<std::array<double, 7>> fixed;  // past poses
+  fixed.reserve(past_.size());
+  for (const Past& p : past_) {
+    const Eigen::Quaterniond pq(p.world_from_cam.R);
+    fixed.push_back({pq.x(), pq.y(), pq.z(), pq.w(), p.world_from_cam.t.x(), p.world_from_cam.t.y(), p.world_from_cam.t.z()});
+  }
+  problem.AddParameterBlock(qd, 4, &quat);
+  // Beyond the seed (whose refinement drifted): the polynomial fit's location and the
+  // polar-factor orientation as priors on the current pose, so the fixed past poses'
+  // errors cannot pull it away.
+  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(new PositionPrior{
+                               loc.poly_world_t_cam, Eigen::Vector3d::Zero(),
+                               std::sqrt(std::max(loc.gps_weight, 1.0)) / o_.gps_position_sigma_m}),
+                           nullptr, qd, pd);
+  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{
+                               Eigen::Quaterniond(pose.R).conjugate(), Eigen::Quaterniond::Identity(), 1 / o_.orientation_sigma_rad}),
+                           nullptr, qd);
+  int residuals = 0;
+  for (size_t i = 0; i < loc.features.size(); ++i) {
+    if (!use[i]) continue;
+    const auto* o = loc.features[i];
+    double* X = (*points)[i].data();
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{o->xy, inv}), &huber, qd, pd, X);
+    for (size_t j = 0; j < past_.size(); ++j) {
+      const auto it = past_[j].obs.find(o->track_id);
+      if (it == past_[j].obs.end()) continue;
+      problem.AddParameterBlock(fixed[j].data(), 4, &quat);
+      problem.AddParameterBlock(fixed[j].data() + 4, 3);
+      problem.SetParameterBlockConstant(fixed[j].data());
+      problem.SetParameterBlockConstant(fixed[j].data() + 4);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{it->second, inv}), &huber,
+                               fixed[j].data(), fixed[j].data() + 4, X);
+      ++residuals;
+    }
+  }
+  if (residuals < o_.refine_min_residuals) return pose;
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_SCHUR;
+  so.max_num_iterations = o_.refine_max_iterations;
+  so.num_threads = 1;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  const Eigen::Quaterniond qr(qd[3], qd[0], qd[1], qd[2]);
+  const Rigid3d refined(qr.normalized().toRotationMatrix(), Eigen::Vector3d(pd[0], pd[1], pd[2]));
+  // Keep the refinement unless it ran away from the GPS/INS (a bad feature set).
+  if (refined.IsFinite() && (refined.t - gps_pose.t).norm() < o_.refine_max_gps_distance_m) return refined;
+  return pose;
+}
+
+StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
+  StampResult r;
+  r.frame_index = f.frame_index;
+  r.t_s = f.timestamp.seconds();
+  const double t = r.t_s;
+  gps_.DropBefore(t - kGpsHistoryHorizonS);  // a long flight keeps only what stamping can still use
+  if (!past_.empty() && t > past_.back().t) frame_dt_ = 0.7 * frame_dt_ + 0.3 * (t - past_.back().t);
+  const auto gps_world_from_cam = GpsCameraPose(t);
+  if (!gps_world_from_cam) {
+    r.status = "no GPS/INS";
+    return r;
+  }
+  std::map<uint64_t, Eigen::Vector2d> cur;
+  for (const auto& o : f.features) cur[o.track_id] = o.xy;
+
+  int track_rotations = 0;
+  const Eigen::Matrix3d world_R_cam = Orientation(t, *gps_world_from_cam, cur, &track_rotations);  // 5.2.1
+  const Location loc = Locate(f, t, *gps_world_from_cam, world_R_cam);                            // 5.2.2
+  Rigid3d world_from_cam(world_R_cam, loc.world_t_cam);
+  // The features' points along their rays from the stacked solution.
+  const size_t nl = loc.features.size();
+  std::vector<Eigen::Vector3d> X(nl, Eigen::Vector3d::Zero());
+  std::vector<bool> use(nl, false);
+  for (size_t i = 0; i < nl; ++i) {
+    const double lambda = loc.depth[i];
     if (!(lambda > 0) || !std::isfinite(lambda)) continue;
-    const Eigen::Vector3d w = pose * (lambda * feats[static_cast<size_t>(i)]->xy.homogeneous());
-    X[static_cast<size_t>(i)] = {w.x(), w.y(), w.z()};
-    use[static_cast<size_t>(i)] = true;
+    X[i] = world_from_cam * (lambda * loc.features[i]->xy.homogeneous());
+    use[i] = true;
   }
-  if (o_.refine && nl > 0) {
-    ceres::Problem::Options po;
-    po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    ceres::Problem problem(po);
-    ceres::EigenQuaternionManifold quat;
-    ceres::HuberLoss huber(3.0);
-    const double inv = camera_.fx() / o_.pixel_sigma;
-    Eigen::Quaterniond q(pose.R);
-    double qd[4] = {q.x(), q.y(), q.z(), q.w()}, pd[3] = {T.x(), T.y(), T.z()};
-    std::vector<std::array<double, 7>> fixed;  // past poses
-    fixed.reserve(past_.size());
-    for (const Past& p : past_) {
-      const Eigen::Quaterniond pq(p.world_from_cam.R);
-      fixed.push_back({pq.x(), pq.y(), pq.z(), pq.w(), p.world_from_cam.t.x(), p.world_from_cam.t.y(), p.world_from_cam.t.z()});
-    }
-    problem.AddParameterBlock(qd, 4, &quat);
-    // Beyond the seed (whose refinement drifted): the polynomial fit's location and the
-    // polar-factor orientation as priors on the current pose, so the fixed past poses'
-    // errors cannot pull it away.
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(new PositionPrior{
-                                 T_poly, Eigen::Vector3d::Zero(), std::sqrt(std::max(n_eff, 1.0)) / o_.gps_position_sigma_m}),
-                             nullptr, qd, pd);
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{
-                                 Eigen::Quaterniond(R).conjugate(), Eigen::Quaterniond::Identity(), 1 / o_.orientation_sigma_rad}),
-                             nullptr, qd);
-    int residuals = 0;
-    for (int i = 0; i < nl; ++i) {
-      if (!use[static_cast<size_t>(i)]) continue;
-      const auto* o = feats[static_cast<size_t>(i)];
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{o->xy, inv}), &huber, qd,
-                               pd, X[static_cast<size_t>(i)].data());
-      for (size_t j = 0; j < past_.size(); ++j) {
-        const auto it = past_[j].obs.find(o->track_id);
-        if (it == past_[j].obs.end()) continue;
-        problem.AddParameterBlock(fixed[j].data(), 4, &quat);
-        problem.AddParameterBlock(fixed[j].data() + 4, 3);
-        problem.SetParameterBlockConstant(fixed[j].data());
-        problem.SetParameterBlockConstant(fixed[j].data() + 4);
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 4, 3, 3>(new Reprojection{it->second, inv}),
-                                 &huber, fixed[j].data(), fixed[j].data() + 4, X[static_cast<size_t>(i)].data());
-        ++residuals;
-      }
-    }
-    if (residuals >= 10) {
-      ceres::Solver::Options so;
-      so.linear_solver_type = ceres::DENSE_SCHUR;
-      so.max_num_iterations = 10;
-      so.num_threads = 1;
-      so.logging_type = ceres::SILENT;
-      ceres::Solver::Summary summary;
-      ceres::Solve(so, &problem, &summary);
-      const Eigen::Quaterniond qr(qd[3], qd[0], qd[1], qd[2]);
-      const Rigid3d refined(qr.normalized().toRotationMatrix(), Eigen::Vector3d(pd[0], pd[1], pd[2]));
-      // Keep the refinement unless it ran away from the GPS/INS (a bad feature set).
-      if (refined.IsFinite() && (refined.t - gps_pose->t).norm() < 50) pose = refined;
-    }
-  }
-  for (int i = 0; i < nl; ++i)
-    if (use[static_cast<size_t>(i)]) points_.emplace_back(X[static_cast<size_t>(i)][0], X[static_cast<size_t>(i)][1], X[static_cast<size_t>(i)][2]);
+  if (o_.refine && nl > 0) world_from_cam = Refine(world_from_cam, loc, *gps_world_from_cam, &X, use);  // 5.2.3
+  points_.clear();
+  for (size_t i = 0; i < nl; ++i)
+    if (use[i]) points_.push_back(X[i]);
 
-  r.ok = pose.IsFinite();
-  r.world_from_cam = pose;
+  r.ok = world_from_cam.IsFinite();
+  r.world_from_cam = world_from_cam;
   r.status = past_.empty() ? "GPS/INS only (first frame)" : (track_rotations == 0 ? "no feature rotations" : "ok");
-  if (feature_shift_rejected) r.status = "feature location rejected (polynomial fit)";
+  if (loc.shift_rejected) r.status = "feature location rejected (polynomial fit)";
   if (!r.ok) return r;
-  Past p{f.frame_index, t, pose, cur};
-  past_.push_back(std::move(p));
+  past_.push_back(Past{f.frame_index, t, world_from_cam, cur});
   while (static_cast<int>(past_.size()) > o_.past_frames) past_.pop_front();
   return r;
 }

@@ -56,6 +56,10 @@ struct AnalyticOptions {
   bool refine = false;
   double gps_position_sigma_m = 3.0;   // per GPS/INS sample: the refinement's location prior
   double orientation_sigma_rad = 0.01;  // the refinement's prior on the polar-factor orientation
+  double refine_huber_sigmas = 3.0;     // reprojection residuals past this many pixel sigmas are down-weighted
+  int refine_min_residuals = 10;        // fewer past-frame observations: no refinement
+  int refine_max_iterations = 10;
+  double refine_max_gps_distance_m = 50;  // a refined location further from the GPS/INS is a bad feature set: dropped
   Status Validate() const;
 };
 
@@ -78,6 +82,28 @@ class AnalyticStamper {
     std::map<uint64_t, Eigen::Vector2d> obs;
   };
   std::optional<Rigid3d> GpsCameraPose(double t) const;
+  // 5.2.1: the polar factor of the weighted preliminary rotations (GPS/INS
+  // and, from each past frame the tracks link, the feature rotation);
+  // *track_rotations counts the past frames that gave one.
+  Eigen::Matrix3d Orientation(double t, const Rigid3d& gps_world_from_cam, const std::map<uint64_t, Eigen::Vector2d>& cur,
+                              int* track_rotations) const;
+  // 5.2.2: the location from the polynomial fit of the GPS/INS (eq. 5.4)
+  // with the feature equations (eq. 5.5) in one least-squares system, and
+  // the features' depths along their rays.
+  struct Location {
+    Eigen::Vector3d world_t_cam = Eigen::Vector3d::Zero();  // the stacked solution (or the fit alone, when rejected)
+    Eigen::Vector3d poly_world_t_cam = Eigen::Vector3d::Zero();  // the polynomial fit alone: the refinement's prior
+    double gps_weight = 0;  // effective number of GPS/INS samples in the fit
+    std::vector<const tracking::Observation*> features;  // the N longest-tracked, as in the system
+    std::vector<double> depth;  // per feature: its ray's lambda (<= 0: unknown)
+    bool shift_rejected = false;  // the stacked location ran away from the fit (max_feature_shift_m)
+  };
+  Location Locate(const tracking::TrackedFrame& f, double t, const Rigid3d& gps_world_from_cam,
+                  const Eigen::Matrix3d& world_R_cam) const;
+  // 5.2.3: the current pose and the features' points refined by their
+  // reprojections, the past poses fixed, with the fit and orientation as priors.
+  Rigid3d Refine(const Rigid3d& world_from_cam, const Location& loc, const Rigid3d& gps_world_from_cam,
+                 std::vector<Eigen::Vector3d>* points, const std::vector<bool>& use) const;
 
   AnalyticOptions o_;
   PinholeCamera camera_;

@@ -7,6 +7,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
+#include "modules/common/stats.h"
+
 namespace touchdown::stamping {
 namespace {
 
@@ -19,12 +21,6 @@ Eigen::Matrix3d Exp(const Eigen::Vector3d& v) {
 Eigen::Vector3d Log(const Eigen::Matrix3d& r) {
   const Eigen::AngleAxisd aa(r);
   return aa.angle() * aa.axis();
-}
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
 }
 
 // Offsets of the non-feature blocks from State::base().
@@ -144,9 +140,7 @@ double IekfStamper::MedianDepth() const {
     const Eigen::Vector3d x = x_.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + x_.T;
     if (x.z() > 0) z.push_back(x.z());
   }
-  if (z.empty()) return o_.initial_depth_m;
-  std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
-  return z[z.size() / 2];
+  return Median(std::move(z), o_.initial_depth_m);
 }
 
 Status IekfStamper::AddGpsIns(const GpsInsSample& s) {

@@ -8,6 +8,7 @@
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
 
+#include "modules/common/stats.h"
 #include "modules/stamping/ba_costs.h"
 #include "modules/stamping/marginal_prior.h"
 
@@ -294,12 +295,8 @@ void WindowStamper::Solve() {
       dy.push_back(d.y());
       dz.push_back(d.z());
     }
-    auto median = [](std::vector<double> v) {
-      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-      return v[v.size() / 2];
-    };
     if (!dx.empty()) {
-      Eigen::Vector3d c(median(dx), median(dy), median(dz));
+      Eigen::Vector3d c(Median(dx), Median(dy), Median(dz));
       // The whole window has slid away from the GPS/INS (vision pulled it off in
       // a hard turn or over bad tracks): reset the free frames to their priors
       // and start the structure again rather than follow it.

@@ -1,0 +1,194 @@
+#include "daemon/commands/commands.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include "daemon/commands/cli_args.h"
+#include "calib/chessboard_calibration.h"
+#include "modules/capture/sequence.h"
+#include "sim/calib_scene.h"
+
+namespace touchdown {
+namespace fs = std::filesystem;
+namespace {
+// R.yaml: R (9 numbers row-major), pairs_used, rotation_residual_deg_rms.
+// Written to a temporary file and renamed, so a failure leaves no file.
+Status WriteRotationYaml(const std::string& path, const Eigen::Matrix3d& R, const calib::RotationCalibration* c,
+                         const std::string& maps) {
+  YAML::Emitter e;
+  e.SetDoublePrecision(12);
+  e << YAML::BeginMap << YAML::Key << "R" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) e << R(i, j);
+  e << YAML::EndSeq << YAML::Comment(maps);
+  if (c) {
+    e << YAML::Key << "pairs_used" << YAML::Value << c->pairs_used;
+    e << YAML::Key << "pairs_rejected" << YAML::Value << c->pairs_rejected;
+    e << YAML::Key << "rotation_residual_deg_rms" << YAML::Value << c->residual_deg_rms;
+  }
+  e << YAML::EndMap;
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << e.c_str() << "\n";
+    if (!out) return Status::Error(path + ": cannot write");
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) return Status::Error(path + ": cannot write (" + ec.message() + ")");
+  return Status::Ok();
+}
+
+StatusOr<Eigen::Matrix3d> ReadRotationYaml(const std::string& path) {
+  try {
+    const YAML::Node n = YAML::LoadFile(path)["R"];
+    if (!n || !n.IsSequence() || n.size() != 9) return Status::Error(path + ": R must be a list of 9 numbers");
+    Eigen::Matrix3d R;
+    for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = n[k].as<double>();
+    if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-6 || R.determinant() < 0) {
+      return Status::Error(path + ": R is not a rotation matrix");
+    }
+    return R;
+  } catch (const YAML::Exception& ex) {
+    return Status::Error(path + ": " + ex.what());
+  }
+}
+
+void PrintResult(const char* what, const calib::RotationCalibration& c, const std::string& out) {
+  std::printf("%s: %d pairs used (%d rejected), rotation residual %.4f deg RMS; wrote %s\n", what, c.pairs_used,
+              c.pairs_rejected, c.residual_deg_rms, out.c_str());
+}
+
+int Intrinsics(int argc, char** argv) {
+  Args args(argc, argv, 3, {{"images", true}, {"board", true}, {"square-m", true}, {"out", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (!args.Has("images") || !args.Has("board") || !args.Has("square-m") || !args.Has("out")) {
+    return UsageError("calib intrinsics needs --images DIR --board CxR --square-m S --out camera.yaml");
+  }
+  double square = 0;
+  if (!args.Num("square-m", &square)) return UsageError(args.error());
+  auto board = calib::ParseBoard(args.Str("board"), square);
+  if (!board.ok()) return UsageError(board.status().message());
+  std::vector<std::string> paths;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(args.Str("images"), ec)) {
+    const std::string ext = e.path().extension().string();
+    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".tif" || ext == ".tiff" || ext == ".bmp" || ext == ".pgm") {
+      paths.push_back(e.path().string());
+    }
+  }
+  if (ec) return Fail(Status::Error(args.Str("images") + ": cannot list (" + ec.message() + ")"));
+  std::sort(paths.begin(), paths.end());
+  if (paths.empty()) return Fail(Status::Error(args.Str("images") + ": no images"));
+  auto r = calib::CalibrateIntrinsics(paths, *board);
+  if (!r.ok()) return Fail(r.status());
+  const std::string tmp = args.Str("out") + ".tmp";
+  const Status s = WriteCameraYaml(tmp, {r->camera, Rigid3d()});
+  if (!s.ok()) return Fail(s);
+  fs::rename(tmp, args.Str("out"), ec);
+  if (ec) return Fail(Status::Error(args.Str("out") + ": cannot write"));
+  std::printf("intrinsics: %d of %zu images used, RMS reprojection %.4f px, fx %.3f fy %.3f cx %.3f cy %.3f; wrote %s\n",
+              r->images_used, paths.size(), r->rms_px, r->camera.fx(), r->camera.fy(), r->camera.K()(0, 2),
+              r->camera.K()(1, 2), args.Str("out").c_str());
+  std::printf("  (cam_from_body in %s is the identity: run calib camera-gpsins for it)\n", args.Str("out").c_str());
+  return 0;
+}
+
+int GpsInsGpsIns(int argc, char** argv) {
+  Args args(argc, argv, 3, {{"max-dt-s", true}, {"out", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (args.positional().size() != 2 || !args.Has("out")) return UsageError("calib gpsins-gpsins needs A.csv B.csv --out R.yaml");
+  double max_dt = 0.01;
+  if (!args.Num("max-dt-s", &max_dt) || max_dt < 0) return UsageError("--max-dt-s must be a number >= 0");
+  auto a = calib::ReadAttitudeCsv(args.positional()[0]);
+  if (!a.ok()) return Fail(a.status());
+  auto b = calib::ReadAttitudeCsv(args.positional()[1]);
+  if (!b.ok()) return Fail(b.status());
+  const auto pairs = calib::PairByTime(*a, *b, max_dt);
+  std::vector<Eigen::Matrix3d> ra, rb;
+  for (const auto& [i, j] : pairs) {
+    ra.push_back((*a)[i].world_from_unit);
+    rb.push_back((*b)[j].world_from_unit);
+  }
+  auto c = calib::CalibrateUnitToUnit(ra, rb, {});
+  if (!c.ok()) return Fail(c.status().WithContext("time-matched within " + std::to_string(max_dt) + " s"));
+  const Status s = WriteRotationYaml(args.Str("out"), c->R, &*c, "maps unit-B coordinates to unit-A");
+  if (!s.ok()) return Fail(s);
+  PrintResult("gpsins-gpsins", *c, args.Str("out"));
+  return 0;
+}
+
+int CameraGpsIns(int argc, char** argv) {
+  Args args(argc, argv, 3,
+            {{"images", true}, {"gpsins", true}, {"camera", true}, {"board", true}, {"square-m", true}, {"max-dt-s", true}, {"out", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  for (const char* k : {"images", "gpsins", "camera", "board", "square-m", "out"}) {
+    if (!args.Has(k)) return UsageError(std::string("calib camera-gpsins needs --") + k);
+  }
+  double square = 0;
+  calib::CameraGpsInsOptions o;
+  if (!args.Num("square-m", &square) || !args.Num("max-dt-s", &o.max_dt_s)) return UsageError(args.error());
+  auto board = calib::ParseBoard(args.Str("board"), square);
+  if (!board.ok()) return UsageError(board.status().message());
+  auto cam = ReadCameraYaml(args.Str("camera"));
+  if (!cam.ok()) return Fail(cam.status());
+  auto att = calib::ReadAttitudeCsv(args.Str("gpsins"));
+  if (!att.ok()) return Fail(att.status());
+  const std::string dir = args.Str("images");
+  auto frames = ReadFramesCsv(dir + "/frames.csv", dir);
+  if (!frames.ok()) return Fail(frames.status());
+  std::vector<calib::BoardView> views;
+  int with_board = 0;
+  for (const FrameRecord& f : *frames) {
+    const cv::Mat img = cv::imread(dir + "/" + f.file, cv::IMREAD_UNCHANGED);
+    if (img.empty()) return Fail(Status::Error(dir + "/" + f.file + ": cannot read image"));
+    calib::BoardView v;
+    v.t_s = f.timestamp.seconds();
+    if (auto c = calib::DetectBoard(img, *board)) {
+      v.corners_px = std::move(*c);
+      ++with_board;
+    }
+    views.push_back(std::move(v));
+  }
+  auto c = calib::CalibrateCameraToGpsIns(views, cam->camera, *att, o);
+  if (!c.ok()) return Fail(c.status().WithContext(std::to_string(with_board) + " of " + std::to_string(views.size()) + " views show the board"));
+  const Status s = WriteRotationYaml(args.Str("out"), c->R.transpose(), &*c, "cam_from_body: maps GPS/INS (body) coordinates to camera coordinates");
+  if (!s.ok()) return Fail(s);
+  PrintResult("camera-gpsins", *c, args.Str("out"));
+  return 0;
+}
+
+int Compose(int argc, char** argv) {
+  Args args(argc, argv, 3, {{"out", true}});
+  if (!args.error().empty()) return UsageError(args.error());
+  if (args.positional().size() != 2 || !args.Has("out")) {
+    return UsageError("calib compose needs VEHICLE_FROM_PLATFORM.yaml PLATFORM_FROM_CAM.yaml --out VEHICLE_FROM_CAM.yaml");
+  }
+  auto a = ReadRotationYaml(args.positional()[0]);
+  if (!a.ok()) return Fail(a.status());
+  auto b = ReadRotationYaml(args.positional()[1]);
+  if (!b.ok()) return Fail(b.status());
+  const Status s = WriteRotationYaml(args.Str("out"), calib::Compose(*a, *b), nullptr, "composition: first * second");
+  if (!s.ok()) return Fail(s);
+  std::printf("wrote %s\n", args.Str("out").c_str());
+  return 0;
+}
+
+}  // namespace
+
+int CalibCommand(int argc, char** argv) {
+  if (argc < 3) return UsageError("calib needs intrinsics | gpsins-gpsins | camera-gpsins | compose");
+  const std::string what = argv[2];
+  if (what == "intrinsics") return Intrinsics(argc, argv);
+  if (what == "gpsins-gpsins") return GpsInsGpsIns(argc, argv);
+  if (what == "camera-gpsins") return CameraGpsIns(argc, argv);
+  if (what == "compose") return Compose(argc, argv);
+  return UsageError("unknown calib command '" + what + "'");
+}
+
+}  // namespace touchdown

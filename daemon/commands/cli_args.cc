@@ -1,0 +1,168 @@
+#include "daemon/commands/cli_args.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+
+#include <glog/logging.h>
+
+namespace touchdown {
+
+extern const char kUsage[];
+const char kUsage[] =
+    "usage: touchdown <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  render --world WORLD.yaml --out DIR [--frames N] [--seed S] [--dem PATH] [--ortho PATH]\n"
+    "         [--lat DEG --lon DEG] [--altitude-agl M] [--speed MPS] [--width W --height H]\n"
+    "         [--size-m M] [--no-depth] [--threads T] [--overwrite]\n"
+    "      Renders a sequence directory (frames, GPS/INS, truth poses/depth/DEM/safe mask).\n"
+    "  contact-sheet SEQDIR --out PNG [--count N]\n"
+    "      Tiles N frames of a sequence beside their truth depth.\n"
+    "  eval depth SEQDIR [--out DIR] [--frames-per-reference N] [--reference-stride S]\n"
+    "         [--poses truth|FILE.tum] [--sgbm-baseline-m B] [--max-references R] [--threads T]\n"
+    "      RMFPP depth against OpenCV StereoSGBM (fixed and dynamic baseline); writes DIR/report.json.\n"
+    "  eval landing SEQDIR [--out DIR] [--poses truth|FILE.tum] [--points depth|truth]\n"
+    "         [--frames-per-reference N] [--reference-stride S] [--slope-margin-sigmas K] [--error-correlation-m L]\n"
+    "      Depth (or noisy truth points) into the map; candidates against truth/safe_mask.tif.\n"
+    "  eval motion SEQDIR [--method gpsins|iekf|analytic|window|offline|all] [--out DIR] [--window-frames N] [--iterations I]\n"
+    "         [--max-landmarks L] [--anchor-sigma-m S] [--anchor-sigma-rad S] [--sparse] [--analytic-refine] [--rho R]\n"
+    "         [--accel-sigma A] [--angular-accel-sigma W] [--max-frames N] [--iekf-... see README]\n"
+    "      Motion stamps by each method against truth; writes DIR/poses_<method>.tum and DIR/report.json.\n"
+    "  eval target [--synthetic N] [--seed S] [--out DIR] [--world-views V] [--tau T] [--no-peer] [--save-images]\n"
+    "      Landing-target detector ROC on rendered terrain with pasted targets, against OpenCV\n"
+    "      findChessboardCornersSB; writes DIR/report.json and DIR/roc.png.\n"
+    "  detect IMAGE... [--square-px MIN:MAX] [--tau T] [--board NxM] [--json]\n"
+    "      Landing-target detection, one line (or JSON object) per image.\n"
+    "  replay SEQDIR --out DIR [--poses truth|gpsins|iekf|analytic|window] [--config FILE]\n"
+    "      The sequence through the whole threaded pipeline as fast as it runs: DIR/map.tif, map.png,\n"
+    "      map.tdmap, candidates.json, poses.tum, report.json (per-stage ms and drops; truth metrics).\n"
+    "  export MAP.tdmap --geotiff OUT.tif [--png OUT.png] [--ply OUT.ply] [--resolution M]\n"
+    "      Map snapshot to a multi-band GeoTIFF (elevation, variance, appearance, score, candidates).\n"
+    "  calib intrinsics --images DIR --board CxR --square-m S --out camera.yaml\n"
+    "  calib gpsins-gpsins A.csv B.csv [--max-dt-s D] --out R.yaml\n"
+    "  calib camera-gpsins --images DIR --gpsins G.csv --camera camera.yaml --board CxR --square-m S\n"
+    "         [--max-dt-s D] --out cam_from_body.yaml\n"
+    "  calib compose VEHICLE_FROM_PLATFORM.yaml PLATFORM_FROM_CAM.yaml --out VEHICLE_FROM_CAM.yaml\n"
+    "      Camera intrinsics (OpenCV chessboard), GPS/INS-to-GPS/INS and camera-to-GPS/INS rotations (seed 6.4).\n"
+    "  render-calib --out DIR [--seed S] [--views N] [--noise SIGMA]\n"
+    "      Writes a synthetic calibration session with known truth (DIR/truth.yaml).\n"
+    "  planner --serial DEVICE [--baud B] [--config FILE] [--candidate EAST_M,NORTH_M,GROUND_HEIGHT_M]\n"
+    "         [--ground-height M]\n"
+    "      Planner and vehicle link alone: enables at the first valid STATE, box search; with --candidate\n"
+    "      spirals there after the first square, holds for approval, lands on OPERATOR approve.\n"
+    "  flightsim --serial DEVICE [--baud B] [--lat DEG --lon DEG --height M] [--ground-height M] [--yaw-deg D]\n"
+    "         [--seed S] [--position-sigma M] [--auto-approve S] [--exit-on-landed]\n"
+    "      Flight-computer simulator speaking the link protocol on DEVICE.\n"
+    "  pty-bridge PATH_A PATH_B\n"
+    "      Two linked pseudo-terminals (a software null-modem cable) until Ctrl-C.\n"
+    "\n"
+    "every command: -v N  more log detail on stderr (1: a line per frame)\n";
+
+Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec) {
+    for (int i = first; i < argc; ++i) {
+      std::string a = argv[i];
+      if (a.rfind("--", 0) != 0) {
+        positional_.push_back(a);
+        continue;
+      }
+      const std::string key = a.substr(2);
+      auto it = spec.find(key);
+      if (it == spec.end()) {
+        error_ = "unknown option --" + key;
+        return;
+      }
+      if (it->second) {  // takes a value
+        if (i + 1 >= argc) {
+          error_ = "--" + key + " needs a value";
+          return;
+        }
+        values_[key] = argv[++i];
+      } else {
+        values_[key] = std::string(1, '1');  // (not = "1": GCC 12 -Wrestrict false positive)
+      }
+    }
+}
+
+bool Args::Num(const std::string& k, double* out) {
+    if (!Has(k)) return true;
+    char* end = nullptr;
+    const double v = std::strtod(values_[k].c_str(), &end);
+    if (end == values_[k].c_str() || *end != '\0' || !std::isfinite(v)) {
+      error_ = "--" + k + " must be a number, got '" + values_[k] + "'";
+      return false;
+    }
+    *out = v;
+    return true;
+}
+
+bool Args::Int(const std::string& k, int* out) {
+    double v = *out;
+    if (!Num(k, &v)) return false;
+    if (v != std::floor(v) || std::abs(v) > 2e9) {
+      error_ = "--" + k + " must be an integer, got '" + values_[k] + "'";
+      return false;
+    }
+    *out = static_cast<int>(v);
+    return true;
+}
+
+int UsageError(const std::string& msg) {
+  std::cerr << "touchdown: " << msg << "\n\n" << kUsage;
+  return 2;
+}
+
+int Fail(const Status& s) {
+  std::cerr << "touchdown: " << s.message() << "\n";
+  return 1;
+}
+
+// A progress bar on a terminal, a line every 10 % otherwise.
+void InitLogging(int* argc, char** argv) {
+  FLAGS_logtostderr = true;
+  int out = 1;
+  for (int i = 1; i < *argc; ++i) {
+    const std::string a = argv[i];
+    if ((a == "-v" || a == "--v") && i + 1 < *argc) {
+      FLAGS_v = std::atoi(argv[++i]);
+      continue;
+    }
+    if (a.rfind("-v=", 0) == 0 || a.rfind("--v=", 0) == 0) {
+      FLAGS_v = std::atoi(a.c_str() + a.find('=') + 1);
+      continue;
+    }
+    argv[out++] = argv[i];
+  }
+  *argc = out;
+  argv[out] = nullptr;
+  google::InitGoogleLogging(argv[0]);
+}
+
+void LogLine(const Clock& clock, const std::string& who, const std::string& line) {
+  char t[32];
+  std::snprintf(t, sizeof t, "%9.2f", clock.Now().seconds());
+  std::cerr << "[" << t << " s] " << who << ": " << line << "\n";
+}
+
+std::function<void(int, int)> ProgressBar(const std::string& label) {
+  const bool tty = isatty(STDERR_FILENO);
+  return [label, tty, last = -1](int done, int total) mutable {
+    const int pct = total > 0 ? 100 * done / total : 100;
+    if (tty) {
+      const int width = 30, fill = width * done / std::max(total, 1);
+      std::fprintf(stderr, "\r%s [%s%s] %d/%d", label.c_str(), std::string(fill, '#').c_str(),
+                   std::string(width - fill, '.').c_str(), done, total);
+      if (done == total) std::fprintf(stderr, "\n");
+    } else if (pct / 10 != last / 10 || done == total) {
+      std::fprintf(stderr, "%s %d/%d (%d%%)\n", label.c_str(), done, total, pct);
+    }
+    last = pct;
+  };
+}
+
+
+}  // namespace touchdown

@@ -1,0 +1,358 @@
+#include "daemon/mission/flight_mission.h"
+
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <mutex>
+#include <thread>
+
+#include <glog/logging.h>
+
+#include "daemon/mission/mission_runner.h"
+#include "daemon/mission/mission_support.h"
+#include "daemon/mission/report.h"
+#include "map/snapshot.h"
+#include "modules/capture/recorder.h"
+#include "modules/capture/sequence.h"
+
+namespace touchdown {
+namespace fs = std::filesystem;
+
+Status FlightOptions::Validate() const {
+  if (intrinsics_yaml.empty()) return Status::Error("capture.intrinsics: the camera's camera.yaml (sequence format) is needed");
+  auto intr = ReadCameraYaml(intrinsics_yaml);
+  if (!intr.ok()) return intr.status().WithContext("capture.intrinsics");
+  capture::CameraOptions c = camera;
+  c.width = intr->camera.width();
+  c.height = intr->camera.height();
+  TD_RETURN_IF_ERROR(c.Validate());
+  if (!capture::CameraBackendBuilt(c.backend)) {
+    return Status::Error("camera backend " + c.backend + ": this build has none (install the -dev package, see README, and rebuild)");
+  }
+  if (!(camera_latency_s >= 0 && camera_latency_s <= 1)) return Status::Error("capture.latency_s must be in [0, 1]");
+  if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "capture.origin"));
+  if (state_dir.empty()) return Status::Error("state.dir must not be empty");
+  if (out_dir.empty()) return Status::Error("output.dir must not be empty");
+  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
+  if (!(max_run_s >= 0) || !std::isfinite(max_run_s)) return Status::Error("max_run_s must be >= 0 (0: until stopped)");
+  TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
+  if (pipeline.poses == "truth") return Status::Error("pipeline.poses: a flight has no truth poses (gpsins|iekf|analytic|window)");
+  TD_RETURN_IF_ERROR(planner.Validate().WithContext("planner/link"));
+  if (monitor_enabled) TD_RETURN_IF_ERROR(monitor.Validate());
+  return Status::Ok();
+}
+
+namespace {
+
+// `dir`, or when it already holds a recording (a restart after a crash) the
+// first free of dir-2, dir-3, ...: a recording never overwrites another, and
+// never keeps the daemon from starting.
+std::string FreeRecordDir(const std::string& dir) {
+  std::error_code ec;
+  if (!fs::exists(dir, ec) || fs::is_empty(dir, ec)) return dir;
+  for (int i = 2;; ++i) {
+    const std::string d = dir + "-" + std::to_string(i);
+    if (!fs::exists(d, ec)) return d;
+  }
+}
+
+double RealtimeNow() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
+
+GpsInsSample FromState(const link::StateMsg& s) {
+  GpsInsSample g;
+  g.timestamp = Timestamp::FromSeconds(s.gps_time);
+  g.position = link::ToGeodetic(link::GeoPoint{s.lat_rad, s.lon_rad, s.height_m});
+  g.roll_rad = s.roll;
+  g.pitch_rad = s.pitch;
+  g.yaw_rad = s.yaw;
+  g.vel_ned_mps = Eigen::Vector3d(s.vel_n, s.vel_e, s.vel_d);
+  return g;
+}
+
+// The vehicle link's side of the run, fed on the planner thread: GPS/INS
+// samples for the pipeline, the host-to-GPS clock offset, the first fix
+// (the world origin when nothing else gives one) and the track.
+class StateFeed {
+ public:
+  void Observe(const link::StateMsg& s) {
+    const double host = RealtimeNow();
+    const GpsInsSample g = FromState(s);
+    std::lock_guard lock(mutex_);
+    offsets_.push_back(host - s.gps_time);  // transport delay + clock offset; the smallest is the least delayed
+    if (offsets_.size() > 64) offsets_.pop_front();
+    samples_.push_back(g);
+    if (!first_) first_ = g.position;
+    if (track_.empty() || s.gps_time - last_track_t_ >= 1.0) {
+      track_.push_back(g.position);
+      last_track_t_ = s.gps_time;
+    }
+    last_ = g;
+    if (recorder_) recorder_->AddGpsIns(g);
+  }
+  std::vector<GpsInsSample> Drain() {
+    std::lock_guard lock(mutex_);
+    std::vector<GpsInsSample> out;
+    out.swap(samples_);
+    return out;
+  }
+  // Host real time minus GPS time (nullopt before the first STATE).
+  std::optional<double> Offset() const {
+    std::lock_guard lock(mutex_);
+    if (offsets_.empty()) return std::nullopt;
+    return *std::min_element(offsets_.begin(), offsets_.end());
+  }
+  std::optional<Geodetic> first() const {
+    std::lock_guard lock(mutex_);
+    return first_;
+  }
+  std::optional<GpsInsSample> last() const {
+    std::lock_guard lock(mutex_);
+    return last_;
+  }
+  std::vector<Geodetic> track() const {
+    std::lock_guard lock(mutex_);
+    return track_;
+  }
+  void SetRecorder(SequenceRecorder* r) {
+    std::lock_guard lock(mutex_);
+    recorder_ = r;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::deque<double> offsets_;
+  std::vector<GpsInsSample> samples_;
+  std::optional<Geodetic> first_;
+  std::optional<GpsInsSample> last_;
+  std::vector<Geodetic> track_;
+  double last_track_t_ = -1e300;
+  SequenceRecorder* recorder_ = nullptr;
+};
+
+// The planner asks for candidates only after enable; the map exists once
+// the origin is known.
+class LateCandidates final : public planner::CandidateSource {
+ public:
+  void Set(const planner::CandidateSource* s) { source_.store(s); }
+  std::vector<planner::Candidate> Candidates() const override {
+    const planner::CandidateSource* s = source_.load();
+    return s ? s->Candidates() : std::vector<planner::Candidate>();
+  }
+
+ private:
+  std::atomic<const planner::CandidateSource*> source_{nullptr};
+};
+
+// The live camera as the pipeline's source: each complete frame stamped in
+// GPS time, with the GPS/INS that arrived since the last one; recorded when
+// asked. Frames before the first STATE (no clock offset yet) or before the
+// first GPS/INS sample the pipeline has cannot be stamped: dropped, counted.
+class FlightSource final : public FrameSource {
+ public:
+  FlightSource(capture::Camera& camera, StateFeed& feed, double latency_s, double frame_rate_hz, SequenceRecorder* recorder,
+               const std::atomic<bool>& done)
+      : camera_(camera), feed_(feed), latency_s_(latency_s), frame_rate_hz_(frame_rate_hz), recorder_(recorder), done_(done) {}
+  // The configured rate (capture.frame_rate_hz); 0 leaves it to the stamping driver's estimate.
+  double frame_interval_s() const override { return frame_rate_hz_ > 0 ? 1 / frame_rate_hz_ : 0; }
+
+  StatusOr<std::optional<SourceItem>> Next() override {
+    while (!done_.load()) {
+      std::optional<Frame> f = camera_.Grab();
+      if (!f) continue;
+      const std::optional<double> offset = feed_.Offset();
+      if (!offset) {
+        unstamped_.fetch_add(1);
+        continue;
+      }
+      double t = f->timestamp.seconds() - *offset - latency_s_;
+      if (t <= last_t_) t = last_t_ + 1e-6;  // the offset estimate only ever improves: keep time increasing
+      std::vector<GpsInsSample> gps = feed_.Drain();
+      if (!gps.empty() && !std::isfinite(first_gps_t_)) first_gps_t_ = gps.front().timestamp.seconds();
+      if (!(t >= first_gps_t_)) {
+        held_gps_.insert(held_gps_.end(), gps.begin(), gps.end());
+        unstamped_.fetch_add(1);
+        continue;
+      }
+      last_t_ = t;
+      SourceItem item;
+      item.frame.sequence = next_++;
+      item.frame.timestamp = Timestamp::FromSeconds(t);
+      item.frame.image = std::move(f->image);
+      item.gps = std::move(held_gps_);
+      held_gps_.clear();
+      item.gps.insert(item.gps.end(), gps.begin(), gps.end());
+      if (recorder_) recorder_->AddFrame(item.frame);
+      frames_.fetch_add(1);
+      return std::optional<SourceItem>(std::move(item));
+    }
+    return std::optional<SourceItem>();
+  }
+  bool live() const override { return true; }
+  int frames() const { return static_cast<int>(frames_.load()); }
+  uint64_t unstamped() const { return unstamped_.load(); }
+
+ private:
+  capture::Camera& camera_;
+  StateFeed& feed_;
+  double latency_s_, frame_rate_hz_;
+  SequenceRecorder* recorder_;
+  const std::atomic<bool>& done_;
+  uint64_t next_ = 0;
+  double last_t_ = -1e300, first_gps_t_ = NAN;
+  std::vector<GpsInsSample> held_gps_;  // drained with dropped frames, for the next item
+  std::atomic<uint64_t> frames_{0}, unstamped_{0};
+};
+
+void WriteCameraCounters(Json& j, const capture::Camera& camera) {
+  const capture::CameraCounters c = camera.counters();
+  j.Key("camera").BeginObject().Key("device").Value(camera.description()).Key("connected").Value(camera.connected());
+  j.Key("frames").Value(static_cast<double>(c.frames)).Key("incomplete").Value(static_cast<double>(c.incomplete));
+  j.Key("wrong_size").Value(static_cast<double>(c.wrong_size)).Key("timeouts").Value(static_cast<double>(c.timeouts));
+  j.Key("disconnects").Value(static_cast<double>(c.disconnects)).Key("reconnects").Value(static_cast<double>(c.reconnects));
+  j.EndObject();
+}
+
+}  // namespace
+
+Status RunFlight(const FlightOptions& o) {
+  TD_RETURN_IF_ERROR(o.Validate());
+  const SequenceCamera intr = *ReadCameraYaml(o.intrinsics_yaml);
+  capture::CameraOptions co = o.camera;
+  co.width = intr.camera.width();
+  co.height = intr.camera.height();
+  std::error_code ec;
+  for (const std::string& d : {o.state_dir, o.out_dir}) {
+    fs::create_directories(d, ec);
+    if (ec) return Status::Error(d + ": cannot create (" + ec.message() + ")");
+  }
+  // The world frame: the previous snapshot's (a restart continues its map), the config's, or the first fix.
+  const std::string snapshot = o.state_dir + "/map.tdmap";
+  std::optional<Geodetic> origin = o.origin;
+  const bool resume = fs::exists(snapshot, ec);
+  if (resume) {
+    map::ElevationMap scratch(o.pipeline.map);
+    auto loaded = map::LoadSnapshot(snapshot, &scratch);
+    if (!loaded.ok()) return loaded.status().WithContext("state: the previous map cannot be loaded (move it away to start afresh)");
+    if (o.origin && (std::abs(o.origin->lat_deg - loaded->origin.lat_deg) > 1e-9 ||
+                     std::abs(o.origin->lon_deg - loaded->origin.lon_deg) > 1e-9)) {
+      return Status::Error("capture.origin differs from the origin of the map in " + snapshot + " (move it away to start afresh)");
+    }
+    origin = loaded->origin;
+    LOG(INFO) << "flight: continuing the map in " << snapshot << " (" << loaded->blocks << " blocks)";
+  }
+
+  auto camera_or = capture::OpenCamera(co);
+  if (!camera_or.ok()) return camera_or.status();
+  std::unique_ptr<capture::Camera> camera = std::move(*camera_or);
+  LOG(INFO) << "flight: " << camera->description();
+
+  StateFeed feed;
+  LateCandidates candidates;
+  WallClock clock;
+  PlannerStageOptions pso = o.planner;
+  pso.origin = origin;
+  PlannerStage stage(pso, &clock, &candidates);
+  MissionRunner run("flight", stage);
+  run.CapturePlannerLog();
+  stage.SetStateObserver([&](const link::StateMsg& s) { feed.Observe(s); });
+  TD_RETURN_IF_ERROR(stage.Open());
+  run.StartPlanner();
+  auto stop_requested = [&] { return o.stop && o.stop->load(); };
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  auto out_of_time = [&] { return o.max_run_s > 0 && elapsed() > o.max_run_s; };
+  std::atomic<bool> done{false};
+
+  // Until the world frame is known the camera runs (reconnecting if need be) and its frames are dropped.
+  if (!origin) LOG(INFO) << "flight: waiting for the first valid STATE on " << pso.serial.device << " (the world origin)";
+  while (!origin && !stop_requested() && !out_of_time()) {
+    (void)camera->Grab();
+    origin = feed.first();
+  }
+  if (!origin) {
+    (void)run.Stop(done);
+    LOG(INFO) << "flight: stopped before the first valid STATE; no map";
+    return Status::Ok();
+  }
+  const LocalFrame world(*origin);
+  Pipeline pipeline(o.pipeline, intr.camera, intr.cam_from_body, *origin);
+  Status setup = Status::Ok();
+  if (resume) setup = pipeline.LoadMap(snapshot).WithContext("state: the previous map cannot be loaded");
+  std::unique_ptr<SequenceRecorder> recorder;
+  std::string record_dir;
+  if (setup.ok() && !o.record_dir.empty()) {
+    record_dir = FreeRecordDir(o.record_dir);
+    auto r = SequenceRecorder::Start(record_dir, intr, *origin);
+    if (r.ok()) {
+      recorder = std::move(*r);
+      feed.SetRecorder(recorder.get());
+      LOG(INFO) << "flight: recording to " << record_dir
+                << (record_dir != o.record_dir ? " (" + o.record_dir + " holds a recording)" : "");
+    } else {
+      setup = r.status();
+    }
+  }
+  if (!setup.ok()) {
+    (void)run.Stop(done);
+    return setup;
+  }
+  MapCandidates map_candidates(pipeline);
+  candidates.Set(&map_candidates);
+
+  FlightSource source(*camera, feed, o.camera_latency_s, co.frame_rate_hz, recorder.get(), done);
+  run.StartVision(pipeline, source);
+  if (o.monitor_enabled) {
+    auto vehicle = [&](Json& j) {
+      j.Key("vehicle").BeginObject();
+      if (const auto s = feed.last()) {
+        const Eigen::Vector3d p = world.ToEnu(s->position);
+        j.Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
+        j.Key("speed_mps").Value(s->vel_ned_mps.norm());
+      }
+      j.EndObject();
+      WriteCameraCounters(j, *camera);
+    };
+    run.StartMonitor(o.monitor, world, vehicle, [&] { return source.frames(); }, o.monitor_started);
+  }
+
+  MissionRunner::LoopOptions lo;
+  lo.snapshot_path = snapshot;
+  lo.snapshot_interval_s = o.snapshot_interval_s;
+  lo.now = elapsed;
+  lo.stop = o.stop;
+  const std::string end = run.Loop(lo, [&](double) -> std::optional<std::string> {
+    if (stage.published_phase() == planner::Phase::kLanded) return "landed";
+    if (out_of_time()) return "max_run_s";
+    return std::nullopt;
+  });
+  const Status pipeline_status = run.Stop(done);
+  const Status saved = pipeline.SaveMap(snapshot);
+  recorder.reset();  // writes what is queued
+
+  std::vector<Eigen::Vector2d> track;
+  for (const Geodetic& g : feed.track()) track.push_back(world.ToEnu(g).head<2>());
+  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, world, track, std::nullopt));
+  Json j;
+  j.BeginObject().Key("mode").Value(std::string("flight")).Key("end").Value(end).Key("wall_s").Value(elapsed());
+  j.Key("frames").Value(source.frames()).Key("frames_unstamped").Value(static_cast<double>(source.unstamped()));
+  j.Key("origin").BeginObject().Key("lat_deg").Value(origin->lat_deg).Key("lon_deg").Value(origin->lon_deg);
+  j.Key("height_m").Value(origin->height_m).EndObject();
+  WriteCameraCounters(j, *camera);
+  if (!record_dir.empty()) j.Key("record_dir").Value(record_dir);
+  const auto& pc = stage.counters();
+  j.Key("link").BeginObject().Key("states").Value(static_cast<double>(pc.states));
+  j.Key("states_rejected").Value(static_cast<double>(pc.states_rejected)).Key("waypoints_sent").Value(static_cast<double>(pc.waypoints_sent));
+  j.Key("envelope_blocked").Value(static_cast<double>(pc.envelope_blocked)).EndObject();
+  run.WriteCommonReport(j);
+  j.EndObject();
+  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+  LOG(INFO) << "flight: " << end << " after " << elapsed() << " s, " << source.frames() << " frames; map in " << snapshot
+            << ", report in " << o.out_dir << "/report.json";
+  TD_RETURN_IF_ERROR(saved);
+  return pipeline_status;
+}
+
+}  // namespace touchdown

@@ -1,0 +1,19 @@
+#pragma once
+// The landing figures of a map against a rendered sequence's truth/
+// (dem.tif, safe_mask.tif): what replay, the sim mission and eval landing
+// report when the world's truth is known.
+
+#include "daemon/mission/report.h"
+#include "map/elevation_map.h"
+#include "map/landing.h"
+#include "modules/capture/sequence.h"
+#include "modules/common/status.h"
+
+namespace touchdown {
+
+// false_safe, truth_safe_sites, recall, truth_safe_centres, recall_centre,
+// missed_by, elev_rmse_m, elev_median_abs_m, known_cells_compared, as keys of *j.
+Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
+                                const map::MapOptions& map_options, const map::LandingCriteria& criteria, Json* j);
+
+}  // namespace touchdown

@@ -1,0 +1,133 @@
+#include "daemon/mission/mission_support.h"
+
+#include <malloc.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <mutex>
+
+#include <glog/logging.h>
+
+#include "map/export.h"
+#include "modules/capture/sequence.h"
+
+namespace touchdown {
+
+std::vector<planner::Candidate> MapCandidates::Candidates() const {
+  std::lock_guard lock(p_.map_mutex());
+  std::vector<planner::Candidate> out;
+  for (const auto& c : p_.scorer().Candidates()) {
+    const map::SiteQuality* q = p_.scorer().Quality(c.key);
+    if (!q) continue;
+    planner::Candidate pc;
+    pc.id = (static_cast<uint64_t>(static_cast<uint32_t>(c.key.x)) << 32) | static_cast<uint32_t>(c.key.y);
+    pc.en = p_.elevation_map().BlockCentre(c.key);
+    pc.ground_z_m = q->elevation_m;
+    pc.score = c.score;
+    out.push_back(pc);
+  }
+  return out;
+}
+
+void WriteStageStats(Json& j, const Pipeline& pipeline) {
+  j.Key("stages").BeginObject();
+  for (const StageStats& s : pipeline.stats()) {
+    j.Key(s.name).BeginObject().Key("items").Value(static_cast<double>(s.items)).Key("ms").Value(s.mean_ms());
+    j.Key("drops").Value(static_cast<double>(s.drops)).Key("errors").Value(static_cast<double>(s.errors));
+    j.Key("max_ms").Value(s.max_ms).Key("max_queue").Value(static_cast<double>(s.max_queue));
+    if (!s.last_error.empty()) j.Key("last_error").Value(s.last_error);
+    j.EndObject();
+  }
+  j.EndObject();
+}
+
+void ReleaseFreeMemory() {
+#ifdef __GLIBC__
+  malloc_trim(0);
+#endif
+}
+
+double ResidentMegabytes() {
+  std::ifstream statm("/proc/self/statm");
+  long pages_total = 0, pages_resident = 0;
+  if (!(statm >> pages_total >> pages_resident)) return NAN;
+  return static_cast<double>(pages_resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / (1024.0 * 1024.0);
+}
+
+MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, PlannerStage& stage, const LocalFrame& world,
+                               std::function<void(Json&)> vehicle, std::function<int()> frames) {
+  MonitorProvider mp;
+  mp.status_json = [&pipeline, &stage, mode, vehicle, frames] {
+    Json j;
+    j.BeginObject().Key("mode").Value(mode);
+    j.Key("phase").Value(planner::PhaseName(stage.published_phase()));
+    vehicle(j);
+    j.Key("frames").Value(frames());
+    {
+      std::lock_guard lock(pipeline.map_mutex());
+      j.Key("candidates").Value(static_cast<int>(pipeline.scorer().candidate_count()));
+      j.Key("blocks").Value(static_cast<int>(pipeline.elevation_map().block_count()));
+    }
+    WriteStageStats(j, pipeline);
+    j.EndObject();
+    return j.str();
+  };
+  mp.candidates_json = [&pipeline, &world] {
+    std::lock_guard lock(pipeline.map_mutex());
+    return map::CandidatesJson(pipeline.elevation_map(), pipeline.scorer(), world);
+  };
+  auto cache = std::make_shared<std::pair<double, std::vector<uint8_t>>>(-1e300, std::vector<uint8_t>());
+  mp.map_png = [&pipeline, cache] {
+    const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+    if (now - cache->first > 2.0) {  // rasterising the whole map is not free: at most every 2 s
+      std::lock_guard lock(pipeline.map_mutex());
+      cache->second = map::MapPngBytes(map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {}), pipeline.elevation_map(),
+                                       pipeline.scorer());
+      cache->first = now;
+    }
+    return cache->second;
+  };
+  mp.operator_command = [&stage](const std::string& c) {
+    const link::OperatorCommand cmd = c == "approve"  ? link::OperatorCommand::kApproveLanding
+                                      : c == "reject" ? link::OperatorCommand::kRejectSite
+                                      : c == "abort"  ? link::OperatorCommand::kAbort
+                                                      : link::OperatorCommand::kResumeSearch;
+    stage.InjectOperator(cmd);
+    return Status::Ok();
+  };
+  return mp;
+}
+
+std::unique_ptr<Monitor> StartMonitor(const std::string& who, const MonitorOptions& options, MonitorProvider provider,
+                                      const std::function<void(int)>& started) {
+  auto monitor = std::make_unique<Monitor>(options, std::move(provider));
+  if (const Status s = monitor->Start(); !s.ok()) {
+    LOG(WARNING) << who << ": " << s.message() << " (running without the monitor)";
+    return nullptr;
+  }
+  LOG(INFO) << who << ": monitor on http://" << options.bind << ":" << monitor->port() << "/";
+  if (started) started(monitor->port());
+  return monitor;
+}
+
+Status WriteMissionOutputs(const std::string& out_dir, const Pipeline& pipeline, const LocalFrame& world,
+                           const std::vector<Eigen::Vector2d>& track, const std::optional<Eigen::Vector2d>& mark) {
+  const map::ElevationMap& m = pipeline.elevation_map();
+  const map::LandingScorer& scorer = pipeline.scorer();
+  if (m.block_count() > 0) {
+    const map::MapRaster raster = map::Rasterise(m, scorer, {});
+    TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(out_dir + "/map.tif", raster, world));
+    TD_RETURN_IF_ERROR(map::WriteMapPng(out_dir + "/map.png", raster, m, scorer, track, mark));
+  }
+  TD_RETURN_IF_ERROR(map::WriteCandidatesJson(out_dir + "/candidates.json", m, scorer, world));
+  std::vector<StampedPose> tum;
+  const auto times = pipeline.frame_times();
+  for (const auto& [k, p] : pipeline.poses()) tum.push_back({times.at(k), p});
+  return WriteTum(out_dir + "/poses.tum", tum);
+}
+
+}  // namespace touchdown

@@ -1,0 +1,62 @@
+#pragma once
+// What touchdownd's live modes (sim, flight) share: the map's candidates as
+// the planner's candidate source, the monitor's view of a running pipeline
+// and planner, the stage statistics as JSON, and the end-of-run outputs.
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "daemon/monitor/monitor.h"
+#include "daemon/pipeline/pipeline.h"
+#include "daemon/pipeline/planner_stage.h"
+#include "daemon/mission/report.h"
+#include "modules/common/geodesy.h"
+#include "planner/planner.h"
+
+namespace touchdown {
+
+// The map's landing candidates for the planner (same world frame), best
+// first; all of them, so a site that drops out counts as rejected by vision.
+class MapCandidates final : public planner::CandidateSource {
+ public:
+  explicit MapCandidates(const Pipeline& p) : p_(p) {}
+  std::vector<planner::Candidate> Candidates() const override;
+
+ private:
+  const Pipeline& p_;
+};
+
+// "stages": {name: {items, ms, drops, errors, max_ms, max_queue}, ...} as a key of an open object.
+void WriteStageStats(Json& j, const Pipeline& pipeline);
+
+// Returns the allocator's free pages to the system (glibc malloc_trim). The
+// live modes call it after each periodic snapshot: large transient buffers
+// (snapshots, rasters) otherwise leave the heap's resident size stepped up
+// for hours (make soak measures it).
+void ReleaseFreeMemory();
+
+// This process's resident set size in MiB (/proc/self/statm; NaN if unreadable).
+double ResidentMegabytes();
+
+// The monitor's provider for a running mission: /api/status is an object with
+// `mode`, `phase`, the keys `vehicle` writes, `frames`, `candidates`,
+// `blocks` and the stage statistics; /api/candidates and /map.png from the
+// map (rasterised at most every 2 s); operator actions into the planner.
+MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, PlannerStage& stage, const LocalFrame& world,
+                               std::function<void(Json&)> vehicle, std::function<int()> frames);
+
+// Starts the monitor (nullptr and a log line when it cannot bind: the
+// mission runs on without it).
+std::unique_ptr<Monitor> StartMonitor(const std::string& who, const MonitorOptions& options, MonitorProvider provider,
+                                      const std::function<void(int)>& started);
+
+// OUT/map.tif, OUT/map.png (with `track` and `mark`), OUT/candidates.json and
+// OUT/poses.tum from the pipeline's final state.
+Status WriteMissionOutputs(const std::string& out_dir, const Pipeline& pipeline, const LocalFrame& world,
+                           const std::vector<Eigen::Vector2d>& track, const std::optional<Eigen::Vector2d>& mark);
+
+}  // namespace touchdown

@@ -1,0 +1,254 @@
+#include "daemon/monitor/monitor.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+#include <thread>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <yaml-cpp/yaml.h>
+
+namespace touchdown {
+namespace {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+using tcp = asio::ip::tcp;
+
+constexpr const char* kPage = R"html(<!doctype html>
+<html><head><meta charset="utf-8"><title>touchdown monitor</title>
+<style>
+body{font-family:sans-serif;margin:1em;background:#111;color:#ddd} h1{font-size:1.2em}
+#map{max-width:60%;float:left;margin-right:1em;border:1px solid #444} table{border-collapse:collapse}
+td,th{padding:2px 8px;border-bottom:1px solid #333;text-align:right} button{margin:4px;padding:6px 12px}
+#phase{font-size:1.4em;color:#8f8} .err{color:#f88}
+</style></head><body>
+<h1>touchdown</h1>
+<img id="map" src="/map.png" alt="map (none yet)">
+<div>Phase: <span id="phase">?</span></div>
+<div id="vehicle"></div>
+<div>
+ <input id="token" type="password" placeholder="operator token">
+ <button id="approve" onclick="op('approve')">Approve landing</button>
+ <button id="reject" onclick="op('reject')">Reject site</button>
+ <button id="abort" onclick="op('abort')">Abort</button>
+ <button id="resume" onclick="op('resume')">Resume search</button>
+ <div id="opresult"></div>
+</div>
+<h2>Stages</h2><table id="stages"></table>
+<h2>Candidates</h2><table id="cands"></table>
+<script>
+async function op(c){
+  const r=await fetch('/api/operator',{method:'POST',headers:{'Authorization':'Bearer '+document.getElementById('token').value,
+    'Content-Type':'application/json'},body:JSON.stringify({command:c})});
+  document.getElementById('opresult').textContent=c+': '+r.status+' '+(await r.text());
+}
+// Kiosk/automation aid: #token=T prefills the token field; &click=approve
+// presses that button once the planner holds for approval (the fragment never
+// reaches the server).
+const hash=new URLSearchParams(location.hash.slice(1));
+if(hash.get('token')) document.getElementById('token').value=hash.get('token');
+let autoclick=hash.get('click');
+async function tick(){
+  try{
+    const s=await (await fetch('/api/status')).json();
+    document.getElementById('phase').textContent=s.phase;
+    if(autoclick && s.phase==='hold-for-approval'){ const b=document.getElementById(autoclick); autoclick=null; if(b) b.click(); }
+    document.getElementById('vehicle').textContent=JSON.stringify(s.vehicle||{});
+    let h='<tr><th>stage</th><th>items</th><th>ms</th><th>drops</th><th>errors</th></tr>';
+    for(const [k,v] of Object.entries(s.stages||{})) h+=`<tr><td>${k}</td><td>${v.items}</td><td>${v.ms.toFixed(1)}</td><td>${v.drops}</td><td>${v.errors}</td></tr>`;
+    document.getElementById('stages').innerHTML=h;
+    const c=await (await fetch('/api/candidates')).json();
+    let t='<tr><th>east</th><th>north</th><th>score</th><th>slope</th></tr>';
+    for(const x of c.slice(0,10)) t+=`<tr><td>${x.east_m.toFixed(1)}</td><td>${x.north_m.toFixed(1)}</td><td>${x.score.toFixed(3)}</td><td>${x.slope_deg.toFixed(1)}</td></tr>`;
+    document.getElementById('cands').innerHTML=t;
+    document.getElementById('map').src='/map.png?'+Date.now();
+  }catch(e){document.getElementById('phase').innerHTML='<span class="err">'+e+'</span>';}
+}
+tick(); setInterval(tick,1000);
+</script></body></html>
+)html";
+
+bool ConstantTimeEqual(const std::string& a, const std::string& b) {
+  unsigned char d = a.size() == b.size() ? 0 : 1;
+  for (size_t i = 0; i < std::max(a.size(), b.size()); ++i) {
+    d |= static_cast<unsigned char>((i < a.size() ? a[i] : 0) ^ (i < b.size() ? b[i] : 0));
+  }
+  return d == 0;
+}
+
+}  // namespace
+
+Status MonitorOptions::Validate() const {
+  boost::system::error_code ec;
+  asio::ip::make_address(bind, ec);
+  if (ec) return Status::Error("monitor.bind: '" + bind + "' is not an IP address");
+  if (port < 0 || port > 65535) return Status::Error("monitor.port must be in [0, 65535]");
+  if (!(max_commands_per_s > 0) || !std::isfinite(max_commands_per_s)) return Status::Error("monitor.max_commands_per_s must be > 0");
+  return Status::Ok();
+}
+
+struct Monitor::Impl {
+  MonitorOptions o;
+  MonitorProvider p;
+  asio::io_context ioc{1};
+  tcp::acceptor acceptor{ioc};
+  std::thread thread;
+  std::atomic<int> port{0};
+  std::mutex bucket_mutex;
+  double tokens = 3, last_refill = 0;
+
+  bool TakeToken() {
+    std::lock_guard lock(bucket_mutex);
+    const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+    tokens = std::min(3.0, tokens + (now - last_refill) * o.max_commands_per_s);
+    last_refill = now;
+    if (tokens < 1) return false;
+    tokens -= 1;
+    return true;
+  }
+
+  http::response<http::string_body> Reply(http::status s, const std::string& body, const std::string& type, unsigned version) {
+    http::response<http::string_body> r{s, version};
+    r.set(http::field::server, "touchdown");
+    r.set(http::field::content_type, type);
+    r.set(http::field::cache_control, "no-store");
+    r.body() = body;
+    r.prepare_payload();
+    return r;
+  }
+
+  http::response<http::string_body> Handle(const http::request<http::string_body>& req) {
+    const std::string target(req.target());
+    const std::string path = target.substr(0, target.find('?'));
+    const unsigned v = req.version();
+    auto json = [&](http::status s, const std::string& body) { return Reply(s, body, "application/json", v); };
+    auto error = [&](http::status s, const std::string& msg) {
+      YAML::Emitter e;
+      e << YAML::DoubleQuoted << msg;
+      return json(s, std::string("{\"error\": ") + e.c_str() + "}");
+    };
+    if (path == "/api/operator") {
+      if (req.method() != http::verb::post) return error(http::status::method_not_allowed, "POST only");
+      const std::string auth(req[http::field::authorization]);
+      if (o.token.empty() || auth.rfind("Bearer ", 0) != 0 || !ConstantTimeEqual(auth.substr(7), o.token)) {
+        return error(http::status::unauthorized, "operator actions need Authorization: Bearer <token>");
+      }
+      if (!TakeToken()) return error(http::status::too_many_requests, "rate limited: at most " + std::to_string(o.max_commands_per_s) + " per second");
+      std::string command;
+      try {
+        const YAML::Node n = YAML::Load(req.body());
+        if (!n.IsMap() || !n["command"] || !n["command"].IsScalar()) {
+          return error(http::status::bad_request, "body must be a JSON object {\"command\": \"approve|reject|abort|resume\"}");
+        }
+        command = n["command"].as<std::string>();
+      } catch (const std::exception& e) {
+        return error(http::status::bad_request, std::string("body is not JSON: ") + e.what());
+      }
+      if (command != "approve" && command != "reject" && command != "abort" && command != "resume") {
+        return error(http::status::bad_request, "command must be approve|reject|abort|resume, got '" + command + "'");
+      }
+      const Status s = p.operator_command ? p.operator_command(command) : Status::Error("no planner");
+      if (!s.ok()) return error(http::status::conflict, s.message());
+      return json(http::status::ok, "{\"ok\": true, \"command\": \"" + command + "\"}");
+    }
+    if (req.method() != http::verb::get && req.method() != http::verb::head) return error(http::status::method_not_allowed, "GET only");
+    if (path == "/" || path == "/index.html") return Reply(http::status::ok, kPage, "text/html; charset=utf-8", v);
+    if (path == "/api/status") return json(http::status::ok, p.status_json ? p.status_json() : "{}");
+    if (path == "/api/candidates") return json(http::status::ok, p.candidates_json ? p.candidates_json() : "[]");
+    if (path == "/map.png") {
+      const std::vector<uint8_t> png = p.map_png ? p.map_png() : std::vector<uint8_t>();
+      if (png.empty()) return error(http::status::not_found, "no map yet");
+      return Reply(http::status::ok, std::string(png.begin(), png.end()), "image/png", v);
+    }
+    return error(http::status::not_found, "no such page: " + path);
+  }
+
+  // One connection: read a request (8 KiB, 5 s), answer, close.
+  void Serve(tcp::socket socket) {
+    auto stream = std::make_shared<beast::tcp_stream>(std::move(socket));
+    auto buffer = std::make_shared<beast::flat_buffer>();
+    auto parser = std::make_shared<http::request_parser<http::string_body>>();
+    parser->body_limit(8192);
+    parser->header_limit(8192);
+    stream->expires_after(std::chrono::seconds(5));
+    http::async_read(*stream, *buffer, *parser, [this, stream, buffer, parser](beast::error_code ec, size_t) {
+      http::response<http::string_body> res;
+      if (ec == http::error::body_limit || ec == http::error::header_limit) {
+        res = Reply(http::status::payload_too_large, "{\"error\": \"request too large (8 KiB at most)\"}", "application/json", 11);
+      } else if (ec) {
+        return;  // timeout or a closed connection: nothing to answer
+      } else {
+        try {
+          res = Handle(parser->get());
+        } catch (const std::exception& e) {
+          res = Reply(http::status::internal_server_error, std::string("{\"error\": \"internal\"}"), "application/json", 11);
+        }
+      }
+      res.keep_alive(false);
+      auto out = std::make_shared<http::response<http::string_body>>(std::move(res));
+      http::async_write(*stream, *out, [stream, out](beast::error_code, size_t) {
+        beast::error_code ignored;
+        stream->socket().shutdown(tcp::socket::shutdown_both, ignored);
+      });
+    });
+  }
+
+  void Accept() {
+    acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
+      if (ec) {
+        if (ec == asio::error::operation_aborted) return;
+      } else {
+        Serve(std::move(socket));
+      }
+      Accept();
+    });
+  }
+};
+
+Monitor::Monitor(const MonitorOptions& options, MonitorProvider provider) : impl_(std::make_unique<Impl>()) {
+  impl_->o = options;
+  impl_->p = std::move(provider);
+}
+
+Monitor::~Monitor() { Stop(); }
+
+Status Monitor::Start() {
+  TD_RETURN_IF_ERROR(impl_->o.Validate());
+  if (impl_->thread.joinable()) return Status::Ok();
+  boost::system::error_code ec;
+  const tcp::endpoint ep(asio::ip::make_address(impl_->o.bind), static_cast<unsigned short>(impl_->o.port));
+  const std::string where = impl_->o.bind + ":" + std::to_string(impl_->o.port);
+  impl_->acceptor.open(ep.protocol(), ec);
+  if (!ec) impl_->acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) impl_->acceptor.bind(ep, ec);
+  if (!ec) impl_->acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) return Status::Error("monitor: cannot listen on " + where + ": " + ec.message());
+  impl_->port = impl_->acceptor.local_endpoint().port();
+  impl_->Accept();
+  impl_->thread = std::thread([this] {
+    try {
+      impl_->ioc.run();
+    } catch (const std::exception&) {
+      // A handler threw past its own guard: the monitor stops, the daemon goes on.
+    }
+  });
+  return Status::Ok();
+}
+
+void Monitor::Stop() {
+  if (!impl_->thread.joinable()) return;
+  impl_->ioc.stop();
+  impl_->thread.join();
+  boost::system::error_code ec;
+  impl_->acceptor.close(ec);
+}
+
+int Monitor::port() const { return impl_->port.load(); }
+
+}  // namespace touchdown

@@ -1,0 +1,121 @@
+#include "daemon/monitor/monitor.h"
+
+#include <atomic>
+#include <string>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <gtest/gtest.h>
+
+namespace touchdown {
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+using tcp = boost::asio::ip::tcp;
+
+struct Reply {
+  int status = 0;
+  std::string body, type;
+};
+
+Reply Request(int port, http::verb verb, const std::string& target, const std::string& body = "", const std::string& auth = "") {
+  boost::asio::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  http::request<http::string_body> req{verb, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  if (!auth.empty()) req.set(http::field::authorization, auth);
+  req.body() = body;
+  req.prepare_payload();
+  http::write(s, req);
+  beast::flat_buffer buf;
+  http::response<http::string_body> res;
+  beast::error_code ec;
+  http::read(s, buf, res, ec);
+  return {static_cast<int>(res.result_int()), res.body(), std::string(res[http::field::content_type])};
+}
+
+struct MonitorTest : ::testing::Test {
+  void SetUp() override {
+    MonitorOptions o;
+    o.port = 0;
+    o.token = "s3cret";
+    o.max_commands_per_s = 0.5;
+    MonitorProvider p;
+    p.status_json = [] { return std::string("{\"phase\": \"hold-for-approval\"}"); };
+    p.candidates_json = [] { return std::string("[{\"east_m\": 1, \"north_m\": 2, \"score\": 0.1, \"slope_deg\": 1}]"); };
+    p.map_png = [] { return std::vector<uint8_t>{0x89, 'P', 'N', 'G'}; };
+    p.operator_command = [this](const std::string& c) {
+      last = c;
+      ++commands;
+      return Status::Ok();
+    };
+    monitor = std::make_unique<Monitor>(o, p);
+    ASSERT_TRUE(monitor->Start().ok());
+  }
+  std::unique_ptr<Monitor> monitor;
+  std::string last;
+  std::atomic<int> commands{0};
+};
+
+TEST_F(MonitorTest, PageStatusCandidatesAndMap) {
+  const Reply page = Request(monitor->port(), http::verb::get, "/");
+  EXPECT_EQ(page.status, 200);
+  EXPECT_NE(page.body.find("Approve landing"), std::string::npos);
+  EXPECT_NE(page.type.find("text/html"), std::string::npos);
+  const Reply s = Request(monitor->port(), http::verb::get, "/api/status");
+  EXPECT_EQ(s.status, 200);
+  EXPECT_EQ(s.body, "{\"phase\": \"hold-for-approval\"}");
+  EXPECT_EQ(Request(monitor->port(), http::verb::get, "/api/candidates").status, 200);
+  const Reply m = Request(monitor->port(), http::verb::get, "/map.png?123");
+  EXPECT_EQ(m.status, 200);
+  EXPECT_EQ(m.type, "image/png");
+  EXPECT_EQ(Request(monitor->port(), http::verb::get, "/etc/passwd").status, 404);
+  EXPECT_EQ(Request(monitor->port(), http::verb::delete_, "/api/status").status, 405);
+  EXPECT_EQ(Request(monitor->port(), http::verb::get, "/api/operator").status, 405);
+}
+
+TEST_F(MonitorTest, OperatorActionsNeedTheTokenAWellFormedBodyAndAreRateLimited) {
+  const int port = monitor->port();
+  const std::string good = "{\"command\": \"approve\"}";
+  EXPECT_EQ(Request(port, http::verb::post, "/api/operator", good).status, 401);
+  EXPECT_EQ(Request(port, http::verb::post, "/api/operator", good, "Bearer wrong").status, 401);
+  EXPECT_EQ(Request(port, http::verb::post, "/api/operator", good, "Basic s3cret").status, 401);
+  EXPECT_EQ(commands.load(), 0);
+  const Reply ok = Request(port, http::verb::post, "/api/operator", good, "Bearer s3cret");
+  EXPECT_EQ(ok.status, 200) << ok.body;
+  EXPECT_EQ(last, "approve");
+  const Reply bad = Request(port, http::verb::post, "/api/operator", "{\"command\": \"land now\"}", "Bearer s3cret");
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("got 'land now'"), std::string::npos) << bad.body;
+  EXPECT_EQ(Request(port, http::verb::post, "/api/operator", "[1, 2", "Bearer s3cret").status, 400);
+  // Burst of 3 at 0.5/s: the next one is refused.
+  EXPECT_EQ(Request(port, http::verb::post, "/api/operator", good, "Bearer s3cret").status, 429);
+  EXPECT_EQ(commands.load(), 1);
+  EXPECT_EQ(Request(port, http::verb::post, "/api/operator", std::string(20000, 'x'), "Bearer s3cret").status, 413);
+}
+
+TEST(MonitorOptions, BadBindAndPortAreNamed) {
+  MonitorOptions o;
+  o.bind = "localhost:80";
+  EXPECT_NE(o.Validate().message().find("monitor.bind"), std::string::npos);
+  o = MonitorOptions();
+  o.port = 70000;
+  EXPECT_NE(o.Validate().message().find("monitor.port"), std::string::npos);
+  // A port already taken: the error names the address.
+  MonitorOptions a;
+  a.port = 0;
+  Monitor m1(a, {});
+  ASSERT_TRUE(m1.Start().ok());
+  MonitorOptions b;
+  b.port = m1.port();
+  Monitor m2(b, {});
+  const Status s = m2.Start();
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("127.0.0.1:" + std::to_string(m1.port())), std::string::npos) << s.message();
+}
+
+}  // namespace
+}  // namespace touchdown

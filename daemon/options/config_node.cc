@@ -1,0 +1,139 @@
+#include "daemon/options/config_node.h"
+
+#include <cmath>
+
+namespace touchdown {
+
+StatusOr<YAML::Node> LoadYamlMap(const std::string& path) {
+  YAML::Node doc;
+  try {
+    doc = YAML::LoadFile(path);
+  } catch (const YAML::Exception& ex) {
+    return Status::Error(path + ": " + ex.what());
+  }
+  if (!doc.IsMap()) return Status::Error(path + ": not a YAML map");
+  return doc;
+}
+
+ConfigNode::ConfigNode(YAML::Node node, std::string path, std::shared_ptr<std::vector<std::string>> errors)
+    : node_(std::move(node)), path_(std::move(path)), errors_(std::move(errors)) {
+  if (node_ && !node_.IsNull() && !node_.IsMap()) errors_->push_back(path_ + " must be a map");
+}
+
+ConfigNode ConfigNode::Root(YAML::Node node, const std::string& file) {
+  auto errors = std::make_shared<std::vector<std::string>>();
+  ConfigNode root(node, "", errors);
+  root.path_ = "";
+  (void)file;
+  return root;
+}
+
+bool ConfigNode::Has(const std::string& key) const { return node_ && node_.IsMap() && node_[key]; }
+
+bool ConfigNode::HasValue(const std::string& key) {
+  used_.insert(key);
+  return Has(key) && !node_[key].IsNull();
+}
+
+ConfigNode ConfigNode::Child(const std::string& key) {
+  used_.insert(key);
+  return ConfigNode(Has(key) ? node_[key] : YAML::Node(), Path(key), errors_);
+}
+
+namespace {
+// What a bad value is, for the message: its text, or its kind.
+std::string Got(const YAML::Node& n) {
+  if (n.IsScalar()) return ", got '" + n.Scalar() + "'";
+  if (n.IsSequence()) return ", got a list";
+  if (n.IsMap()) return ", got a map";
+  return ", got nothing";
+}
+
+template <typename T>
+bool Convert(const YAML::Node& n, T* out) {
+  try {
+    *out = n.as<T>();
+    return true;
+  } catch (const YAML::Exception&) {
+    return false;
+  }
+}
+}  // namespace
+
+#define TD_CONFIG_GET(TYPE, NAME)                                                          \
+  void ConfigNode::Get(const std::string& key, TYPE* out) {                               \
+    used_.insert(key);                                                                    \
+    if (!Has(key)) return;                                                                \
+    TYPE v{};                                                                             \
+    if (!node_[key].IsScalar() || !Convert(node_[key], &v)) {                             \
+      errors_->push_back(Path(key) + " must be " NAME + Got(node_[key]));                  \
+      return;                                                                             \
+    }                                                                                     \
+    *out = v;                                                                             \
+  }
+TD_CONFIG_GET(int, "an integer")
+TD_CONFIG_GET(uint64_t, "a non-negative integer")
+TD_CONFIG_GET(bool, "true or false")
+TD_CONFIG_GET(std::string, "a string")
+#undef TD_CONFIG_GET
+
+void ConfigNode::Get(const std::string& key, double* out) {
+  used_.insert(key);
+  if (!Has(key)) return;
+  double v = 0;
+  if (!node_[key].IsScalar() || !Convert(node_[key], &v) || !std::isfinite(v)) {
+    errors_->push_back(Path(key) + " must be a finite number" + Got(node_[key]));
+    return;
+  }
+  *out = v;
+}
+
+void ConfigNode::GetList(const std::string& key, size_t n, double* out) {
+  used_.insert(key);
+  if (!Has(key)) return;
+  const YAML::Node l = node_[key];
+  if (!l.IsSequence() || l.size() != n) {
+    errors_->push_back(Path(key) + " must be a list of " + std::to_string(n) + " numbers" + Got(l));
+    return;
+  }
+  std::vector<double> v(n);
+  for (size_t k = 0; k < n; ++k) {
+    if (!Convert(l[k], &v[k]) || !std::isfinite(v[k])) {
+      errors_->push_back(Path(key) + "[" + std::to_string(k) + "] must be a finite number" + Got(l[k]));
+      return;
+    }
+  }
+  std::copy(v.begin(), v.end(), out);
+}
+
+void ConfigNode::GetList(const std::string& key, size_t n, int* out) {
+  std::vector<double> v(n);
+  for (size_t k = 0; k < n; ++k) v[k] = out[k];
+  const size_t before = errors_->size();
+  GetList(key, n, v.data());
+  if (errors_->size() != before) return;
+  for (size_t k = 0; k < n; ++k) {
+    if (v[k] != std::floor(v[k])) {
+      errors_->push_back(Path(key) + "[" + std::to_string(k) + "] must be an integer, got " + std::to_string(v[k]));
+      return;
+    }
+    out[k] = static_cast<int>(v[k]);
+  }
+}
+
+void ConfigNode::RejectUnknownKeys() {
+  if (!node_ || !node_.IsMap()) return;
+  for (const auto& kv : node_) {
+    const std::string key = kv.first.as<std::string>();
+    if (!used_.count(key)) errors_->push_back("unknown key '" + Path(key) + "'");
+  }
+}
+
+Status ConfigNode::status() const {
+  if (errors_->empty()) return Status::Ok();
+  std::string msg;
+  for (const auto& e : *errors_) msg += (msg.empty() ? "" : "; ") + e;
+  return Status::Error(msg);
+}
+
+}  // namespace touchdown

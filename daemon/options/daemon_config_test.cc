@@ -1,0 +1,145 @@
+#include "daemon/options/daemon_config.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "daemon/options/pipeline_config.h"
+
+namespace touchdown {
+namespace {
+namespace fs = std::filesystem;
+
+std::string WriteConfig(const std::string& text) {
+  static int n = 0;
+  const fs::path p = fs::temp_directory_path() / ("td_dcfg_" + std::to_string(::getpid()) + "_" + std::to_string(n++) + ".yaml");
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+TEST(DaemonConfig, ShippedReplayFileHoldsTheDefaultsAndValidates) {
+  auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/replay.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  const PipelineOptions d;
+  EXPECT_EQ(c->mode, "replay");
+  EXPECT_EQ(c->pipeline.poses, d.poses);
+  EXPECT_EQ(c->pipeline.detect_every, d.detect_every);
+  EXPECT_EQ(c->pipeline.frame_queue, d.frame_queue);
+  EXPECT_EQ(c->pipeline.stage_queue, d.stage_queue);
+  EXPECT_EQ(c->pipeline.depth.max_frames_per_reference, d.depth.max_frames_per_reference);
+  EXPECT_EQ(c->pipeline.depth.reference_stride, d.depth.reference_stride);
+  EXPECT_EQ(c->pipeline.depth.filter.max_rel_sigma, d.depth.filter.max_rel_sigma);
+  EXPECT_EQ(c->pipeline.depth.parallax.initial_search_px, d.depth.parallax.initial_search_px);
+  EXPECT_EQ(c->snapshot_interval_s, DaemonConfig().snapshot_interval_s);
+  EXPECT_TRUE(c->Validate().ok()) << c->Validate().message();
+}
+
+// One key table drives reading and the printed effective config: what
+// --check-config prints loads back to the same config, for every shipped file.
+TEST(DaemonConfig, TheEffectiveConfigRoundTripsThroughItsOwnTable) {
+  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml"}) {
+    auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
+    ASSERT_TRUE(c.ok()) << name << ": " << c.status().message();
+    c->monitor.token.clear();  // printed masked
+    const std::string yaml = EffectiveConfigYaml(*c);
+    EXPECT_NE(yaml.find("pipeline:"), std::string::npos) << yaml;
+    EXPECT_NE(yaml.find("max_slope_deg:"), std::string::npos) << yaml;
+    auto again = LoadDaemonConfig(WriteConfig(yaml));
+    ASSERT_TRUE(again.ok()) << name << ": " << again.status().message() << "\n" << yaml;
+    EXPECT_EQ(EffectiveConfigYaml(*again), yaml) << name;
+  }
+}
+
+TEST(DaemonConfig, ABadValueIsNamedWithItsKeyAndWhatWasGiven) {
+  auto c = LoadDaemonConfig(WriteConfig("pipeline:\n  frame_queue: lots\n  landing: {max_slope_deg: [1, 2]}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("pipeline.frame_queue must be an integer, got 'lots'"), std::string::npos) << c.status().message();
+  EXPECT_NE(c.status().message().find("pipeline.landing.max_slope_deg must be a finite number, got a list"), std::string::npos)
+      << c.status().message();
+}
+
+TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
+  auto c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nstate: {dir: s, interval: 3}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("state.interval"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {frames_per_reference: many}}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("pipeline.depth.frames_per_reference"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {initial_search_px: 100}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("depth.initial_search_px"), std::string::npos) << c->Validate().message();
+  c = LoadDaemonConfig(WriteConfig("mode: orbit\ncamera: replay:/x\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("mode must be replay|sim|flight, got 'orbit'"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: sim\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("mode replay needs camera replay:SEQDIR"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: 'replay:'\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("needs its argument"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {frame_queue: 0}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("frame_queue"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nstate: {snapshot_interval_s: -1}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("snapshot_interval_s"), std::string::npos);
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {window: {gps_velocity_sigma_mps: -1}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("gps_velocity_sigma_mps"), std::string::npos) << c->Validate().message();
+  c = LoadDaemonConfig("/nonexistent/touchdownd.yaml");
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("/nonexistent/touchdownd.yaml"), std::string::npos);
+}
+
+TEST(DaemonConfig, ShippedFlightFileIsTheFakeCameraAndValidates) {
+  const std::string path = std::string(TOUCHDOWN_SOURCE_DIR) + "/config/flight.yaml";
+  auto c = LoadDaemonConfig(path);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_EQ(c->mode, "flight");
+  const FlightOptions f = c->FlightRunOptions();
+  EXPECT_EQ(f.camera.backend, "aravis");
+  EXPECT_EQ(f.camera.device, "127.0.0.1");
+  EXPECT_EQ(f.intrinsics_yaml, std::string(TOUCHDOWN_SOURCE_DIR) + "/config/fake-camera.yaml") << "relative to the config";
+  EXPECT_EQ(f.camera.pixel_format, "Mono8");
+  EXPECT_EQ(f.pipeline.poses, "window");
+  EXPECT_EQ(f.planner.serial.device, "/dev/ttyS0");
+  if (capture::CameraBackendBuilt("aravis")) {
+    EXPECT_TRUE(c->Validate().ok()) << c->Validate().message();
+  } else {
+    EXPECT_NE(c->Validate().message().find("camera backend aravis"), std::string::npos) << c->Validate().message();
+  }
+}
+
+TEST(DaemonConfig, BadFlightKeysAreNamed) {
+  const std::string intr = std::string(TOUCHDOWN_SOURCE_DIR) + "/config/fake-camera.yaml";
+  auto c = LoadDaemonConfig(WriteConfig("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", fps: 3}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("capture.fps"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr +
+                                   ", origin: {lat_deg: 0.3, lon: 6}}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("capture.origin.lon"), std::string::npos) << c.status().message();
+  auto invalid = [&](const std::string& text, const std::string& what) {
+    auto d = LoadDaemonConfig(WriteConfig(text));
+    ASSERT_TRUE(d.ok()) << d.status().message();
+    const Status s = d->Validate();
+    EXPECT_FALSE(s.ok()) << text;
+    EXPECT_NE(s.message().find(what), std::string::npos) << s.message();
+  };
+  invalid("mode: flight\ncamera: aravis:x\nlink: {device: /dev/ttyS0}\n", "capture.intrinsics");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: /nonexistent/cam.yaml}\nlink: {device: /dev/ttyS0}\n",
+          "/nonexistent/cam.yaml");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", pixel_format: RGB8}\nlink: {device: /dev/ttyS0}\n",
+          "camera.pixel_format");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", origin: {lat_deg: 95, lon_deg: 6, height_m: 0}}\n"
+          "link: {device: /dev/ttyS0}\n", "capture.origin");
+  invalid("mode: flight\ncamera: sim\ncapture: {intrinsics: " + intr + "}\n", "mode flight needs camera aravis:ID or dc1394:GUID");
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + "}\npipeline: {poses: truth}\nlink: {device: /dev/ttyS0}\n",
+          "no truth poses");
+}
+
+}  // namespace
+}  // namespace touchdown

@@ -1,0 +1,49 @@
+#include "daemon/options/pipeline_config.h"
+
+namespace touchdown {
+
+void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
+  t.Add("pipeline.poses", &o->poses).Add("pipeline.detect_every", &o->detect_every);
+  t.Add("pipeline.frame_queue", &o->frame_queue).Add("pipeline.stage_queue", &o->stage_queue);
+  auto& tr = o->tracker;
+  t.Add("pipeline.tracker.max_features", &tr.max_features).Add("pipeline.tracker.window_px", &tr.window_px);
+  t.Add("pipeline.tracker.pyramid_levels", &tr.pyramid_levels).Add("pipeline.tracker.max_fb_error_px", &tr.max_fb_error_px);
+  t.Add("pipeline.tracker.derotate_min_deg", &tr.derotate_min_deg).Add("pipeline.tracker.anchor_templates", &tr.anchor_templates);
+  auto& w = o->window;
+  t.Add("pipeline.window.window_frames", &w.window_frames).Add("pipeline.window.max_iterations", &w.max_iterations);
+  t.Add("pipeline.window.max_landmarks", &w.max_landmarks).Add("pipeline.window.gps_window_s", &w.gps_window_s);
+  t.Add("pipeline.window.gps_velocity_sigma_mps", &w.gps_velocity_sigma_mps);
+  auto& i = o->iekf;
+  t.Add("pipeline.iekf.max_features", &i.max_features).Add("pipeline.iekf.iterations", &i.iterations);
+  t.Add("pipeline.iekf.pixel_sigma", &i.pixel_sigma).Add("pipeline.iekf.accel_sigma", &i.accel_sigma);
+  t.Add("pipeline.iekf.angular_accel_sigma", &i.angular_accel_sigma);
+  t.Add("pipeline.iekf.gps_position_sigma_m", &i.gps_position_sigma_m).Add("pipeline.iekf.gps_attitude_sigma_rad", &i.gps_attitude_sigma_rad);
+  t.Add("pipeline.iekf.reference_walk_sigma_m", &i.reference_walk_sigma_m);
+  t.Add("pipeline.iekf.reference_walk_sigma_rad", &i.reference_walk_sigma_rad);
+  auto& d = o->depth;
+  t.Add("pipeline.depth.frames_per_reference", &d.max_frames_per_reference).Add("pipeline.depth.reference_stride", &d.reference_stride);
+  t.Add("pipeline.depth.min_overlap", &d.min_overlap).Add("pipeline.depth.max_active", &d.max_active);
+  t.Add("pipeline.depth.max_rel_sigma", &d.filter.max_rel_sigma).Add("pipeline.depth.initial_search_px", &d.parallax.initial_search_px);
+  auto& m = o->map;
+  t.Add("pipeline.map.block_size_m", &m.block_size_m).Add("pipeline.map.max_blocks", &m.max_blocks);
+  t.Add("pipeline.map.stale_after_s", &m.stale_after_s);
+  auto& l = o->landing;
+  t.Add("pipeline.landing.max_slope_deg", &l.max_slope_deg).Add("pipeline.landing.max_rms_m", &l.max_rms_m);
+  t.Add("pipeline.landing.max_obstacle_m", &l.max_obstacle_m).Add("pipeline.landing.max_unknown_fraction", &l.max_unknown_fraction);
+  t.Add("pipeline.landing.slope_margin_sigmas", &l.slope_margin_sigmas).Add("pipeline.landing.error_correlation_m", &l.error_correlation_m);
+  t.Add("pipeline.landing.min_fine_known_fraction", &l.min_fine_known_fraction);
+}
+
+StatusOr<PipelineOptions> LoadPipelineConfig(const std::string& path, const PipelineOptions& defaults) {
+  auto node = LoadYamlMap(path);
+  if (!node.ok()) return node.status();
+  ConfigNode root = ConfigNode::Root(*node, path);
+  PipelineOptions o = defaults;
+  KeyTable t;
+  BindPipelineKeys(t, &o);
+  t.Read(root, /*whole_file=*/false);
+  TD_RETURN_IF_ERROR(root.status());
+  return o;
+}
+
+}  // namespace touchdown

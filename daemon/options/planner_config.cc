@@ -1,0 +1,59 @@
+#include "daemon/options/planner_config.h"
+
+#include <yaml-cpp/yaml.h>
+
+namespace touchdown {
+
+void BindPlannerStageKeys(KeyTable& t, PlannerStageOptions* o) {
+  planner::PlannerOptions& q = o->planner;
+  t.Add("planner.leg_spacing_m", &q.leg_spacing_m).Add("planner.cruise_speed_mps", &q.cruise_speed_mps);
+  t.Add("planner.spiral_speed_mps", &q.spiral_speed_mps).Add("planner.spiral_radius_m", &q.spiral_radius_m);
+  t.Add("planner.spiral_turns", &q.spiral_turns).Add("planner.spiral_points_per_turn", &q.spiral_points_per_turn);
+  t.Add("planner.hover_height_m", &q.hover_height_m).Add("planner.slow_descent_agl_m", &q.slow_descent_agl_m);
+  t.Add("planner.descent_speed_mps", &q.descent_speed_mps).Add("planner.final_descent_speed_mps", &q.final_descent_speed_mps);
+  t.Add("planner.yaw_rate_rps", &q.yaw_rate_rps).Add("planner.max_candidate_distance_m", &q.max_candidate_distance_m);
+  t.Add("planner.reject_score_factor", &q.reject_score_factor).Add("planner.waypoint_reached_m", &q.waypoint_reached_m);
+  t.Add("planner.state_hold_timeout_s", &q.state_hold_timeout_s).Add("planner.state_abort_timeout_s", &q.state_abort_timeout_s);
+  t.Add("planner.geofence_radius_m", &q.geofence_radius_m).Add("planner.min_agl_m", &q.min_agl_m);
+  t.Add("planner.max_agl_m", &q.max_agl_m).Add("planner.max_speed_mps", &q.max_speed_mps);
+  t.Add("planner.max_vertical_speed_mps", &q.max_vertical_speed_mps).Add("planner.max_yaw_rate_rps", &q.max_yaw_rate_rps);
+  t.Add("planner.step_hz", &o->step_hz).Add("planner.max_plausible_speed_mps", &o->max_plausible_speed_mps);
+  t.Add("planner.jump_accept_count", &o->jump_accept_count);
+  t.AddCustom(
+      "planner.ground_height_m",
+      [o](ConfigNode& n, const std::string& key) {
+        if (!n.HasValue(key)) return;  // absent or ~: the first STATE's ground
+        double h = 0;
+        n.Get(key, &h);
+        o->enable_ground_height_m = h;
+      },
+      [o](YAML::Emitter& e) {
+        if (o->enable_ground_height_m) e << *o->enable_ground_height_m;
+        else e << YAML::Null;
+      });
+  t.Add("link.device", &o->serial.device);
+  t.AddCustom(
+      "link.baud",
+      [o](ConfigNode& n, const std::string& key) {
+        int baud = static_cast<int>(o->serial.baud);
+        n.Get(key, &baud);
+        o->serial.baud = baud > 0 ? static_cast<unsigned>(baud) : 0;
+      },
+      [o](YAML::Emitter& e) { e << o->serial.baud; });
+  t.Add("link.reopen_interval_s", &o->serial.reopen_interval_s).Add("link.write_timeout_s", &o->serial.write_timeout_s);
+  t.Add("link.heartbeat_hz", &o->heartbeat_hz);
+}
+
+StatusOr<PlannerStageOptions> LoadPlannerStageConfig(const std::string& path) {
+  auto doc = LoadYamlMap(path);
+  if (!doc.ok()) return doc.status();
+  ConfigNode root = ConfigNode::Root(*doc, path);
+  PlannerStageOptions o;
+  KeyTable t;
+  BindPlannerStageKeys(t, &o);
+  t.Read(root, /*whole_file=*/false);
+  TD_RETURN_IF_ERROR(root.status().WithContext(path));
+  return o;
+}
+
+}  // namespace touchdown

@@ -1,0 +1,177 @@
+#include "daemon/pipeline/planner_stage.h"
+
+#include <cmath>
+#include <sstream>
+
+namespace touchdown {
+namespace {
+
+struct NoCandidates final : planner::CandidateSource {
+  std::vector<planner::Candidate> Candidates() const override { return {}; }
+};
+
+}  // namespace
+
+Status PlannerStageOptions::Validate() const {
+  TD_RETURN_IF_ERROR(planner.Validate());
+  TD_RETURN_IF_ERROR(serial.Validate());
+  if (!(step_hz > 0 && step_hz <= 100)) return Status::Error("planner.step_hz must be in (0, 100]");
+  if (!(heartbeat_hz > 0 && heartbeat_hz <= 10)) return Status::Error("link.heartbeat_hz must be in (0, 10]");
+  if (!(max_plausible_speed_mps > planner.max_speed_mps)) {
+    return Status::Error("planner.max_plausible_speed_mps must exceed planner.max_speed_mps");
+  }
+  if (jump_accept_count < 1) return Status::Error("planner.jump_accept_count must be >= 1");
+  if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "world origin"));
+  if (enable_ground_height_m && !std::isfinite(*enable_ground_height_m)) return Status::Error("planner.ground_height_m must be finite");
+  return Status::Ok();
+}
+
+PlannerStage::PlannerStage(const PlannerStageOptions& options, Clock* clock, const planner::CandidateSource* candidates)
+    : o_(options), clock_(clock), candidates_(candidates), link_(options.serial), planner_(options.planner) {}
+
+Status PlannerStage::Open() {
+  TD_RETURN_IF_ERROR(o_.Validate());
+  const Status s = link_.port().Open();
+  if (!s.ok()) Log(s.message() + " (retrying every " + std::to_string(o_.serial.reopen_interval_s) + " s)");
+  return Status::Ok();
+}
+
+void PlannerStage::Log(const std::string& s) const {
+  if (log_) log_(s);
+}
+
+void PlannerStage::Handle(const link::Message& m, double now) {
+  if (const auto* s = std::get_if<link::StateMsg>(&m)) {
+    if (!(s->status & 0x2)) {  // GPS not valid: not a fix
+      ++counters_.states_rejected;
+      return;
+    }
+    const Geodetic g = link::ToGeodetic(link::GeoPoint{s->lat_rad, s->lon_rad, s->height_m});
+    if (!frame_) {
+      frame_ = std::make_unique<LocalFrame>(o_.origin ? *o_.origin : g);
+      const Eigen::Vector3d enu = frame_->ToEnu(g);
+      const double ground_h = o_.enable_ground_height_m.value_or(0.0);
+      if (!o_.enable_ground_height_m) Log("no ground height configured: assuming 0 m WGS84 under the enable point");
+      const double ground_z = frame_->ToEnu(Geodetic{g.lat_deg, g.lon_deg, ground_h}).z();
+      const Status st = planner_.Enable(planner::VehicleFix{now, enu}, ground_z);
+      if (!st.ok()) {
+        Log("cannot enable: " + st.message());
+        frame_.reset();
+        return;
+      }
+      std::ostringstream os;
+      os.precision(9);
+      os << "enabled at lat " << g.lat_deg << " lon " << g.lon_deg << " height " << g.height_m << " m ("
+         << (s->height_m - ground_h) << " m AGL); box search with "
+         << planner_.box_vertices().size() << " vertices";
+      Log(os.str());
+    }
+    const planner::VehicleFix f{now, frame_->ToEnu(g)};
+    auto plausible = [&](const planner::VehicleFix& from) {
+      const double dt = std::max(f.t_s - from.t_s, 0.05);  // arrival jitter: never less than half a STATE period
+      return (f.enu - from.enu).norm() <= o_.max_plausible_speed_mps * dt + 5.0;
+    };
+    if (fix_ && !plausible(*fix_)) {
+      jump_run_ = jump_ && plausible(*jump_) ? jump_run_ + 1 : 1;
+      jump_ = f;
+      if (jump_run_ < o_.jump_accept_count) {
+        ++counters_.state_jumps_rejected;
+        if (jump_run_ == 1) {
+          std::ostringstream os;
+          os << "STATE jumped " << (f.enu - fix_->enu).norm() << " m: rejected until it is confirmed";
+          Log(os.str());
+        }
+        return;
+      }
+      ++counters_.state_jumps_accepted;
+      Log("STATE jump confirmed by " + std::to_string(jump_run_) + " consecutive fixes: accepted");
+    }
+    jump_.reset();
+    jump_run_ = 0;
+    fix_ = f;
+    ++counters_.states;  // accepted
+    if (state_observer_) state_observer_(*s);
+  } else if (const auto* op = std::get_if<link::OperatorMsg>(&m)) {
+    ++counters_.operator_commands;
+    max_operator_sequence_ = std::max(max_operator_sequence_, op->sequence);
+    const bool acted = planner_.OnOperator(op->command, op->sequence);
+    if (!acted) ++counters_.operator_ignored;
+    Log(std::string("operator command ") + std::to_string(static_cast<int>(op->command)) + " seq " +
+        std::to_string(op->sequence) + (acted ? "" : " ignored (duplicate or out of order)"));
+  } else if (std::holds_alternative<link::HeartbeatMsg>(m)) {
+    ++counters_.heartbeats_in;
+  }
+}
+
+void PlannerStage::InjectOperator(link::OperatorCommand command) {
+  std::lock_guard lock(inject_mutex_);
+  injected_.push_back(command);
+}
+
+void PlannerStage::RunOnce(double poll_s) {
+  for (const link::Message& m : link_.Poll(poll_s)) Handle(m, clock_->Now().seconds());
+  std::vector<link::OperatorCommand> injected;
+  {
+    std::lock_guard lock(inject_mutex_);
+    injected.swap(injected_);
+  }
+  for (const link::OperatorCommand c : injected) {
+    link::OperatorMsg op;
+    op.command = c;
+    op.sequence = max_operator_sequence_ + 1;
+    Log("monitor: operator command " + std::to_string(static_cast<int>(c)));
+    Handle(op, clock_->Now().seconds());
+  }
+  const double now = clock_->Now().seconds();
+  if (now >= next_heartbeat_) {
+    (void)link_.Send(link::HeartbeatMsg{now, 0, 0});
+    next_heartbeat_ = now + 1 / o_.heartbeat_hz;
+  }
+  if (!frame_ || now < next_step_) return;
+  next_step_ = std::max(next_step_ + 1 / o_.step_hz, now);
+  static const NoCandidates kNone;
+  const auto cmd = planner_.Step(now, fix_, candidates_ ? *candidates_ : kNone);
+  if (planner_.phase() != last_phase_) {
+    std::string extra;
+    if (const auto site = planner_.site(); site && (planner_.phase() == planner::Phase::kSpiral)) {
+      std::ostringstream os;
+      os << " towards candidate " << site->id << " at E " << site->en.x() << " N " << site->en.y() << " m";
+      extra = os.str();
+    }
+    Log("phase " + planner::PhaseName(last_phase_) + " -> " + planner::PhaseName(planner_.phase()) + extra);
+    last_phase_ = planner_.phase();
+  } else if (const auto site = planner_.site(); site && last_site_ && site->id != *last_site_) {
+    // Vision rejected the site on the way (it left the candidate list or its score worsened) and the planner took another.
+    std::ostringstream os;
+    os << "site " << *last_site_ << " rejected by vision; now towards candidate " << site->id << " at E " << site->en.x() << " N "
+       << site->en.y() << " m";
+    Log(os.str());
+  }
+  if (const auto site = planner_.site()) last_site_ = site->id;
+  published_phase_.store(planner_.phase());
+  if (!cmd) return;
+  if (!planner_.InEnvelope(*cmd)) {  // belt and braces: the planner clamps already
+    ++counters_.envelope_blocked;
+    return;
+  }
+  const link::WaypointMsg w = link::ToWaypointMsg(*cmd, *frame_, now);
+  if (link_.Send(w).ok()) ++counters_.waypoints_sent;
+  else ++counters_.send_failures;
+}
+
+void PlannerStage::Run(const std::atomic<bool>& stop) {
+  while (!stop) RunOnce();
+}
+
+std::vector<planner::Candidate> SiteCandidate::Candidates() const {
+  if (!stage_ || !stage_->frame() || stage_->planner().box_vertices_reached() < after_) return {};
+  const Eigen::Vector3d w = site_(*stage_->frame());
+  planner::Candidate c;
+  c.id = id_;
+  c.en = w.head<2>();
+  c.ground_z_m = w.z();
+  c.score = 0;
+  return {c};
+}
+
+}  // namespace touchdown
