@@ -88,8 +88,8 @@ StatusOr<IntrinsicsResult> CalibrateIntrinsics(const std::vector<std::string>& p
 
 Status CameraGpsInsOptions::Validate() const {
   if (!(max_dt_s >= 0)) return Status::Error("--max-dt-s must be >= 0");
-  if (min_common_corners < 4) return Status::Error("min_common_corners must be >= 4");
-  if (max_view_pairs < 1) return Status::Error("max_view_pairs must be >= 1");
+  if (min_common_corners < 4) return Status::Error("min_common_corners must be >= 4" + Got(min_common_corners));
+  if (max_view_pairs < 1) return Status::Error("max_view_pairs must be >= 1" + Got(max_view_pairs));
   return rotation.Validate();
 }
 

@@ -74,9 +74,9 @@ StatusOr<RotationCalibration> FitWithRejection(size_t n, const RotationCalibrati
 }  // namespace
 
 Status RotationCalibrationOptions::Validate() const {
-  if (min_pairs < 1) return Status::Error("min_pairs must be >= 1");
-  if (!(outlier_factor > 1)) return Status::Error("outlier_factor must be > 1");
-  if (!(min_outlier_deg > 0)) return Status::Error("min_outlier_deg must be > 0");
+  if (min_pairs < 1) return Status::Error("min_pairs must be >= 1" + Got(min_pairs));
+  if (!(outlier_factor > 1)) return Status::Error("outlier_factor must be > 1" + Got(outlier_factor));
+  if (!(min_outlier_deg > 0)) return Status::Error("min_outlier_deg must be > 0" + Got(min_outlier_deg));
   return Status::Ok();
 }
 

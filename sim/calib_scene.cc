@@ -87,11 +87,11 @@ BoardRenderer::Output BoardRenderer::Render(const Rigid3d& cam_from_board, doubl
 
 Status CalibSessionOptions::Validate() const {
   if (width < 64 || height < 48) return Status::Error("calibration image must be at least 64x48");
-  if (!(hfov_deg > 10 && hfov_deg < 150)) return Status::Error("hfov_deg must be in (10, 150)");
+  if (!(hfov_deg > 10 && hfov_deg < 150)) return Status::Error("hfov_deg must be in (10, 150)" + Got(hfov_deg));
   if (board.cols < 3 || board.rows < 3 || !(board.square_m > 0)) return Status::Error("board must have >= 3x3 inner corners and square_m > 0");
   if (intrinsics_views < 3 || rotation_views < 3) return Status::Error("need >= 3 views per session");
-  if (!(max_rotation_deg > 0 && max_rotation_deg < 30)) return Status::Error("max_rotation_deg must be in (0, 30)");
-  if (unit_samples < 10) return Status::Error("unit_samples must be >= 10");
+  if (!(max_rotation_deg > 0 && max_rotation_deg < 30)) return Status::Error("max_rotation_deg must be in (0, 30)" + Got(max_rotation_deg));
+  if (unit_samples < 10) return Status::Error("unit_samples must be >= 10" + Got(unit_samples));
   return Status::Ok();
 }
 

@@ -20,11 +20,11 @@ Eigen::Vector2d ClampNorm(const Eigen::Vector2d& v, double max) {
 
 Status FlightModelOptions::Validate() const {
   auto pos = [](double v) { return v > 0 && std::isfinite(v); };
-  if (!pos(max_accel_mps2)) return Status::Error("flightsim.max_accel_mps2 must be > 0");
-  if (!(max_bank_deg > 0 && max_bank_deg < 60)) return Status::Error("flightsim.max_bank_deg must be in (0, 60)");
-  if (!pos(corner_pass_m)) return Status::Error("flightsim.corner_pass_m must be > 0");
-  if (!pos(hover_speed_mps)) return Status::Error("flightsim.hover_speed_mps must be > 0");
-  if (!pos(position_gain)) return Status::Error("flightsim.position_gain must be > 0");
+  if (!pos(max_accel_mps2)) return Status::Error("flightsim.max_accel_mps2 must be > 0" + Got(max_accel_mps2));
+  if (!(max_bank_deg > 0 && max_bank_deg < 60)) return Status::Error("flightsim.max_bank_deg must be in (0, 60)" + Got(max_bank_deg));
+  if (!pos(corner_pass_m)) return Status::Error("flightsim.corner_pass_m must be > 0" + Got(corner_pass_m));
+  if (!pos(hover_speed_mps)) return Status::Error("flightsim.hover_speed_mps must be > 0" + Got(hover_speed_mps));
+  if (!pos(position_gain)) return Status::Error("flightsim.position_gain must be > 0" + Got(position_gain));
   if (!pos(max_speed_mps) || !pos(max_vertical_speed_mps)) return Status::Error("flightsim speed limits must be > 0");
   return Status::Ok();
 }
@@ -198,10 +198,10 @@ Status FlightSimOptions::Validate() const {
     return Status::Error("flightsim: ground height " + std::to_string(ground_height_m) + " m must be finite and below the start height " +
                          std::to_string(start.height_m) + " m");
   }
-  if (!std::isfinite(start_yaw_deg)) return Status::Error("flightsim.start_yaw_deg must be finite");
-  if (!(state_rate_hz > 0 && state_rate_hz <= 200)) return Status::Error("flightsim.state_rate_hz must be in (0, 200]");
-  if (!(heartbeat_rate_hz > 0 && heartbeat_rate_hz <= 50)) return Status::Error("flightsim.heartbeat_rate_hz must be in (0, 50]");
-  if (!(link_loss_hold_s > 0)) return Status::Error("flightsim.link_loss_hold_s must be > 0");
+  if (!std::isfinite(start_yaw_deg)) return Status::Error("flightsim.start_yaw_deg must be finite" + Got(start_yaw_deg));
+  if (!(state_rate_hz > 0 && state_rate_hz <= 200)) return Status::Error("flightsim.state_rate_hz must be in (0, 200]" + Got(state_rate_hz));
+  if (!(heartbeat_rate_hz > 0 && heartbeat_rate_hz <= 50)) return Status::Error("flightsim.heartbeat_rate_hz must be in (0, 50]" + Got(heartbeat_rate_hz));
+  if (!(link_loss_hold_s > 0)) return Status::Error("flightsim.link_loss_hold_s must be > 0" + Got(link_loss_hold_s));
   if (!(position_sigma_m >= 0 && velocity_sigma_mps >= 0 && attitude_sigma_rad >= 0)) {
     return Status::Error("flightsim noise sigmas must be >= 0");
   }

@@ -28,7 +28,7 @@ Status RenderJob::Validate() const {
   if (!(frame_rate_hz > 0 && frame_rate_hz <= 1000)) {
     return Status::Error("flight.frame_rate_hz must be in (0, 1000], got " + std::to_string(frame_rate_hz));
   }
-  if (!std::isfinite(start_time_s) || start_time_s < 0) return Status::Error("start_time_s must be finite and >= 0");
+  if (!std::isfinite(start_time_s) || start_time_s < 0) return Status::Error("start_time_s must be finite and >= 0" + Got(start_time_s));
   return Status::Ok();
 }
 

@@ -25,7 +25,7 @@ Status EvalLandingOptions::Validate() const {
   TD_RETURN_IF_ERROR(map.Validate());
   TD_RETURN_IF_ERROR(landing.Validate());
   if (points != "depth" && points != "truth") return Status::Error("--points must be depth or truth, got '" + points + "'");
-  if (!(truth_rel_sigma > 0)) return Status::Error("truth_rel_sigma must be > 0");
+  if (!(truth_rel_sigma > 0)) return Status::Error("truth_rel_sigma must be > 0" + Got(truth_rel_sigma));
   if (frames_per_reference < 2 || reference_stride < 1) return Status::Error("bad reference schedule");
   return Status::Ok();
 }

@@ -14,6 +14,7 @@
 #include "daemon/mission/mission_runner.h"
 #include "daemon/mission/mission_support.h"
 #include "daemon/mission/report.h"
+#include "daemon/pipeline/live_camera.h"
 #include "map/snapshot.h"
 #include "modules/capture/recorder.h"
 #include "modules/capture/sequence.h"
@@ -36,8 +37,8 @@ Status FlightOptions::Validate() const {
   if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "capture.origin"));
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
   if (out_dir.empty()) return Status::Error("output.dir must not be empty");
-  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
-  if (!(max_run_s >= 0) || !std::isfinite(max_run_s)) return Status::Error("max_run_s must be >= 0 (0: until stopped)");
+  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0" + Got(snapshot_interval_s));
+  if (!(max_run_s >= 0) || !std::isfinite(max_run_s)) return Status::Error("max_run_s must be >= 0 (0: until stopped)" + Got(max_run_s));
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   if (pipeline.poses == "truth") return Status::Error("pipeline.poses: a flight has no truth poses (gpsins|iekf|analytic|window)");
   TD_RETURN_IF_ERROR(planner.Validate().WithContext("planner/link"));
@@ -59,79 +60,6 @@ std::string FreeRecordDir(const std::string& dir) {
   }
 }
 
-double RealtimeNow() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
-
-GpsInsSample FromState(const link::StateMsg& s) {
-  GpsInsSample g;
-  g.timestamp = Timestamp::FromSeconds(s.gps_time);
-  g.position = link::ToGeodetic(link::GeoPoint{s.lat_rad, s.lon_rad, s.height_m});
-  g.roll_rad = s.roll;
-  g.pitch_rad = s.pitch;
-  g.yaw_rad = s.yaw;
-  g.vel_ned_mps = Eigen::Vector3d(s.vel_n, s.vel_e, s.vel_d);
-  return g;
-}
-
-// The vehicle link's side of the run, fed on the planner thread: GPS/INS
-// samples for the pipeline, the host-to-GPS clock offset, the first fix
-// (the world origin when nothing else gives one) and the track.
-class StateFeed {
- public:
-  void Observe(const link::StateMsg& s) {
-    const double host = RealtimeNow();
-    const GpsInsSample g = FromState(s);
-    std::lock_guard lock(mutex_);
-    offsets_.push_back(host - s.gps_time);  // transport delay + clock offset; the smallest is the least delayed
-    if (offsets_.size() > 64) offsets_.pop_front();
-    samples_.push_back(g);
-    if (!first_) first_ = g.position;
-    if (track_.empty() || s.gps_time - last_track_t_ >= 1.0) {
-      track_.push_back(g.position);
-      last_track_t_ = s.gps_time;
-    }
-    last_ = g;
-    if (recorder_) recorder_->AddGpsIns(g);
-  }
-  std::vector<GpsInsSample> Drain() {
-    std::lock_guard lock(mutex_);
-    std::vector<GpsInsSample> out;
-    out.swap(samples_);
-    return out;
-  }
-  // Host real time minus GPS time (nullopt before the first STATE).
-  std::optional<double> Offset() const {
-    std::lock_guard lock(mutex_);
-    if (offsets_.empty()) return std::nullopt;
-    return *std::min_element(offsets_.begin(), offsets_.end());
-  }
-  std::optional<Geodetic> first() const {
-    std::lock_guard lock(mutex_);
-    return first_;
-  }
-  std::optional<GpsInsSample> last() const {
-    std::lock_guard lock(mutex_);
-    return last_;
-  }
-  std::vector<Geodetic> track() const {
-    std::lock_guard lock(mutex_);
-    return track_;
-  }
-  void SetRecorder(SequenceRecorder* r) {
-    std::lock_guard lock(mutex_);
-    recorder_ = r;
-  }
-
- private:
-  mutable std::mutex mutex_;
-  std::deque<double> offsets_;
-  std::vector<GpsInsSample> samples_;
-  std::optional<Geodetic> first_;
-  std::optional<GpsInsSample> last_;
-  std::vector<Geodetic> track_;
-  double last_track_t_ = -1e300;
-  SequenceRecorder* recorder_ = nullptr;
-};
-
 // The planner asks for candidates only after enable; the map exists once
 // the origin is known.
 class LateCandidates final : public planner::CandidateSource {
@@ -144,66 +72,6 @@ class LateCandidates final : public planner::CandidateSource {
 
  private:
   std::atomic<const planner::CandidateSource*> source_{nullptr};
-};
-
-// The live camera as the pipeline's source: each complete frame stamped in
-// GPS time, with the GPS/INS that arrived since the last one; recorded when
-// asked. Frames before the first STATE (no clock offset yet) or before the
-// first GPS/INS sample the pipeline has cannot be stamped: dropped, counted.
-class FlightSource final : public FrameSource {
- public:
-  FlightSource(capture::Camera& camera, StateFeed& feed, double latency_s, double frame_rate_hz, SequenceRecorder* recorder,
-               const std::atomic<bool>& done)
-      : camera_(camera), feed_(feed), latency_s_(latency_s), frame_rate_hz_(frame_rate_hz), recorder_(recorder), done_(done) {}
-  // The configured rate (capture.frame_rate_hz); 0 leaves it to the stamping driver's estimate.
-  double frame_interval_s() const override { return frame_rate_hz_ > 0 ? 1 / frame_rate_hz_ : 0; }
-
-  StatusOr<std::optional<SourceItem>> Next() override {
-    while (!done_.load()) {
-      std::optional<Frame> f = camera_.Grab();
-      if (!f) continue;
-      const std::optional<double> offset = feed_.Offset();
-      if (!offset) {
-        unstamped_.fetch_add(1);
-        continue;
-      }
-      double t = f->timestamp.seconds() - *offset - latency_s_;
-      if (t <= last_t_) t = last_t_ + 1e-6;  // the offset estimate only ever improves: keep time increasing
-      std::vector<GpsInsSample> gps = feed_.Drain();
-      if (!gps.empty() && !std::isfinite(first_gps_t_)) first_gps_t_ = gps.front().timestamp.seconds();
-      if (!(t >= first_gps_t_)) {
-        held_gps_.insert(held_gps_.end(), gps.begin(), gps.end());
-        unstamped_.fetch_add(1);
-        continue;
-      }
-      last_t_ = t;
-      SourceItem item;
-      item.frame.sequence = next_++;
-      item.frame.timestamp = Timestamp::FromSeconds(t);
-      item.frame.image = std::move(f->image);
-      item.gps = std::move(held_gps_);
-      held_gps_.clear();
-      item.gps.insert(item.gps.end(), gps.begin(), gps.end());
-      if (recorder_) recorder_->AddFrame(item.frame);
-      frames_.fetch_add(1);
-      return std::optional<SourceItem>(std::move(item));
-    }
-    return std::optional<SourceItem>();
-  }
-  bool live() const override { return true; }
-  int frames() const { return static_cast<int>(frames_.load()); }
-  uint64_t unstamped() const { return unstamped_.load(); }
-
- private:
-  capture::Camera& camera_;
-  StateFeed& feed_;
-  double latency_s_, frame_rate_hz_;
-  SequenceRecorder* recorder_;
-  const std::atomic<bool>& done_;
-  uint64_t next_ = 0;
-  double last_t_ = -1e300, first_gps_t_ = NAN;
-  std::vector<GpsInsSample> held_gps_;  // drained with dropped frames, for the next item
-  std::atomic<uint64_t> frames_{0}, unstamped_{0};
 };
 
 void WriteCameraCounters(Json& j, const capture::Camera& camera) {

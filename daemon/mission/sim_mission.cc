@@ -16,6 +16,7 @@
 #include "daemon/mission/mission_support.h"
 #include "daemon/mission/report.h"
 #include "daemon/options/world_config.h"
+#include "daemon/pipeline/sim_camera.h"
 #include "map/export.h"
 #include "map/snapshot.h"
 #include "modules/capture/sequence.h"
@@ -35,102 +36,19 @@ Status SimMissionOptions::Validate() const {
   if (world_yaml.empty()) return Status::Error("sim.world: a world YAML is needed");
   if (auto job = LoadRenderJob(world_yaml); !job.ok()) return job.status().WithContext("sim.world");  // --check-config reads it too
   if (out_dir.empty()) return Status::Error("sim.out_dir must not be empty");
-  if (!(enable_agl_m >= 20 && enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]");
-  if (!(clock_rate > 0 && clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]");
-  if (!std::isfinite(auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite (< 0: wait for an operator)");
-  if (!std::isfinite(auto_reject_s)) return Status::Error("sim.auto_reject_s must be finite (< 0: off)");
+  if (!(enable_agl_m >= 20 && enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]" + Got(enable_agl_m));
+  if (!(clock_rate > 0 && clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]" + Got(clock_rate));
+  if (!std::isfinite(auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite (< 0: wait for an operator)" + Got(auto_approve_s));
+  if (!std::isfinite(auto_reject_s)) return Status::Error("sim.auto_reject_s must be finite (< 0: off)" + Got(auto_reject_s));
   if (auto_approve_s >= 0 && auto_reject_s >= 0) return Status::Error("sim.auto_approve_s and sim.auto_reject_s: at most one may be >= 0");
-  if (!(resource_sample_s > 0 && resource_sample_s <= 3600)) return Status::Error("sim.resource_sample_s must be in (0, 3600]");
+  if (!(resource_sample_s > 0 && resource_sample_s <= 3600)) return Status::Error("sim.resource_sample_s must be in (0, 3600]" + Got(resource_sample_s));
   if (monitor_enabled) TD_RETURN_IF_ERROR(monitor.Validate());
-  if (!(max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0");
+  if (!(max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0" + Got(max_mission_s));
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   return Status::Ok();
 }
 
 namespace {
-
-// World ENU <-> the flight simulator's ENU (its origin is the start point).
-struct Frames {
-  const LocalFrame& world;
-  const LocalFrame& sim;
-  Eigen::Vector3d SimToWorld(const Eigen::Vector3d& p) const { return world.ToEnu(sim.ToGeodetic(p)); }
-  Eigen::Vector3d WorldToSim(const Eigen::Vector3d& p) const { return sim.ToEnu(world.ToGeodetic(p)); }
-};
-
-// The camera of the simulated vehicle: each frame rendered from the vehicle's
-// true pose at the frame time on the mission clock; GPS/INS samples between
-// frames interpolated from the true poses, with the world's GPS/INS noise.
-class SimCamera final : public FrameSource {
- public:
-  SimCamera(const sim::RenderJob& job, const sim::World& world, const sim::FlightComputerSim& fc, Clock* clock, Frames frames,
-            const std::atomic<bool>& done)
-      : job_(job), renderer_(world, job.camera, job.image), fc_(fc), clock_(clock), frames_(frames), done_(done),
-        body_from_cam_(sim::JobCamFromBody(job).Inverse()), rng_(job.world.seed + 17) {}
-
-  double frame_interval_s() const override { return 1 / job_.frame_rate_hz; }
-  StatusOr<std::optional<SourceItem>> Next() override {
-    if (done_.load()) return std::optional<SourceItem>();
-    const Timestamp due = start_ + static_cast<double>(k_) / job_.frame_rate_hz;
-    if (!clock_->SleepUntil(due) || done_.load()) return std::optional<SourceItem>();
-    const auto snap = fc_.snapshot();
-    const double t = clock_->Now().seconds();
-    const Rigid3d world_from_body = BodyPose(snap);
-    SourceItem item;
-    item.frame.sequence = k_.fetch_add(1);
-    item.frame.timestamp = Timestamp::FromSeconds(t);
-    const Rigid3d world_from_cam = world_from_body * body_from_cam_;
-    item.frame.image = renderer_.Render(world_from_cam, t, job_.world.seed * 100003 + item.frame.sequence).image;
-    item.truth_world_from_cam = world_from_cam;
-    // GPS/INS at its rate since the last frame, between the two true poses.
-    if (last_) {
-      const double dt = 1 / job_.gpsins.rate_hz;
-      for (double tg = std::max(last_t_ + dt, next_gps_); tg <= t; tg += dt) {
-        const double a = (tg - last_t_) / std::max(1e-9, t - last_t_);
-        Rigid3d p;
-        p.t = (1 - a) * last_->t + a * world_from_body.t;
-        p.R = Eigen::Quaterniond(last_->R).slerp(a, Eigen::Quaterniond(world_from_body.R)).toRotationMatrix();
-        item.gps.push_back(Sample(tg, p, (world_from_body.t - last_->t) / std::max(1e-9, t - last_t_)));
-        next_gps_ = tg + dt;
-      }
-    }
-    last_ = world_from_body;
-    last_t_ = t;
-    return std::optional<SourceItem>(std::move(item));
-  }
-  bool live() const override { return true; }
-  void SetStart(Timestamp t) { start_ = t; }
-  int frames() const { return static_cast<int>(k_.load()); }
-
- private:
-  Rigid3d BodyPose(const sim::FlightComputerSim::Snapshot& s) const {
-    // The flight model's attitude is NED in its own frame; over a few km the
-    // two tangent planes differ by hundredths of a degree (ignored).
-    return Rigid3d(EnuFromNed() * NedFromBody(s.roll_rad, s.pitch_rad, s.yaw_rad), frames_.SimToWorld(s.enu));
-  }
-  // The simulator's GPS/INS model (sim::NoisyGpsIns) on the interpolated true state.
-  GpsInsSample Sample(double t, const Rigid3d& wb, const Eigen::Vector3d& velocity) {
-    sim::BodyState st;
-    st.position = wb.t;
-    st.velocity = velocity;
-    st.world_from_body = wb;
-    RollPitchYawFromNedFromBody(EnuFromNed().transpose() * wb.R, &st.roll, &st.pitch, &st.yaw);
-    return sim::NoisyGpsIns(st, t, frames_.world, job_.gpsins, rng_, n01_);
-  }
-
-  const sim::RenderJob& job_;
-  const sim::Renderer renderer_;
-  const sim::FlightComputerSim& fc_;
-  Clock* clock_;
-  Frames frames_;
-  const std::atomic<bool>& done_;
-  Rigid3d body_from_cam_;
-  std::mt19937_64 rng_;
-  std::normal_distribution<double> n01_{0, 1};
-  Timestamp start_;
-  std::atomic<uint64_t> k_{0};
-  std::optional<Rigid3d> last_;
-  double last_t_ = 0, next_gps_ = -1e300;
-};
 
 // The world's truth rasters in DIR (dem.tif, safe_mask.tif, as a sequence's
 // truth/ holds them); returns the safe mask the landing is judged by.
@@ -220,7 +138,7 @@ Status RunSimMission(const SimMissionOptions& o) {
   fso.start_yaw_deg = job.flight.heading_deg;
   fso.seed = job.world.seed;
   const LocalFrame sim_frame(start);
-  const Frames frames{wf, sim_frame};
+  const SimWorldFrames frames{wf, sim_frame};
   fso.ground_z_fn = [&](double e, double n) {
     const Eigen::Vector3d w = frames.SimToWorld({e, n, 0});
     if (!world.Contains(w.x(), w.y())) return -1e9;

@@ -88,8 +88,8 @@ Status MonitorOptions::Validate() const {
   boost::system::error_code ec;
   asio::ip::make_address(bind, ec);
   if (ec) return Status::Error("monitor.bind: '" + bind + "' is not an IP address");
-  if (port < 0 || port > 65535) return Status::Error("monitor.port must be in [0, 65535]");
-  if (!(max_commands_per_s > 0) || !std::isfinite(max_commands_per_s)) return Status::Error("monitor.max_commands_per_s must be > 0");
+  if (port < 0 || port > 65535) return Status::Error("monitor.port must be in [0, 65535]" + Got(port));
+  if (!(max_commands_per_s > 0) || !std::isfinite(max_commands_per_s)) return Status::Error("monitor.max_commands_per_s must be > 0" + Got(max_commands_per_s));
   return Status::Ok();
 }
 

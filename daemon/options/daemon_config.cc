@@ -26,7 +26,7 @@ Status DaemonConfig::Validate() const {
     return Status::Error("mode flight needs camera aravis:ID or dc1394:GUID, got '" + camera + "'");
   }
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
-  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0");
+  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0" + Got(snapshot_interval_s));
   if (mode == "sim") {
     TD_RETURN_IF_ERROR(SimOptions().Validate());  // pipeline and monitor included
   } else if (mode == "flight") {

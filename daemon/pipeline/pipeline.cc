@@ -77,9 +77,9 @@ Status PipelineOptions::Validate() const {
   TD_RETURN_IF_ERROR(map.Validate());
   TD_RETURN_IF_ERROR(landing.Validate());
   TD_RETURN_IF_ERROR(detector.Validate());
-  if (detect_every < 0) return Status::Error("detect_every must be >= 0");
-  if (frame_queue < 1 || frame_queue > 1000) return Status::Error("frame_queue must be in [1, 1000]");
-  if (stage_queue < 1 || stage_queue > 1000) return Status::Error("stage_queue must be in [1, 1000]");
+  if (detect_every < 0) return Status::Error("detect_every must be >= 0" + Got(detect_every));
+  if (frame_queue < 1 || frame_queue > 1000) return Status::Error("frame_queue must be in [1, 1000]" + Got(frame_queue));
+  if (stage_queue < 1 || stage_queue > 1000) return Status::Error("stage_queue must be in [1, 1000]" + Got(stage_queue));
   return Status::Ok();
 }
 

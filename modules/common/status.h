@@ -2,8 +2,10 @@
 // Status and StatusOr<T>: how bad config and bad input are reported. A Status
 // carries a message that names the thing that is wrong (file, key, value).
 
+#include <cstdio>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <variant>
 
@@ -48,6 +50,24 @@ class [[nodiscard]] StatusOr {
  private:
   std::variant<T, Status> value_;
 };
+
+// ", got VALUE" for a validation message: every message names the field,
+// the rule and the value it was given ("window.max_iterations must be in
+// [1, 100], got 0").
+template <typename T>
+std::string Got(T v) {
+  char b[48];
+  if constexpr (std::is_same_v<T, bool>) {
+    std::snprintf(b, sizeof b, ", got %s", v ? "true" : "false");
+  } else if constexpr (std::is_floating_point_v<T>) {
+    std::snprintf(b, sizeof b, ", got %.10g", static_cast<double>(v));
+  } else if constexpr (std::is_signed_v<T>) {
+    std::snprintf(b, sizeof b, ", got %lld", static_cast<long long>(v));
+  } else {
+    std::snprintf(b, sizeof b, ", got %llu", static_cast<unsigned long long>(v));
+  }
+  return b;
+}
 
 }  // namespace touchdown
 

@@ -32,9 +32,9 @@ ReferencePlane PlaneFromHeight(double z_world, const Rigid3d& world_from_ref) {
 }
 
 Status PlaneFitOptions::Validate() const {
-  if (!(inlier_threshold_m > 0)) return Status::Error("plane_fit.inlier_threshold_m must be > 0");
-  if (iterations < 1) return Status::Error("plane_fit.iterations must be >= 1");
-  if (min_points < 3) return Status::Error("plane_fit.min_points must be >= 3");
+  if (!(inlier_threshold_m > 0)) return Status::Error("plane_fit.inlier_threshold_m must be > 0" + Got(inlier_threshold_m));
+  if (iterations < 1) return Status::Error("plane_fit.iterations must be >= 1" + Got(iterations));
+  if (min_points < 3) return Status::Error("plane_fit.min_points must be >= 3" + Got(min_points));
   return Status::Ok();
 }
 

@@ -376,7 +376,7 @@ Status TargetSpec::Validate() const {
   if (squares_x < 3 || squares_y < 3 || squares_x > 20 || squares_y > 20) {
     return Status::Error("target squares must be 3..20 per side, got " + std::to_string(squares_x) + "x" + std::to_string(squares_y));
   }
-  if (!(square_m > 0 && std::isfinite(square_m))) return Status::Error("target.square_m must be > 0");
+  if (!(square_m > 0 && std::isfinite(square_m))) return Status::Error("target.square_m must be > 0" + Got(square_m));
   return Status::Ok();
 }
 
@@ -385,15 +385,15 @@ Status DetectorOptions::Validate() const {
   if (!(min_square_px >= 3 && max_square_px >= min_square_px && max_square_px <= 400)) {
     return Status::Error("detector square size range must satisfy 3 <= min <= max <= 400 px");
   }
-  if (!(sigma > 0 && sigma <= 0.3)) return Status::Error("detector.sigma must be in (0, 0.3] lattice units");
+  if (!(sigma > 0 && sigma <= 0.3)) return Status::Error("detector.sigma must be in (0, 0.3] lattice units" + Got(sigma));
   if (!(tau >= 0 && tau <= target.inner_x() * target.inner_y())) {
     return Status::Error("detector.tau must be in [0, " + std::to_string(target.inner_x() * target.inner_y()) + "]");
   }
-  if (!(inlier_q > 0 && inlier_q <= 0.5)) return Status::Error("detector.inlier_q must be in (0, 0.5]");
-  if (!(quality_w > 0)) return Status::Error("detector.quality_w must be > 0");
-  if (max_corners < 10 || max_corners > 5000) return Status::Error("detector.max_corners must be in [10, 5000]");
-  if (!(min_corner_response >= 0)) return Status::Error("detector.min_corner_response must be >= 0");
-  if (!(rotation_step_deg > 0 && rotation_step_deg <= 10)) return Status::Error("detector.rotation_step_deg must be in (0, 10]");
+  if (!(inlier_q > 0 && inlier_q <= 0.5)) return Status::Error("detector.inlier_q must be in (0, 0.5]" + Got(inlier_q));
+  if (!(quality_w > 0)) return Status::Error("detector.quality_w must be > 0" + Got(quality_w));
+  if (max_corners < 10 || max_corners > 5000) return Status::Error("detector.max_corners must be in [10, 5000]" + Got(max_corners));
+  if (!(min_corner_response >= 0)) return Status::Error("detector.min_corner_response must be >= 0" + Got(min_corner_response));
+  if (!(rotation_step_deg > 0 && rotation_step_deg <= 10)) return Status::Error("detector.rotation_step_deg must be in (0, 10]" + Got(rotation_step_deg));
   return Status::Ok();
 }
 

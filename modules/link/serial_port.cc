@@ -32,8 +32,8 @@ Status SerialOptions::Validate() const {
   if (!StandardBaud(baud)) {
     return Status::Error("link.baud " + std::to_string(baud) + " is not a standard rate (1200 .. 921600)");
   }
-  if (!(reopen_interval_s > 0 && reopen_interval_s <= 60)) return Status::Error("link.reopen_interval_s must be in (0, 60]");
-  if (!(write_timeout_s > 0 && write_timeout_s <= 10)) return Status::Error("link.write_timeout_s must be in (0, 10]");
+  if (!(reopen_interval_s > 0 && reopen_interval_s <= 60)) return Status::Error("link.reopen_interval_s must be in (0, 60]" + Got(reopen_interval_s));
+  if (!(write_timeout_s > 0 && write_timeout_s <= 10)) return Status::Error("link.write_timeout_s must be in (0, 10]" + Got(write_timeout_s));
   return Status::Ok();
 }
 

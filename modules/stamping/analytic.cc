@@ -56,14 +56,14 @@ std::optional<Eigen::Matrix3d> RelativeRotation(const std::vector<cv::Point2d>& 
 }  // namespace
 
 Status AnalyticOptions::Validate() const {
-  if (past_frames < 1 || past_frames > 50) return Status::Error("analytic.past_frames must be in [1, 50]");
-  if (future_frames < 0 || future_frames > 50) return Status::Error("analytic.future_frames must be in [0, 50]");
-  if (poly_order < 0 || poly_order > 5) return Status::Error("analytic.poly_order must be in [0, 5]");
+  if (past_frames < 1 || past_frames > 50) return Status::Error("analytic.past_frames must be in [1, 50]" + Got(past_frames));
+  if (future_frames < 0 || future_frames > 50) return Status::Error("analytic.future_frames must be in [0, 50]" + Got(future_frames));
+  if (poly_order < 0 || poly_order > 5) return Status::Error("analytic.poly_order must be in [0, 5]" + Got(poly_order));
   for (double v : {sigma1_s, sigma2_s, rho, rotation_weight_tau_s, pixel_sigma}) {
     if (!(v > 0 && std::isfinite(v))) return Status::Error("analytic: sigmas, rho and tau must be > 0");
   }
-  if (features < 0 || features > 5000) return Status::Error("analytic.features must be in [0, 5000]");
-  if (!(max_feature_shift_m > 0)) return Status::Error("analytic.max_feature_shift_m must be > 0");
+  if (features < 0 || features > 5000) return Status::Error("analytic.features must be in [0, 5000]" + Got(features));
+  if (!(max_feature_shift_m > 0)) return Status::Error("analytic.max_feature_shift_m must be > 0" + Got(max_feature_shift_m));
   if (!(gps_rotation_weight > 0 && feature_rotation_weight >= 0)) return Status::Error("analytic rotation weights must be >= 0 (GPS/INS > 0)");
   if (!(refine_huber_sigmas > 0 && refine_huber_sigmas < 100)) {
     return Status::Error("analytic.refine_huber_sigmas must be in (0, 100), got " + std::to_string(refine_huber_sigmas));

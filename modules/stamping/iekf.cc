@@ -31,24 +31,24 @@ constexpr int kOm = 0, kT = 3, kW = 6, kV = 9, kOwr = 12, kTwr = 15, kOrel = 18,
 }  // namespace
 
 Status IekfOptions::Validate() const {
-  if (max_features < 3 || max_features > 200) return Status::Error("iekf.max_features must be in [3, 200]");
-  if (max_subfilters < 0 || max_subfilters > 1000) return Status::Error("iekf.max_subfilters must be in [0, 1000]");
-  if (iterations < 1 || iterations > 20) return Status::Error("iekf.iterations must be in [1, 20]");
+  if (max_features < 3 || max_features > 200) return Status::Error("iekf.max_features must be in [3, 200]" + Got(max_features));
+  if (max_subfilters < 0 || max_subfilters > 1000) return Status::Error("iekf.max_subfilters must be in [0, 1000]" + Got(max_subfilters));
+  if (iterations < 1 || iterations > 20) return Status::Error("iekf.iterations must be in [1, 20]" + Got(iterations));
   auto pos = [](double v) { return std::isfinite(v) && v > 0; };
-  if (!pos(pixel_sigma)) return Status::Error("iekf.pixel_sigma must be > 0");
-  if (!pos(initial_depth_m)) return Status::Error("iekf.initial_depth_m must be > 0");
-  if (!pos(initial_inverse_depth_sigma_frac)) return Status::Error("iekf.initial_inverse_depth_sigma_frac must be > 0");
+  if (!pos(pixel_sigma)) return Status::Error("iekf.pixel_sigma must be > 0" + Got(pixel_sigma));
+  if (!pos(initial_depth_m)) return Status::Error("iekf.initial_depth_m must be > 0" + Got(initial_depth_m));
+  if (!pos(initial_inverse_depth_sigma_frac)) return Status::Error("iekf.initial_inverse_depth_sigma_frac must be > 0" + Got(initial_inverse_depth_sigma_frac));
   if (!pos(initial_velocity_sigma_mps) || !pos(initial_rate_sigma_radps)) {
     return Status::Error("iekf initial velocity and rate sigmas must be > 0");
   }
   if (!pos(accel_sigma) || !pos(angular_accel_sigma)) return Status::Error("iekf.accel_sigma and angular_accel_sigma must be > 0");
   if (!pos(gps_position_sigma_m) || !pos(gps_attitude_sigma_rad)) return Status::Error("iekf GPS/INS sigmas must be > 0");
   if (!pos(mount_rotation_sigma_rad) || !pos(mount_translation_sigma_m)) return Status::Error("iekf mount sigmas must be > 0");
-  if (!pos(focal_walk_sigma_px)) return Status::Error("iekf.focal_walk_sigma_px must be > 0");
-  if (warmup_innovations < 0) return Status::Error("iekf.warmup_innovations must be >= 0");
-  if (!pos(promote_depth_sigma_m)) return Status::Error("iekf.promote_depth_sigma_m must be > 0");
-  if (min_innovations_between_recentering < 0) return Status::Error("iekf.min_innovations_between_recentering must be >= 0");
-  if (!std::isfinite(gate_chi2) || gate_chi2 < 0) return Status::Error("iekf.gate_chi2 must be >= 0");
+  if (!pos(focal_walk_sigma_px)) return Status::Error("iekf.focal_walk_sigma_px must be > 0" + Got(focal_walk_sigma_px));
+  if (warmup_innovations < 0) return Status::Error("iekf.warmup_innovations must be >= 0" + Got(warmup_innovations));
+  if (!pos(promote_depth_sigma_m)) return Status::Error("iekf.promote_depth_sigma_m must be > 0" + Got(promote_depth_sigma_m));
+  if (min_innovations_between_recentering < 0) return Status::Error("iekf.min_innovations_between_recentering must be >= 0" + Got(min_innovations_between_recentering));
+  if (!std::isfinite(gate_chi2) || gate_chi2 < 0) return Status::Error("iekf.gate_chi2 must be >= 0" + Got(gate_chi2));
   if (!std::isfinite(reference_walk_sigma_m) || reference_walk_sigma_m < 0 || !std::isfinite(reference_walk_sigma_rad) ||
       reference_walk_sigma_rad < 0) {
     return Status::Error("iekf reference walk sigmas must be >= 0");

@@ -73,8 +73,8 @@ struct SmoothMotion {
 }  // namespace
 
 Status WindowOptions::Validate() const {
-  if (window_frames < 3 || window_frames > 200) return Status::Error("window.window_frames must be in [3, 200]");
-  if (fixed_frames < 1 || fixed_frames > 20) return Status::Error("window.fixed_frames must be in [1, 20]");
+  if (window_frames < 3 || window_frames > 200) return Status::Error("window.window_frames must be in [3, 200]" + Got(window_frames));
+  if (fixed_frames < 1 || fixed_frames > 20) return Status::Error("window.fixed_frames must be in [1, 20]" + Got(fixed_frames));
   for (double v : {pixel_sigma, huber_sigmas, gps_outlier_m, gps_position_sigma_m, gps_attitude_sigma_rad, gps_window_s, accel_sigma,
                    angular_accel_sigma}) {
     if (!(v > 0 && std::isfinite(v))) return Status::Error("window: sigmas and windows must be > 0");
@@ -83,9 +83,9 @@ Status WindowOptions::Validate() const {
     return Status::Error("window.gps_velocity_sigma_mps must be >= 0 (0 = velocities unused)");
   }
   if (!(anchor_position_sigma_m > 0 && anchor_rotation_sigma_rad > 0)) return Status::Error("window anchor sigmas must be > 0");
-  if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)");
-  if (max_iterations < 1 || max_iterations > 100) return Status::Error("window.max_iterations must be in [1, 100]");
-  if (max_landmarks < 10) return Status::Error("window.max_landmarks must be >= 10");
+  if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)" + Got(min_parallax_deg));
+  if (max_iterations < 1 || max_iterations > 100) return Status::Error("window.max_iterations must be in [1, 100]" + Got(max_iterations));
+  if (max_landmarks < 10) return Status::Error("window.max_landmarks must be >= 10" + Got(max_landmarks));
   return Status::Ok();
 }
 

@@ -57,22 +57,22 @@ Turn FitTurn(const std::vector<cv::Point2f>& a, const std::vector<cv::Point2f>& 
 }  // namespace
 
 Status TrackerOptions::Validate() const {
-  if (max_features < 8 || max_features > 20000) return Status::Error("tracker.max_features must be in [8, 20000]");
+  if (max_features < 8 || max_features > 20000) return Status::Error("tracker.max_features must be in [8, 20000]" + Got(max_features));
   if (grid_cols < 1 || grid_rows < 1 || grid_cols > 64 || grid_rows > 64) return Status::Error("tracker grid must be 1..64 cells per side");
-  if (!(min_distance_px >= 1)) return Status::Error("tracker.min_distance_px must be >= 1");
-  if (!(quality_level > 0 && quality_level < 1)) return Status::Error("tracker.quality_level must be in (0, 1)");
-  if (window_px < 5 || window_px > 101 || window_px % 2 == 0) return Status::Error("tracker.window_px must be odd in [5, 101]");
-  if (pyramid_levels < 0 || pyramid_levels > 8) return Status::Error("tracker.pyramid_levels must be in [0, 8]");
-  if (!(max_fb_error_px > 0)) return Status::Error("tracker.max_fb_error_px must be > 0");
-  if (!(redetect_fraction > 0 && redetect_fraction <= 1)) return Status::Error("tracker.redetect_fraction must be in (0, 1]");
-  if (!(border_px >= 0)) return Status::Error("tracker.border_px must be >= 0");
-  if (!(derotate_min_deg >= 0 && derotate_min_deg < 45)) return Status::Error("tracker.derotate_min_deg must be in [0, 45) (0 = off)");
-  if (anchor_window_px < 5 || anchor_window_px > 101 || anchor_window_px % 2 == 0) return Status::Error("tracker.anchor_window_px must be odd in [5, 101]");
-  if (!(anchor_warp_deg >= 0)) return Status::Error("tracker.anchor_warp_deg must be >= 0");
-  if (!(anchor_max_shift_px > 0)) return Status::Error("tracker.anchor_max_shift_px must be > 0");
-  if (max_templates < 1 || max_templates > 100) return Status::Error("tracker.max_templates must be in [1, 100]");
-  if (anchor_max_age < 1) return Status::Error("tracker.anchor_max_age must be >= 1");
-  if (!(anchor_max_rotation_deg >= 0 && anchor_max_rotation_deg < 90)) return Status::Error("tracker.anchor_max_rotation_deg must be in [0, 90)");
+  if (!(min_distance_px >= 1)) return Status::Error("tracker.min_distance_px must be >= 1" + Got(min_distance_px));
+  if (!(quality_level > 0 && quality_level < 1)) return Status::Error("tracker.quality_level must be in (0, 1)" + Got(quality_level));
+  if (window_px < 5 || window_px > 101 || window_px % 2 == 0) return Status::Error("tracker.window_px must be odd in [5, 101]" + Got(window_px));
+  if (pyramid_levels < 0 || pyramid_levels > 8) return Status::Error("tracker.pyramid_levels must be in [0, 8]" + Got(pyramid_levels));
+  if (!(max_fb_error_px > 0)) return Status::Error("tracker.max_fb_error_px must be > 0" + Got(max_fb_error_px));
+  if (!(redetect_fraction > 0 && redetect_fraction <= 1)) return Status::Error("tracker.redetect_fraction must be in (0, 1]" + Got(redetect_fraction));
+  if (!(border_px >= 0)) return Status::Error("tracker.border_px must be >= 0" + Got(border_px));
+  if (!(derotate_min_deg >= 0 && derotate_min_deg < 45)) return Status::Error("tracker.derotate_min_deg must be in [0, 45) (0 = off)" + Got(derotate_min_deg));
+  if (anchor_window_px < 5 || anchor_window_px > 101 || anchor_window_px % 2 == 0) return Status::Error("tracker.anchor_window_px must be odd in [5, 101]" + Got(anchor_window_px));
+  if (!(anchor_warp_deg >= 0)) return Status::Error("tracker.anchor_warp_deg must be >= 0" + Got(anchor_warp_deg));
+  if (!(anchor_max_shift_px > 0)) return Status::Error("tracker.anchor_max_shift_px must be > 0" + Got(anchor_max_shift_px));
+  if (max_templates < 1 || max_templates > 100) return Status::Error("tracker.max_templates must be in [1, 100]" + Got(max_templates));
+  if (anchor_max_age < 1) return Status::Error("tracker.anchor_max_age must be >= 1" + Got(anchor_max_age));
+  if (!(anchor_max_rotation_deg >= 0 && anchor_max_rotation_deg < 90)) return Status::Error("tracker.anchor_max_rotation_deg must be in [0, 90)" + Got(anchor_max_rotation_deg));
   return Status::Ok();
 }
 

@@ -8,9 +8,9 @@
 namespace touchdown::tracking {
 
 Status SiftOptions::Validate() const {
-  if (max_features < 50 || max_features > 100000) return Status::Error("sift.max_features must be in [50, 100000]");
-  if (!(ratio > 0 && ratio < 1)) return Status::Error("sift.ratio must be in (0, 1)");
-  if (!(ransac_px > 0)) return Status::Error("sift.ransac_px must be > 0");
+  if (max_features < 50 || max_features > 100000) return Status::Error("sift.max_features must be in [50, 100000]" + Got(max_features));
+  if (!(ratio > 0 && ratio < 1)) return Status::Error("sift.ratio must be in (0, 1)" + Got(ratio));
+  if (!(ransac_px > 0)) return Status::Error("sift.ransac_px must be > 0" + Got(ransac_px));
   return Status::Ok();
 }
 

@@ -1,0 +1,56 @@
+#include "daemon/pipeline/sim_camera.h"
+
+#include <algorithm>
+
+#include <Eigen/Geometry>
+
+#include "sim/gpsins.h"
+
+namespace touchdown {
+
+StatusOr<std::optional<SourceItem>> SimCamera::Next() {
+  if (done_.load()) return std::optional<SourceItem>();
+  const Timestamp due = start_ + static_cast<double>(k_) / job_.frame_rate_hz;
+  if (!clock_->SleepUntil(due) || done_.load()) return std::optional<SourceItem>();
+  const auto snap = fc_.snapshot();
+  const double t = clock_->Now().seconds();
+  const Rigid3d world_from_body = BodyPose(snap);
+  SourceItem item;
+  item.frame.sequence = k_.fetch_add(1);
+  item.frame.timestamp = Timestamp::FromSeconds(t);
+  const Rigid3d world_from_cam = world_from_body * body_from_cam_;
+  item.frame.image = renderer_.Render(world_from_cam, t, job_.world.seed * 100003 + item.frame.sequence).image;
+  item.truth_world_from_cam = world_from_cam;
+  // GPS/INS at its rate since the last frame, between the two true poses.
+  if (last_) {
+    const double dt = 1 / job_.gpsins.rate_hz;
+    for (double tg = std::max(last_t_ + dt, next_gps_); tg <= t; tg += dt) {
+      const double a = (tg - last_t_) / std::max(1e-9, t - last_t_);
+      Rigid3d p;
+      p.t = (1 - a) * last_->t + a * world_from_body.t;
+      p.R = Eigen::Quaterniond(last_->R).slerp(a, Eigen::Quaterniond(world_from_body.R)).toRotationMatrix();
+      item.gps.push_back(Sample(tg, p, (world_from_body.t - last_->t) / std::max(1e-9, t - last_t_)));
+      next_gps_ = tg + dt;
+    }
+  }
+  last_ = world_from_body;
+  last_t_ = t;
+  return std::optional<SourceItem>(std::move(item));
+}
+
+Rigid3d SimCamera::BodyPose(const sim::FlightComputerSim::Snapshot& s) const {
+  // The flight model's attitude is NED in its own frame; over a few km the
+  // two tangent planes differ by hundredths of a degree (ignored).
+  return Rigid3d(EnuFromNed() * NedFromBody(s.roll_rad, s.pitch_rad, s.yaw_rad), frames_.SimToWorld(s.enu));
+}
+
+GpsInsSample SimCamera::Sample(double t, const Rigid3d& wb, const Eigen::Vector3d& velocity) {
+  sim::BodyState st;
+  st.position = wb.t;
+  st.velocity = velocity;
+  st.world_from_body = wb;
+  RollPitchYawFromNedFromBody(EnuFromNed().transpose() * wb.R, &st.roll, &st.pitch, &st.yaw);
+  return sim::NoisyGpsIns(st, t, frames_.world, job_.gpsins, rng_, n01_);
+}
+
+}  // namespace touchdown

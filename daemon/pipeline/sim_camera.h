@@ -1,0 +1,66 @@
+#pragma once
+// The simulated vehicle's camera as the pipeline's frame source (touchdownd
+// sim mode): frames rendered from the flight-computer simulator's true
+// pose on the mission clock, GPS/INS synthesised between them.
+
+#include <atomic>
+#include <optional>
+#include <random>
+
+#include <Eigen/Core>
+
+#include "daemon/pipeline/pipeline.h"
+#include "modules/common/clock.h"
+#include "modules/common/geodesy.h"
+#include "sim/flight_sim.h"
+#include "sim/render_sequence.h"
+#include "sim/renderer.h"
+#include "sim/world.h"
+
+namespace touchdown {
+
+// World ENU <-> the flight simulator's ENU (its origin is the start point).
+struct SimWorldFrames {
+  const LocalFrame& world;
+  const LocalFrame& sim;
+  Eigen::Vector3d SimToWorld(const Eigen::Vector3d& p) const { return world.ToEnu(sim.ToGeodetic(p)); }
+  Eigen::Vector3d WorldToSim(const Eigen::Vector3d& p) const { return sim.ToEnu(world.ToGeodetic(p)); }
+};
+
+// The camera of the simulated vehicle: each frame rendered from the vehicle's
+// true pose at the frame time on the mission clock; GPS/INS samples between
+// frames interpolated from the true poses, with the world's GPS/INS noise.
+class SimCamera final : public FrameSource {
+ public:
+  SimCamera(const sim::RenderJob& job, const sim::World& world, const sim::FlightComputerSim& fc, Clock* clock, SimWorldFrames frames,
+            const std::atomic<bool>& done)
+      : job_(job), renderer_(world, job.camera, job.image), fc_(fc), clock_(clock), frames_(frames), done_(done),
+        body_from_cam_(sim::JobCamFromBody(job).Inverse()), rng_(job.world.seed + 17) {}
+
+  double frame_interval_s() const override { return 1 / job_.frame_rate_hz; }
+  StatusOr<std::optional<SourceItem>> Next() override;
+  bool live() const override { return true; }
+  void SetStart(Timestamp t) { start_ = t; }
+  int frames() const { return static_cast<int>(k_.load()); }
+
+ private:
+  Rigid3d BodyPose(const sim::FlightComputerSim::Snapshot& s) const;
+  // The simulator's GPS/INS model (sim::NoisyGpsIns) on the interpolated true state.
+  GpsInsSample Sample(double t, const Rigid3d& world_from_body, const Eigen::Vector3d& velocity);
+
+  const sim::RenderJob& job_;
+  const sim::Renderer renderer_;
+  const sim::FlightComputerSim& fc_;
+  Clock* clock_;
+  SimWorldFrames frames_;
+  const std::atomic<bool>& done_;
+  Rigid3d body_from_cam_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> n01_{0, 1};
+  Timestamp start_;
+  std::atomic<uint64_t> k_{0};
+  std::optional<Rigid3d> last_;
+  double last_t_ = 0, next_gps_ = -1e300;
+};
+
+}  // namespace touchdown
