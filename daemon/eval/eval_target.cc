@@ -135,8 +135,8 @@ Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, i
     } while (std::hypot(x - wo.target.east_m, y - wo.target.north_m) < 150);
     const double ground = world.HeightAt(x, y);
     const double agl = 40 + 110 * u01(rng);
-    const Rigid3d pose = sim::LookingDown({x, y, ground + agl}, 2 * M_PI * u01(rng), 10 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
-    sim::Renderer::Output r = renderer.Render(pose, 0, 0);
+    const Rigid3d world_from_cam = sim::LookingDown({x, y, ground + agl}, 2 * M_PI * u01(rng), 10 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
+    sim::Renderer::Output r = renderer.Render(world_from_cam, 0, 0);
     cv::Mat img = r.image;
     Sample s;
     s.positive = k % 2 == 0;
@@ -168,7 +168,7 @@ Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, i
     // With the motion stamp: the virtual camera over the board, or the render camera over the terrain.
     detection::GroundStamp stamp;
     stamp.camera = camera;
-    stamp.world_from_cam = s.positive ? view->world_from_cam : pose;
+    stamp.world_from_cam = s.positive ? view->world_from_cam : world_from_cam;
     stamp.ground_z_m = s.positive ? 0.0 : ground;
     t0 = Clock::now();
     auto ds = detector.Detect(img, &stamp);
@@ -241,14 +241,14 @@ Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, i
   for (int k = 0; k < o.world_views; ++k) {
     const double tx = wo.target.east_m + (2 * u01(rng) - 1) * 12, ty = wo.target.north_m + (2 * u01(rng) - 1) * 12;
     const double gz = world.HeightAt(wo.target.east_m, wo.target.north_m);
-    const Rigid3d pose = sim::LookingDown({tx, ty, gz + 30 + 50 * u01(rng)}, 2 * M_PI * u01(rng), 8 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
-    sim::Renderer::Output r = renderer.Render(pose, 0, 1000 + static_cast<uint64_t>(k));
-    detection::GroundStamp stamp{camera, pose, gz};
+    const Rigid3d world_from_cam = sim::LookingDown({tx, ty, gz + 30 + 50 * u01(rng)}, 2 * M_PI * u01(rng), 8 * M_PI / 180 * u01(rng), 2 * M_PI * u01(rng));
+    sim::Renderer::Output r = renderer.Render(world_from_cam, 0, 1000 + static_cast<uint64_t>(k));
+    detection::GroundStamp stamp{camera, world_from_cam, gz};
     auto d = world_detector.Detect(r.image, &stamp);
     if (!d.ok()) return d.status();
     if (!d->found) continue;
     ++world_found;
-    const auto w = detection::LocateInWorld(*d, r.depth, camera, pose);
+    const auto w = detection::LocateInWorld(*d, r.depth, camera, world_from_cam);
     if (w) loc_err.push_back(std::hypot(w->x() - wo.target.east_m, w->y() - wo.target.north_m));
   }
   std::sort(loc_err.begin(), loc_err.end());

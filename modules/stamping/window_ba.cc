@@ -306,9 +306,9 @@ void WindowStamper::Solve() {
       if (c.norm() > 3 * std::sqrt(3.0) * sigma + o_.gps_outlier_m) {
         for (FrameState* f : active) {
           if (f->fixed || !f->has_gps) continue;
-          const Rigid3d wc = Rigid3d(f->gps_q.toRotationMatrix(), f->gps_p) * cam_from_body_.Inverse();
-          Eigen::Map<Eigen::Vector4d>(f->q) = Eigen::Quaterniond(wc.R).coeffs();
-          Eigen::Map<Eigen::Vector3d>(f->p) = wc.t;
+          const Rigid3d world_from_cam = Rigid3d(f->gps_q.toRotationMatrix(), f->gps_p) * cam_from_body_.Inverse();
+          Eigen::Map<Eigen::Vector4d>(f->q) = Eigen::Quaterniond(world_from_cam.R).coeffs();
+          Eigen::Map<Eigen::Vector3d>(f->p) = world_from_cam.t;
           f->status = "reset (window diverged from GPS/INS)";
         }
         landmarks_.clear();
@@ -486,10 +486,10 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     Eigen::Map<Eigen::Vector3d>(f.p) = pred.t;
     f.estimated = true;
   } else if (f.has_gps) {
-    const Rigid3d wb(f.gps_q.toRotationMatrix(), f.gps_p);
-    const Rigid3d wc = wb * cam_from_body_.Inverse();
-    Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(wc.R).coeffs();
-    Eigen::Map<Eigen::Vector3d>(f.p) = wc.t;
+    const Rigid3d world_from_body(f.gps_q.toRotationMatrix(), f.gps_p);
+    const Rigid3d world_from_cam = world_from_body * cam_from_body_.Inverse();
+    Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(world_from_cam.R).coeffs();
+    Eigen::Map<Eigen::Vector3d>(f.p) = world_from_cam.t;
     f.estimated = true;
   } else {
     f.status = "no GPS/INS yet";
