@@ -19,7 +19,6 @@ class StopSignals {
   StopSignals& operator=(const StopSignals&) = delete;
 
   const std::atomic<bool>& flag() const { return stop_; }
-  bool requested() const { return stop_.load(); }
 
  private:
   std::atomic<bool> stop_{false}, finished_{false};

@@ -65,11 +65,6 @@ KeyTable& KeyTable::AddCustom(const std::string& path, Reader read, Writer write
   return *this;
 }
 
-KeyTable& KeyTable::Open(const std::string& prefix) {
-  open_.push_back(prefix);
-  return *this;
-}
-
 void KeyTable::Read(ConfigNode& root, bool whole_file) const {
   // One ConfigNode per map the table names, created in table order; each
   // records the keys read from it, so unknown ones can be rejected after.
@@ -94,12 +89,7 @@ void KeyTable::Read(ConfigNode& root, bool whole_file) const {
     const std::vector<std::string> parts = Split(e.path);
     e.read(map_of(parts, parts.size() - 1), parts.back());
   }
-  for (const std::string& prefix : open_) (void)map_of(Split(prefix), Split(prefix).size());
-  for (auto it = order.rbegin(); it != order.rend(); ++it) {
-    bool open = false;
-    for (const std::string& p : open_) open = open || p == *it;
-    if (!open) maps.at(*it).RejectUnknownKeys();
-  }
+  for (auto it = order.rbegin(); it != order.rend(); ++it) maps.at(*it).RejectUnknownKeys();
   if (whole_file) root.RejectUnknownKeys();
 }
 
@@ -124,12 +114,6 @@ std::string KeyTable::ToYaml() const {
   for (size_t k = 0; k < open.size(); ++k) e << YAML::EndMap;
   e << YAML::EndMap;
   return std::string(e.c_str()) + "\n";
-}
-
-std::vector<std::string> KeyTable::Paths() const {
-  std::vector<std::string> p;
-  for (const Entry& e : entries_) p.push_back(e.path);
-  return p;
 }
 
 }  // namespace touchdown

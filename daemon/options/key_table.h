@@ -3,7 +3,7 @@
 // field it sets, and that one entry drives reading (strictly, through
 // ConfigNode: unknown keys and bad types are errors naming the key path),
 // writing the effective config back as YAML (a sequence's world.yaml,
-// `touchdownd --check-config`), and the list of keys.
+// `touchdownd --check-config`).
 //
 //   KeyTable t;
 //   t.Add("flight.speed_mps", &job.flight.speed_mps);
@@ -38,8 +38,6 @@ class KeyTable {
   KeyTable& AddIntList(const std::string& path, std::vector<int*> fields);
   // A key with its own conversion (units, enums, optional values).
   KeyTable& AddCustom(const std::string& path, Reader read, Writer write);
-  // A map that may hold keys the table does not name (read elsewhere); Read leaves its unknown keys alone.
-  KeyTable& Open(const std::string& prefix);
 
   // Reads every key present under `root` (absent keys leave their field as it
   // is), then rejects unknown keys in every map the table names and, unless
@@ -47,8 +45,6 @@ class KeyTable {
   void Read(ConfigNode& root, bool whole_file = true) const;
   // The bound values as a YAML document, maps nested in the table's order.
   std::string ToYaml() const;
-  // "a.b.c" for every key, in order.
-  std::vector<std::string> Paths() const;
 
  private:
   struct Entry {
@@ -57,7 +53,6 @@ class KeyTable {
     Writer write;
   };
   std::vector<Entry> entries_;
-  std::vector<std::string> open_;
 };
 
 }  // namespace touchdown

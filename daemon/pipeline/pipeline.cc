@@ -44,7 +44,6 @@ class GpsRepository {
   void Append(const std::vector<GpsInsSample>& s) {
     std::lock_guard lock(mutex_);
     samples_.insert(samples_.end(), s.begin(), s.end());
-    if (!samples_.empty()) latest_ = samples_.back().timestamp.seconds();
   }
   // The samples appended since the last call (one consumer: the stamping thread).
   std::vector<GpsInsSample> Take() {
@@ -53,15 +52,10 @@ class GpsRepository {
     out.swap(samples_);
     return out;
   }
-  double latest() const {
-    std::lock_guard lock(mutex_);
-    return latest_;
-  }
 
  private:
   mutable std::mutex mutex_;
   std::vector<GpsInsSample> samples_;
-  double latest_ = -INFINITY;
 };
 
 }  // namespace
