@@ -49,13 +49,15 @@ std::pair<int, std::string> Http(int port, http::verb verb, const std::string& t
 TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor) {
   const fs::path dir = fs::temp_directory_path() / ("td_simm_" + std::to_string(::getpid()));
   fs::create_directories(dir);
-  // The demo world, with a smaller camera and a slower frame rate (test time).
+  // The demo world, with a smaller camera, a slower frame rate and a coarser
+  // terrain grid (test time; the 320-pixel camera's pixels are 0.43 m).
   std::ifstream in(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/worlds/procedural.yaml");
   std::stringstream text;
   std::string line;
   while (std::getline(in, line)) {
     if (line.rfind("camera:", 0) == 0) line = "camera: {width: 320, height: 240, hfov_deg: 60}";
     if (line.find("frame_rate_hz") != std::string::npos) line = "  frame_rate_hz: 2";
+    if (line.rfind("  resolution_m: 0.25", 0) == 0) line = "  resolution_m: 0.5";  // a quarter of the world's build time
     text << line << "\n";
   }
   std::ofstream(dir / "world.yaml") << text.str();
@@ -65,6 +67,7 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   o.state_dir = (dir / "state").string();
   o.enable_agl_m = 100;
   o.clock_rate = 8;
+  o.pace_to_pipeline = true;  // as fast as the pipeline, never faster: the same mission on a loaded or sanitized build
   o.auto_approve_s = -1;  // the operator approves through the monitor, below
   o.monitor.port = 0;
   o.monitor.token = "t0ken";
@@ -110,6 +113,7 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   EXPECT_TRUE(r["landing_site_truth_safe"].as<bool>()) << r["landing_east_m"].as<double>() << ", " << r["landing_north_m"].as<double>();
   EXPECT_EQ(r["envelope_blocked"].as<int>(), 0);
   EXPECT_GT(r["candidates"].as<int>(), 0);
+  EXPECT_EQ(r["stages"]["capture"]["drops"].as<int>(), 0);  // paced: every frame was mapped
   size_t at = 0;
   for (const char* phase : {"-> box-search", "-> spiral", "-> hold-for-approval", "monitor: operator command 1", "-> descent",
                             "-> final-descent", "-> landed"}) {

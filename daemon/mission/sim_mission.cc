@@ -164,6 +164,7 @@ Status RunSimMission(const SimMissionOptions& o) {
   std::atomic<bool> done{false};
   SimCamera camera(job, world, fc, &clock, frames, done);
   camera.SetStart(clock.Now() + 1.0);
+  if (o.pace_to_pipeline) camera.PaceTo([&pipeline] { return pipeline.capture_backlog() > 0; }, &clock);
   run.StartVision(pipeline, camera);
   run.StartPlanner();
   if (o.monitor_enabled) {

@@ -26,6 +26,8 @@ struct SimMissionOptions {
   std::string state_dir = "touchdown-state";  // the pty pair lives here; map snapshots too
   double enable_agl_m = 120;     // the vehicle starts hovering this high above the world's flight.start_m
   double clock_rate = 4;         // simulated seconds per real second
+  bool pace_to_pipeline = false; // hold the clock while the pipeline has not taken the last frame: no frame dropped, the
+                                 // simulation slows instead (tests, sanitizers); off: real time, a slow pipeline drops frames
   double auto_approve_s = 5;     // approve this long after the planner starts holding (< 0: wait for an operator)
   double auto_reject_s = -1;     // reject each held site this long into the hold, so the search goes on (soak; < 0: off)
   double resource_sample_s = 10; // simulated seconds between memory samples (report.json "resources")

@@ -88,6 +88,7 @@ void BindDaemonKeys(KeyTable& t, DaemonConfig* c) {
   t.Add("monitor.max_commands_per_s", &m.max_commands_per_s);
   SimMissionOptions& s = c->sim;
   t.Add("sim.world", &s.world_yaml).Add("sim.enable_agl_m", &s.enable_agl_m).Add("sim.clock_rate", &s.clock_rate);
+  t.Add("sim.pace_to_pipeline", &s.pace_to_pipeline);
   t.Add("sim.auto_approve_s", &s.auto_approve_s).Add("sim.auto_reject_s", &s.auto_reject_s);
   t.Add("sim.resource_sample_s", &s.resource_sample_s).Add("sim.max_mission_s", &s.max_mission_s);
   FlightOptions& f = c->flight;

@@ -136,6 +136,7 @@ struct Pipeline::Impl {
   }
 
   void Capture() {
+    int64_t pushed = 0;
     while (!p.stop_.load()) {
       std::shared_ptr<const SourceItem> out;
       bool end = false;
@@ -157,7 +158,11 @@ struct Pipeline::Impl {
         return Status::Ok();
       });
       if (end) break;
-      if (out) frames.Push(std::move(out));  // outside the timing: a full queue is back-pressure, not work
+      if (out) {
+        frames.Push(std::move(out));  // outside the timing: a full queue is back-pressure, not work
+        ++pushed;
+        p.queued_frames_.store(pushed - static_cast<int64_t>(frames.dropped()));
+      }
     }
     source_done.store(true);
     frames.Shutdown();
@@ -269,6 +274,7 @@ struct Pipeline::Impl {
       return done || driver->Ready(head.frame.timestamp.seconds());
     };
     while (auto item = frames.Pop()) {
+      ++p.taken_frames_;
       pending.push_back(*item);
       // Stamp what the GPS/INS now covers (everything once the source has ended).
       while (!pending.empty() && ready(*pending.front())) {
@@ -431,6 +437,8 @@ Status Pipeline::SaveMap(const std::string& path) const {
 Status Pipeline::Run(FrameSource& source, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o_.Validate());
   TD_RETURN_IF_ERROR(camera_.Validate());
+  queued_frames_ = 0;
+  taken_frames_ = 0;
   Impl impl(*this, source, progress);
   // Start downstream first; shut down and join upstream first.
   std::thread mapping([&] { impl.Map(); });

@@ -114,6 +114,12 @@ class Pipeline {
   void SetBatchObserver(std::function<void(const PointBatch&)> f) { batch_observer_ = std::move(f); }
   // Ends the source at the next frame (signal handlers, the monitor); thread-safe.
   void Stop() { stop_.store(true); }
+  // Frames captured and not yet taken by the motion stage (0 outside Run);
+  // thread-safe. A simulation paces its clock on it (sim pace_to_pipeline).
+  size_t capture_backlog() const {
+    const int64_t n = queued_frames_.load() - taken_frames_.load();
+    return n > 0 ? static_cast<size_t>(n) : 0;
+  }
 
   std::vector<StageStats> stats() const;
   // Per frame sequence number, the motion stamp the map used.
@@ -138,6 +144,8 @@ class Pipeline {
   Geodetic origin_;
   std::function<void(const PointBatch&)> batch_observer_;
   std::atomic<bool> stop_{false};
+  std::atomic<int64_t> queued_frames_{0};  // pushed to the capture queue and not dropped from it
+  std::atomic<int64_t> taken_frames_{0};   // popped from it by the motion stage
   std::atomic<int> targets_{0};
   std::atomic<uint64_t> points_{0};
   mutable std::mutex map_mutex_;

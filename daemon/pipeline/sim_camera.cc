@@ -1,6 +1,8 @@
 #include "daemon/pipeline/sim_camera.h"
 
 #include <algorithm>
+#include <chrono>
+#include <thread>
 
 #include <Eigen/Geometry>
 
@@ -12,6 +14,17 @@ StatusOr<std::optional<SourceItem>> SimCamera::Next() {
   if (done_.load()) return std::optional<SourceItem>();
   const Timestamp due = start_ + static_cast<double>(k_) / job_.frame_rate_hz;
   if (!clock_->SleepUntil(due) || done_.load()) return std::optional<SourceItem>();
+  // Paced: the clock stands still from the frame's time until it is
+  // rendered and the pipeline has taken the one before.
+  const bool paced = behind_ && pace_clock_;
+  if (paced) {
+    pace_clock_->Hold();
+    while (behind_() && !done_.load()) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    if (done_.load()) {
+      pace_clock_->Release();
+      return std::optional<SourceItem>();
+    }
+  }
   const auto snap = fc_.snapshot();
   const double t = clock_->Now().seconds();
   const Rigid3d world_from_body = BodyPose(snap);
@@ -35,6 +48,7 @@ StatusOr<std::optional<SourceItem>> SimCamera::Next() {
   }
   last_ = world_from_body;
   last_t_ = t;
+  if (paced) pace_clock_->Release();
   return std::optional<SourceItem>(std::move(item));
 }
 

@@ -4,6 +4,7 @@
 // pose on the mission clock, GPS/INS synthesised between them.
 
 #include <atomic>
+#include <functional>
 #include <optional>
 #include <random>
 
@@ -41,6 +42,16 @@ class SimCamera final : public FrameSource {
   StatusOr<std::optional<SourceItem>> Next() override;
   bool live() const override { return true; }
   void SetStart(Timestamp t) { start_ = t; }
+  // Pace the simulation to its consumer: from each frame's time, hold
+  // `clock` while `behind()` (the pipeline has not taken the last frame) and
+  // while the frame renders, so no frame is dropped and rendering costs no
+  // simulated time: the whole simulation slows instead (tests, sanitizer
+  // builds, a slow machine). Off: frames come in real time and a slow
+  // pipeline drops them, as on the vehicle.
+  void PaceTo(std::function<bool()> behind, WallClock* clock) {
+    behind_ = std::move(behind);
+    pace_clock_ = clock;
+  }
   int frames() const { return static_cast<int>(k_.load()); }
 
  private:
@@ -58,6 +69,8 @@ class SimCamera final : public FrameSource {
   std::mt19937_64 rng_;
   std::normal_distribution<double> n01_{0, 1};
   Timestamp start_;
+  std::function<bool()> behind_;
+  WallClock* pace_clock_ = nullptr;
   std::atomic<uint64_t> k_{0};
   std::optional<Rigid3d> last_;
   double last_t_ = 0, next_gps_ = -1e300;

@@ -13,8 +13,16 @@ int64_t SteadyNs() {
 
 WallClock::WallClock(Timestamp epoch, double rate) : epoch_(epoch), rate_(rate > 0 ? rate : 1.0), start_ns_(SteadyNs()) {}
 
+int64_t WallClock::RunningNs() const {
+  return (held_since_ns_ >= 0 ? held_since_ns_ : SteadyNs()) - start_ns_ - held_ns_;
+}
+
 Timestamp WallClock::Now() const {
-  const int64_t real = SteadyNs() - start_ns_;
+  int64_t real;
+  {
+    std::lock_guard lock(state_mutex_);
+    real = RunningNs();
+  }
   return Timestamp{epoch_.ns + (rate_ == 1.0 ? real : static_cast<int64_t>(static_cast<double>(real) * rate_))};
 }
 
@@ -23,9 +31,34 @@ bool WallClock::SleepUntil(Timestamp t) {
   while (!shutdown_) {
     const int64_t remaining = t.ns - Now().ns;
     if (remaining <= 0) return true;
-    cv_.wait_for(lock, std::chrono::nanoseconds(static_cast<int64_t>(static_cast<double>(remaining) / rate_) + 1));
+    if (held()) {
+      cv_.wait(lock);  // Release (or Shutdown) notifies under mutex_: no wake-up is lost
+    } else {
+      cv_.wait_for(lock, std::chrono::nanoseconds(static_cast<int64_t>(static_cast<double>(remaining) / rate_) + 1));
+    }
   }
   return false;
+}
+
+void WallClock::Hold() {
+  std::lock_guard lock(state_mutex_);
+  if (held_since_ns_ < 0) held_since_ns_ = SteadyNs();
+}
+
+void WallClock::Release() {
+  {
+    std::lock_guard lock(state_mutex_);
+    if (held_since_ns_ < 0) return;
+    held_ns_ += SteadyNs() - held_since_ns_;
+    held_since_ns_ = -1;
+  }
+  std::lock_guard lock(mutex_);
+  cv_.notify_all();
+}
+
+bool WallClock::held() const {
+  std::lock_guard lock(state_mutex_);
+  return held_since_ns_ >= 0;
 }
 
 void WallClock::Shutdown() {

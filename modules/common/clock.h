@@ -23,17 +23,30 @@ class Clock {
 // plus `epoch`, so timestamps look like sensor times. `rate` > 1 runs it
 // faster than real time (a closed-loop simulation shared by several threads
 // or processes that each sleep on it), 1 in flight.
+//
+// A simulation may Hold the clock (Now() stands still, sleepers keep
+// sleeping) while it waits for a slow consumer, and Release it to go on from
+// where it stood: simulated time then runs no faster than the consumer
+// (touchdownd sim's pace_to_pipeline). Never held in flight.
 class WallClock final : public Clock {
  public:
   explicit WallClock(Timestamp epoch = {}, double rate = 1.0);
   Timestamp Now() const override;
   bool SleepUntil(Timestamp t) override;
   void Shutdown() override;
+  void Hold();     // no-op when already held
+  void Release();  // no-op when not held
+  bool held() const;
 
  private:
+  int64_t RunningNs() const;  // real ns the clock has run (held spans excluded); under state_mutex_
+
   Timestamp epoch_;
   double rate_;
   int64_t start_ns_;
+  mutable std::mutex state_mutex_;  // held_since_ns_, held_ns_
+  int64_t held_since_ns_ = -1;      // steady ns when held; -1: running
+  int64_t held_ns_ = 0;             // total real ns spent held before
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   bool shutdown_ = false;

@@ -1,7 +1,9 @@
 #include "modules/common/clock.h"
 
 #include <chrono>
+#include <atomic>
 #include <future>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -64,6 +66,36 @@ TEST(WallClock, RateRunsItFasterThanRealTime) {
   ASSERT_TRUE(clock.SleepUntil(clock.Now() + 2.0));  // 2 s of clock time ...
   const double real = std::chrono::duration<double>(std::chrono::steady_clock::now() - real0).count();
   EXPECT_GE(real, 2.0 / 50 * 0.9);  // ... is 40 ms of real time (upper bound left to the scheduler)
+}
+
+TEST(WallClock, HeldItStandsStillAndItsSleepersWaitForTheRelease) {
+  WallClock clock({}, 100.0);
+  clock.Hold();
+  EXPECT_TRUE(clock.held());
+  const Timestamp at_hold = clock.Now();
+  std::atomic<bool> woke{false};
+  auto sleeper = std::async(std::launch::async, [&] {
+    const bool ok = clock.SleepUntil(at_hold + 0.5);  // 5 ms of real time, were it running
+    woke = true;
+    return ok;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // ten times that, held
+  EXPECT_EQ(clock.Now(), at_hold);
+  EXPECT_FALSE(woke.load());
+  clock.Release();
+  EXPECT_FALSE(clock.held());
+  EXPECT_TRUE(sleeper.get());
+  // It goes on from where it stood: the 50 ms held are not in it.
+  EXPECT_LT(clock.Now() - at_hold, 4.5);  // 5.0 if the hold had counted
+  EXPECT_GE(clock.Now(), at_hold + 0.5);
+}
+
+TEST(WallClock, ShutdownWakesSleepersOfAHeldClock) {
+  WallClock clock;
+  clock.Hold();
+  auto sleeper = std::async(std::launch::async, [&] { return clock.SleepUntil(clock.Now() + 1.0); });
+  clock.Shutdown();
+  EXPECT_FALSE(sleeper.get());
 }
 
 }  // namespace

@@ -21,6 +21,9 @@ namespace {
 // ((1-a)^2 + a^2)((1-b)^2 + b^2) over uniform sub-pixel offsets = (2/3)^2.
 constexpr double kInterpolatedNoise = 4.0 / 9.0;
 
+// Side of the square blocks whose means fit each frame's gain and bias.
+constexpr int kGainBlock = 16;
+
 // Robust sigma (1.4826 * median |r|) from a histogram of |r| in 1/16 grey-level bins.
 double RobustSigma(const std::vector<uint32_t>& hist, uint64_t count) {
   if (count == 0) return 0;
@@ -217,7 +220,6 @@ void GatherRowReference(int w, int nbx, const float* __restrict base, int stride
                         const float* __restrict jr, const float* __restrict ref, float* __restrict wxs,
                         float* __restrict wys, uint8_t* __restrict val, float* __restrict rb, double* sum_x, double* sum_y,
                         int* count) {
-  constexpr int kBlock = 16;
   const __m128 fstride = _mm_set1_ps(static_cast<float>(stride)), zero = _mm_setzero_ps();
   double tx = 0, ty = 0;
   int tc = 0;
@@ -225,7 +227,7 @@ void GatherRowReference(int w, int nbx, const float* __restrict base, int stride
   alignas(16) int id[4];
   for (int b = 0; b < nbx; ++b) {
     __m128 vx = zero, vy = zero, vc = zero;
-    for (int k = 0; k < kBlock; k += 4, u += 4) {
+    for (int k = 0; k < kGainBlock; k += 4, u += 4) {
       const __m128 ok = _mm_loadu_ps(okr + u);
       const __m128 wx = _mm_loadu_ps(wxs + u), wy = _mm_loadu_ps(wys + u);
       const __m128i xi = _mm_cvttps_epi32(wx), yi = _mm_cvttps_epi32(wy);
@@ -322,7 +324,6 @@ void GatherRowFrame(int w, int nbx, const std::array<float, 4>* __restrict quad,
                     const float* __restrict dwyr, const float* __restrict ref, float* __restrict wxs,
                     float* __restrict wys, uint8_t* __restrict val, float* __restrict rb, double* sum_x, double* sum_y,
                     int* count) {
-  constexpr int kBlock = 16;
   const __m128 zero = _mm_setzero_ps(), vcf = _mm_set1_ps(cf), vcr = _mm_set1_ps(cr);
   const __m128 fstride = _mm_set1_ps(static_cast<float>(stride)), four_f = _mm_set1_ps(4.0f);
   const float* base = quad[0].data();
@@ -366,7 +367,7 @@ void GatherRowFrame(int w, int nbx, const std::array<float, 4>* __restrict quad,
   };
   for (int bk = 0; bk < nbx; ++bk) {
     __m128 vx = zero, vy = zero, vc = zero;
-    for (int k = 0; k < kBlock; k += 4, u += 4) {
+    for (int k = 0; k < kGainBlock; k += 4, u += 4) {
       __m128 smp;
       const __m128 ok = four(u, &smp);
       vx = _mm_add_ps(vx, smp);
@@ -563,48 +564,70 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   if (!have_reference_) return Status::Error("no reference image (call Reset first)");
   TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("frame"));
   if (!world_from_cam.IsFinite()) return Status::Error("frame pose is not finite");
-  const int w = width_, h = height_;
-  const size_t n = static_cast<size_t>(w) * h;
+  const size_t n = static_cast<size_t>(width_) * height_;
   FrameStats stats;
   const RelativeMotion m = RelativeMotionBetween(world_from_ref_, world_from_cam);
   stats.baseline_m = (world_from_cam.t - world_from_ref_.t).norm();
+  // The plane-induced homography and the epipole (DESIGN "RMFPP").
   const Eigen::Matrix3d G = K_ * (m.R - m.T * plane_.N.transpose() / plane_.d) * K_inv_;
   const Eigen::Vector3d e = K_ * m.T / plane_.d;
 
-  // Interleaved (I, dI/dx, dI/dy, 0) so one bilinear lookup fetches all three.
   Scratch& sc = scratch_;
   image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
-  const cv::Mat& img = sc.img;
-  const bool frame_gradient = options_.gradient != Options::Gradient::kReference;
-  auto& quad = sc.quad;
-  if (frame_gradient) {
-    quad.resize(n);
-    InterleaveWithSobel(img, quad.data());
+  if (options_.gradient != Options::Gradient::kReference) {
+    // Interleaved (I, dI/dx, dI/dy, 0) so one bilinear lookup fetches all three.
+    sc.quad.resize(n);
+    InterleaveWithSobel(sc.img, sc.quad.data());
   }
-
   const int threads = ResolveThreads(options_.threads);
   if (frames_ == 0 && options_.initial_search_px > 0) InitialSearch(G, e, threads);
 
-  // Pass 1: warp every reference pixel with the current gamma; sample the
-  // frame (and, for kFrame/kEsm, its gradient) there; J_raw = grad I(w) . dw/dgamma.
+  const SampleSums tot = WarpAndSample(G, e, threads);
+  stats.valid_fraction = tot.n / static_cast<double>(n);
+  last_valid_fraction_ = stats.valid_fraction;
+  if (stats.valid_fraction < options_.min_valid_fraction || tot.n < 100) return stats;  // skipped
+
+  FitGainBias(tot, &stats.gain, &stats.bias);
+  const float gain = static_cast<float>(stats.gain), bias = static_cast<float>(stats.bias);
+  const double sigma_r = std::max(ResidualSigma(gain, bias, threads), 0.05);
+  stats.residual_sigma = sigma_r;
+  // Residual = interpolated frame noise (kInterpolatedNoise sigma^2) plus
+  // the intensity estimate's (about that over the samples so far).
+  const double samples = frames_ + 1.0;
+  sigma2_sum_ += sigma_r * sigma_r / (kInterpolatedNoise * (1 + 1 / samples));
+  const double sigma_use = options_.noise_sigma > 0
+                               ? options_.noise_sigma * std::sqrt(kInterpolatedNoise * (1 + 1 / samples))
+                               : sigma_r;
+  FoldAndUpdate(gain, bias, static_cast<float>(options_.huber_k * sigma_use),
+                static_cast<float>(options_.gross_outlier_k * sigma_use), threads);
+  ++frames_;
+  world_from_last_ = world_from_cam;
+  max_baseline_m_ = std::max(max_baseline_m_, stats.baseline_m);
+  stats.used = true;
+  return stats;
+}
+
+// Pass 1: warp every reference pixel with the current gamma; sample the
+// frame (and, for kFrame/kEsm, its gradient) there; J_raw = grad I(w) . dw/dgamma.
+// Fills scratch_.iw, jraw, valid and the per-row block sums of the gain fit.
+PlanarParallax::SampleSums PlanarParallax::WarpAndSample(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads) {
+  const int w = width_, h = height_;
+  const size_t n = static_cast<size_t>(w) * h;
+  Scratch& sc = scratch_;
   sc.iw.resize(n);
   sc.jraw.resize(n);
   sc.valid.resize(n);
-  auto &iw = sc.iw, &jraw = sc.jraw;
-  auto& valid = sc.valid;
-  struct RowSums { double n = 0, x = 0, y = 0; };
-  std::vector<RowSums> sums(h);
-  const float g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1), g12 = G(1, 2),
-              g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
-  const float ex = e.x(), ey = e.y(), ez = e.z();
+  std::vector<SampleSums> sums(h);
   const Options::Gradient mode = options_.gradient;
   const float wmax = static_cast<float>(w - 1), hmax = static_cast<float>(h - 1);
-  const float Gf[9] = {g00, g01, g02, g10, g11, g12, g20, g21, g22}, ef[3] = {ex, ey, ez};
-  // Per-row block sums for the gain/bias fit (16x16 blocks), filled by pass 1.
-  constexpr int kBlock = 16;
-  const int nbx = w / kBlock;
+  const float Gf[9] = {static_cast<float>(G(0, 0)), static_cast<float>(G(0, 1)), static_cast<float>(G(0, 2)),
+                       static_cast<float>(G(1, 0)), static_cast<float>(G(1, 1)), static_cast<float>(G(1, 2)),
+                       static_cast<float>(G(2, 0)), static_cast<float>(G(2, 1)), static_cast<float>(G(2, 2))};
+  const float ef[3] = {static_cast<float>(e.x()), static_cast<float>(e.y()), static_cast<float>(e.z())};
+  const int nbx = w / kGainBlock;
   sc.row_blocks.assign(static_cast<size_t>(h) * nbx * 3, 0.0f);
   float* row_blocks = sc.row_blocks.data();
+  const cv::Mat& img = sc.img;
   ParallelFor(0, h, threads, [&](int v) {
     // Row-local warp validity, dw/dgamma and reference-gradient J (stay in L1).
     thread_local std::vector<float> okrow, jrowbuf, dwxbuf, dwybuf;
@@ -615,9 +638,9 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
     const float* gam = gamma_.ptr<float>(v);
     const float* ref = ref_.ptr<float>(v);
     const float *rgx = ref_gx_.ptr<float>(v), *rgy = ref_gy_.ptr<float>(v);
-    float* wxs = &jraw[static_cast<size_t>(v) * w];  // reuse jraw/iw rows as scratch for w
-    float* wys = &iw[static_cast<size_t>(v) * w];
-    uint8_t* val = &valid[static_cast<size_t>(v) * w];
+    float* wxs = &sc.jraw[static_cast<size_t>(v) * w];  // reuse jraw/iw rows as scratch for w
+    float* wys = &sc.iw[static_cast<size_t>(v) * w];
+    uint8_t* val = &sc.valid[static_cast<size_t>(v) * w];
     // (a) Branch-free arithmetic (vectorises): warp, validity, dw/dgamma, J
     // from the reference gradient mapped through dw/dp = (G_xy - w G_z) / q_z.
     if (mode == Options::Gradient::kReference) {
@@ -628,9 +651,8 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
                     dwxbuf.data(), dwybuf.data());
     }
     // (b) Gather: bilinear samples of the frame (and its gradient) and J, with
-    // the row's share of the 16x16 block means (sample, reference, count) for
-    // the gain/bias fit.
-    RowSums s;
+    // the row's share of the block means (sample, reference, count) for the
+    // gain/bias fit.
     double sum_x = 0, sum_y = 0;
     int count = 0;
     float* rb = row_blocks + static_cast<size_t>(v) * nbx * 3;
@@ -639,155 +661,146 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
                          wys, val, rb, &sum_x, &sum_y, &count);
     } else {
       const float cf = mode == Options::Gradient::kFrame ? 1.0f : 0.5f;
-      GatherRowFrame(w, nbx, quad.data(), w, cf, 1.0f - cf, okrow.data(), jrowbuf.data(), dwxbuf.data(), dwybuf.data(), ref,
-                     wxs, wys, val, rb, &sum_x, &sum_y, &count);
+      GatherRowFrame(w, nbx, sc.quad.data(), w, cf, 1.0f - cf, okrow.data(), jrowbuf.data(), dwxbuf.data(), dwybuf.data(),
+                     ref, wxs, wys, val, rb, &sum_x, &sum_y, &count);
     }
-    s.n = count;
-    s.x = sum_x;
-    s.y = sum_y;
-    sums[v] = s;
+    sums[v] = {static_cast<double>(count), sum_x, sum_y};
   });
-  RowSums tot;
-  for (const RowSums& s : sums) {
-    tot.n += s.n; tot.x += s.x; tot.y += s.y;
+  SampleSums tot;
+  for (const SampleSums& s : sums) {
+    tot.n += s.n;
+    tot.x += s.x;
+    tot.y += s.y;
   }
-  stats.valid_fraction = tot.n / n;
-  last_valid_fraction_ = stats.valid_fraction;
-  if (stats.valid_fraction < options_.min_valid_fraction || tot.n < 100) return stats;  // skipped
+  return tot;
+}
 
-  // Per-frame gain/bias compensation: I_r ~ gain * I_i(w) + bias, fitted by
-  // least squares on 16x16 block means. Fitting raw pixels would bias the gain
-  // low (noise in the regressor: regression dilution); block means average
-  // the noise away and keep the field-scale contrast.
-  double gain = 1, bias = 0;
-  {
-    struct BlockMean { double x, y; };
-    std::vector<BlockMean> blocks;
-    for (int by = 0; by + kBlock <= h; by += kBlock)
-      for (int bx = 0; bx < nbx; ++bx) {
-        double mx = 0, my = 0, cnt = 0;
-        for (int v = by; v < by + kBlock; ++v) {
-          const float* rb = row_blocks + (static_cast<size_t>(v) * nbx + bx) * 3;
-          mx += rb[0];
-          my += rb[1];
-          cnt += rb[2];
-        }
-        if (cnt >= kBlock * kBlock * 9 / 10) blocks.push_back({mx / cnt, my / cnt});
+// Per-frame gain/bias compensation: I_r ~ gain * I_i(w) + bias, fitted by
+// least squares on kGainBlock-square block means. Fitting raw pixels would
+// bias the gain low (noise in the regressor: regression dilution); block
+// means average the noise away and keep the field-scale contrast.
+void PlanarParallax::FitGainBias(const SampleSums& tot, double* gain, double* bias) const {
+  struct BlockMean { double x, y; };
+  const int h = height_, nbx = width_ / kGainBlock;
+  const float* row_blocks = scratch_.row_blocks.data();
+  std::vector<BlockMean> blocks;
+  for (int by = 0; by + kGainBlock <= h; by += kGainBlock)
+    for (int bx = 0; bx < nbx; ++bx) {
+      double mx = 0, my = 0, cnt = 0;
+      for (int v = by; v < by + kGainBlock; ++v) {
+        const float* rb = row_blocks + (static_cast<size_t>(v) * nbx + bx) * 3;
+        mx += rb[0];
+        my += rb[1];
+        cnt += rb[2];
       }
-    // Robust fit: start from gain 1 and the median offset (occluded blocks
-    // are high-leverage, so a plain first least-squares pass is already
-    // ruined), drop blocks off by more than 3 robust sigmas, refit on the rest.
+      if (cnt >= kGainBlock * kGainBlock * 9 / 10) blocks.push_back({mx / cnt, my / cnt});
+    }
+  // Robust fit: start from gain 1 and the median offset (occluded blocks are
+  // high-leverage, so a plain first least-squares pass is already ruined),
+  // drop blocks off by more than 3 robust sigmas, refit on the rest.
+  *gain = 1;
+  *bias = 0;
+  if (blocks.size() >= 8) {
+    std::vector<double> off;
+    for (const auto& b : blocks) off.push_back(b.y - b.x);
+    double g = 1, c = Median(std::move(off));
     bool fitted = false;
-    if (blocks.size() >= 8) {
-      std::vector<double> off;
-      for (const auto& b : blocks) off.push_back(b.y - b.x);
-      double g = 1, c = Median(std::move(off));
-      for (int pass = 0; pass < 2; ++pass) {
-        std::vector<double> res;
-        for (const auto& b : blocks) res.push_back(std::abs(g * b.x + c - b.y));
-        const double cut = 3 * 1.4826 * std::max(Median(res), 0.1);
-        double sn = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
-        for (size_t k = 0; k < blocks.size(); ++k) {
-          if (res[k] > cut) continue;
-          sn += 1; sx += blocks[k].x; sy += blocks[k].y; sxx += blocks[k].x * blocks[k].x; sxy += blocks[k].x * blocks[k].y;
-        }
-        const double var_x = sn > 0 ? sxx / sn - (sx / sn) * (sx / sn) : 0;
-        if (sn < 8 || var_x < 1e-3) break;
-        const double gn = (sxy / sn - (sx / sn) * (sy / sn)) / var_x;
-        if (!(gn > 0.2 && gn < 5)) break;  // implausible: keep the previous fit
-        g = gn;
-        c = sy / sn - gn * sx / sn;
-        fitted = true;
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<double> res;
+      for (const auto& b : blocks) res.push_back(std::abs(g * b.x + c - b.y));
+      const double cut = 3 * 1.4826 * std::max(Median(res), 0.1);
+      double sn = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+      for (size_t k = 0; k < blocks.size(); ++k) {
+        if (res[k] > cut) continue;
+        sn += 1;
+        sx += blocks[k].x;
+        sy += blocks[k].y;
+        sxx += blocks[k].x * blocks[k].x;
+        sxy += blocks[k].x * blocks[k].y;
       }
-      if (fitted) {
-        gain = g;
-        bias = c;
-      }
+      const double var_x = sn > 0 ? sxx / sn - (sx / sn) * (sx / sn) : 0;
+      if (sn < 8 || var_x < 1e-3) break;
+      const double gn = (sxy / sn - (sx / sn) * (sy / sn)) / var_x;
+      if (!(gn > 0.2 && gn < 5)) break;  // implausible: keep the previous fit
+      g = gn;
+      c = sy / sn - gn * sx / sn;
+      fitted = true;
     }
-    if (!fitted && tot.n > 0 && tot.x > 0) {
-      gain = tot.y / tot.x;  // too little block contrast: match the means
-      if (!(gain > 0.2 && gain < 5)) gain = 1;
-      bias = 0;
+    if (fitted) {
+      *gain = g;
+      *bias = c;
+      return;
     }
   }
-  stats.gain = gain;
-  stats.bias = bias;
+  if (tot.n > 0 && tot.x > 0) {
+    *gain = tot.y / tot.x;  // too little block contrast: match the means
+    if (!(*gain > 0.2 && *gain < 5)) *gain = 1;
+  }
+}
 
-  // Residual sigma of this frame (robust, from a histogram of |r|).
+// This frame's residual sigma against each pixel's current intensity
+// estimate: robust, from a histogram of |r| on a subsample.
+double PlanarParallax::ResidualSigma(float gain, float bias, int threads) const {
+  const int w = width_, h = height_;
+  const Scratch& sc = scratch_;
   std::vector<std::vector<uint32_t>> hists(threads, std::vector<uint32_t>(16 * 64, 0));
-  sc.r.resize(n);
-  auto& r = sc.r;
   const int chunk = (h + threads - 1) / threads;
-  const float fgain = static_cast<float>(gain), fbias = static_cast<float>(bias);
   ParallelFor(0, threads, threads, [&](int t) {
     auto& hist = hists[t];
     for (int v = t * chunk; v < std::min(h, (t + 1) * chunk); ++v) {
-      const float* __restrict ref = ref_.ptr<float>(v);
-      const float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v),
-                  *__restrict psy = sy_.ptr<float>(v), *__restrict gam = gamma_.ptr<float>(v);
-      const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
       // Every other pixel of every fourth row (38 k samples at 640x480) is
       // plenty for a robust sigma; pass 2 computes every pixel's residual itself.
       if (v % 4) continue;
-      const uint8_t* val = &valid[static_cast<size_t>(v) * w];
+      const float* __restrict ref = ref_.ptr<float>(v);
+      const float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v),
+                  *__restrict psy = sy_.ptr<float>(v), *__restrict gam = gamma_.ptr<float>(v);
+      const float* __restrict iwr = &sc.iw[static_cast<size_t>(v) * w];
+      const uint8_t* val = &sc.valid[static_cast<size_t>(v) * w];
       for (int u = 0; u < w; u += 2) {
         if (!val[u]) continue;
-        // Residual against the current estimate of the pixel's intensity.
         const float mu = ref[u] + (psy[u] + psj[u] * gam[u]) / psw[u];
-        ++hist[std::min(static_cast<int>(std::abs(fgain * iwr[u] + fbias - mu) * 16), 16 * 64 - 1)];
+        ++hist[std::min(static_cast<int>(std::abs(gain * iwr[u] + bias - mu) * 16), 16 * 64 - 1)];
       }
     }
   });
   for (int t = 1; t < threads; ++t)
     for (size_t b = 0; b < hists[0].size(); ++b) hists[0][b] += hists[t][b];
-  uint64_t hist_count = 0;
-  for (uint32_t c : hists[0]) hist_count += c;
-  const double sigma_r = std::max(RobustSigma(hists[0], hist_count), 0.05);
-  stats.residual_sigma = sigma_r;
-  // Residual = interpolated frame noise (kInterpolatedNoise sigma^2) plus
-  // the intensity estimate's (about that over the samples so far).
-  const double samples = frames_ + 1.0;
-  sigma2_sum_ += sigma_r * sigma_r / (kInterpolatedNoise * (1 + 1 / samples));
-  const double sigma_use = options_.noise_sigma > 0
-                               ? options_.noise_sigma * std::sqrt(kInterpolatedNoise * (1 + 1 / samples))
-                               : sigma_r;
-  const float huber = static_cast<float>(options_.huber_k * sigma_use);
-  const float gross = static_cast<float>(options_.gross_outlier_k * sigma_use);
+  uint64_t count = 0;
+  for (uint32_t c : hists[0]) count += c;
+  return RobustSigma(hists[0], count);
+}
 
-  // Pass 2: fold the frame into the per-pixel sums and form the centred
-  // information a = Sjj - Sj^2/Sw and linear term b = Sjy - Sj Sy / Sw
-  // (branch-free: invalid pixels carry rho = 0).
+// Pass 2: fold the frame into the per-pixel sums and form the centred
+// information a = Sjj - Sj^2/Sw and linear term b = Sjy - Sj Sy / Sw
+// (branch-free: invalid pixels carry rho = 0); window-sum them; the
+// Gauss-Newton update gamma = -B / A, and this frame's residual after it.
+void PlanarParallax::FoldAndUpdate(float gain, float bias, float huber, float gross, int threads) {
+  const int w = width_, h = height_;
+  Scratch& sc = scratch_;
+  sc.r.resize(static_cast<size_t>(w) * h);
   sc.a.create(h, w, CV_32F);
   sc.b.create(h, w, CV_32F);
   sc.rho.create(h, w, CV_32F);
-  cv::Mat &a = sc.a, &b = sc.b, &rj = sc.rho;
   ParallelFor(0, h, threads, [&](int v) {
-    float *__restrict pa = a.ptr<float>(v), *__restrict pb = b.ptr<float>(v), *__restrict pr = rj.ptr<float>(v);
+    float *__restrict pa = sc.a.ptr<float>(v), *__restrict pb = sc.b.ptr<float>(v), *__restrict pr = sc.rho.ptr<float>(v);
     float *__restrict psw = sw_.ptr<float>(v), *__restrict psj = sj_.ptr<float>(v), *__restrict psjj = sjj_.ptr<float>(v),
           *__restrict psy = sy_.ptr<float>(v), *__restrict psjy = sjy_.ptr<float>(v);
     const float *__restrict gam = gamma_.ptr<float>(v), *__restrict ref = ref_.ptr<float>(v);
-    float* __restrict jr = &jraw[static_cast<size_t>(v) * w];
-    const float* __restrict iwr = &iw[static_cast<size_t>(v) * w];
-    float* __restrict rr = &r[static_cast<size_t>(v) * w];
-    const uint8_t* __restrict val = &valid[static_cast<size_t>(v) * w];
-    FoldRow(w, fgain, fbias, huber, gross, val, ref, gam, iwr, jr, rr, psw, psj, psjj, psy, psjy, pa, pb, pr);
+    float* __restrict jr = &sc.jraw[static_cast<size_t>(v) * w];
+    const float* __restrict iwr = &sc.iw[static_cast<size_t>(v) * w];
+    float* __restrict rr = &sc.r[static_cast<size_t>(v) * w];
+    const uint8_t* __restrict val = &sc.valid[static_cast<size_t>(v) * w];
+    FoldRow(w, gain, bias, huber, gross, val, ref, gam, iwr, jr, rr, psw, psj, psjj, psy, psjy, pa, pb, pr);
   });
-  cv::Mat& box_b = sc.box_b;
-  BoxSum2(a, b, options_.window_radius, &A_, &box_b);
-  // Gauss-Newton update gamma = -B / A, and this frame's residual after it.
+  BoxSum2(sc.a, sc.b, options_.window_radius, &A_, &sc.box_b);
   const float prior = static_cast<float>(options_.prior_information);
   ParallelFor(0, h, threads, [&](int v) {
-    const float *__restrict pA = A_.ptr<float>(v), *__restrict pB = box_b.ptr<float>(v), *__restrict rho = rj.ptr<float>(v);
+    const float *__restrict pA = A_.ptr<float>(v), *__restrict pB = sc.box_b.ptr<float>(v), *__restrict rho = sc.rho.ptr<float>(v);
     float* __restrict gam = gamma_.ptr<float>(v);
     float* __restrict pp = sr2_.ptr<float>(v);
-    const float *__restrict rr = &r[static_cast<size_t>(v) * w], *__restrict jr = &jraw[static_cast<size_t>(v) * w];
+    const float *__restrict rr = &sc.r[static_cast<size_t>(v) * w], *__restrict jr = &sc.jraw[static_cast<size_t>(v) * w];
     UpdateRow(w, prior, pA, pB, rho, rr, jr, gam, pp);
   });
-  ++frames_;
-  world_from_last_ = world_from_cam;
-  max_baseline_m_ = std::max(max_baseline_m_, stats.baseline_m);
-  stats.used = true;
-  return stats;
 }
 
 cv::Mat PlanarParallax::Textured(const FilterOptions& f) const {

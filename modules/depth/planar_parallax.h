@@ -134,6 +134,14 @@ class PlanarParallax {
   Scratch scratch_;
   // Sets gamma_ from the initial search against the first frame (scratch_.img).
   void InitialSearch(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads);
+  // AddFrame's steps, each over the whole image (rows in parallel).
+  struct SampleSums {
+    double n = 0, x = 0, y = 0;  // valid pixels; sums of their frame samples and reference intensities
+  };
+  SampleSums WarpAndSample(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads);
+  void FitGainBias(const SampleSums& tot, double* gain, double* bias) const;
+  double ResidualSigma(float gain, float bias, int threads) const;
+  void FoldAndUpdate(float gain, float bias, float huber, float gross, int threads);
   Rigid3d world_from_ref_, world_from_last_;
   ReferencePlane plane_;
   Timestamp timestamp_;
