@@ -13,7 +13,7 @@
 namespace touchdown::map {
 
 Status ExportOptions::Validate() const {
-  if (!(resolution_m >= 0 && resolution_m <= 100)) return Status::Error("--resolution must be in [0, 100] m");
+  if (!(resolution_m >= 0 && resolution_m <= 100)) return Status::Error("--resolution must be in [0, 100] m" + Got(resolution_m));
   return Status::Ok();
 }
 

@@ -86,7 +86,7 @@ BoardRenderer::Output BoardRenderer::Render(const Rigid3d& cam_from_board, doubl
 }
 
 Status CalibSessionOptions::Validate() const {
-  if (width < 64 || height < 48) return Status::Error("calibration image must be at least 64x48");
+  if (width < 64 || height < 48) return Status::Error("calibration image must be at least 64x48, got " + std::to_string(width) + "x" + std::to_string(height));
   if (!(hfov_deg > 10 && hfov_deg < 150)) return Status::Error("hfov_deg must be in (10, 150)" + Got(hfov_deg));
   if (board.cols < 3 || board.rows < 3 || !(board.square_m > 0)) return Status::Error("board must have >= 3x3 inner corners and square_m > 0");
   if (intrinsics_views < 3 || rotation_views < 3) return Status::Error("need >= 3 views per session");

@@ -1,5 +1,6 @@
 #include "sim/flight_sim.h"
 
+#include <utility>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -25,7 +26,8 @@ Status FlightModelOptions::Validate() const {
   if (!pos(corner_pass_m)) return Status::Error("flightsim.corner_pass_m must be > 0" + Got(corner_pass_m));
   if (!pos(hover_speed_mps)) return Status::Error("flightsim.hover_speed_mps must be > 0" + Got(hover_speed_mps));
   if (!pos(position_gain)) return Status::Error("flightsim.position_gain must be > 0" + Got(position_gain));
-  if (!pos(max_speed_mps) || !pos(max_vertical_speed_mps)) return Status::Error("flightsim speed limits must be > 0");
+  if (!pos(max_speed_mps)) return Status::Error("flightsim.max_speed_mps must be > 0" + Got(max_speed_mps));
+  if (!pos(max_vertical_speed_mps)) return Status::Error("flightsim.max_vertical_speed_mps must be > 0" + Got(max_vertical_speed_mps));
   return Status::Ok();
 }
 
@@ -202,8 +204,9 @@ Status FlightSimOptions::Validate() const {
   if (!(state_rate_hz > 0 && state_rate_hz <= 200)) return Status::Error("flightsim.state_rate_hz must be in (0, 200]" + Got(state_rate_hz));
   if (!(heartbeat_rate_hz > 0 && heartbeat_rate_hz <= 50)) return Status::Error("flightsim.heartbeat_rate_hz must be in (0, 50]" + Got(heartbeat_rate_hz));
   if (!(link_loss_hold_s > 0)) return Status::Error("flightsim.link_loss_hold_s must be > 0" + Got(link_loss_hold_s));
-  if (!(position_sigma_m >= 0 && velocity_sigma_mps >= 0 && attitude_sigma_rad >= 0)) {
-    return Status::Error("flightsim noise sigmas must be >= 0");
+  for (const auto& [name, v] : {std::pair<const char*, double>{"position_sigma_m", position_sigma_m},
+                                 {"velocity_sigma_mps", velocity_sigma_mps}, {"attitude_sigma_rad", attitude_sigma_rad}}) {
+    if (!(v >= 0)) return Status::Error(std::string("flightsim.") + name + " must be >= 0" + Got(v));
   }
   return Status::Ok();
 }

@@ -22,7 +22,7 @@ Status RenderJob::Validate() const {
   TD_RETURN_IF_ERROR(image.Validate());
   TD_RETURN_IF_ERROR(safe_mask.Validate());
   if (!cam_from_body_t.allFinite() || cam_from_body_t.norm() > 20) {
-    return Status::Error("camera.cam_from_body_t must be finite and within 20 m");
+    return Status::Error("camera.cam_from_body_t must be finite and within 20 m, got |t| = " + std::to_string(cam_from_body_t.norm()) + " m");
   }
   if (frames < 1 || frames > 1000000) return Status::Error("frames must be in [1, 1000000], got " + std::to_string(frames));
   if (!(frame_rate_hz > 0 && frame_rate_hz <= 1000)) {

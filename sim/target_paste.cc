@@ -11,9 +11,9 @@ namespace touchdown::sim {
 
 Status TargetViewOptions::Validate() const {
   if (squares_x < 3 || squares_y < 3) return Status::Error("target view: at least 3x3 squares");
-  if (!(square_m > 0)) return Status::Error("target view: square_m must be > 0");
+  if (!(square_m > 0)) return Status::Error("target view: square_m must be > 0" + Got(square_m));
   if (!(min_square_px >= 2 && max_square_px >= min_square_px)) return Status::Error("target view: bad square size range");
-  if (!(max_tilt_deg >= 0 && max_tilt_deg < 60)) return Status::Error("target view: max_tilt_deg must be in [0, 60)");
+  if (!(max_tilt_deg >= 0 && max_tilt_deg < 60)) return Status::Error("target view: max_tilt_deg must be in [0, 60)" + Got(max_tilt_deg));
   return Status::Ok();
 }
 

@@ -220,17 +220,12 @@ TEST_F(PipelineTest, StopEndsARunPromptlyAndKeepsWhatWasMapped) {
   ASSERT_TRUE(seq.ok());
   FastCamera cam(*seq, 1000000);
   Pipeline p(TruthOptions(), seq->camera().camera, seq->camera().cam_from_body, seq->origin());
-  // Stop once the map holds something (a condition, not a guess at how long that takes).
-  std::thread stopper([&] {
-    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-    while (p.points_inserted() == 0 && std::chrono::steady_clock::now() < give_up) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    p.Stop();
+  // Stop once the map holds something: from the mapping thread, with its first batch.
+  p.SetBatchObserver([&p](const PointBatch&) {
+    if (p.points_inserted() > 0) p.Stop();
   });
   const auto t0 = std::chrono::steady_clock::now();
   ASSERT_TRUE(p.Run(cam).ok());
-  stopper.join();
   // A hang guard, not a timing figure (sanitizer builds are ten times slower).
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 120.0);
   EXPECT_GT(p.poses().size(), 0u);

@@ -28,7 +28,7 @@ int ContactSheetCommand(int argc, char** argv) {
   if (!args.Has("out")) return UsageError("contact-sheet needs --out PNG");
   int count = 6;
   if (!args.Int("count", &count)) return UsageError(args.error());
-  if (count < 1 || count > 64) return UsageError("--count must be in [1, 64]");
+  if (count < 1 || count > 64) return UsageError("--count must be in [1, 64]" + Got(count));
   auto seq = SequenceReader::Open(args.positional()[0]);
   if (!seq.ok()) return Fail(seq.status());
   const int n = std::min<int>(count, seq->frames().size());

@@ -21,7 +21,7 @@ int EvalTargetCommand(int argc, char** argv) {
       !args.Num("tau", &o.detector.tau)) {
     return UsageError(args.error());
   }
-  if (seed < 0) return UsageError("--seed must be >= 0");
+  if (seed < 0) return UsageError("--seed must be >= 0" + Got(seed));
   o.seed = static_cast<uint64_t>(seed);
   if (args.Has("out")) o.out_dir = args.Str("out");
   o.peer = !args.Has("no-peer");

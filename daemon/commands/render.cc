@@ -44,14 +44,14 @@ int RenderCommand(int argc, char** argv) {
     return UsageError(args.error());
   }
   if (args.Has("lat") != args.Has("lon")) return UsageError("--lat and --lon go together");
-  if (seed < 0 || seed != std::floor(seed)) return UsageError("--seed must be a non-negative integer");
+  if (seed < 0 || seed != std::floor(seed)) return UsageError("--seed must be a non-negative integer" + Got(seed));
   job.world.seed = static_cast<uint64_t>(seed);
   if (args.Has("dem")) job.world.dem_path = args.Str("dem");
   if (args.Has("ortho")) job.world.appearance.ortho_path = args.Str("ortho");
   if (args.Has("size-m")) job.world.size_east_m = job.world.size_north_m = size;
   if (args.Has("no-depth")) job.write_depth = false;
   if (args.Has("width") || args.Has("height")) {
-    if (width <= 0 || height <= 0 || width > 16384 || height > 16384) return UsageError("--width/--height must be in [1, 16384]");
+    if (width <= 0 || height <= 0 || width > 16384 || height > 16384) return UsageError("--width/--height must be in [1, 16384], got " + std::to_string(width) + "x" + std::to_string(height));
     const double hfov = 2 * std::atan(0.5 * job.camera.width() / job.camera.fx()) * 180 / M_PI;
     job.camera = PinholeCamera::FromHorizontalFov(width, height, hfov, job.camera.distortion());
   }

@@ -1,11 +1,25 @@
 #include "daemon/eval/eval_common.h"
 
 #include "modules/capture/undistort.h"
+#include "modules/common/files.h"
 
 #include <algorithm>
 #include <cmath>
 
 namespace touchdown {
+
+StatusOr<EvalSequence> OpenEvalSequence(const std::string& sequence_dir, const std::string& poses, const std::string& out_dir) {
+  auto seq = SequenceReader::Open(sequence_dir);
+  if (!seq.ok()) return seq.status();
+  EvalSequence e{std::move(*seq), {}};
+  if (!poses.empty()) {
+    auto p = LoadPoses(e.seq, poses);
+    if (!p.ok()) return p.status();
+    e.poses = std::move(*p);
+  }
+  TD_RETURN_IF_ERROR(CreateDirectories(out_dir));
+  return e;
+}
 
 StatusOr<std::vector<Rigid3d>> LoadPoses(const SequenceReader& seq, const std::string& spec) {
   const size_t F = seq.frames().size();

@@ -15,6 +15,14 @@ namespace touchdown {
 
 // "truth" (truth/poses.tum) or a TUM file matched to frames by time stamp within 1 ms.
 StatusOr<std::vector<Rigid3d>> LoadPoses(const SequenceReader& seq, const std::string& spec);
+
+// What every eval starts from: the sequence, a pose for every frame (when a
+// `poses` spec is given; LoadPoses), and the output directory, created.
+struct EvalSequence {
+  SequenceReader seq;
+  std::vector<Rigid3d> poses;  // empty without a spec
+};
+StatusOr<EvalSequence> OpenEvalSequence(const std::string& sequence_dir, const std::string& poses, const std::string& out_dir);
 // Frame k, undistorted with the sequence's camera when it has distortion.
 StatusOr<cv::Mat> LoadUndistortedFrame(const SequenceReader& seq, size_t k);
 

@@ -126,22 +126,20 @@ cv::Mat Colourise(const cv::Mat& f, double lo, double hi) {
 Status EvalDepthOptions::Validate() const {
   TD_RETURN_IF_ERROR(parallax.Validate());
   TD_RETURN_IF_ERROR(filter.Validate());
-  if (frames_per_reference < 2) return Status::Error("--frames-per-reference must be >= 2");
-  if (reference_stride < 0) return Status::Error("--reference-stride must be >= 0");
-  if (!(sgbm_baseline_m > 0)) return Status::Error("--sgbm-baseline-m must be > 0");
+  if (frames_per_reference < 2) return Status::Error("--frames-per-reference must be >= 2" + Got(frames_per_reference));
+  if (reference_stride < 0) return Status::Error("--reference-stride must be >= 0" + Got(reference_stride));
+  if (!(sgbm_baseline_m > 0)) return Status::Error("--sgbm-baseline-m must be > 0" + Got(sgbm_baseline_m));
   return Status::Ok();
 }
 
 Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o.Validate());
-  auto seq_or = SequenceReader::Open(o.sequence_dir);
-  if (!seq_or.ok()) return seq_or.status();
-  const SequenceReader& seq = *seq_or;
+  auto in = OpenEvalSequence(o.sequence_dir, o.poses, o.out_dir + "/depth");
+  if (!in.ok()) return in.status();
+  const SequenceReader& seq = in->seq;
+  const std::vector<Rigid3d>& poses = in->poses;
   const PinholeCamera& cam = seq.camera().camera;
   const int F = static_cast<int>(seq.frames().size());
-  auto poses_or = LoadPoses(seq, o.poses);
-  if (!poses_or.ok()) return poses_or.status();
-  const std::vector<Rigid3d>& poses = *poses_or;
   const bool truth = seq.has_truth();
   const int N = o.frames_per_reference;
   const int stride = o.reference_stride > 0 ? o.reference_stride : std::max(1, N / 2);
@@ -152,9 +150,6 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
     return Status::Error(o.sequence_dir + ": " + std::to_string(F) + " frames cannot complete one reference of " +
                          std::to_string(N) + " frames");
   }
-  std::error_code ec;
-  fs::create_directories(o.out_dir + "/depth", ec);
-  if (ec) return Status::Error(o.out_dir + ": cannot create: " + ec.message());
   auto load = [&](int k) { return LoadUndistortedFrame(seq, k); };
 
   MethodStats rmfpp, fixed, dynamic;

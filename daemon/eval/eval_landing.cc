@@ -8,6 +8,7 @@
 #include <random>
 
 #include "daemon/eval/eval_common.h"
+#include "daemon/mission/mission_support.h"
 #include "daemon/mission/landing_truth.h"
 #include "daemon/mission/report.h"
 #include "map/export.h"
@@ -32,24 +33,24 @@ Status EvalLandingOptions::Validate() const {
 
 Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o.Validate());
-  auto seq_or = SequenceReader::Open(o.sequence_dir);
-  if (!seq_or.ok()) return seq_or.status();
-  const SequenceReader& seq = *seq_or;
-  auto poses_or = LoadPoses(seq, o.poses);
-  if (!poses_or.ok()) return poses_or.status();
-  const std::vector<Rigid3d>& poses = *poses_or;
+  auto in = OpenEvalSequence(o.sequence_dir, o.poses, o.out_dir);
+  if (!in.ok()) return in.status();
+  const SequenceReader& seq = in->seq;
+  const std::vector<Rigid3d>& poses = in->poses;
   const PinholeCamera& cam = seq.camera().camera;
   const int F = static_cast<int>(seq.frames().size());
-  std::error_code ec;
-  fs::create_directories(o.out_dir, ec);
-  if (ec) return Status::Error(o.out_dir + ": cannot create: " + ec.message());
   const LocalFrame frame(seq.origin());
 
   map::ElevationMap m(o.map);
   map::LandingScorer scorer(m, o.landing);
   double insert_s = 0, sigma_sum = 0;
   size_t points = 0, sigma_n = 0, cells_reset = 0, edge_points = 0, batches = 0;
-  auto insert = [&](const PointBatch& b, double t) -> Status {
+  map::AlignmentCounters alignment;
+  auto insert = [&](PointBatch b, double t) -> Status {
+    const map::Alignment al = map::FitAlignment(m, b, o.align);
+    alignment.Count(al);
+    if (al.outcome == map::Alignment::Outcome::kRefused) return Status::Ok();
+    map::ApplyAlignment(al, &b);
     for (const TerrainPoint& p : b.points)
       if (!p.edge && p.var_z > 0 && std::isfinite(p.var_z)) {
         sigma_sum += std::sqrt(p.var_z);
@@ -119,7 +120,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
       f.image = *img;
       auto r = mapper.AddFrame(f, poses[k], {}, k == 0 ? ground : std::nullopt);
       if (!r.ok()) return r.status();
-      for (const auto& b : r->batches) TD_RETURN_IF_ERROR(insert(b, f.timestamp.seconds()));
+      for (auto& b : r->batches) TD_RETURN_IF_ERROR(insert(std::move(b), f.timestamp.seconds()));
       if (progress) progress(k + 1, F);
     }
     for (const auto& b : mapper.Flush()) TD_RETURN_IF_ERROR(insert(b, seq.frames().back().timestamp.seconds()));
@@ -141,6 +142,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   j.Key("points_inserted").Value(static_cast<double>(points));
   j.Key("batches").Value(static_cast<double>(batches));
   j.Key("cells_reset").Value(static_cast<double>(cells_reset));  // gross conflicts (finest level)
+  WriteAlignment(j, alignment);
   j.Key("edge_points").Value(static_cast<double>(edge_points));  // height-discontinuity points (obstacle evidence)
   j.Key("input_mean_sigma_z_m").Value(sigma_n ? sigma_sum / sigma_n : NAN);
   // Coverage: known cells over the cells of the blocks that exist (chosen level).

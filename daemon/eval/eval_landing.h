@@ -4,6 +4,7 @@
 #include <functional>
 #include <string>
 
+#include "map/batch_alignment.h"
 #include "map/elevation_map.h"
 #include "map/landing.h"
 #include "modules/capture/sequence.h"
@@ -21,6 +22,7 @@ struct EvalLandingOptions {
   int frames_per_reference = 40;
   int reference_stride = 20;
   map::MapOptions map;
+  map::AlignmentOptions align;  // as the pipeline's
   map::LandingCriteria landing;
   Status Validate() const;
 };

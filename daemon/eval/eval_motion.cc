@@ -1,5 +1,7 @@
 #include "daemon/eval/eval_motion.h"
 
+#include "daemon/eval/eval_common.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -105,12 +107,9 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     OneCore() { cv::setNumThreads(1); }
     ~OneCore() { cv::setNumThreads(before); }
   } one_core;
-  auto seq_or = SequenceReader::Open(o.sequence_dir);
-  if (!seq_or.ok()) return seq_or.status();
-  const SequenceReader& seq = *seq_or;
-  std::error_code ec;
-  fs::create_directories(o.out_dir, ec);
-  if (ec) return Status::Error(o.out_dir + ": cannot create (" + ec.message() + ")");
+  auto in = OpenEvalSequence(o.sequence_dir, "", o.out_dir);  // it makes the poses
+  if (!in.ok()) return in.status();
+  const SequenceReader& seq = in->seq;
   const LocalFrame frame(seq.origin());
   const PinholeCamera& cam = seq.camera().camera;
   const Rigid3d cam_from_body = seq.camera().cam_from_body;

@@ -22,14 +22,15 @@
 #include "sim/target_paste.h"
 #include "sim/trajectory.h"
 #include "sim/world.h"
+#include "modules/common/files.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
 
 Status EvalTargetOptions::Validate() const {
-  if (images < 20 || images > 100000) return Status::Error("--synthetic must be in [20, 100000]");
-  if (width < 64 || height < 64 || width > 4096 || height > 4096) return Status::Error("image size must be 64..4096");
-  if (world_views < 0 || world_views > 1000) return Status::Error("world views must be in [0, 1000]");
+  if (images < 20 || images > 100000) return Status::Error("--synthetic must be in [20, 100000]" + Got(images));
+  if (width < 64 || height < 64 || width > 4096 || height > 4096) return Status::Error("image size must be 64..4096 per side, got " + std::to_string(width) + "x" + std::to_string(height));
+  if (world_views < 0 || world_views > 1000) return Status::Error("--world-views must be in [0, 1000]" + Got(world_views));
   return detector.Validate();
 }
 
@@ -356,9 +357,7 @@ void WriteReport(const EvalTargetOptions& o, const sim::TargetViewOptions& vo, c
 
 Status RunEvalTarget(const EvalTargetOptions& o, const std::function<void(int, int)>& progress) {
   TD_RETURN_IF_ERROR(o.Validate());
-  std::error_code ec;
-  fs::create_directories(o.out_dir, ec);
-  if (ec) return Status::Error(o.out_dir + ": cannot create (" + ec.message() + ")");
+  TD_RETURN_IF_ERROR(CreateDirectories(o.out_dir));
   const sim::WorldOptions wo = BenchWorld(o);
   LOG(INFO) << "eval target: building an 800 m world";
   auto world_or = sim::World::Build(wo);

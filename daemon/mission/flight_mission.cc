@@ -18,6 +18,7 @@
 #include "map/snapshot.h"
 #include "modules/capture/recorder.h"
 #include "modules/capture/sequence.h"
+#include "modules/common/files.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
@@ -33,7 +34,7 @@ Status FlightOptions::Validate() const {
   if (!capture::CameraBackendBuilt(c.backend)) {
     return Status::Error("camera backend " + c.backend + ": this build has none (install the -dev package, see README, and rebuild)");
   }
-  if (!(camera_latency_s >= 0 && camera_latency_s <= 1)) return Status::Error("capture.latency_s must be in [0, 1]");
+  if (!(camera_latency_s >= 0 && camera_latency_s <= 1)) return Status::Error("capture.latency_s must be in [0, 1]" + Got(camera_latency_s));
   if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "capture.origin"));
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
   if (out_dir.empty()) return Status::Error("output.dir must not be empty");
@@ -83,6 +84,63 @@ void WriteCameraCounters(Json& j, const capture::Camera& camera) {
   j.EndObject();
 }
 
+// The world frame of the map a restart continues: the snapshot's origin,
+// which the config's capture.origin (when set) must match.
+StatusOr<Geodetic> SnapshotOrigin(const FlightOptions& o, const std::string& snapshot) {
+  map::ElevationMap scratch(o.pipeline.map);
+  auto loaded = map::LoadSnapshot(snapshot, &scratch);
+  if (!loaded.ok()) return loaded.status().WithContext("state: the previous map cannot be loaded (move it away to start afresh)");
+  if (o.origin && (std::abs(o.origin->lat_deg - loaded->origin.lat_deg) > 1e-9 ||
+                   std::abs(o.origin->lon_deg - loaded->origin.lon_deg) > 1e-9)) {
+    return Status::Error("capture.origin differs from the origin of the map in " + snapshot + " (move it away to start afresh)");
+  }
+  LOG(INFO) << "flight: continuing the map in " << snapshot << " (" << loaded->blocks << " blocks)";
+  return loaded->origin;
+}
+
+// The flight recording in `dir`, or the first free dir-N beside it (*used says which).
+StatusOr<std::unique_ptr<SequenceRecorder>> StartRecording(const std::string& dir, const SequenceCamera& intr, const Geodetic& origin,
+                                                           std::string* used) {
+  *used = FreeRecordDir(dir);
+  auto r = SequenceRecorder::Start(*used, intr, origin);
+  if (r.ok()) LOG(INFO) << "flight: recording to " << *used << (*used != dir ? " (" + dir + " holds a recording)" : "");
+  return r;
+}
+
+// The monitor's vehicle block: the last STATE in the world frame, and the camera's counters.
+std::function<void(Json&)> MonitorVehicle(const StateFeed& feed, const LocalFrame& world, const capture::Camera& camera) {
+  return [&feed, &world, &camera](Json& j) {
+    j.Key("vehicle").BeginObject();
+    if (const auto s = feed.last()) {
+      const Eigen::Vector3d p = world.ToEnu(s->position);
+      j.Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
+      j.Key("speed_mps").Value(s->vel_ned_mps.norm());
+    }
+    j.EndObject();
+    WriteCameraCounters(j, camera);
+  };
+}
+
+// OUT/report.json of a flight.
+void WriteFlightReport(const FlightOptions& o, const std::string& end, double wall_s, const FlightSource& source,
+                       const Geodetic& origin, const capture::Camera& camera, const std::string& record_dir,
+                       const PlannerStage& stage, const MissionRunner& run) {
+  Json j;
+  j.BeginObject().Key("mode").Value(std::string("flight")).Key("end").Value(end).Key("wall_s").Value(wall_s);
+  j.Key("frames").Value(source.frames()).Key("frames_unstamped").Value(static_cast<double>(source.unstamped()));
+  j.Key("origin").BeginObject().Key("lat_deg").Value(origin.lat_deg).Key("lon_deg").Value(origin.lon_deg);
+  j.Key("height_m").Value(origin.height_m).EndObject();
+  WriteCameraCounters(j, camera);
+  if (!record_dir.empty()) j.Key("record_dir").Value(record_dir);
+  const auto& pc = stage.counters();
+  j.Key("link").BeginObject().Key("states").Value(static_cast<double>(pc.states));
+  j.Key("states_rejected").Value(static_cast<double>(pc.states_rejected)).Key("waypoints_sent").Value(static_cast<double>(pc.waypoints_sent));
+  j.Key("envelope_blocked").Value(static_cast<double>(pc.envelope_blocked)).EndObject();
+  run.WriteCommonReport(j);
+  j.EndObject();
+  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+}
+
 }  // namespace
 
 Status RunFlight(const FlightOptions& o) {
@@ -92,24 +150,15 @@ Status RunFlight(const FlightOptions& o) {
   co.width = intr.camera.width();
   co.height = intr.camera.height();
   std::error_code ec;
-  for (const std::string& d : {o.state_dir, o.out_dir}) {
-    fs::create_directories(d, ec);
-    if (ec) return Status::Error(d + ": cannot create (" + ec.message() + ")");
-  }
+  for (const std::string& d : {o.state_dir, o.out_dir}) TD_RETURN_IF_ERROR(CreateDirectories(d));
   // The world frame: the previous snapshot's (a restart continues its map), the config's, or the first fix.
   const std::string snapshot = o.state_dir + "/map.tdmap";
-  std::optional<Geodetic> origin = o.origin;
   const bool resume = fs::exists(snapshot, ec);
+  std::optional<Geodetic> origin = o.origin;
   if (resume) {
-    map::ElevationMap scratch(o.pipeline.map);
-    auto loaded = map::LoadSnapshot(snapshot, &scratch);
-    if (!loaded.ok()) return loaded.status().WithContext("state: the previous map cannot be loaded (move it away to start afresh)");
-    if (o.origin && (std::abs(o.origin->lat_deg - loaded->origin.lat_deg) > 1e-9 ||
-                     std::abs(o.origin->lon_deg - loaded->origin.lon_deg) > 1e-9)) {
-      return Status::Error("capture.origin differs from the origin of the map in " + snapshot + " (move it away to start afresh)");
-    }
-    origin = loaded->origin;
-    LOG(INFO) << "flight: continuing the map in " << snapshot << " (" << loaded->blocks << " blocks)";
+    auto saved_origin = SnapshotOrigin(o, snapshot);
+    if (!saved_origin.ok()) return saved_origin.status();
+    origin = *saved_origin;
   }
 
   auto camera_or = capture::OpenCamera(co);
@@ -152,13 +201,10 @@ Status RunFlight(const FlightOptions& o) {
   std::unique_ptr<SequenceRecorder> recorder;
   std::string record_dir;
   if (setup.ok() && !o.record_dir.empty()) {
-    record_dir = FreeRecordDir(o.record_dir);
-    auto r = SequenceRecorder::Start(record_dir, intr, *origin);
+    auto r = StartRecording(o.record_dir, intr, *origin, &record_dir);
     if (r.ok()) {
       recorder = std::move(*r);
       feed.SetRecorder(recorder.get());
-      LOG(INFO) << "flight: recording to " << record_dir
-                << (record_dir != o.record_dir ? " (" + o.record_dir + " holds a recording)" : "");
     } else {
       setup = r.status();
     }
@@ -173,17 +219,7 @@ Status RunFlight(const FlightOptions& o) {
   FlightSource source(*camera, feed, o.camera_latency_s, co.frame_rate_hz, recorder.get(), done);
   run.StartVision(pipeline, source);
   if (o.monitor_enabled) {
-    auto vehicle = [&](Json& j) {
-      j.Key("vehicle").BeginObject();
-      if (const auto s = feed.last()) {
-        const Eigen::Vector3d p = world.ToEnu(s->position);
-        j.Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
-        j.Key("speed_mps").Value(s->vel_ned_mps.norm());
-      }
-      j.EndObject();
-      WriteCameraCounters(j, *camera);
-    };
-    run.StartMonitor(o.monitor, world, vehicle, [&] { return source.frames(); }, o.monitor_started);
+    run.StartMonitor(o.monitor, world, MonitorVehicle(feed, world, *camera), [&] { return source.frames(); }, o.monitor_started);
   }
 
   MissionRunner::LoopOptions lo;
@@ -203,20 +239,7 @@ Status RunFlight(const FlightOptions& o) {
   std::vector<Eigen::Vector2d> track;
   for (const Geodetic& g : feed.track()) track.push_back(world.ToEnu(g).head<2>());
   TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, world, track, std::nullopt));
-  Json j;
-  j.BeginObject().Key("mode").Value(std::string("flight")).Key("end").Value(end).Key("wall_s").Value(elapsed());
-  j.Key("frames").Value(source.frames()).Key("frames_unstamped").Value(static_cast<double>(source.unstamped()));
-  j.Key("origin").BeginObject().Key("lat_deg").Value(origin->lat_deg).Key("lon_deg").Value(origin->lon_deg);
-  j.Key("height_m").Value(origin->height_m).EndObject();
-  WriteCameraCounters(j, *camera);
-  if (!record_dir.empty()) j.Key("record_dir").Value(record_dir);
-  const auto& pc = stage.counters();
-  j.Key("link").BeginObject().Key("states").Value(static_cast<double>(pc.states));
-  j.Key("states_rejected").Value(static_cast<double>(pc.states_rejected)).Key("waypoints_sent").Value(static_cast<double>(pc.waypoints_sent));
-  j.Key("envelope_blocked").Value(static_cast<double>(pc.envelope_blocked)).EndObject();
-  run.WriteCommonReport(j);
-  j.EndObject();
-  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+  WriteFlightReport(o, end, elapsed(), source, *origin, *camera, record_dir, stage, run);
   LOG(INFO) << "flight: " << end << " after " << elapsed() << " s, " << source.frames() << " frames; map in " << snapshot
             << ", report in " << o.out_dir << "/report.json";
   TD_RETURN_IF_ERROR(saved);

@@ -31,6 +31,9 @@ class MapCandidates final : public planner::CandidateSource {
 };
 
 // "stages": {name: {items, ms, drops, errors, max_ms, max_queue}, ...} as a key of an open object.
+// "alignment": the batch-to-map counters (map/batch_alignment.h).
+void WriteAlignment(Json& j, const map::AlignmentCounters& a);
+// "stages" (per stage: items, ms, drops, errors, max_ms, max_queue, last_error) and "alignment".
 void WriteStageStats(Json& j, const Pipeline& pipeline);
 
 // Returns the allocator's free pages to the system (glibc malloc_trim). The

@@ -17,6 +17,7 @@
 #include "map/snapshot.h"
 #include "sim/georaster.h"
 #include "modules/common/stats.h"
+#include "modules/common/files.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
@@ -47,9 +48,7 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   if (o.pipeline.poses == "truth" && !seq.has_truth()) {
     return Status::Error(o.sequence_dir + ": --poses truth needs truth/poses.tum");
   }
-  std::error_code ec;
-  fs::create_directories(o.out_dir, ec);
-  if (ec) return Status::Error(o.out_dir + ": cannot create (" + ec.message() + ")");
+  TD_RETURN_IF_ERROR(CreateDirectories(o.out_dir));
   const LocalFrame frame(seq.origin());
   Pipeline pipeline(o.pipeline, seq.camera().camera, seq.camera().cam_from_body, seq.origin());
   DepthCheck check;
@@ -62,8 +61,7 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   std::string snapshot;
   bool resumed = false;
   if (!o.state_dir.empty()) {
-    fs::create_directories(o.state_dir, ec);
-    if (ec) return Status::Error(o.state_dir + ": cannot create (" + ec.message() + ")");
+    TD_RETURN_IF_ERROR(CreateDirectories(o.state_dir));
     snapshot = o.state_dir + "/map.tdmap";
     if (fs::exists(snapshot)) {
       const Status s = pipeline.LoadMap(snapshot);

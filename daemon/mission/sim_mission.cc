@@ -28,6 +28,7 @@
 #include "sim/renderer.h"
 #include "sim/safe_mask.h"
 #include "sim/world.h"
+#include "modules/common/files.h"
 
 namespace touchdown {
 namespace fs = std::filesystem;
@@ -99,27 +100,115 @@ class SimOperator {
   int rejections_ = 0;
 };
 
+// The mission's world: the job, the built world, and its safe mask (the
+// truth rasters written to OUT/truth/ first, as a sequence's truth/ holds them).
+struct SimWorld {
+  sim::RenderJob job;
+  std::unique_ptr<sim::World> world;
+  sim::Grid<uint8_t> mask;
+  // The safe mask's cell under a world ENU point (outside the mask: unsafe).
+  bool TruthSafeAt(const Eigen::Vector2d& xy) const {
+    const int i = static_cast<int>(std::lround((xy.x() - mask.x0) / mask.spacing));
+    const int j = static_cast<int>(std::lround((xy.y() - mask.y0) / mask.spacing));
+    return i >= 0 && j >= 0 && i < mask.nx && j < mask.ny && mask.at(i, j) > 0;
+  }
+};
+
+StatusOr<SimWorld> PrepareWorld(const SimMissionOptions& o) {
+  auto job = LoadRenderJob(o.world_yaml);
+  if (!job.ok()) return job.status();
+  TD_RETURN_IF_ERROR(CreateDirectories(o.out_dir + "/truth"));
+  TD_RETURN_IF_ERROR(CreateDirectories(o.state_dir));
+  LOG(INFO) << "sim: building the world from " << o.world_yaml;
+  auto world = sim::World::Build(job->world);
+  if (!world.ok()) return world.status();
+  auto mask = WriteTruth(*job, **world, o.out_dir + "/truth");
+  if (!mask.ok()) return mask.status();
+  return SimWorld{std::move(*job), std::move(*world), std::move(*mask)};
+}
+
+// The flight model hovering at `start`; its ground is the world's terrain.
+sim::FlightSimOptions FlightModel(const SimWorld& w, const Geodetic& start, double ground_height_m, const SimWorldFrames& frames) {
+  sim::FlightSimOptions fso;
+  fso.start = start;
+  fso.ground_height_m = ground_height_m - 1;  // validation only: the terrain below is the ground
+  fso.start_yaw_deg = w.job.flight.heading_deg;
+  fso.seed = w.job.world.seed;
+  const sim::World* world = w.world.get();
+  fso.ground_z_fn = [world, frames](double e, double n) {
+    const Eigen::Vector3d p = frames.SimToWorld({e, n, 0});
+    if (!world->Contains(p.x(), p.y())) return -1e9;
+    return frames.WorldToSim({p.x(), p.y(), world->HeightAt(p.x(), p.y())}).z();
+  };
+  return fso;
+}
+
+// What the mission loop records besides ending it: the track (1 s apart) and the resident memory.
+class MissionLog {
+ public:
+  MissionLog(double t_start, double sample_s) : t_start_(t_start), sample_s_(sample_s), next_sample_(t_start) {}
+  void Record(double now, const Eigen::Vector2d& xy) {
+    if (now >= next_track_) {
+      track_.push_back(xy);
+      next_track_ = now + 1.0;
+    }
+    if (now >= next_sample_) {
+      rss_.emplace_back(now - t_start_, ResidentMegabytes());
+      next_sample_ = now + sample_s_;
+    }
+  }
+  std::vector<Eigen::Vector2d>& track() { return track_; }
+  void WriteResources(Json& j) const {
+    j.Key("resources").BeginObject().Key("rss_mb").BeginArray();
+    for (const auto& [t, mb] : rss_) j.BeginArray().Value(t).Value(mb).EndArray();
+    j.EndArray().EndObject();
+  }
+
+ private:
+  double t_start_, sample_s_, next_sample_, next_track_ = 0;
+  std::vector<std::pair<double, double>> rss_;  // (mission s, MiB)
+  std::vector<Eigen::Vector2d> track_;
+};
+
+struct SimOutcome {
+  std::string end;  // landed, timed_out, stopped
+  bool landed = false, truth_safe = false;
+  Eigen::Vector3d landing = Eigen::Vector3d::Zero();  // world ENU where the vehicle ended
+  double mission_s = 0;
+  int frames = 0, rejections = 0;
+};
+
+// OUT/report.json and the closing log line.
+void WriteSimReport(const SimMissionOptions& o, const sim::RenderJob& job, const SimOutcome& out, const MissionRunner& run,
+                    const MissionLog& log) {
+  Json j;
+  j.BeginObject();
+  j.Key("mode").Value(std::string("sim")).Key("end").Value(out.end);
+  j.Key("landed").Value(out.landed).Key("timed_out").Value(out.end == "timed_out");
+  j.Key("landing_east_m").Value(out.landing.x()).Key("landing_north_m").Value(out.landing.y());
+  j.Key("landing_height_m").Value(out.landing.z() + job.world.origin.height_m);
+  j.Key("landing_site_truth_safe").Value(out.truth_safe);
+  j.Key("mission_s").Value(out.mission_s).Key("frames").Value(out.frames);
+  run.WriteCommonReport(j);
+  j.Key("operator_rejections").Value(out.rejections);
+  log.WriteResources(j);
+  j.EndObject();
+  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+  LOG(INFO) << "sim: " << (out.landed ? "landed" : out.end == "timed_out" ? "timed out" : "stopped") << " at E " << out.landing.x()
+            << " N " << out.landing.y() << " (truth-safe: " << (out.truth_safe ? "yes" : "no") << ") after " << out.mission_s
+            << " s, " << out.frames << " frames; wrote " << o.out_dir << "/report.json, map.png, truth/";
+}
+
 }  // namespace
 
 Status RunSimMission(const SimMissionOptions& o) {
   TD_RETURN_IF_ERROR(o.Validate());
-  auto job_or = LoadRenderJob(o.world_yaml);
-  if (!job_or.ok()) return job_or.status();
-  const sim::RenderJob& job = *job_or;
-  std::error_code ec;
-  fs::create_directories(o.out_dir + "/truth", ec);
-  if (ec) return Status::Error(o.out_dir + ": cannot create (" + ec.message() + ")");
-  fs::create_directories(o.state_dir, ec);
-  if (ec) return Status::Error(o.state_dir + ": cannot create (" + ec.message() + ")");
-  LOG(INFO) << "sim: building the world from " << o.world_yaml;
-  auto world_or = sim::World::Build(job.world);
-  if (!world_or.ok()) return world_or.status();
-  const sim::World& world = **world_or;
+  auto sw_or = PrepareWorld(o);
+  if (!sw_or.ok()) return sw_or.status();
+  const SimWorld& sw = *sw_or;
+  const sim::RenderJob& job = sw.job;
+  const sim::World& world = *sw.world;
   const LocalFrame& wf = world.frame();
-  // Truth products first (as in a sequence's truth/).
-  auto mask_or = WriteTruth(job, world, o.out_dir + "/truth");
-  if (!mask_or.ok()) return mask_or.status();
-  const sim::Grid<uint8_t>& mask = *mask_or;
 
   // The vehicle starts hovering above flight.start_m.
   const double e0 = job.flight.start_east_m, n0 = job.flight.start_north_m;
@@ -127,27 +216,17 @@ Status RunSimMission(const SimMissionOptions& o) {
   const double ground0 = world.HeightAt(e0, n0);
   const Geodetic start = wf.ToGeodetic({e0, n0, ground0 + o.enable_agl_m});
   const Geodetic ground_start = wf.ToGeodetic({e0, n0, ground0});
+  const LocalFrame sim_frame(start);
+  const SimWorldFrames frames{wf, sim_frame};
 
   // The serial link: a pty pair; the flight computer on one end, the daemon on the other.
   link::PtyBridge bridge(o.state_dir + "/sim-fc", o.state_dir + "/sim-vision");
   TD_RETURN_IF_ERROR(bridge.Start());
   WallClock clock(Timestamp::FromSeconds(1000), o.clock_rate);
-  sim::FlightSimOptions fso;
-  fso.start = start;
-  fso.ground_height_m = ground_start.height_m - 1;  // validation only: the terrain below is the ground
-  fso.start_yaw_deg = job.flight.heading_deg;
-  fso.seed = job.world.seed;
-  const LocalFrame sim_frame(start);
-  const SimWorldFrames frames{wf, sim_frame};
-  fso.ground_z_fn = [&](double e, double n) {
-    const Eigen::Vector3d w = frames.SimToWorld({e, n, 0});
-    if (!world.Contains(w.x(), w.y())) return -1e9;
-    return frames.WorldToSim({w.x(), w.y(), world.HeightAt(w.x(), w.y())}).z();
-  };
   link::SerialOptions fc_serial;
   fc_serial.device = bridge.path_a();
   fc_serial.reopen_interval_s = 0.05;
-  sim::FlightComputerSim fc(fso, fc_serial, &clock);
+  sim::FlightComputerSim fc(FlightModel(sw, start, ground_start.height_m, frames), fc_serial, &clock);
   TD_RETURN_IF_ERROR(fc.Start());
 
   Pipeline pipeline(o.pipeline, job.camera, sim::JobCamFromBody(job), job.world.origin);
@@ -180,10 +259,8 @@ Status RunSimMission(const SimMissionOptions& o) {
   // The mission: watch, approve (or reject) when the config says so, end on
   // landing, timeout or a stop request.
   const double t_start = clock.Now().seconds();
-  double next_sample = t_start, next_track = 0;
   SimOperator op(o, fc);
-  std::vector<std::pair<double, double>> rss;  // (mission s, MB)
-  std::vector<Eigen::Vector2d> track;
+  MissionLog log(t_start, o.resource_sample_s);
   MissionRunner::LoopOptions lo;
   lo.snapshot_path = o.state_dir + "/map.tdmap";
   lo.snapshot_interval_s = o.snapshot_interval_s;
@@ -191,14 +268,7 @@ Status RunSimMission(const SimMissionOptions& o) {
   lo.stop = o.stop;
   const std::string end = run.Loop(lo, [&](double now) -> std::optional<std::string> {
     const auto snap = fc.snapshot();
-    if (now >= next_track) {
-      track.push_back(frames.SimToWorld(snap.enu).head<2>());
-      next_track = now + 1.0;
-    }
-    if (now >= next_sample) {
-      rss.emplace_back(now - t_start, ResidentMegabytes());
-      next_sample = now + o.resource_sample_s;
-    }
+    log.Record(now, frames.SimToWorld(snap.enu).head<2>());
     op.Watch(now, stage.published_phase() == planner::Phase::kHoldForApproval);
     if (snap.landed) return "landed";
     if (now - t_start > o.max_mission_s) return "timed_out";
@@ -213,34 +283,18 @@ Status RunSimMission(const SimMissionOptions& o) {
 
   // Outputs.
   const Eigen::Vector3d landing = frames.SimToWorld(last.enu);
-  track.push_back(landing.head<2>());
-  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, wf, track,
+  log.track().push_back(landing.head<2>());
+  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, wf, log.track(),
                                          last.landed ? std::optional<Eigen::Vector2d>(landing.head<2>()) : std::nullopt));
-  // Is the landing point truth-safe? The safe mask's cell under it.
-  bool safe = false;
-  {
-    const int i = static_cast<int>(std::lround((landing.x() - mask.x0) / mask.spacing));
-    const int jj = static_cast<int>(std::lround((landing.y() - mask.y0) / mask.spacing));
-    safe = i >= 0 && jj >= 0 && i < mask.nx && jj < mask.ny && mask.at(i, jj) > 0;
-  }
-  Json j;
-  j.BeginObject();
-  j.Key("mode").Value(std::string("sim")).Key("end").Value(end);
-  j.Key("landed").Value(last.landed).Key("timed_out").Value(end == "timed_out");
-  j.Key("landing_east_m").Value(landing.x()).Key("landing_north_m").Value(landing.y());
-  j.Key("landing_height_m").Value(landing.z() + job.world.origin.height_m);
-  j.Key("landing_site_truth_safe").Value(last.landed && safe);
-  j.Key("mission_s").Value(mission_s).Key("frames").Value(camera.frames());
-  run.WriteCommonReport(j);
-  j.Key("operator_rejections").Value(op.rejections());
-  j.Key("resources").BeginObject().Key("rss_mb").BeginArray();
-  for (const auto& [t, mb] : rss) j.BeginArray().Value(t).Value(mb).EndArray();
-  j.EndArray().EndObject();
-  j.EndObject();
-  std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
-  LOG(INFO) << "sim: " << (last.landed ? "landed" : end == "timed_out" ? "timed out" : "stopped") << " at E " << landing.x() << " N "
-            << landing.y() << " (truth-safe: " << (last.landed && safe ? "yes" : "no") << ") after " << mission_s << " s, "
-            << camera.frames() << " frames; wrote " << o.out_dir << "/report.json, map.png, truth/";
+  SimOutcome out;
+  out.end = end;
+  out.landed = last.landed;
+  out.landing = landing;
+  out.truth_safe = last.landed && sw.TruthSafeAt(landing.head<2>());
+  out.mission_s = mission_s;
+  out.frames = camera.frames();
+  out.rejections = op.rejections();
+  WriteSimReport(o, job, out, run, log);
   return pipeline_status;
 }
 

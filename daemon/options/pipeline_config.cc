@@ -27,6 +27,11 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   auto& m = o->map;
   t.Add("pipeline.map.block_size_m", &m.block_size_m).Add("pipeline.map.max_blocks", &m.max_blocks);
   t.Add("pipeline.map.stale_after_s", &m.stale_after_s);
+  auto& al = o->align;
+  t.Add("pipeline.align.enabled", &al.enabled).Add("pipeline.align.min_cells", &al.min_cells);
+  t.Add("pipeline.align.max_offset_m", &al.max_offset_m).Add("pipeline.align.max_tilt_deg", &al.max_tilt_deg);
+  t.Add("pipeline.align.prior_offset_sigma_m", &al.prior_offset_sigma_m).Add("pipeline.align.prior_tilt_sigma_deg", &al.prior_tilt_sigma_deg);
+  t.Add("pipeline.align.share", &al.share);
   auto& l = o->landing;
   t.Add("pipeline.landing.max_slope_deg", &l.max_slope_deg).Add("pipeline.landing.max_rms_m", &l.max_rms_m);
   t.Add("pipeline.landing.max_obstacle_m", &l.max_obstacle_m).Add("pipeline.landing.max_unknown_fraction", &l.max_unknown_fraction);

@@ -69,6 +69,7 @@ Status PipelineOptions::Validate() const {
   TD_RETURN_IF_ERROR(Stamping().Validate());
   TD_RETURN_IF_ERROR(depth.Validate());
   TD_RETURN_IF_ERROR(map.Validate());
+  TD_RETURN_IF_ERROR(align.Validate());
   TD_RETURN_IF_ERROR(landing.Validate());
   TD_RETURN_IF_ERROR(detector.Validate());
   if (detect_every < 0) return Status::Error("detect_every must be >= 0" + Got(detect_every));
@@ -226,12 +227,11 @@ struct Pipeline::Impl {
         held.erase(it);
         if (r.ok) {
           Emit(h.frame, r.world_from_cam, h.truth, r.status);
-        } else if (o.poses == "gpsins" && source_done.load() && r.t_s > driver->latest_gps_s()) {
-          // A live run's last frames, after the last GPS/INS sample: never stampable; dropped, not an error.
+        } else if (r.outside_gps) {
+          // Before the first GPS/INS sample, or a run's last frames after the last: never stampable; dropped, not an error.
           std::lock_guard lock(p.stats_mutex_);
           ++p.stats_[2].drops;
-        } else if (o.poses != "window" && first.ok()) {
-          // The window holds a frame it cannot estimate (before any GPS/INS) without a stamp: not an error.
+        } else if (first.ok()) {
           first = Status::Error("frame " + std::to_string(r.frame_index) + ": " + r.status);
         }
       }
@@ -332,10 +332,22 @@ struct Pipeline::Impl {
     std::vector<cv::Mat> first_und;
     bool started = false;
     const int total = static_cast<int>(source.size_hint());
-    auto insert = [&](const std::vector<PointBatch>& batches, double now) -> Status {
-      for (const PointBatch& b : batches) {
-        if (const auto z = MeanHeight(b)) ground_z.store(*z);
+    auto insert = [&](std::vector<PointBatch> batches, double now) -> Status {
+      for (PointBatch& b : batches) {
         std::lock_guard lock(p.map_mutex_);
+        const map::Alignment al = map::FitAlignment(*p.map_, b, o.align);
+        {
+          std::lock_guard rl(p.results_mutex_);
+          p.alignment_.Count(al);
+        }
+        if (al.outcome == map::Alignment::Outcome::kRefused) {
+          LOG(WARNING) << "map: batch of reference " << b.reference_sequence << " refused: " << al.why;
+          continue;
+        }
+        map::ApplyAlignment(al, &b);
+        VLOG(1) << "map: batch of reference " << b.reference_sequence << " aligned over " << al.cells << " cells by "
+                << al.correction(0) << " m, " << al.tilt_deg() << " deg";
+        if (const auto z = MeanHeight(b)) ground_z.store(*z);
         auto st = p.map_->Insert(b, now);
         if (!st.ok()) return st.status();
         VLOG(1) << "map: batch of " << b.points.size() << " points, " << st->points_used << " used, " << st->modified.size()
@@ -353,7 +365,7 @@ struct Pipeline::Impl {
       f.image = und;
       auto r = mapper.AddFrame(f, s.world_from_cam, {}, gz);
       if (!r.ok()) return r.status();
-      return insert(r->batches, f.timestamp.seconds());
+      return insert(std::move(r->batches), f.timestamp.seconds());
     };
     auto start = [&]() -> Status {
       started = true;
@@ -455,6 +467,11 @@ Status Pipeline::Run(FrameSource& source, const std::function<void(int, int)>& p
     stats_[0].drops = impl.frames.dropped();
   }
   return impl.source_status;
+}
+
+map::AlignmentCounters Pipeline::alignment() const {
+  std::lock_guard lock(results_mutex_);
+  return alignment_;
 }
 
 std::vector<StageStats> Pipeline::stats() const {

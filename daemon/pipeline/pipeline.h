@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "map/batch_alignment.h"
 #include "map/elevation_map.h"
 #include "map/landing.h"
 #include "modules/common/camera.h"
@@ -74,6 +75,7 @@ struct PipelineOptions {
   stamping::WindowOptions window;
   depth::DepthMapper::Options depth;
   map::MapOptions map;
+  map::AlignmentOptions align;  // each reference's height correction against the map before it is fused
   map::LandingCriteria landing;
   detection::DetectorOptions detector;
   int detect_every = 5;      // frames between target-detector runs (0 = off)
@@ -122,6 +124,8 @@ class Pipeline {
   }
 
   std::vector<StageStats> stats() const;
+  // Batch-to-map alignment so far: aligned, too little overlap, refused.
+  map::AlignmentCounters alignment() const;
   // Per frame sequence number, the motion stamp the map used.
   std::map<uint64_t, Rigid3d> poses() const;
   std::optional<Rigid3d> pose(uint64_t sequence) const;  // one of them, without copying the rest
@@ -144,6 +148,7 @@ class Pipeline {
   Geodetic origin_;
   std::function<void(const PointBatch&)> batch_observer_;
   std::atomic<bool> stop_{false};
+  map::AlignmentCounters alignment_;  // under results_mutex_
   std::atomic<int64_t> queued_frames_{0};  // pushed to the capture queue and not dropped from it
   std::atomic<int64_t> taken_frames_{0};   // popped from it by the motion stage
   std::atomic<int> targets_{0};

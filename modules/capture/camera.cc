@@ -18,11 +18,11 @@ Status CameraOptions::Validate() const {
   if (!(exposure_us >= 0 && exposure_us <= 1e7)) return Status::Error("camera.exposure_us must be in [0, 1e7] (0: the camera's)" + Got(exposure_us));
   if (!(frame_rate_hz >= 0 && frame_rate_hz <= 1000)) return Status::Error("camera.frame_rate_hz must be in [0, 1000] (0: the camera's)" + Got(frame_rate_hz));
   if (packet_size != 0 && (packet_size < 576 || packet_size > 16384))
-    return Status::Error("camera.packet_size must be 0 (negotiate) or in [576, 16384] bytes");
+    return Status::Error("camera.packet_size must be 0 (negotiate) or in [576, 16384] bytes" + Got(packet_size));
   if (buffers < 2 || buffers > 256) return Status::Error("camera.buffers must be in [2, 256]" + Got(buffers));
   if (!(grab_timeout_s > 0 && grab_timeout_s <= 10)) return Status::Error("camera.grab_timeout_s must be in (0, 10]" + Got(grab_timeout_s));
   if (!(reconnect_after_s >= grab_timeout_s && reconnect_after_s <= 60))
-    return Status::Error("camera.reconnect_after_s must be in [grab_timeout_s, 60]");
+    return Status::Error("camera.reconnect_after_s must be in [grab_timeout_s, 60]" + Got(reconnect_after_s));
   if (!(reconnect_interval_s > 0 && reconnect_interval_s <= 60)) return Status::Error("camera.reconnect_interval_s must be in (0, 60]" + Got(reconnect_interval_s));
   return Status::Ok();
 }

@@ -97,6 +97,7 @@ void SequenceRecorder::Loop() {
       frame = std::move(frames_.front());
       frames_.pop_front();
     }
+    writing_ = true;
     lock.unlock();
     Status s;
     for (const auto& g : gps) std::fprintf(gpsins_csv_, "%s\n", GpsInsCsvRow(g).c_str());
@@ -119,15 +120,23 @@ void SequenceRecorder::Loop() {
       }
     }
     lock.lock();
+    writing_ = false;
     if (!s.ok()) {
       status_ = s;
       frames_.clear();
       gpsins_.clear();
+      idle_cv_.notify_all();
       return;
     }
     counters_.gpsins += gps.size();
     if (frame) ++counters_.frames;
+    idle_cv_.notify_all();
   }
+}
+
+void SequenceRecorder::Flush() {
+  std::unique_lock lock(mutex_);
+  idle_cv_.wait(lock, [&] { return !status_.ok() || (frames_.empty() && gpsins_.empty() && !writing_); });
 }
 
 }  // namespace touchdown

@@ -37,6 +37,8 @@ class SequenceRecorder {
   void AddFrame(const Frame& frame);
   void AddGpsIns(const GpsInsSample& sample);
 
+  // Blocks until everything added so far is on disk (or recording failed).
+  void Flush();
   Counters counters() const;
   // OK, or the first write error (after which nothing more is recorded).
   Status status() const;
@@ -52,6 +54,8 @@ class SequenceRecorder {
   std::FILE* gpsins_csv_ = nullptr;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
+  std::condition_variable idle_cv_;  // Loop -> Flush: a batch is written
+  bool writing_ = false;             // Loop holds a batch outside the lock
   std::deque<Frame> frames_;
   std::vector<GpsInsSample> gpsins_;
   bool stop_ = false;

@@ -196,7 +196,7 @@ TEST_F(RecorderTest, RecordingReadsBackAsASequence) {
       (*r)->AddFrame(f);
     }
     // Readable while it is still recording (after the writer caught up).
-    for (int i = 0; i < 200 && (*r)->counters().frames < 5; ++i) usleep(10000);
+    (*r)->Flush();
     auto live = SequenceReader::Open(dir);
     ASSERT_TRUE(live.ok()) << live.status().message();
     EXPECT_EQ(live->frames().size(), 5u);

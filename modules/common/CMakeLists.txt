@@ -1,5 +1,5 @@
 touchdown_library(td_common
-  SOURCES camera.cc clock.cc geodesy.cc image.cc pose.cc
+  SOURCES camera.cc clock.cc files.cc geodesy.cc image.cc pose.cc
   DEPS Eigen3::Eigen opencv_core ${GeographicLib_LIBRARIES} glog::glog Threads::Threads)
 target_include_directories(td_common PUBLIC ${GeographicLib_INCLUDE_DIRS})
 

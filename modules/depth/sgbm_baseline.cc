@@ -10,7 +10,7 @@ namespace touchdown::depth {
 
 Status SgbmOptions::Validate() const {
   if (block_size < 1 || block_size % 2 == 0 || block_size > 21) return Status::Error("sgbm.block_size must be odd in [1, 21]" + Got(block_size));
-  if (!(min_depth_factor > 0 && max_depth_factor > min_depth_factor)) return Status::Error("sgbm depth factors must satisfy 0 < min < max");
+  if (!(min_depth_factor > 0 && max_depth_factor > min_depth_factor)) return Status::Error("sgbm depth factors must satisfy 0 < min < max, got " + std::to_string(min_depth_factor) + ", " + std::to_string(max_depth_factor));
   if (max_disparities < 16) return Status::Error("sgbm.max_disparities must be >= 16" + Got(max_disparities));
   return Status::Ok();
 }

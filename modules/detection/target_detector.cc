@@ -383,11 +383,12 @@ Status TargetSpec::Validate() const {
 Status DetectorOptions::Validate() const {
   TD_RETURN_IF_ERROR(target.Validate());
   if (!(min_square_px >= 3 && max_square_px >= min_square_px && max_square_px <= 400)) {
-    return Status::Error("detector square size range must satisfy 3 <= min <= max <= 400 px");
+    return Status::Error("detector square size range must satisfy 3 <= min <= max <= 400 px, got " + std::to_string(min_square_px) + ".." +
+                         std::to_string(max_square_px));
   }
   if (!(sigma > 0 && sigma <= 0.3)) return Status::Error("detector.sigma must be in (0, 0.3] lattice units" + Got(sigma));
   if (!(tau >= 0 && tau <= target.inner_x() * target.inner_y())) {
-    return Status::Error("detector.tau must be in [0, " + std::to_string(target.inner_x() * target.inner_y()) + "]");
+    return Status::Error("detector.tau must be in [0, " + std::to_string(target.inner_x() * target.inner_y()) + "]" + Got(tau));
   }
   if (!(inlier_q > 0 && inlier_q <= 0.5)) return Status::Error("detector.inlier_q must be in (0, 0.5]" + Got(inlier_q));
   if (!(quality_w > 0)) return Status::Error("detector.quality_w must be > 0" + Got(quality_w));

@@ -1,5 +1,6 @@
 #include "modules/stamping/analytic.h"
 
+#include <utility>
 #include <algorithm>
 #include <cmath>
 
@@ -59,12 +60,14 @@ Status AnalyticOptions::Validate() const {
   if (past_frames < 1 || past_frames > 50) return Status::Error("analytic.past_frames must be in [1, 50]" + Got(past_frames));
   if (future_frames < 0 || future_frames > 50) return Status::Error("analytic.future_frames must be in [0, 50]" + Got(future_frames));
   if (poly_order < 0 || poly_order > 5) return Status::Error("analytic.poly_order must be in [0, 5]" + Got(poly_order));
-  for (double v : {sigma1_s, sigma2_s, rho, rotation_weight_tau_s, pixel_sigma}) {
-    if (!(v > 0 && std::isfinite(v))) return Status::Error("analytic: sigmas, rho and tau must be > 0");
+  for (const auto& [name, v] : {std::pair<const char*, double>{"sigma1_s", sigma1_s}, {"sigma2_s", sigma2_s}, {"rho", rho},
+                                 {"rotation_weight_tau_s", rotation_weight_tau_s}, {"pixel_sigma", pixel_sigma}}) {
+    if (!(v > 0 && std::isfinite(v))) return Status::Error(std::string("analytic.") + name + " must be > 0 and finite" + Got(v));
   }
   if (features < 0 || features > 5000) return Status::Error("analytic.features must be in [0, 5000]" + Got(features));
   if (!(max_feature_shift_m > 0)) return Status::Error("analytic.max_feature_shift_m must be > 0" + Got(max_feature_shift_m));
-  if (!(gps_rotation_weight > 0 && feature_rotation_weight >= 0)) return Status::Error("analytic rotation weights must be >= 0 (GPS/INS > 0)");
+  if (!(gps_rotation_weight > 0)) return Status::Error("analytic.gps_rotation_weight must be > 0" + Got(gps_rotation_weight));
+  if (!(feature_rotation_weight >= 0)) return Status::Error("analytic.feature_rotation_weight must be >= 0" + Got(feature_rotation_weight));
   if (!(refine_huber_sigmas > 0 && refine_huber_sigmas < 100)) {
     return Status::Error("analytic.refine_huber_sigmas must be in (0, 100), got " + std::to_string(refine_huber_sigmas));
   }
@@ -279,6 +282,7 @@ StampResult AnalyticStamper::AddFrame(const tracking::TrackedFrame& f) {
   const auto gps_world_from_cam = GpsCameraPose(t);
   if (!gps_world_from_cam) {
     r.status = "no GPS/INS";
+    r.outside_gps = gps_.entries().empty() || t < gps_.entries().front().t || t > gps_.entries().back().t;
     return r;
   }
   std::map<uint64_t, Eigen::Vector2d> cur;

@@ -1,5 +1,6 @@
 #include "modules/stamping/iekf.h"
 
+#include <utility>
 #include <algorithm>
 #include <cmath>
 #include <unordered_map>
@@ -38,20 +39,24 @@ Status IekfOptions::Validate() const {
   if (!pos(pixel_sigma)) return Status::Error("iekf.pixel_sigma must be > 0" + Got(pixel_sigma));
   if (!pos(initial_depth_m)) return Status::Error("iekf.initial_depth_m must be > 0" + Got(initial_depth_m));
   if (!pos(initial_inverse_depth_sigma_frac)) return Status::Error("iekf.initial_inverse_depth_sigma_frac must be > 0" + Got(initial_inverse_depth_sigma_frac));
-  if (!pos(initial_velocity_sigma_mps) || !pos(initial_rate_sigma_radps)) {
-    return Status::Error("iekf initial velocity and rate sigmas must be > 0");
+  for (const auto& [name, v] : {std::pair<const char*, double>{"initial_velocity_sigma_mps", initial_velocity_sigma_mps},
+                                 {"initial_rate_sigma_radps", initial_rate_sigma_radps}, {"accel_sigma", accel_sigma},
+                                 {"angular_accel_sigma", angular_accel_sigma}, {"gps_position_sigma_m", gps_position_sigma_m},
+                                 {"gps_attitude_sigma_rad", gps_attitude_sigma_rad},
+                                 {"mount_rotation_sigma_rad", mount_rotation_sigma_rad},
+                                 {"mount_translation_sigma_m", mount_translation_sigma_m}}) {
+    if (!pos(v)) return Status::Error(std::string("iekf.") + name + " must be > 0 and finite" + Got(v));
   }
-  if (!pos(accel_sigma) || !pos(angular_accel_sigma)) return Status::Error("iekf.accel_sigma and angular_accel_sigma must be > 0");
-  if (!pos(gps_position_sigma_m) || !pos(gps_attitude_sigma_rad)) return Status::Error("iekf GPS/INS sigmas must be > 0");
-  if (!pos(mount_rotation_sigma_rad) || !pos(mount_translation_sigma_m)) return Status::Error("iekf mount sigmas must be > 0");
   if (!pos(focal_walk_sigma_px)) return Status::Error("iekf.focal_walk_sigma_px must be > 0" + Got(focal_walk_sigma_px));
   if (warmup_innovations < 0) return Status::Error("iekf.warmup_innovations must be >= 0" + Got(warmup_innovations));
   if (!pos(promote_depth_sigma_m)) return Status::Error("iekf.promote_depth_sigma_m must be > 0" + Got(promote_depth_sigma_m));
   if (min_innovations_between_recentering < 0) return Status::Error("iekf.min_innovations_between_recentering must be >= 0" + Got(min_innovations_between_recentering));
   if (!std::isfinite(gate_chi2) || gate_chi2 < 0) return Status::Error("iekf.gate_chi2 must be >= 0" + Got(gate_chi2));
-  if (!std::isfinite(reference_walk_sigma_m) || reference_walk_sigma_m < 0 || !std::isfinite(reference_walk_sigma_rad) ||
-      reference_walk_sigma_rad < 0) {
-    return Status::Error("iekf reference walk sigmas must be >= 0");
+  if (!std::isfinite(reference_walk_sigma_m) || reference_walk_sigma_m < 0) {
+    return Status::Error("iekf.reference_walk_sigma_m must be >= 0 and finite" + Got(reference_walk_sigma_m));
+  }
+  if (!std::isfinite(reference_walk_sigma_rad) || reference_walk_sigma_rad < 0) {
+    return Status::Error("iekf.reference_walk_sigma_rad must be >= 0 and finite" + Got(reference_walk_sigma_rad));
   }
   return Status::Ok();
 }
@@ -67,14 +72,14 @@ IekfStamper::State IekfStamper::Plus(const State& s, const Eigen::VectorXd& d) {
     r.features[k].q += d(3 * static_cast<int>(k) + 2);
   }
   const int b = s.base();
-  r.R = Exp(d.segment<3>(b + kOm)) * s.R;
-  r.T += d.segment<3>(b + kT);
-  r.w += d.segment<3>(b + kW);
-  r.V += d.segment<3>(b + kV);
-  r.R_wr = Exp(d.segment<3>(b + kOwr)) * s.R_wr;
-  r.T_wr += d.segment<3>(b + kTwr);
-  r.R_rel = Exp(d.segment<3>(b + kOrel)) * s.R_rel;
-  r.T_rel += d.segment<3>(b + kTrel);
+  r.cur_from_ref.R = Exp(d.segment<3>(b + kOm)) * s.cur_from_ref.R;
+  r.cur_from_ref.t += d.segment<3>(b + kT);
+  r.omega += d.segment<3>(b + kW);
+  r.v += d.segment<3>(b + kV);
+  r.world_from_ref_body.R = Exp(d.segment<3>(b + kOwr)) * s.world_from_ref_body.R;
+  r.world_from_ref_body.t += d.segment<3>(b + kTwr);
+  r.body_from_cam.R = Exp(d.segment<3>(b + kOrel)) * s.body_from_cam.R;
+  r.body_from_cam.t += d.segment<3>(b + kTrel);
   r.f += d(b + kF);
   return r;
 }
@@ -86,23 +91,21 @@ Eigen::VectorXd IekfStamper::Minus(const State& a, const State& b) {
     d(3 * static_cast<int>(k) + 2) = a.features[k].q - b.features[k].q;
   }
   const int o = a.base();
-  d.segment<3>(o + kOm) = Log(a.R * b.R.transpose());
-  d.segment<3>(o + kT) = a.T - b.T;
-  d.segment<3>(o + kW) = a.w - b.w;
-  d.segment<3>(o + kV) = a.V - b.V;
-  d.segment<3>(o + kOwr) = Log(a.R_wr * b.R_wr.transpose());
-  d.segment<3>(o + kTwr) = a.T_wr - b.T_wr;
-  d.segment<3>(o + kOrel) = Log(a.R_rel * b.R_rel.transpose());
-  d.segment<3>(o + kTrel) = a.T_rel - b.T_rel;
+  d.segment<3>(o + kOm) = Log(a.cur_from_ref.R * b.cur_from_ref.R.transpose());
+  d.segment<3>(o + kT) = a.cur_from_ref.t - b.cur_from_ref.t;
+  d.segment<3>(o + kW) = a.omega - b.omega;
+  d.segment<3>(o + kV) = a.v - b.v;
+  d.segment<3>(o + kOwr) = Log(a.world_from_ref_body.R * b.world_from_ref_body.R.transpose());
+  d.segment<3>(o + kTwr) = a.world_from_ref_body.t - b.world_from_ref_body.t;
+  d.segment<3>(o + kOrel) = Log(a.body_from_cam.R * b.body_from_cam.R.transpose());
+  d.segment<3>(o + kTrel) = a.body_from_cam.t - b.body_from_cam.t;
   d(o + kF) = a.f - b.f;
   return d;
 }
 
 Rigid3d IekfStamper::BodyPose(const State& s) const {
   // world_from_body(t) = world_from_body(ref) * body_from_cam * cam_ref_from_cam_t * cam_from_body (eqs. 4.18-4.19).
-  const Rigid3d body_from_cam(s.R_rel, s.T_rel);
-  const Rigid3d cam_from_ref(s.R, s.T);
-  return Rigid3d(s.R_wr, s.T_wr) * body_from_cam * cam_from_ref.Inverse() * body_from_cam.Inverse();
+  return s.world_from_ref_body * s.body_from_cam * s.cur_from_ref.Inverse() * s.body_from_cam.Inverse();
 }
 
 Eigen::Vector2d IekfStamper::Project(const State& s, const Eigen::Vector3d& x) const {
@@ -111,13 +114,13 @@ Eigen::Vector2d IekfStamper::Project(const State& s, const Eigen::Vector3d& x) c
 
 std::optional<Rigid3d> IekfStamper::WorldFromCam() const {
   if (!initialised_) return std::nullopt;
-  return Rigid3d(x_.R_wr, x_.T_wr) * Rigid3d(x_.R_rel, x_.T_rel) * Rigid3d(x_.R, x_.T).Inverse();
+  return x_.world_from_ref_body * x_.body_from_cam * x_.cur_from_ref.Inverse();
 }
 
 std::vector<Eigen::Vector3d> IekfStamper::Points() const {
   std::vector<Eigen::Vector3d> pts;
   if (!initialised_) return pts;
-  const Rigid3d world_from_ref = Rigid3d(x_.R_wr, x_.T_wr) * Rigid3d(x_.R_rel, x_.T_rel);
+  const Rigid3d world_from_ref = x_.world_from_ref_body * x_.body_from_cam;
   for (const Feature& f : x_.features) pts.push_back(world_from_ref * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q));
   return pts;
 }
@@ -137,7 +140,7 @@ double IekfStamper::MedianDepth() const {
   // Depth of the main filter's features from the current camera.
   std::vector<double> z;
   for (const Feature& f : x_.features) {
-    const Eigen::Vector3d x = x_.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + x_.T;
+    const Eigen::Vector3d x = x_.cur_from_ref.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + x_.cur_from_ref.t;
     if (x.z() > 0) z.push_back(x.z());
   }
   return Median(std::move(z), o_.initial_depth_m);
@@ -221,9 +224,9 @@ void IekfStamper::Evolve(double dt) {
   const int n = x_.dim(), b = x_.base();
   auto f = [dt](const State& s) {
     State r = s;
-    const Eigen::Matrix3d Rw = Exp(s.w * dt);
-    r.R = Rw * s.R;
-    r.T = Rw * s.T + s.V * dt;
+    const Eigen::Matrix3d Rw = Exp(s.omega * dt);
+    r.cur_from_ref.R = Rw * s.cur_from_ref.R;
+    r.cur_from_ref.t = Rw * s.cur_from_ref.t + s.v * dt;
     return r;
   };
   // F differs from the identity only in the (Omega, T) rows, w.r.t. Omega, T, omega, V.
@@ -268,13 +271,13 @@ std::optional<Eigen::Vector2d> IekfStamper::PredictPixel(uint64_t id) const {
   if (!initialised_) return std::nullopt;
   std::optional<Eigen::Vector3d> x;
   for (const Feature& f : x_.features) {
-    if (f.id == id) x = x_.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + x_.T;
+    if (f.id == id) x = x_.cur_from_ref.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + x_.cur_from_ref.t;
   }
   if (!x) {
     for (const Subfilter& s : subs_) {
       if (s.id == id) {
         const Eigen::Vector3d xt = Eigen::Vector3d(s.x(0), s.x(1), 1) / s.x(2);
-        x = x_.R * (s.R_tau.transpose() * (xt - s.T_tau)) + x_.T;
+        x = x_.cur_from_ref.R * (s.tau_from_ref.R.transpose() * (xt - s.tau_from_ref.t)) + x_.cur_from_ref.t;
       }
     }
   }
@@ -309,11 +312,8 @@ void IekfStamper::Initialise(const tracking::TrackedFrame& f) {
     if (static_cast<int>(x_.features.size()) >= o_.max_features) break;
     x_.features.push_back({ob.track_id, ob.xy, 1 / depth, true});
   }
-  x_.R_wr = g.R;
-  x_.T_wr = g.t;
-  const Rigid3d body_from_cam = cam_from_body_.Inverse();
-  x_.R_rel = body_from_cam.R;
-  x_.T_rel = body_from_cam.t;
+  x_.world_from_ref_body = g;
+  x_.body_from_cam = cam_from_body_.Inverse();
   x_.f = camera_.fx();
   const int n = x_.dim(), b = x_.base();
   P_ = Eigen::MatrixXd::Zero(n, n);
@@ -374,15 +374,15 @@ bool IekfStamper::FeatureModel(const State& s, int k, Eigen::Vector2d* h, Eigen:
   // eq. 4.17: y = pi(R(Omega) X_ref + T), X_ref = [y0; 1] / q.
   const Feature& f = s.features[static_cast<size_t>(k)];
   const Eigen::Vector3d ray(f.y0.x(), f.y0.y(), 1);
-  const Eigen::Vector3d Rp = s.R * ray / f.q;
-  const Eigen::Vector3d X = Rp + s.T;
+  const Eigen::Vector3d Rp = s.cur_from_ref.R * ray / f.q;
+  const Eigen::Vector3d X = Rp + s.cur_from_ref.t;
   if (!(f.q > 0) || X.z() <= 1e-6) return false;
   *h = Project(s, X);
   if (!Hf) return true;
   const double iz = 1 / X.z();
   Eigen::Matrix<double, 2, 3> dpi;
   dpi << s.f * iz, 0, -s.f * X.x() * iz * iz, 0, s.f * aspect_ * iz, -s.f * aspect_ * X.y() * iz * iz;
-  Hf->leftCols<2>() = dpi * s.R.leftCols<2>() / f.q;
+  Hf->leftCols<2>() = dpi * s.cur_from_ref.R.leftCols<2>() / f.q;
   Hf->col(2) = -dpi * Rp / f.q;
   Hp->leftCols<3>() = -dpi * Skew(Rp);
   Hp->rightCols<3>() = dpi;
@@ -454,8 +454,9 @@ void IekfStamper::UpdateSubfilters(const tracking::TrackedFrame& f) {
     const auto itb = by_id.find(s.id);
     if (itb == by_id.end()) continue;  // lost: removed
     const Eigen::Vector2d y = Measured(*itb->second);
-    // eq. 4.32 with the main filter's current Omega, T: X = M ([y; 1] / q - T_tau) + T, M = R R_tau^T.
-    const Eigen::Matrix3d M = x_.R * s.R_tau.transpose();
+    // eq. 4.32 with the main filter's current Omega, T: X = M ([y; 1] / q - T_tau) + T, M = R R_tau^T
+    // (R, T: cur_from_ref; R_tau, T_tau: tau_from_ref).
+    const Eigen::Matrix3d M = x_.cur_from_ref.R * s.tau_from_ref.R.transpose();
     const Eigen::Vector3d pred = s.x;
     Eigen::Vector3d it = s.x;
     Eigen::Matrix<double, 2, 3> H = Eigen::Matrix<double, 2, 3>::Zero();
@@ -464,7 +465,7 @@ void IekfStamper::UpdateSubfilters(const tracking::TrackedFrame& f) {
     for (int iter = 0; iter < o_.iterations; ++iter) {
       const Eigen::Vector3d ray(it(0), it(1), 1);
       const Eigen::Vector3d Mp = M * ray / it(2);
-      const Eigen::Vector3d X = Mp - M * s.T_tau + x_.T;
+      const Eigen::Vector3d X = Mp - M * s.tau_from_ref.t + x_.cur_from_ref.t;
       if (!(it(2) > 0) || X.z() <= 1e-6) break;
       const double iz = 1 / X.z();
       Eigen::Matrix<double, 2, 3> dpi;
@@ -493,7 +494,7 @@ void IekfStamper::UpdateSubfilters(const tracking::TrackedFrame& f) {
       continue;
     }
     auto to_ref = [&](const Eigen::Vector3d& x) {
-      const Eigen::Vector3d X = s.R_tau.transpose() * (Eigen::Vector3d(x(0), x(1), 1) / x(2) - s.T_tau);
+      const Eigen::Vector3d X = s.tau_from_ref.R.transpose() * (Eigen::Vector3d(x(0), x(1), 1) / x(2) - s.tau_from_ref.t);
       return Eigen::Vector3d(X.x() / X.z(), X.y() / X.z(), 1 / X.z());
     };
     const Eigen::Vector3d r0 = to_ref(s.x);
@@ -518,14 +519,14 @@ void IekfStamper::UpdateSubfilters(const tracking::TrackedFrame& f) {
       Eigen::Vector3d d = Eigen::Vector3d::Zero();
       d(j % 3) = eps;
       if (j < 3) {
-        a.R_tau = Exp(d) * s.R_tau;
-        c.R_tau = Exp(-d) * s.R_tau;
+        a.tau_from_ref.R = Exp(d) * s.tau_from_ref.R;
+        c.tau_from_ref.R = Exp(-d) * s.tau_from_ref.R;
       } else {
-        a.T_tau += d;
-        c.T_tau -= d;
+        a.tau_from_ref.t += d;
+        c.tau_from_ref.t -= d;
       }
       auto ref = [](const Subfilter& t) {
-        const Eigen::Vector3d X = t.R_tau.transpose() * (Eigen::Vector3d(t.x(0), t.x(1), 1) / t.x(2) - t.T_tau);
+        const Eigen::Vector3d X = t.tau_from_ref.R.transpose() * (Eigen::Vector3d(t.x(0), t.x(1), 1) / t.x(2) - t.tau_from_ref.t);
         return Eigen::Vector3d(X.x() / X.z(), X.y() / X.z(), 1 / X.z());
       };
       Jp.col(j) = (ref(a) - ref(c)) / (2 * eps);
@@ -554,8 +555,8 @@ void IekfStamper::UpdateSubfilters(const tracking::TrackedFrame& f) {
     s.id = ob.track_id;
     s.x << ob.xy, q;
     s.P.diagonal() << sy * sy, sy * sy, std::pow(o_.initial_inverse_depth_sigma_frac * q, 2);
-    s.R_tau = x_.R;
-    s.T_tau = x_.T;
+    s.tau_from_ref.R = x_.cur_from_ref.R;
+    s.tau_from_ref.t = x_.cur_from_ref.t;
     s.last_px = ob.px;
     kept.push_back(s);
     ++counters_.subfilters_created;
@@ -568,15 +569,13 @@ void IekfStamper::Recenter() {
   auto g = [this](const State& s) {
     State r = s;
     for (Feature& f : r.features) {
-      const Eigen::Vector3d X = s.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + s.T;
+      const Eigen::Vector3d X = s.cur_from_ref.R * (Eigen::Vector3d(f.y0.x(), f.y0.y(), 1) / f.q) + s.cur_from_ref.t;
       f.y0 = X.head<2>() / X.z();
       f.q = 1 / X.z();
     }
     const Rigid3d body = BodyPose(s);
-    r.R = Eigen::Matrix3d::Identity();
-    r.T = Eigen::Vector3d::Zero();
-    r.R_wr = body.R;
-    r.T_wr = body.t;
+    r.cur_from_ref = Rigid3d();
+    r.world_from_ref_body = body;
     return r;
   };
   const int n = x_.dim();
@@ -595,11 +594,7 @@ void IekfStamper::Recenter() {
   P_ = 0.5 * (P_ + P_.transpose());
 
   // eqs. 4.44-4.45: the subfilters' stored poses into the new reference.
-  for (Subfilter& s : subs_) {
-    const Eigen::Matrix3d R_tau = s.R_tau * x_.R.transpose();
-    s.T_tau = s.T_tau - R_tau * x_.T;
-    s.R_tau = R_tau;
-  }
+  for (Subfilter& s : subs_) s.tau_from_ref = s.tau_from_ref * x_.cur_from_ref.Inverse();  // the new reference is the camera now
   x_ = gx;
   for (Feature& f : x_.features) f.of_reference = true;
   ++counters_.recenterings;
@@ -618,6 +613,7 @@ StampResult IekfStamper::AddFrame(const tracking::TrackedFrame& f) {
   if (!initialised_) {
     if (gps_.entries().empty()) {
       res.status = "no GPS/INS yet";
+      res.outside_gps = true;
       return res;
     }
     Initialise(f);

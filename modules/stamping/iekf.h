@@ -130,14 +130,13 @@ class IekfStamper {
   };
   struct State {
     std::vector<Feature> features;
-    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  // R(Omega)
-    Eigen::Vector3d T = Eigen::Vector3d::Zero();
-    Eigen::Vector3d w = Eigen::Vector3d::Zero();
-    Eigen::Vector3d V = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d R_wr = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d T_wr = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d R_rel = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d T_rel = Eigen::Vector3d::Zero();
+    // X_cur = cur_from_ref X_ref: the seed's R(Omega), T (camera at the
+    // reference time to the camera now).
+    Rigid3d cur_from_ref;
+    Eigen::Vector3d omega = Eigen::Vector3d::Zero();  // angular velocity, current camera frame
+    Eigen::Vector3d v = Eigen::Vector3d::Zero();      // linear velocity V, current camera frame
+    Rigid3d world_from_ref_body;  // the vehicle at the reference time: Omega_wr, T_wr
+    Rigid3d body_from_cam;        // the camera's mounting: Omega_rel, T_rel
     double f = 1;
     int dim() const { return 3 * static_cast<int>(features.size()) + 25; }
     int base() const { return 3 * static_cast<int>(features.size()); }
@@ -146,8 +145,7 @@ class IekfStamper {
     uint64_t id = 0;
     Eigen::Vector3d x = Eigen::Vector3d::Zero();  // y_tau (2), 1 / rho_tau
     Eigen::Matrix3d P = Eigen::Matrix3d::Zero();
-    Eigen::Matrix3d R_tau = Eigen::Matrix3d::Identity();  // Omega(tau|tau)
-    Eigen::Vector3d T_tau = Eigen::Vector3d::Zero();
+    Rigid3d tau_from_ref;  // the camera at the subfilter's start tau: Omega(tau|tau), T(tau|tau)
     Eigen::Vector2d last_px = Eigen::Vector2d::Zero();
   };
 

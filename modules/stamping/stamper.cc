@@ -55,6 +55,7 @@ class GpsInsStamper final : public Stamper {
                     e.front().t, e.back().t);
     }
     r.status = why;
+    r.outside_gps = e.empty() || t < e.front().t || t > e.back().t;  // else a gap in it: a failure
     return {r};
   }
 

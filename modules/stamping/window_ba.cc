@@ -1,5 +1,6 @@
 #include "modules/stamping/window_ba.h"
 
+#include <utility>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -75,14 +76,17 @@ struct SmoothMotion {
 Status WindowOptions::Validate() const {
   if (window_frames < 3 || window_frames > 200) return Status::Error("window.window_frames must be in [3, 200]" + Got(window_frames));
   if (fixed_frames < 1 || fixed_frames > 20) return Status::Error("window.fixed_frames must be in [1, 20]" + Got(fixed_frames));
-  for (double v : {pixel_sigma, huber_sigmas, gps_outlier_m, gps_position_sigma_m, gps_attitude_sigma_rad, gps_window_s, accel_sigma,
-                   angular_accel_sigma}) {
-    if (!(v > 0 && std::isfinite(v))) return Status::Error("window: sigmas and windows must be > 0");
+  for (const auto& [name, v] : {std::pair<const char*, double>{"pixel_sigma", pixel_sigma}, {"huber_sigmas", huber_sigmas},
+                                 {"gps_outlier_m", gps_outlier_m}, {"gps_position_sigma_m", gps_position_sigma_m},
+                                 {"gps_attitude_sigma_rad", gps_attitude_sigma_rad}, {"gps_window_s", gps_window_s},
+                                 {"accel_sigma", accel_sigma}, {"angular_accel_sigma", angular_accel_sigma},
+                                 {"anchor_position_sigma_m", anchor_position_sigma_m},
+                                 {"anchor_rotation_sigma_rad", anchor_rotation_sigma_rad}}) {
+    if (!(v > 0 && std::isfinite(v))) return Status::Error(std::string("window.") + name + " must be > 0 and finite" + Got(v));
   }
   if (!(gps_velocity_sigma_mps >= 0 && std::isfinite(gps_velocity_sigma_mps))) {
-    return Status::Error("window.gps_velocity_sigma_mps must be >= 0 (0 = velocities unused)");
+    return Status::Error("window.gps_velocity_sigma_mps must be >= 0 (0 = velocities unused)" + Got(gps_velocity_sigma_mps));
   }
-  if (!(anchor_position_sigma_m > 0 && anchor_rotation_sigma_rad > 0)) return Status::Error("window anchor sigmas must be > 0");
   if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)" + Got(min_parallax_deg));
   if (max_iterations < 1 || max_iterations > 100) return Status::Error("window.max_iterations must be in [1, 100]" + Got(max_iterations));
   if (max_landmarks < 10) return Status::Error("window.max_landmarks must be >= 10" + Got(max_landmarks));
@@ -449,6 +453,7 @@ StampResult WindowStamper::Result(const FrameState& f) const {
   r.frame_index = f.index;
   r.t_s = f.t;
   r.ok = f.estimated;
+  r.outside_gps = !f.estimated;  // a window frame is estimated unless no GPS/INS has come yet
   if (f.estimated) r.world_from_cam = Pose(f);
   r.status = f.status.empty() ? "ok" : f.status;
   if (f.estimated && f.gps_outlier) r.status = "GPS outlier";

@@ -81,6 +81,10 @@ struct StampResult {
   uint64_t frame_index = 0;
   double t_s = 0;
   bool ok = false;
+  // Not ok because the frame lies outside the GPS/INS the method has (before
+  // the first sample, or past the last at a stream's end): expected at the
+  // ends of a run, not a failure.
+  bool outside_gps = false;
   Rigid3d world_from_cam;
   std::string status;  // "ok", or why not / what was unusual (no GPS/INS, few features, GPS outlier)
 };

@@ -58,7 +58,7 @@ Turn FitTurn(const std::vector<cv::Point2f>& a, const std::vector<cv::Point2f>& 
 
 Status TrackerOptions::Validate() const {
   if (max_features < 8 || max_features > 20000) return Status::Error("tracker.max_features must be in [8, 20000]" + Got(max_features));
-  if (grid_cols < 1 || grid_rows < 1 || grid_cols > 64 || grid_rows > 64) return Status::Error("tracker grid must be 1..64 cells per side");
+  if (grid_cols < 1 || grid_rows < 1 || grid_cols > 64 || grid_rows > 64) return Status::Error("tracker grid must be 1..64 cells per side, got " + std::to_string(grid_cols) + " x " + std::to_string(grid_rows));
   if (!(min_distance_px >= 1)) return Status::Error("tracker.min_distance_px must be >= 1" + Got(min_distance_px));
   if (!(quality_level > 0 && quality_level < 1)) return Status::Error("tracker.quality_level must be in (0, 1)" + Got(quality_level));
   if (window_px < 5 || window_px > 101 || window_px % 2 == 0) return Status::Error("tracker.window_px must be odd in [5, 101]" + Got(window_px));

@@ -1,0 +1,164 @@
+#include "map/batch_alignment.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
+#include "modules/common/stats.h"
+
+namespace touchdown::map {
+namespace {
+
+constexpr double kRadPerDeg = M_PI / 180.0;
+
+// One overlapped cell: its centre relative to the batch centroid, the batch's
+// mean height minus the map's, and that difference's variance.
+struct CellResidual {
+  double dx, dy, r, var;
+};
+
+}  // namespace
+
+Status AlignmentOptions::Validate() const {
+  if (level < 0 || level >= kLevels) return Status::Error("align.level must be in [0, " + std::to_string(kLevels - 1) + "]" + Got(level));
+  if (min_cells < 3) return Status::Error("align.min_cells must be >= 3" + Got(min_cells));
+  for (const auto& [name, v] : {std::pair<const char*, double>{"prior_offset_sigma_m", prior_offset_sigma_m},
+                                {"prior_tilt_sigma_deg", prior_tilt_sigma_deg}, {"max_offset_m", max_offset_m},
+                                {"max_tilt_deg", max_tilt_deg}, {"huber_k", huber_k}}) {
+    if (!(v > 0 && std::isfinite(v))) return Status::Error(std::string("align.") + name + " must be > 0 and finite" + Got(v));
+  }
+  if (!(share > 0 && share <= 1)) return Status::Error("align.share must be in (0, 1]" + Got(share));
+  if (!(max_tilt_deg < 45)) return Status::Error("align.max_tilt_deg must be < 45" + Got(max_tilt_deg));
+  return Status::Ok();
+}
+
+double Alignment::tilt_deg() const { return std::atan(correction.tail<2>().norm()) / kRadPerDeg; }
+
+Alignment FitAlignment(const ElevationMap& map, const PointBatch& batch, const AlignmentOptions& o) {
+  Alignment a;
+  if (!o.enabled) return a;
+  a.outcome = Alignment::Outcome::kTooLittleOverlap;
+  // The batch's weighted mean height per cell of the compared level (a global grid, as the map's cells are).
+  const double cs = map.options().cell_size_m[o.level];
+  struct Acc {
+    double w = 0, wz = 0;
+  };
+  std::unordered_map<uint64_t, Acc> cells;
+  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
+  double n = 0;
+  for (const TerrainPoint& p : batch.points) {
+    if (p.edge || !(p.var_z > 0) || !p.xyz.allFinite() || !std::isfinite(p.var_z)) continue;
+    const int64_t i = static_cast<int64_t>(std::floor(p.xyz.x() / cs)), j = static_cast<int64_t>(std::floor(p.xyz.y() / cs));
+    Acc& c = cells[(static_cast<uint64_t>(static_cast<uint32_t>(i)) << 32) | static_cast<uint32_t>(j)];
+    const double w = 1.0 / p.var_z;
+    c.w += w;
+    c.wz += w * p.xyz.z();
+    centroid += p.xyz.head<2>().cast<double>();
+    n += 1;
+  }
+  if (n == 0) return a;
+  a.centre = centroid / n;
+  std::vector<CellResidual> res;
+  res.reserve(cells.size());
+  for (const auto& [key, c] : cells) {
+    const double x = (static_cast<double>(static_cast<int32_t>(key >> 32)) + 0.5) * cs;
+    const double y = (static_cast<double>(static_cast<int32_t>(key & 0xffffffffu)) + 0.5) * cs;
+    const ElevationMap::CellValue m = map.Cell(x, y, o.level);
+    if (!m.known) continue;
+    res.push_back({x - a.centre.x(), y - a.centre.y(), c.wz / c.w - m.z, 1.0 / c.w + m.var});
+  }
+  a.cells = static_cast<int>(res.size());
+  if (a.cells < o.min_cells) return a;
+
+  // Iteratively reweighted least squares with priors: normal matrix
+  // H = sum w_i J_i J_i^T + Lambda, J_i = (1, dx, dy).
+  Eigen::Matrix3d prior = Eigen::Matrix3d::Zero();
+  prior(0, 0) = 1.0 / (o.prior_offset_sigma_m * o.prior_offset_sigma_m);
+  const double tilt_sigma = std::tan(o.prior_tilt_sigma_deg * kRadPerDeg);
+  prior(1, 1) = prior(2, 2) = 1.0 / (tilt_sigma * tilt_sigma);
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  // The cell variances are the batches' own claims; the scatter of the
+  // normalised residuals about the fit (robust, at least 1) scales them.
+  double scale = 1;
+  Eigen::Matrix3d H = prior;
+  for (int iter = 0; iter < 6; ++iter) {
+    std::vector<double> z;
+    z.reserve(res.size());
+    for (const CellResidual& c : res) z.push_back(std::abs(c.r - (x(0) + x(1) * c.dx + x(2) * c.dy)) / std::sqrt(c.var));
+    scale = std::max(1.0, 1.4826 * Median(z));
+    H = prior;
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    for (size_t i = 0; i < res.size(); ++i) {
+      const CellResidual& c = res[i];
+      const double u = z[i] / scale;
+      const double w = (u <= o.huber_k ? 1.0 : o.huber_k / u) / (scale * scale * c.var);
+      const Eigen::Vector3d J(1, c.dx, c.dy);
+      H += w * J * J.transpose();
+      g += w * J * c.r;
+    }
+    x = H.ldlt().solve(g);
+  }
+  a.correction = x;
+  a.covariance = H.inverse();
+  a.residual_sigma_m = 0;
+  {
+    std::vector<double> r;
+    r.reserve(res.size());
+    for (const CellResidual& c : res) r.push_back(std::abs(c.r - (x(0) + x(1) * c.dx + x(2) * c.dy)));
+    a.residual_sigma_m = 1.4826 * Median(r);
+  }
+  if (!x.allFinite() || !a.covariance.allFinite()) {
+    a.outcome = Alignment::Outcome::kRefused;
+    a.why = "the fit is not finite";
+    a.correction.setZero();
+    return a;
+  }
+  if (std::abs(x(0)) > o.max_offset_m) {
+    a.outcome = Alignment::Outcome::kRefused;
+    a.why = "height offset " + std::to_string(x(0)) + " m against the map (max " + std::to_string(o.max_offset_m) + ")";
+    return a;
+  }
+  if (a.tilt_deg() > o.max_tilt_deg) {
+    a.outcome = Alignment::Outcome::kRefused;
+    a.why = "tilt " + std::to_string(a.tilt_deg()) + " deg against the map (max " + std::to_string(o.max_tilt_deg) + ")";
+    return a;
+  }
+  a.outcome = Alignment::Outcome::kAligned;
+  a.share = o.share;
+  return a;
+}
+
+void ApplyAlignment(const Alignment& a, PointBatch* batch) {
+  if (a.outcome != Alignment::Outcome::kAligned) return;
+  for (TerrainPoint& p : batch->points) {
+    if (!p.xyz.allFinite()) continue;  // the map rejects and counts it
+    const Eigen::Vector3d J(1, p.xyz.x() - a.centre.x(), p.xyz.y() - a.centre.y());
+    p.xyz.z() -= static_cast<float>(a.share * a.correction.dot(J));
+    if (!p.edge) p.var_z += static_cast<float>(a.share * a.share * J.dot(a.covariance * J));
+  }
+}
+
+void AlignmentCounters::Count(const Alignment& a) {
+  switch (a.outcome) {
+    case Alignment::Outcome::kAligned:
+      ++aligned;
+      sum_abs_offset_m += std::abs(a.correction(0));  // the discrepancy found (share x it was removed)
+      max_abs_offset_m = std::max(max_abs_offset_m, std::abs(a.correction(0)));
+      max_tilt_deg = std::max(max_tilt_deg, a.tilt_deg());
+      break;
+    case Alignment::Outcome::kTooLittleOverlap:
+      ++too_little_overlap;
+      break;
+    case Alignment::Outcome::kRefused:
+      ++refused;
+      break;
+    case Alignment::Outcome::kOff:
+      break;
+  }
+}
+
+}  // namespace touchdown::map

@@ -1,0 +1,82 @@
+#pragma once
+// Batch-to-map consistency (issue 21): before a reference's points are
+// fused, its small rigid height correction — an offset and a tilt,
+// z' = z - (c + g_x (x - x0) + g_y (y - y0)) about the batch's centroid — is
+// fitted against the known cells it overlaps, with a covariance; it is
+// applied, or the batch is refused when the correction is implausible, or it
+// goes in as it is when it overlaps too little of the map to say.
+//
+// A reference's motion-stamp error moves its whole surface together: a
+// height error shifts it, a rotation error tilts it about the camera. Cell
+// against cell, those are the discrepancies between batches that make a
+// site look sloped or rough when it is not. The correction's own
+// uncertainty (its covariance, propagated to each point) is added to every
+// point's variance, as elevation_mapping carries the pose's variance into
+// its cells, so the gate and the landing score see it.
+//
+// The fit: each overlapped cell of `level` gives the batch's weighted mean
+// height there minus the map's, with the variance of both; a weighted least
+// squares plane through those residuals, with weak priors on the offset and
+// the tilt (so a thin overlap cannot tilt a batch), reweighted with Huber
+// weights at `huber_k` robust sigmas (occlusion edges and changed cells
+// are outliers, not evidence).
+
+#include <cstdint>
+
+#include <Eigen/Core>
+
+#include "map/elevation_map.h"
+#include "modules/common/status.h"
+#include "modules/common/terrain_points.h"
+
+namespace touchdown::map {
+
+struct AlignmentOptions {
+  bool enabled = true;
+  int level = kLevels - 1;            // the map level compared (the coarsest averages the most points)
+  int min_cells = 40;                 // overlapped known cells needed to fit at all (else inserted as it is)
+  double prior_offset_sigma_m = 2.0;  // weak prior on the offset c
+  double prior_tilt_sigma_deg = 1.0;  // weak prior on each tilt component
+  double max_offset_m = 1.5;          // a larger fitted offset refuses the batch
+  double max_tilt_deg = 1.5;          // a larger fitted tilt refuses the batch
+  double huber_k = 2.0;               // robust sigmas before a residual is down-weighted
+  // The fraction of the fitted discrepancy taken as this batch's own error
+  // and removed from it. The map is no truth either: its cells carry the
+  // stamp errors of the references before, independent of this one's and
+  // about as large, so the posterior share is 1/2 (the batch and the map
+  // meet half way; each stays anchored to the GPS/INS its stamp came from).
+  // 1 trusts the map fully: every batch then inherits the first reference's
+  // error, and the corrections random-walk away from the GPS/INS.
+  double share = 0.5;
+  Status Validate() const;
+};
+
+struct Alignment {
+  enum class Outcome { kAligned, kTooLittleOverlap, kRefused, kOff };
+  Outcome outcome = Outcome::kOff;
+  int cells = 0;                        // overlapped known cells used
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // (x0, y0)
+  Eigen::Vector3d correction = Eigen::Vector3d::Zero();  // (c, g_x, g_y): the batch minus the map, fitted
+  double share = 1;                     // the fraction of it ApplyAlignment removes (AlignmentOptions::share)
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  double residual_sigma_m = 0;          // robust scatter of the cell residuals after the fit
+  double tilt_deg() const;
+  std::string why;                      // for kRefused: what was implausible
+};
+
+// The correction of `batch` against `map` (read only). Never NaN: a fit that
+// is not finite is refused.
+Alignment FitAlignment(const ElevationMap& map, const PointBatch& batch, const AlignmentOptions& options);
+
+// Subtracts share x a kAligned correction from every point and adds its
+// variance at the point; any other outcome leaves the batch as it is.
+void ApplyAlignment(const Alignment& a, PointBatch* batch);
+
+// Running counts for reports and the monitor.
+struct AlignmentCounters {
+  uint64_t aligned = 0, too_little_overlap = 0, refused = 0;
+  double sum_abs_offset_m = 0, max_abs_offset_m = 0, max_tilt_deg = 0;
+  void Count(const Alignment& a);
+};
+
+}  // namespace touchdown::map
