@@ -26,6 +26,7 @@ namespace {
 // Per-method pooled pixel statistics.
 struct MethodStats {
   std::vector<float> rel, abs_err, range;
+  std::vector<float> rel_scale_fit;  // rel after one best-fit scale per reference (median of truth / estimate)
   double sq_sum = 0;
   long estimated = 0, visible = 0, within1 = 0, within2 = 0;
   long textured = 0, textured_estimated = 0;  // visible pixels with texture enough for depth (RMFPP's texture gate)
@@ -55,6 +56,7 @@ cv::Mat VisibleInLast(const cv::Mat& truth, const PinholeCamera& cam, const Rigi
 
 void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const cv::Mat& truth, const cv::Mat& visible,
                 const cv::Mat& textured) {
+  std::vector<std::pair<float, float>> pairs;  // (estimate, truth) of this reference
   for (int v = 0; v < truth.rows; ++v)
     for (int u = 0; u < truth.cols; ++u) {
       if (!visible.at<uint8_t>(v, u)) continue;
@@ -69,6 +71,7 @@ void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const 
       m->rel.push_back(static_cast<float>(std::abs(err) / zt));
       m->abs_err.push_back(static_cast<float>(std::abs(err)));
       m->range.push_back(zt);
+      pairs.emplace_back(z, zt);
       m->sq_sum += err * err;
       if (sigma) {
         const float s = sigma->at<float>(v, u);
@@ -76,6 +79,12 @@ void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const 
         m->within2 += std::abs(err) <= 2 * s;
       }
     }
+  // The reference's own scale error taken out: what is left is its shape error.
+  std::vector<float> ratio;
+  ratio.reserve(pairs.size());
+  for (const auto& [z, zt] : pairs) ratio.push_back(zt / z);
+  const double scale = Median(ratio);
+  for (const auto& [z, zt] : pairs) m->rel_scale_fit.push_back(static_cast<float>(std::abs(scale * z - zt) / zt));
 }
 
 std::vector<std::pair<double, double>> ByRange(const MethodStats& m, double r0, double r1, int bins) {
@@ -94,6 +103,7 @@ void WriteMethod(Json& j, const std::string& name, const MethodStats& m, bool tr
   j.Key(name).BeginObject();
   if (truth) {
     j.Key("median_rel_err").Value(Median(m.rel));
+    j.Key("median_rel_err_scale_fit").Value(Median(m.rel_scale_fit));
     j.Key("p90_rel_err").Value(Percentile(m.rel, 0.9));
     j.Key("median_abs_err_m").Value(Median(m.abs_err));
     j.Key("rmse_m").Value(m.rel.empty() ? NAN : std::sqrt(m.sq_sum / m.rel.size()));

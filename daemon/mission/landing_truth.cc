@@ -203,12 +203,13 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
 }
 
 // elev_rmse_m (against the truth's mean over each cell), elev_rmse_centre_m
-// (against the height at its centre), elev_median_abs_m, known_cells_compared:
+// (against the height at its centre), elev_offset_m (the mean error) and
+// elev_rmse_offset_m (the RMSE with it removed), elev_median_abs_m, known_cells_compared:
 // every known cell of each block's chosen level.
 void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m, const map::MapOptions& mo, const Truth& truth,
                           Json* j) {
   std::vector<double> abs_err;
-  double sq = 0, sq_centre = 0;
+  double sq = 0, sq_centre = 0, sum = 0;
   const float w_min = m.min_known_weight();
   for (const map::Block* b : m.Blocks()) {
     const map::Level& L = b->levels[b->chosen_level];
@@ -221,6 +222,7 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
       if (!h || !hc) continue;
       const double z = L.cells[i].z + seq.origin().height_m;
       abs_err.push_back(std::abs(z - *h));
+      sum += z - *h;
       sq += (z - *h) * (z - *h);
       sq_centre += (z - *hc) * (z - *hc);
     }
@@ -229,6 +231,10 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
   const double n = static_cast<double>(abs_err.size());
   j->Key("elev_rmse_m").Value(n > 0 ? std::sqrt(sq / n) : NAN);
   j->Key("elev_rmse_centre_m").Value(n > 0 ? std::sqrt(sq_centre / n) : NAN);
+  // With one global height offset (the mean error) removed: the map's shape error.
+  const double offset = n > 0 ? sum / n : NAN;
+  j->Key("elev_offset_m").Value(offset);
+  j->Key("elev_rmse_offset_m").Value(n > 0 ? std::sqrt(std::max(0.0, sq / n - offset * offset)) : NAN);
   j->Key("elev_median_abs_m").Value(n > 0 ? abs_err[abs_err.size() / 2] : NAN);
   j->Key("known_cells_compared").Value(n);
 }
