@@ -141,6 +141,120 @@ void WriteFlightReport(const FlightOptions& o, const std::string& end, double wa
   std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
 }
 
+// One flight, built in dependency order: the camera, the STATE feed, the
+// planner stage on its clock and the runner first (the planner runs from
+// the start); the pipeline, the recording and the frame source once the
+// world frame is known.
+class FlightRig {
+ public:
+  FlightRig(const FlightOptions& o, const SequenceCamera& intr, const capture::CameraOptions& co,
+            std::unique_ptr<capture::Camera> camera, const std::optional<Geodetic>& origin)
+      : o_(o), intr_(intr), co_(co), camera_(std::move(camera)), stage_(StageOptions(o, origin), &clock_, &candidates_),
+        run_("flight", stage_), t0_(std::chrono::steady_clock::now()) {}
+
+  Status StartPlanner() {
+    run_.CapturePlannerLog();
+    stage_.SetStateObserver([this](const link::StateMsg& s) { feed_.Observe(s); });
+    TD_RETURN_IF_ERROR(stage_.Open());
+    run_.StartPlanner();
+    return Status::Ok();
+  }
+
+  // Until the world frame is known the camera runs (reconnecting if need be)
+  // and its frames are dropped. False: stopped or out of time first.
+  bool WaitForOrigin(std::optional<Geodetic>* origin) {
+    if (!*origin) LOG(INFO) << "flight: waiting for the first valid STATE on " << o_.planner.serial.device << " (the world origin)";
+    while (!*origin && !StopRequested() && !OutOfTime()) {
+      (void)camera_->Grab();
+      *origin = feed_.first();
+    }
+    return origin->has_value();
+  }
+
+  // The pipeline in the world frame (continuing the snapshot's map on a
+  // resume), the recording, the frame source and the monitor.
+  Status StartVision(const Geodetic& origin, bool resume, const std::string& snapshot) {
+    origin_ = origin;
+    world_.emplace(origin);
+    pipeline_ = std::make_unique<Pipeline>(o_.pipeline, intr_.camera, intr_.cam_from_body, origin);
+    if (resume) TD_RETURN_IF_ERROR(pipeline_->LoadMap(snapshot).WithContext("state: the previous map cannot be loaded"));
+    if (!o_.record_dir.empty()) {
+      auto r = StartRecording(o_.record_dir, intr_, origin, &record_dir_);
+      if (!r.ok()) return r.status();
+      recorder_ = std::move(*r);
+      feed_.SetRecorder(recorder_.get());
+    }
+    map_candidates_ = std::make_unique<MapCandidates>(*pipeline_);
+    candidates_.Set(map_candidates_.get());
+    source_ = std::make_unique<FlightSource>(*camera_, feed_, o_.camera_latency_s, co_.frame_rate_hz, recorder_.get(), done_);
+    run_.StartVision(*pipeline_, *source_);
+    if (o_.monitor_enabled) {
+      run_.StartMonitor(o_.monitor, *world_, MonitorVehicle(feed_, *world_, *camera_), [this] { return source_->frames(); },
+                        o_.monitor_started);
+    }
+    return Status::Ok();
+  }
+
+  // Until landed, max_run_s or a stop request; snapshots on the way.
+  std::string Fly(const std::string& snapshot) {
+    MissionRunner::LoopOptions lo;
+    lo.snapshot_path = snapshot;
+    lo.snapshot_interval_s = o_.snapshot_interval_s;
+    lo.now = [this] { return Elapsed(); };
+    lo.stop = o_.stop;
+    return run_.Loop(lo, [&](double) -> std::optional<std::string> {
+      if (stage_.published_phase() == planner::Phase::kLanded) return "landed";
+      if (OutOfTime()) return "max_run_s";
+      return std::nullopt;
+    });
+  }
+
+  // Stops every thread in order; with a pipeline, saves the map and writes the outputs.
+  Status Finish(const std::string& end, const std::string& snapshot) {
+    const Status pipeline_status = run_.Stop(done_);
+    if (!source_) return pipeline_status;  // vision never started: nothing to save or write (a saved map stays as it was)
+    const Status saved = pipeline_->SaveMap(snapshot);
+    recorder_.reset();  // writes what is queued
+    std::vector<Eigen::Vector2d> track;
+    for (const Geodetic& g : feed_.track()) track.push_back(world_->ToEnu(g).head<2>());
+    TD_RETURN_IF_ERROR(WriteMissionOutputs(o_.out_dir, *pipeline_, *world_, track, std::nullopt));
+    WriteFlightReport(o_, end, Elapsed(), *source_, *origin_, *camera_, record_dir_, stage_, run_);
+    LOG(INFO) << "flight: " << end << " after " << Elapsed() << " s, " << source_->frames() << " frames; map in " << snapshot
+              << ", report in " << o_.out_dir << "/report.json";
+    TD_RETURN_IF_ERROR(saved);
+    return pipeline_status;
+  }
+
+ private:
+  static PlannerStageOptions StageOptions(const FlightOptions& o, const std::optional<Geodetic>& origin) {
+    PlannerStageOptions pso = o.planner;
+    pso.origin = origin;
+    return pso;
+  }
+  bool StopRequested() const { return o_.stop && o_.stop->load(); }
+  double Elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(); }
+  bool OutOfTime() const { return o_.max_run_s > 0 && Elapsed() > o_.max_run_s; }
+
+  const FlightOptions& o_;
+  const SequenceCamera& intr_;
+  const capture::CameraOptions co_;
+  std::unique_ptr<capture::Camera> camera_;
+  StateFeed feed_;
+  LateCandidates candidates_;
+  WallClock clock_;
+  PlannerStage stage_;
+  MissionRunner run_;
+  const std::chrono::steady_clock::time_point t0_;
+  std::atomic<bool> done_{false};
+  std::optional<Geodetic> origin_;
+  std::optional<LocalFrame> world_;
+  std::unique_ptr<Pipeline> pipeline_;
+  std::unique_ptr<SequenceRecorder> recorder_;
+  std::string record_dir_;
+  std::unique_ptr<MapCandidates> map_candidates_;
+  std::unique_ptr<FlightSource> source_;
+};
+
 }  // namespace
 
 Status RunFlight(const FlightOptions& o) {
@@ -149,10 +263,10 @@ Status RunFlight(const FlightOptions& o) {
   capture::CameraOptions co = o.camera;
   co.width = intr.camera.width();
   co.height = intr.camera.height();
-  std::error_code ec;
   for (const std::string& d : {o.state_dir, o.out_dir}) TD_RETURN_IF_ERROR(CreateDirectories(d));
   // The world frame: the previous snapshot's (a restart continues its map), the config's, or the first fix.
   const std::string snapshot = o.state_dir + "/map.tdmap";
+  std::error_code ec;
   const bool resume = fs::exists(snapshot, ec);
   std::optional<Geodetic> origin = o.origin;
   if (resume) {
@@ -160,90 +274,22 @@ Status RunFlight(const FlightOptions& o) {
     if (!saved_origin.ok()) return saved_origin.status();
     origin = *saved_origin;
   }
+  auto camera = capture::OpenCamera(co);
+  if (!camera.ok()) return camera.status();
+  LOG(INFO) << "flight: " << (*camera)->description();
 
-  auto camera_or = capture::OpenCamera(co);
-  if (!camera_or.ok()) return camera_or.status();
-  std::unique_ptr<capture::Camera> camera = std::move(*camera_or);
-  LOG(INFO) << "flight: " << camera->description();
-
-  StateFeed feed;
-  LateCandidates candidates;
-  WallClock clock;
-  PlannerStageOptions pso = o.planner;
-  pso.origin = origin;
-  PlannerStage stage(pso, &clock, &candidates);
-  MissionRunner run("flight", stage);
-  run.CapturePlannerLog();
-  stage.SetStateObserver([&](const link::StateMsg& s) { feed.Observe(s); });
-  TD_RETURN_IF_ERROR(stage.Open());
-  run.StartPlanner();
-  auto stop_requested = [&] { return o.stop && o.stop->load(); };
-  const auto t0 = std::chrono::steady_clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-  auto out_of_time = [&] { return o.max_run_s > 0 && elapsed() > o.max_run_s; };
-  std::atomic<bool> done{false};
-
-  // Until the world frame is known the camera runs (reconnecting if need be) and its frames are dropped.
-  if (!origin) LOG(INFO) << "flight: waiting for the first valid STATE on " << pso.serial.device << " (the world origin)";
-  while (!origin && !stop_requested() && !out_of_time()) {
-    (void)camera->Grab();
-    origin = feed.first();
-  }
-  if (!origin) {
-    (void)run.Stop(done);
+  FlightRig rig(o, intr, co, std::move(*camera), origin);
+  TD_RETURN_IF_ERROR(rig.StartPlanner());
+  if (!rig.WaitForOrigin(&origin)) {
+    (void)rig.Finish("", snapshot);
     LOG(INFO) << "flight: stopped before the first valid STATE; no map";
     return Status::Ok();
   }
-  const LocalFrame world(*origin);
-  Pipeline pipeline(o.pipeline, intr.camera, intr.cam_from_body, *origin);
-  Status setup = Status::Ok();
-  if (resume) setup = pipeline.LoadMap(snapshot).WithContext("state: the previous map cannot be loaded");
-  std::unique_ptr<SequenceRecorder> recorder;
-  std::string record_dir;
-  if (setup.ok() && !o.record_dir.empty()) {
-    auto r = StartRecording(o.record_dir, intr, *origin, &record_dir);
-    if (r.ok()) {
-      recorder = std::move(*r);
-      feed.SetRecorder(recorder.get());
-    } else {
-      setup = r.status();
-    }
+  if (const Status s = rig.StartVision(*origin, resume, snapshot); !s.ok()) {
+    (void)rig.Finish("", snapshot);  // no outputs: the run never started
+    return s;
   }
-  if (!setup.ok()) {
-    (void)run.Stop(done);
-    return setup;
-  }
-  MapCandidates map_candidates(pipeline);
-  candidates.Set(&map_candidates);
-
-  FlightSource source(*camera, feed, o.camera_latency_s, co.frame_rate_hz, recorder.get(), done);
-  run.StartVision(pipeline, source);
-  if (o.monitor_enabled) {
-    run.StartMonitor(o.monitor, world, MonitorVehicle(feed, world, *camera), [&] { return source.frames(); }, o.monitor_started);
-  }
-
-  MissionRunner::LoopOptions lo;
-  lo.snapshot_path = snapshot;
-  lo.snapshot_interval_s = o.snapshot_interval_s;
-  lo.now = elapsed;
-  lo.stop = o.stop;
-  const std::string end = run.Loop(lo, [&](double) -> std::optional<std::string> {
-    if (stage.published_phase() == planner::Phase::kLanded) return "landed";
-    if (out_of_time()) return "max_run_s";
-    return std::nullopt;
-  });
-  const Status pipeline_status = run.Stop(done);
-  const Status saved = pipeline.SaveMap(snapshot);
-  recorder.reset();  // writes what is queued
-
-  std::vector<Eigen::Vector2d> track;
-  for (const Geodetic& g : feed.track()) track.push_back(world.ToEnu(g).head<2>());
-  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, world, track, std::nullopt));
-  WriteFlightReport(o, end, elapsed(), source, *origin, *camera, record_dir, stage, run);
-  LOG(INFO) << "flight: " << end << " after " << elapsed() << " s, " << source.frames() << " frames; map in " << snapshot
-            << ", report in " << o.out_dir << "/report.json";
-  TD_RETURN_IF_ERROR(saved);
-  return pipeline_status;
+  return rig.Finish(rig.Fly(snapshot), snapshot);
 }
 
 }  // namespace touchdown

@@ -199,103 +199,143 @@ void WriteSimReport(const SimMissionOptions& o, const sim::RenderJob& job, const
             << " s, " << out.frames << " frames; wrote " << o.out_dir << "/report.json, map.png, truth/";
 }
 
+// Where the mission starts: the vehicle hovering enable_agl_m above flight.start_m.
+struct StartPoint {
+  Geodetic start, ground;
+};
+StatusOr<StartPoint> MissionStart(const SimMissionOptions& o, const SimWorld& sw) {
+  const sim::World& world = *sw.world;
+  const double e0 = sw.job.flight.start_east_m, n0 = sw.job.flight.start_north_m;
+  if (!world.Contains(e0, n0)) return Status::Error("flight.start_m is outside the world");
+  const double ground0 = world.HeightAt(e0, n0);
+  return StartPoint{world.frame().ToGeodetic({e0, n0, ground0 + o.enable_agl_m}), world.frame().ToGeodetic({e0, n0, ground0})};
+}
+
+// Everything one sim mission runs, built in dependency order (each part
+// holds references to the ones before): the pty pair with the flight
+// computer on one end and the daemon on the other, one clock, the pipeline
+// and its candidates, the planner stage, the runner, the camera.
+class SimRig {
+ public:
+  SimRig(const SimMissionOptions& o, const SimWorld& sw, const StartPoint& at)
+      : o_(o), sw_(sw), sim_frame_(at.start), frames_{sw.world->frame(), sim_frame_},
+        bridge_(o.state_dir + "/sim-fc", o.state_dir + "/sim-vision"), clock_(Timestamp::FromSeconds(1000), o.clock_rate),
+        fc_(FlightModel(sw, at.start, at.ground.height_m, frames_), FcSerial(bridge_), &clock_),
+        pipeline_(o.pipeline, sw.job.camera, sim::JobCamFromBody(sw.job), sw.job.world.origin), candidates_(pipeline_),
+        stage_(StageOptions(o, sw, at, bridge_), &clock_, &candidates_), run_("sim", stage_),
+        camera_(sw.job, *sw.world, fc_, &clock_, frames_, done_) {}
+
+  Status Start() {
+    TD_RETURN_IF_ERROR(bridge_.Start());
+    TD_RETURN_IF_ERROR(fc_.Start());
+    run_.CapturePlannerLog();
+    TD_RETURN_IF_ERROR(stage_.Open());
+    camera_.SetStart(clock_.Now() + 1.0);
+    if (o_.pace_to_pipeline) camera_.PaceTo([this] { return pipeline_.capture_backlog() > 0; }, &clock_);
+    run_.StartVision(pipeline_, camera_);
+    run_.StartPlanner();
+    if (o_.monitor_enabled) {
+      auto vehicle = [this](Json& j) {
+        const auto snap = fc_.snapshot();
+        const Eigen::Vector3d p = frames_.SimToWorld(snap.enu);
+        j.Key("vehicle").BeginObject().Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
+        j.Key("speed_mps").Value(snap.velocity.norm()).Key("landed").Value(snap.landed).EndObject();
+      };
+      run_.StartMonitor(o_.monitor, sw_.world->frame(), vehicle, [this] { return camera_.frames(); }, o_.monitor_started);
+    }
+    return Status::Ok();
+  }
+
+  // The mission: watch, approve (or reject) when the config says so, end on
+  // landing, timeout or a stop request; then stop everything in order and
+  // save the map. Returns the run's status; *out and *log what happened.
+  Status Fly(SimOutcome* out, MissionLog** log_out) {
+    const double t_start = clock_.Now().seconds();
+    SimOperator op(o_, fc_);
+    log_ = std::make_unique<MissionLog>(t_start, o_.resource_sample_s);
+    MissionRunner::LoopOptions lo;
+    lo.snapshot_path = o_.state_dir + "/map.tdmap";
+    lo.snapshot_interval_s = o_.snapshot_interval_s;
+    lo.now = [this] { return clock_.Now().seconds(); };
+    lo.stop = o_.stop;
+    out->end = run_.Loop(lo, [&](double now) -> std::optional<std::string> {
+      const auto snap = fc_.snapshot();
+      log_->Record(now, frames_.SimToWorld(snap.enu).head<2>());
+      op.Watch(now, stage_.published_phase() == planner::Phase::kHoldForApproval);
+      if (snap.landed) return "landed";
+      if (now - t_start > o_.max_mission_s) return "timed_out";
+      return std::nullopt;
+    });
+    out->mission_s = clock_.Now().seconds() - t_start;
+    const Status pipeline_status = run_.Stop(done_);
+    const auto last = fc_.snapshot();
+    fc_.Stop();
+    bridge_.Stop();
+    out->landed = last.landed;
+    out->landing = frames_.SimToWorld(last.enu);
+    out->truth_safe = last.landed && sw_.TruthSafeAt(out->landing.head<2>());
+    out->frames = camera_.frames();
+    out->rejections = op.rejections();
+    *log_out = log_.get();
+    TD_RETURN_IF_ERROR(pipeline_.SaveMap(o_.state_dir + "/map.tdmap"));
+    return pipeline_status;
+  }
+
+  const Pipeline& pipeline() const { return pipeline_; }
+  const MissionRunner& runner() const { return run_; }
+
+ private:
+  static link::SerialOptions FcSerial(const link::PtyBridge& bridge) {
+    link::SerialOptions s;
+    s.device = bridge.path_a();
+    s.reopen_interval_s = 0.05;
+    return s;
+  }
+  static PlannerStageOptions StageOptions(const SimMissionOptions& o, const SimWorld& sw, const StartPoint& at,
+                                          const link::PtyBridge& bridge) {
+    PlannerStageOptions pso = o.planner;
+    pso.serial.device = bridge.path_b();
+    pso.origin = sw.job.world.origin;
+    pso.enable_ground_height_m = at.ground.height_m;
+    return pso;
+  }
+
+  const SimMissionOptions& o_;
+  const SimWorld& sw_;
+  const LocalFrame sim_frame_;
+  const SimWorldFrames frames_;
+  link::PtyBridge bridge_;
+  WallClock clock_;
+  sim::FlightComputerSim fc_;
+  Pipeline pipeline_;
+  MapCandidates candidates_;
+  PlannerStage stage_;
+  MissionRunner run_;
+  std::atomic<bool> done_{false};
+  SimCamera camera_;
+  std::unique_ptr<MissionLog> log_;
+};
+
 }  // namespace
 
 Status RunSimMission(const SimMissionOptions& o) {
   TD_RETURN_IF_ERROR(o.Validate());
-  auto sw_or = PrepareWorld(o);
-  if (!sw_or.ok()) return sw_or.status();
-  const SimWorld& sw = *sw_or;
-  const sim::RenderJob& job = sw.job;
-  const sim::World& world = *sw.world;
-  const LocalFrame& wf = world.frame();
-
-  // The vehicle starts hovering above flight.start_m.
-  const double e0 = job.flight.start_east_m, n0 = job.flight.start_north_m;
-  if (!world.Contains(e0, n0)) return Status::Error("flight.start_m is outside the world");
-  const double ground0 = world.HeightAt(e0, n0);
-  const Geodetic start = wf.ToGeodetic({e0, n0, ground0 + o.enable_agl_m});
-  const Geodetic ground_start = wf.ToGeodetic({e0, n0, ground0});
-  const LocalFrame sim_frame(start);
-  const SimWorldFrames frames{wf, sim_frame};
-
-  // The serial link: a pty pair; the flight computer on one end, the daemon on the other.
-  link::PtyBridge bridge(o.state_dir + "/sim-fc", o.state_dir + "/sim-vision");
-  TD_RETURN_IF_ERROR(bridge.Start());
-  WallClock clock(Timestamp::FromSeconds(1000), o.clock_rate);
-  link::SerialOptions fc_serial;
-  fc_serial.device = bridge.path_a();
-  fc_serial.reopen_interval_s = 0.05;
-  sim::FlightComputerSim fc(FlightModel(sw, start, ground_start.height_m, frames), fc_serial, &clock);
-  TD_RETURN_IF_ERROR(fc.Start());
-
-  Pipeline pipeline(o.pipeline, job.camera, sim::JobCamFromBody(job), job.world.origin);
-  MapCandidates candidates(pipeline);
-  PlannerStageOptions pso = o.planner;
-  pso.serial.device = bridge.path_b();
-  pso.origin = job.world.origin;
-  pso.enable_ground_height_m = ground_start.height_m;
-  PlannerStage stage(pso, &clock, &candidates);
-  MissionRunner run("sim", stage);
-  run.CapturePlannerLog();
-  TD_RETURN_IF_ERROR(stage.Open());
-
-  std::atomic<bool> done{false};
-  SimCamera camera(job, world, fc, &clock, frames, done);
-  camera.SetStart(clock.Now() + 1.0);
-  if (o.pace_to_pipeline) camera.PaceTo([&pipeline] { return pipeline.capture_backlog() > 0; }, &clock);
-  run.StartVision(pipeline, camera);
-  run.StartPlanner();
-  if (o.monitor_enabled) {
-    auto vehicle = [&](Json& j) {
-      const auto snap = fc.snapshot();
-      const Eigen::Vector3d p = frames.SimToWorld(snap.enu);
-      j.Key("vehicle").BeginObject().Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
-      j.Key("speed_mps").Value(snap.velocity.norm()).Key("landed").Value(snap.landed).EndObject();
-    };
-    run.StartMonitor(o.monitor, wf, vehicle, [&] { return camera.frames(); }, o.monitor_started);
-  }
-
-  // The mission: watch, approve (or reject) when the config says so, end on
-  // landing, timeout or a stop request.
-  const double t_start = clock.Now().seconds();
-  SimOperator op(o, fc);
-  MissionLog log(t_start, o.resource_sample_s);
-  MissionRunner::LoopOptions lo;
-  lo.snapshot_path = o.state_dir + "/map.tdmap";
-  lo.snapshot_interval_s = o.snapshot_interval_s;
-  lo.now = [&] { return clock.Now().seconds(); };
-  lo.stop = o.stop;
-  const std::string end = run.Loop(lo, [&](double now) -> std::optional<std::string> {
-    const auto snap = fc.snapshot();
-    log.Record(now, frames.SimToWorld(snap.enu).head<2>());
-    op.Watch(now, stage.published_phase() == planner::Phase::kHoldForApproval);
-    if (snap.landed) return "landed";
-    if (now - t_start > o.max_mission_s) return "timed_out";
-    return std::nullopt;
-  });
-  const double mission_s = clock.Now().seconds() - t_start;
-  const Status pipeline_status = run.Stop(done);
-  const auto last = fc.snapshot();
-  fc.Stop();
-  bridge.Stop();
-  TD_RETURN_IF_ERROR(pipeline.SaveMap(o.state_dir + "/map.tdmap"));
-
-  // Outputs.
-  const Eigen::Vector3d landing = frames.SimToWorld(last.enu);
-  log.track().push_back(landing.head<2>());
-  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, pipeline, wf, log.track(),
-                                         last.landed ? std::optional<Eigen::Vector2d>(landing.head<2>()) : std::nullopt));
+  auto sw = PrepareWorld(o);
+  if (!sw.ok()) return sw.status();
+  auto at = MissionStart(o, *sw);
+  if (!at.ok()) return at.status();
+  SimRig rig(o, *sw, *at);
+  TD_RETURN_IF_ERROR(rig.Start());
   SimOutcome out;
-  out.end = end;
-  out.landed = last.landed;
-  out.landing = landing;
-  out.truth_safe = last.landed && sw.TruthSafeAt(landing.head<2>());
-  out.mission_s = mission_s;
-  out.frames = camera.frames();
-  out.rejections = op.rejections();
-  WriteSimReport(o, job, out, run, log);
-  return pipeline_status;
+  MissionLog* log = nullptr;
+  const Status status = rig.Fly(&out, &log);
+  if (!log) return status;
+  // Outputs (the map is saved; a pipeline error is the run's status, after them).
+  log->track().push_back(out.landing.head<2>());
+  TD_RETURN_IF_ERROR(WriteMissionOutputs(o.out_dir, rig.pipeline(), sw->world->frame(), log->track(),
+                                         out.landed ? std::optional<Eigen::Vector2d>(out.landing.head<2>()) : std::nullopt));
+  WriteSimReport(o, sw->job, out, rig.runner(), *log);
+  return status;
 }
 
 }  // namespace touchdown
