@@ -37,8 +37,8 @@ struct AlignmentOptions {
   int min_cells = 40;                 // overlapped known cells needed to fit at all (else inserted as it is)
   double prior_offset_sigma_m = 2.0;  // weak prior on the offset c
   double prior_tilt_sigma_deg = 1.0;  // weak prior on each tilt component
-  double max_offset_m = 1.5;          // a larger fitted offset refuses the batch
-  double max_tilt_deg = 1.5;          // a larger fitted tilt refuses the batch
+  double max_offset_m = 3.0;          // a larger fitted offset refuses the batch (own stamps on seq120 reach 1.5 m)
+  double max_tilt_deg = 2.0;          // a larger fitted tilt refuses the batch (seq120: up to 0.8 deg)
   double huber_k = 2.0;               // robust sigmas before a residual is down-weighted
   // The fraction of the fitted discrepancy taken as this batch's own error
   // and removed from it. The map is no truth either: its cells carry the
