@@ -8,12 +8,11 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
+#include "modules/common/pose.h"
 #include "modules/common/stats.h"
 
 namespace touchdown::map {
 namespace {
-
-constexpr double kRadPerDeg = M_PI / 180.0;
 
 // One overlapped cell: its centre relative to the batch centroid, the batch's
 // mean height minus the map's, and that difference's variance.

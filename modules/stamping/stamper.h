@@ -75,8 +75,6 @@ class StampingDriver {
   void AddGpsIns(const GpsInsSample& s);
   // Whether the buffered GPS/INS reaches far enough past t to stamp the frame at t.
   bool Ready(double t) const;
-  // Time of the newest buffered sample (-inf before any).
-  double latest_gps_s() const { return latest_; }
   // Starts the frame at t: feeds the GPS/INS its stamp may use and returns the
   // tracker's predictor (may be empty). Frames must begin in time order.
   tracking::FeatureTracker::Predictor BeginFrame(double t);
