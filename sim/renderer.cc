@@ -34,6 +34,9 @@ Status ImageOptions::Validate() const {
   else if (!(gain > 0 && gain <= 10)) e << "image.gain must be in (0, 10], got " << gain;
   else if (!(blur_px >= 0 && blur_px <= 4)) e << "image.blur_px must be in [0, 4], got " << blur_px;
   else if (bit_depth != 8 && bit_depth != 16) e << "image.bit_depth must be 8 or 16, got " << bit_depth;
+  else if (supersample < 1 || supersample > 4) e << "image.supersample must be in [1, 4], got " << supersample;
+  else if (texture_filter != "trilinear" && texture_filter != "bilinear") e << "image.texture_filter must be trilinear or bilinear, got '" << texture_filter << "'";
+  else if (!(gamma >= 0.3 && gamma <= 3)) e << "image.gamma must be in [0.3, 3], got " << gamma;
   else if (threads < 0 || threads > 256) e << "image.threads must be in [0, 256], got " << threads;
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
 }
@@ -55,6 +58,43 @@ Renderer::Renderer(const World& world, const PinholeCamera& camera, const ImageO
       const double rr = ((u - cx) * (u - cx) + (v - cy) * (v - cy)) / r_corner2;
       vignette_[k] = static_cast<float>(1.0 - options.vignetting * rr * rr);
     }
+  // A sub-pixel's footprint is 1/n of its pixel's.
+  inv_f_ = (1.0 + options.blur_px) / (camera.fx() * options.supersample);
+  bilinear_ = options.texture_filter == "bilinear";
+}
+
+// Ground footprint of a ray's pixel (or sub-pixel): its solid angle
+// cos^3(theta)/f^2 at distance t/cos(theta) on ground tilted by i from the
+// ray covers t^2 cos(theta) / (f^2 cos(i)); with dir = R (x', y', 1) that is
+// (t/f)^2 / |dir_z| (ground taken as horizontal). Exactly t/f over a whole
+// nadir view of flat ground, so a ground point keeps its blur as it crosses
+// the image. The bilinear filter reads the finest level whatever the footprint.
+double Renderer::Radiance(const Eigen::Vector3d& p, double t, const Eigen::Vector3d& dir) const {
+  const double footprint = bilinear_ ? 0.0 : t * inv_f_ / std::sqrt(std::max(std::abs(dir.z()), 0.06));
+  return world_.Appearance(p.x(), p.y(), footprint);
+}
+
+// The mean radiance of n x n rays on a regular grid over pixel (u, v). The
+// sub-pixel rays step along the image's ray differentials (exact for a
+// pinhole: (x', y', 1) is affine in (u, v); first order under distortion).
+double Renderer::Supersampled(int u, int v, size_t k, const Eigen::Matrix3d& R, const Eigen::Vector3d& c, float z_lo,
+                              float z_hi) const {
+  const int w = camera_.width(), h = camera_.height(), n = options_.supersample;
+  const Eigen::Vector3f du = u + 1 < w ? rays_[k + 1] - rays_[k] : rays_[k] - rays_[k - 1];
+  const Eigen::Vector3f dv = v + 1 < h ? rays_[k + w] - rays_[k] : rays_[k] - rays_[k - w];
+  const Raycaster& rc = world_.raycaster();
+  double sum = 0;
+  int hits = 0;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const float ou = (i + 0.5f) / n - 0.5f, ov = (j + 0.5f) / n - 0.5f;
+      const Eigen::Vector3d dir = R * (rays_[k] + ou * du + ov * dv).cast<double>();
+      const auto t = rc.Intersect(c, dir, 1e-3, 1e7, z_hi, z_lo);
+      if (!t) continue;
+      sum += Radiance(c + *t * dir, *t, dir);
+      ++hits;
+    }
+  return hits ? sum / hits : 0.0;
 }
 
 Renderer::Output Renderer::Render(const Rigid3d& world_from_cam, double time_s, uint64_t noise_seed) const {
@@ -67,7 +107,8 @@ Renderer::Output Renderer::Render(const Rigid3d& world_from_cam, double time_s, 
                                                  std::sin(2 * M_PI * time_s / options_.exposure_period_s));
   const double full = wide ? 65535.0 : 255.0, scale = wide ? 257.0 : 1.0;
   const double noise_sigma = options_.noise_sigma * scale;
-  const double inv_f = (1.0 + options_.blur_px) / camera_.fx();
+  const int n = options_.supersample;
+  const double gamma = options_.gamma;
   const Eigen::Matrix3d& R = world_from_cam.R;
   const Eigen::Vector3d& c = world_from_cam.t;
   const Raycaster& rc = world_.raycaster();
@@ -121,19 +162,13 @@ Renderer::Output Renderer::Render(const Rigid3d& world_from_cam, double time_s, 
           double value = 0;
           if (t) {
             depth_row[u] = static_cast<float>(*t);
-            const Eigen::Vector3d p = c + *t * dir;
-            // Ground footprint of the pixel: its solid angle cos^3(theta)/f^2 at
-            // distance t/cos(theta) on ground tilted by i from the ray covers
-            // t^2 cos(theta) / (f^2 cos(i)); with dir = R (x', y', 1) that is
-            // (t/f)^2 / |dir_z| (ground taken as horizontal). Exactly t/f over
-            // a whole nadir view of flat ground, so a ground point keeps its
-            // blur as it crosses the image.
-            const double footprint = *t * inv_f / std::sqrt(std::max(std::abs(dir.z()), 0.06));
-            value = full * gain * vignette_[k] * world_.Appearance(p.x(), p.y(), footprint);
+            value = n == 1 ? Radiance(c + *t * dir, *t, dir) : Supersampled(u, v, k, R, c, z_lo, z_hi);
+            value = full * gain * vignette_[k] * value;
           } else {
             depth_row[u] = std::numeric_limits<float>::quiet_NaN();
             ++missed[ty];
           }
+          if (gamma != 1.0) value = full * std::pow(std::clamp(value / full, 0.0, 1.0), 1.0 / gamma);
           // Noise from a hash of (seed, pixel): independent of tile order and threads.
           if (noise_sigma > 0) value += noise_sigma * table[Hash64(noise_seed * 0x9e3779b97f4a7c15ull + k) >> 48];
           value = std::clamp(std::round(value), 0.0, full);

@@ -4,8 +4,14 @@
 // appearance is sampled with a filter matched to the pixel's ground
 // footprint (trilinear mip-mapping), so the same ground looks the same from
 // nearby viewpoints. Lambertian: appearance does not depend on view direction.
+// A second image formation for judging the map on images it was not tuned
+// on (issue 22's campaign): n x n rays per pixel box-averaged
+// (`supersample`), the texture read unfiltered from its finest level
+// (`texture_filter: bilinear`, aliasing where pixels are coarser than it),
+// and a display gamma.
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <opencv2/core/mat.hpp>
@@ -25,6 +31,9 @@ struct ImageOptions {
   double gain = 1.0;               // appearance 1.0 maps to 255 * gain
   double blur_px = 0.5;            // optics blur: texture filtered over (1 + blur_px) pixel footprints, [0, 4]
   int bit_depth = 8;               // 8 or 16
+  int supersample = 1;             // n x n rays per pixel, box-averaged, [1, 4]; depth stays the centre ray's
+  std::string texture_filter = "trilinear";  // trilinear: mip level by footprint; bilinear: finest level only
+  double gamma = 1.0;              // output = full scale x (linear intensity)^(1/gamma), [0.3, 3]
   int threads = 1;                 // rows split over threads; 0 = all cores
   Status Validate() const;
 };
@@ -42,11 +51,17 @@ class Renderer {
   Output Render(const Rigid3d& world_from_cam, double time_s, uint64_t noise_seed) const;
 
  private:
+  double Radiance(const Eigen::Vector3d& p, double t, const Eigen::Vector3d& dir) const;
+  double Supersampled(int u, int v, size_t k, const Eigen::Matrix3d& R, const Eigen::Vector3d& c, float z_lo,
+                      float z_hi) const;
+
   const World& world_;
   PinholeCamera camera_;
   ImageOptions options_;
   std::vector<Eigen::Vector3f> rays_;      // (x', y', 1) per pixel, distortion removed
   std::vector<float> vignette_;           // gain per pixel
+  bool bilinear_ = false;                 // texture_filter == "bilinear"
+  double inv_f_ = 0;                      // (1 + blur_px) / (fx x supersample): footprint per metre of range
 };
 
 }  // namespace touchdown::sim

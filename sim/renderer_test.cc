@@ -1,6 +1,7 @@
 #include "sim/renderer.h"
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <gtest/gtest.h>
 
@@ -119,6 +120,68 @@ TEST(Renderer, ThreadCountDoesNotChangeTheImage) {
                      Renderer(*world, cam, two).Render(pose, 0, 7).image, cv::NORM_INF), 0);
 }
 
+// n x n supersampling casts exactly the rays of an n-times finer camera of
+// the same field of view (a pinhole's sub-pixel rays are affine in the
+// pixel) and filters each over its own footprint, so it is that camera's
+// image box-averaged.
+TEST(Renderer, SupersamplingIsTheFinerCameraBoxAveraged) {
+  const auto world = SmallWorld();
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(80, 60, 60);
+  const PinholeCamera fine = PinholeCamera::FromHorizontalFov(160, 120, 60);
+  const Rigid3d pose = Rigid3d(EnuFromNed() * NedFromBody(0.02, -0.03, 0.4), {3, 4, world->HeightAt(3, 4) + 90}) *
+                       CamFromBodyTilted(15).Inverse();
+  ImageOptions io;
+  io.noise_sigma = 0;
+  io.bit_depth = 16;  // rounding far below a grey level
+  const Renderer::Output fine_out = Renderer(*world, fine, io).Render(pose, 0, 1);
+  io.supersample = 2;
+  const Renderer::Output out = Renderer(*world, cam, io).Render(pose, 0, 1);
+  ASSERT_EQ(out.missed_pixels, 0);
+  cv::Mat averaged;
+  cv::resize(fine_out.image, averaged, cv::Size(80, 60), 0, 0, cv::INTER_AREA);
+  cv::Mat diff;
+  cv::absdiff(out.image, averaged, diff);
+  EXPECT_LT(cv::norm(diff, cv::NORM_INF), 257.0 * 1.0);  // within a grey level everywhere (both round)
+  // The depth is still the pixel centre's: the plain camera's.
+  io.supersample = 1;
+  const Renderer::Output plain = Renderer(*world, cam, io).Render(pose, 0, 1);
+  EXPECT_EQ(cv::norm(out.depth, plain.depth, cv::NORM_INF), 0);
+  EXPECT_GT(cv::norm(out.image, plain.image, cv::NORM_L1) / out.image.total(), 257.0 * 0.3);  // a different image
+}
+
+TEST(Renderer, GammaAndTheUnfilteredTexture) {
+  const auto world = SmallWorld();
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(160, 120, 60);
+  const Rigid3d pose = Rigid3d(EnuFromNed(), {0, 0, world->HeightAt(0, 0) + 250}) * CamFromBodyTilted(0).Inverse();
+  ImageOptions io;
+  io.noise_sigma = 0;
+  const cv::Mat linear = Renderer(*world, cam, io).Render(pose, 0, 1).image;
+  io.gamma = 2.2;
+  const cv::Mat g = Renderer(*world, cam, io).Render(pose, 0, 1).image;
+  int checked = 0;
+  for (int v = 0; v < 120; v += 7)
+    for (int u = 0; u < 160; u += 9) {
+      const double lin = linear.at<uint8_t>(v, u);
+      if (lin < 20) continue;  // x^(1/2.2) amplifies the linear image's rounding near black
+      EXPECT_NEAR(g.at<uint8_t>(v, u), 255 * std::pow(lin / 255, 1 / 2.2), 1.5) << u << "," << v;
+      ++checked;
+    }
+  EXPECT_GT(checked, 200);
+  // From 250 m a 160-pixel camera's pixel covers 1.8 m of 0.25 m texture: read
+  // unfiltered it aliases, so neighbouring pixels differ far more.
+  io.gamma = 1;
+  io.texture_filter = "bilinear";
+  const cv::Mat aliased = Renderer(*world, cam, io).Render(pose, 0, 1).image;
+  auto roughness = [](const cv::Mat& im) {
+    cv::Mat dx;
+    cv::Sobel(im, dx, CV_32F, 1, 0);
+    cv::Scalar m, sd;
+    cv::meanStdDev(dx, m, sd);
+    return sd[0];
+  };
+  EXPECT_GT(roughness(aliased), 1.3 * roughness(linear));
+}
+
 TEST(ImageOptions, Validation) {
   EXPECT_TRUE(ImageOptions().Validate().ok());
   ImageOptions o;
@@ -133,6 +196,15 @@ TEST(ImageOptions, Validation) {
   o = {};
   o.exposure_drift = 0.9;
   EXPECT_NE(o.Validate().message().find("image.exposure_drift"), std::string::npos);
+  o = {};
+  o.supersample = 5;
+  EXPECT_NE(o.Validate().message().find("image.supersample must be in [1, 4], got 5"), std::string::npos);
+  o = {};
+  o.texture_filter = "nearest";
+  EXPECT_NE(o.Validate().message().find("image.texture_filter must be trilinear or bilinear, got 'nearest'"), std::string::npos);
+  o = {};
+  o.gamma = 0;
+  EXPECT_NE(o.Validate().message().find("image.gamma"), std::string::npos);
 }
 
 }  // namespace

@@ -75,6 +75,7 @@ struct WorldKeys {
     t.Add("image.noise_sigma", &im.noise_sigma).Add("image.exposure_drift", &im.exposure_drift);
     t.Add("image.exposure_period_s", &im.exposure_period_s).Add("image.vignetting", &im.vignetting).Add("image.gain", &im.gain);
     t.Add("image.blur_px", &im.blur_px).Add("image.bit_depth", &im.bit_depth).Add("image.threads", &im.threads);
+    t.Add("image.supersample", &im.supersample).Add("image.texture_filter", &im.texture_filter).Add("image.gamma", &im.gamma);
     t.Add("safe_mask.site_radius_m", &m.site_radius_m).Add("safe_mask.max_slope_deg", &m.max_slope_deg);
     t.Add("safe_mask.max_rms_m", &m.max_rms_m).Add("safe_mask.max_obstacle_m", &m.max_obstacle_m);
     t.Add("safe_mask.resolution_m", &m.resolution_m);
