@@ -24,7 +24,7 @@ const char kUsage[] =
     "  contact-sheet SEQDIR --out PNG [--count N]\n"
     "      Tiles N frames of a sequence beside their truth depth.\n"
     "  eval depth SEQDIR [--out DIR] [--frames-per-reference N] [--reference-stride S]\n"
-    "         [--poses truth|FILE.tum] [--sgbm-baseline-m B] [--max-references R] [--threads T]\n"
+    "         [--poses truth|FILE.tum] [--sgbm-baseline-m B] [--max-references R] [--threads T] [--no-peers]\n"
     "      RMFPP depth against OpenCV StereoSGBM (fixed and dynamic baseline); writes DIR/report.json.\n"
     "  eval landing SEQDIR [--out DIR] [--poses truth|FILE.tum] [--points depth|truth]\n"
     "         [--frames-per-reference N] [--reference-stride S] [--slope-margin-sigmas K] [--error-correlation-m L]\n"

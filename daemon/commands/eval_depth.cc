@@ -24,7 +24,7 @@ namespace touchdown {
 int EvalDepthCommand(int argc, char** argv) {
   Args args(argc, argv, 3,
             {{"out", true}, {"frames-per-reference", true}, {"reference-stride", true}, {"poses", true},
-             {"sgbm-baseline-m", true}, {"max-references", true}, {"threads", true}});
+             {"sgbm-baseline-m", true}, {"max-references", true}, {"threads", true}, {"no-peers", false}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval depth needs exactly one SEQDIR");
   EvalDepthOptions o;
@@ -36,6 +36,7 @@ int EvalDepthCommand(int argc, char** argv) {
       !args.Int("threads", &o.parallax.threads)) {
     return UsageError(args.error());
   }
+  o.peers = !args.Has("no-peers");
   const Status s = RunEvalDepth(o, ProgressBar("eval depth: references"));
   if (!s.ok()) return Fail(s);
   std::printf("wrote %s/report.json\n", o.out_dir.c_str());

@@ -23,6 +23,9 @@ namespace touchdown {
 namespace fs = std::filesystem;
 namespace {
 
+constexpr int kSigmaBins = 24;
+constexpr double kSigmaBinWidth = 0.25;
+
 // Per-method pooled pixel statistics.
 struct MethodStats {
   std::vector<float> rel, abs_err, range;
@@ -33,6 +36,7 @@ struct MethodStats {
   double ms_sum = 0;
   long ms_count = 0;
   bool has_sigma = false;
+  std::vector<long> sigma_hist = std::vector<long>(kSigmaBins + 1, 0);  // |e|/sigma in kSigmaBinWidth bins, the last: beyond
   double noise_sigma_sum = 0;
   int noise_sigma_count = 0;
 };
@@ -77,6 +81,8 @@ void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const 
         const float s = sigma->at<float>(v, u);
         m->within1 += std::abs(err) <= s;
         m->within2 += std::abs(err) <= 2 * s;
+        const double ns = s > 0 ? std::abs(err) / s : 1e9;
+        ++m->sigma_hist[std::min(kSigmaBins, static_cast<int>(ns / kSigmaBinWidth))];
       }
     }
   // The reference's own scale error taken out: what is left is its shape error.
@@ -113,6 +119,10 @@ void WriteMethod(Json& j, const std::string& name, const MethodStats& m, bool tr
     if (m.has_sigma) {
       j.Key("within_1sigma").Value(m.estimated ? static_cast<double>(m.within1) / m.estimated : NAN);
       j.Key("within_2sigma").Value(m.estimated ? static_cast<double>(m.within2) / m.estimated : NAN);
+      // Counts of |error| / sigma in bins of bin_width (the last bin: everything beyond): the reliability diagram's input.
+      j.Key("abs_err_sigmas_hist").BeginObject().Key("bin_width").Value(kSigmaBinWidth).Key("counts").BeginArray();
+      for (long c : m.sigma_hist) j.Value(static_cast<double>(c));
+      j.EndArray().EndObject();
     }
     j.Key("rel_err_by_range").BeginArray();
     for (const auto& [r, e] : ByRange(m, r0, r1, 10)) j.BeginArray().Value(r).Value(e).EndArray();
@@ -142,7 +152,8 @@ Status EvalDepthOptions::Validate() const {
   return Status::Ok();
 }
 
-Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int)>& progress) {
+Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int)>& progress,
+                    EvalDepthSummary* summary) {
   TD_RETURN_IF_ERROR(o.Validate());
   auto in = OpenEvalSequence(o.sequence_dir, o.poses, o.out_dir + "/depth");
   if (!in.ok()) return in.status();
@@ -213,10 +224,13 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
           std::abs((poses[jf].t - poses[r].t).norm() - o.sgbm_baseline_m))
         jf = k;
     }
-    auto fixed_img = load(jf);
-    if (!fixed_img.ok()) return fixed_img.status();
-    auto sf = depth::SgbmDepthFromPair(*ref_img, poses[r], *fixed_img, poses[jf], cam.K(), expected, {});
-    auto sd = depth::SgbmDepthFromPair(*ref_img, poses[r], last_img, poses[last], cam.K(), expected, {});
+    StatusOr<depth::SgbmDepth> sf = Status::Error("peers off"), sd = Status::Error("peers off");
+    if (o.peers) {
+      auto fixed_img = load(jf);
+      if (!fixed_img.ok()) return fixed_img.status();
+      sf = depth::SgbmDepthFromPair(*ref_img, poses[r], *fixed_img, poses[jf], cam.K(), expected, {});
+      sd = depth::SgbmDepthFromPair(*ref_img, poses[r], last_img, poses[last], cam.K(), expected, {});
+    }
     if (sf.ok()) {
       fixed.ms_sum += sf->ms;
       ++fixed.ms_count;
@@ -271,17 +285,30 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
   j.Key("sgbm_fixed_baseline_m").Value(fixed.ms_count ? fixed_baseline_sum / fixed.ms_count : NAN);
   j.Key("methods").BeginObject();
   WriteMethod(j, "rmfpp", rmfpp, truth, range_lo, range_hi);
-  WriteMethod(j, "sgbm_fixed", fixed, truth, range_lo, range_hi);
-  WriteMethod(j, "sgbm_dynamic", dynamic, truth, range_lo, range_hi);
+  if (o.peers) {
+    WriteMethod(j, "sgbm_fixed", fixed, truth, range_lo, range_hi);
+    WriteMethod(j, "sgbm_dynamic", dynamic, truth, range_lo, range_hi);
+  }
   j.EndObject();
   j.EndObject();
   std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
+  if (summary && truth) {
+    summary->estimated = rmfpp.estimated;
+    summary->within1 = rmfpp.within1;
+    summary->within2 = rmfpp.within2;
+    summary->sigma_bin_width = kSigmaBinWidth;
+    summary->sigma_hist = rmfpp.sigma_hist;
+    summary->median_rel_err = Median(rmfpp.rel);
+    summary->median_rel_err_scale_fit = Median(rmfpp.rel_scale_fit);
+  }
 
   if (truth) {
-    const std::vector<PlotSeries> series = {
-        {"RMFPP (" + std::to_string(N) + " frames)", ByRange(rmfpp, range_lo, range_hi, 10), {200, 60, 20}},
-        {"SGBM dynamic baseline", ByRange(dynamic, range_lo, range_hi, 10), {30, 140, 30}},
-        {"SGBM fixed baseline", ByRange(fixed, range_lo, range_hi, 10), {30, 30, 200}}};
+    std::vector<PlotSeries> series = {
+        {"RMFPP (" + std::to_string(N) + " frames)", ByRange(rmfpp, range_lo, range_hi, 10), {200, 60, 20}}};
+    if (o.peers) {
+      series.push_back({"SGBM dynamic baseline", ByRange(dynamic, range_lo, range_hi, 10), {30, 140, 30}});
+      series.push_back({"SGBM fixed baseline", ByRange(fixed, range_lo, range_hi, 10), {30, 30, 200}});
+    }
     cv::imwrite(o.out_dir + "/error_vs_range.png",
                 LinePlot("median relative depth error vs range", "range [m]", "median |z - z_true| / z_true", series, true));
     if (!show_depth.empty()) {

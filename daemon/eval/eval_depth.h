@@ -2,8 +2,10 @@
 // `touchdown eval depth`: RMFPP over a sequence against two OpenCV StereoSGBM
 // baselines on the same reference frames (issue 3 contract).
 
+#include <cmath>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "modules/common/status.h"
 #include "modules/depth/planar_parallax.h"
@@ -18,13 +20,23 @@ struct EvalDepthOptions {
   std::string poses = "truth";     // "truth" or a TUM file (world_from_cam per frame)
   double sgbm_baseline_m = 1.0;    // fixed-baseline SGBM: the frame whose baseline is nearest this
   int max_references = 0;          // 0 = all
+  bool peers = true;               // the two StereoSGBM baselines (false: RMFPP alone, --no-peers)
   depth::PlanarParallax::Options parallax;
   depth::PlanarParallax::FilterOptions filter;
   Status Validate() const;
 };
 
+// RMFPP's pooled figures against truth (for callers that pool them: the campaign).
+struct EvalDepthSummary {
+  long estimated = 0, within1 = 0, within2 = 0;
+  double sigma_bin_width = 0.25;
+  std::vector<long> sigma_hist;  // |error| / sigma per bin, the last bin: everything beyond
+  double median_rel_err = NAN, median_rel_err_scale_fit = NAN;
+};
+
 // Runs the evaluation, writes DIR/report.json, DIR/depth/*.tiff,
 // DIR/references.csv and the plots; progress(done, total) per reference.
-Status RunEvalDepth(const EvalDepthOptions& options, const std::function<void(int, int)>& progress);
+Status RunEvalDepth(const EvalDepthOptions& options, const std::function<void(int, int)>& progress,
+                    EvalDepthSummary* summary = nullptr);
 
 }  // namespace touchdown

@@ -31,7 +31,8 @@ Status EvalLandingOptions::Validate() const {
   return Status::Ok();
 }
 
-Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int, int)>& progress) {
+Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int, int)>& progress,
+                      LandingTruthSummary* summary) {
   TD_RETURN_IF_ERROR(o.Validate());
   auto in = OpenEvalSequence(o.sequence_dir, o.poses, o.out_dir);
   if (!in.ok()) return in.status();
@@ -153,7 +154,10 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   }
   j.Key("coverage").Value(total > 0 ? known / total : 0.0);
   if (seq.has_truth()) {
-    TD_RETURN_IF_ERROR(WriteLandingTruthMetrics(seq, m, scorer, o.map, o.landing, &j));
+    LandingTruthSummary local;
+    LandingTruthSummary* s = summary ? summary : &local;
+    TD_RETURN_IF_ERROR(WriteLandingTruthMetrics(seq, m, scorer, o.map, o.landing, &j, s));
+    TD_RETURN_IF_ERROR(WriteSiteComparisonsCsv(o.out_dir + "/sites.csv", s->sites));
   } else {
     j.Key("note").Value(std::string("sequence has no truth/: landing metrics not computed"));
   }

@@ -4,6 +4,7 @@
 #include <functional>
 #include <string>
 
+#include "daemon/mission/landing_truth.h"
 #include "map/batch_alignment.h"
 #include "map/elevation_map.h"
 #include "map/landing.h"
@@ -27,6 +28,8 @@ struct EvalLandingOptions {
   Status Validate() const;
 };
 
-Status RunEvalLanding(const EvalLandingOptions& options, const std::function<void(int, int)>& progress);
+// With truth/, *summary (when given) gets the figures and sites the report holds.
+Status RunEvalLanding(const EvalLandingOptions& options, const std::function<void(int, int)>& progress,
+                      LandingTruthSummary* summary = nullptr);
 
 }  // namespace touchdown

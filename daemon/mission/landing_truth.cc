@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 
 #include "daemon/options/world_config.h"
 #include "sim/georaster.h"
@@ -118,7 +119,7 @@ class Truth {
 
 // false_safe, false_safe_mask_any, false_safe_sites: candidates whose truth
 // disc is unsafe, each with the map's terms beside the truth's.
-void WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer, const Truth& truth, Json* j) {
+int WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer, const Truth& truth, Json* j) {
   struct FalseSafe {
     Eigen::Vector2d xy;
     map::SiteQuality q;
@@ -146,6 +147,7 @@ void WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer
     j->EndObject();
   }
   j->EndArray();
+  return static_cast<int>(sites.size());
 }
 
 // key: {sites, mean, sd, p5, p95} of e.
@@ -169,14 +171,18 @@ void WriteErrorSummary(const char* key, std::vector<double> e, Json* j) {
 // the truth's over every complete site (map minus truth), how far the map's
 // judgement can be trusted near a threshold.
 void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScorer& scorer, const map::LandingCriteria& lc,
-                              const Truth& truth, Json* j) {
+                              const Truth& truth, Json* j, LandingTruthSummary* summary) {
   std::vector<double> slope_err, slope_err_sigmas, obstacle_err;
   int safe_sites = 0, safe_found = 0;
   int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0, miss_edge = 0;
   for (const map::Block* b : m.Blocks()) {
     const map::SiteQuality* q = scorer.Quality(b->key);
     if (!q || !q->complete || q->unknown_fraction > lc.max_unknown_fraction) continue;
-    const std::optional<sim::SiteStats> t = truth.Site(m.BlockCentre(b->key));
+    const Eigen::Vector2d xy = m.BlockCentre(b->key);
+    const std::optional<sim::SiteStats> t = truth.Site(xy);
+    if (t && summary) {
+      summary->sites.push_back({xy.x(), xy.y(), q->candidate, truth.Safe(t), *q, t->slope_deg, t->rms_m, t->max_residual_m});
+    }
     if (t) {
       slope_err.push_back(q->slope_deg - t->slope_deg);
       if (q->slope_sigma_deg > 0) slope_err_sigmas.push_back((q->slope_deg - t->slope_deg) / q->slope_sigma_deg);
@@ -193,6 +199,10 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
       miss_edge += q->edge_cells > 0;
     }
   }
+  if (summary) {
+    summary->truth_safe_sites = safe_sites;
+    summary->truth_safe_found = safe_found;
+  }
   j->Key("truth_safe_sites").Value(safe_sites);
   j->Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
   j->Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
@@ -207,7 +217,7 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
 // elev_rmse_offset_m (the RMSE with it removed), elev_median_abs_m, known_cells_compared:
 // every known cell of each block's chosen level.
 void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m, const map::MapOptions& mo, const Truth& truth,
-                          Json* j) {
+                          Json* j, LandingTruthSummary* summary) {
   std::vector<double> abs_err;
   double sq = 0, sq_centre = 0, sum = 0;
   const float w_min = m.min_known_weight();
@@ -234,21 +244,47 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
   // With one global height offset (the mean error) removed: the map's shape error.
   const double offset = n > 0 ? sum / n : NAN;
   j->Key("elev_offset_m").Value(offset);
-  j->Key("elev_rmse_offset_m").Value(n > 0 ? std::sqrt(std::max(0.0, sq / n - offset * offset)) : NAN);
+  const double rmse_offset = n > 0 ? std::sqrt(std::max(0.0, sq / n - offset * offset)) : NAN;
+  j->Key("elev_rmse_offset_m").Value(rmse_offset);
+  if (summary) {
+    summary->elev_rmse_m = n > 0 ? std::sqrt(sq / n) : NAN;
+    summary->elev_rmse_offset_m = rmse_offset;
+  }
   j->Key("elev_median_abs_m").Value(n > 0 ? abs_err[abs_err.size() / 2] : NAN);
   j->Key("known_cells_compared").Value(n);
 }
 
 }  // namespace
 
+Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteComparison>& sites) {
+  std::ofstream f(path);
+  if (!f) return Status::Error("cannot write " + path);
+  f << "east_m,north_m,candidate,truth_safe,slope_deg,slope_sigma_deg,rms_m,obstacle_m,unknown_fraction,edge_cells,"
+       "truth_slope_deg,truth_rms_m,truth_obstacle_m\n";
+  f.precision(9);
+  for (const SiteComparison& c : sites) {
+    f << c.east_m << "," << c.north_m << "," << c.candidate << "," << c.truth_safe << "," << c.map.slope_deg << ","
+      << c.map.slope_sigma_deg << "," << c.map.rms_m << "," << c.map.obstacle_m << "," << c.map.unknown_fraction << ","
+      << c.map.edge_cells << "," << c.truth_slope_deg << "," << c.truth_rms_m << "," << c.truth_obstacle_m << "\n";
+  }
+  f.close();
+  return f ? Status::Ok() : Status::Error("error writing " + path);
+}
+
 Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
-                                const map::MapOptions& mo, const map::LandingCriteria& lc, Json* j) {
+                                const map::MapOptions& mo, const map::LandingCriteria& lc, Json* j,
+                                LandingTruthSummary* summary) {
   auto truth = Truth::Open(seq);
   if (!truth.ok()) return truth.status();
   truth->Cover(m);
-  WriteFalseSafe(m, scorer, *truth, j);
-  WriteRecallAndSiteErrors(m, scorer, lc, *truth, j);
-  WriteElevationErrors(seq, m, mo, *truth, j);
+  if (summary) *summary = {};
+  const int false_safe = WriteFalseSafe(m, scorer, *truth, j);
+  if (summary) {
+    summary->candidates = static_cast<int>(scorer.candidate_count());
+    summary->false_safe = false_safe;
+  }
+  WriteRecallAndSiteErrors(m, scorer, lc, *truth, j, summary);
+  WriteElevationErrors(seq, m, mo, *truth, j, summary);
   return Status::Ok();
 }
 

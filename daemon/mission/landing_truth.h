@@ -3,6 +3,10 @@
 // (dem.tif, safe_mask.tif): what replay, the sim mission and eval landing
 // report when the world's truth is known.
 
+#include <cmath>
+#include <string>
+#include <vector>
+
 #include "daemon/mission/report.h"
 #include "map/elevation_map.h"
 #include "map/landing.h"
@@ -11,12 +15,32 @@
 
 namespace touchdown {
 
+// One judged site against its truth disc: every complete site whose unknown
+// fraction is within the limit and whose truth disc the DEM holds.
+struct SiteComparison {
+  double east_m = 0, north_m = 0;
+  bool candidate = false, truth_safe = false;
+  map::SiteQuality map;   // the map's terms
+  double truth_slope_deg = 0, truth_rms_m = 0, truth_obstacle_m = 0;  // the truth disc's (sim/safe_mask.h)
+};
+// What the truth metrics found, for callers that pool them (the campaign).
+struct LandingTruthSummary {
+  int candidates = 0, false_safe = 0;
+  int truth_safe_sites = 0, truth_safe_found = 0;  // recall = found / sites
+  double elev_rmse_m = NAN, elev_rmse_offset_m = NAN;
+  std::vector<SiteComparison> sites;
+};
+// The sites as CSV (east_m,north_m,candidate,truth_safe,slope_deg,slope_sigma_deg,rms_m,obstacle_m,
+// unknown_fraction,edge_cells,truth_slope_deg,truth_rms_m,truth_obstacle_m).
+Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteComparison>& sites);
+
 // As keys of *j: false_safe, false_safe_mask_any, false_safe_sites,
 // truth_safe_sites, recall, missed_by, site_slope_err_deg,
 // site_slope_err_sigmas, site_obstacle_err_m, elev_rmse_m,
 // elev_rmse_centre_m, elev_offset_m, elev_rmse_offset_m, elev_median_abs_m,
 // known_cells_compared.
 Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
-                                const map::MapOptions& map_options, const map::LandingCriteria& criteria, Json* j);
+                                const map::MapOptions& map_options, const map::LandingCriteria& criteria, Json* j,
+                                LandingTruthSummary* summary = nullptr);
 
 }  // namespace touchdown
