@@ -10,7 +10,7 @@ CMAKE_ARGS ?=
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-sanitize soak demo bench fuzz clean
+.PHONY: all deps configure build test test-sanitize soak demo bench fuzz campaign clean
 
 all: build
 
@@ -35,6 +35,17 @@ test-sanitize: deps
 # Two simulated hours of the sim mission at 20x: memory flat, queues bounded (scripts/soak; SOAK_S shortens).
 soak: build
 	@scripts/soak
+
+# The map judged over 30 drawn worlds (issue 22), 5 of them on the São Tomé DTED when
+# ../shared holds it; CAMPAIGN_POSES=window for the own stamps. CI runs 3 (cli.eval_campaign_smoke).
+CAMPAIGN_WORLDS ?= 30
+CAMPAIGN_SEED   ?= 1
+CAMPAIGN_POSES  ?= truth
+CAMPAIGN_DEM    ?= ../shared/data/dem/n00_e006_3arc_v2.dt1
+CAMPAIGN_OUT    ?= $(BUILD_DIR)/campaign-$(CAMPAIGN_POSES)
+campaign: build
+	$(BUILD_DIR)/bin/touchdown eval campaign --worlds $(CAMPAIGN_WORLDS) --seed $(CAMPAIGN_SEED) --poses $(CAMPAIGN_POSES) \
+	  --out $(CAMPAIGN_OUT) $(if $(wildcard $(CAMPAIGN_DEM)),--dem $(CAMPAIGN_DEM)@0.3767,6.6808)
 
 demo: build
 	@scripts/demo $(BUILD_DIR)

@@ -1,5 +1,5 @@
 touchdown_test(td_integration_test
-  SOURCES sim_integration_test.cc eval_depth_test.cc eval_motion_test.cc gdal_inputs_test.cc detection_map_test.cc
+  SOURCES sim_integration_test.cc eval_campaign_test.cc eval_depth_test.cc eval_motion_test.cc gdal_inputs_test.cc detection_map_test.cc
           pipeline_test.cc
   DEPS td_mission td_eval td_sim td_capture td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
 
@@ -78,3 +78,8 @@ touchdown_test(td_flight_mode_test SOURCES flight_mode_test.cc DEPS td_mission t
 # make soak's report checker (scripts/soak).
 add_executable(td_soak_check soak_check.cc)
 target_link_libraries(td_soak_check PRIVATE yaml-cpp)
+
+# The campaign's CI smoke run (`make campaign` runs 30 worlds): three drawn worlds end to end.
+add_test(NAME cli.eval_campaign_smoke
+  COMMAND touchdown eval campaign --worlds 3 --frames 40 --seed 3 --out ${CMAKE_BINARY_DIR}/cli-campaign)
+set_tests_properties(cli.eval_campaign_smoke PROPERTIES PASS_REGULAR_EXPRESSION "wrote .*cli-campaign/campaign.json" TIMEOUT 600)
