@@ -187,7 +187,8 @@ StatusOr<CampaignWorld> DrawCampaignWorld(uint64_t seed, int index, int attempt,
   std::ostringstream s;
   s << cw.kind << " " << Fixed(f.altitude_agl_m, 0) << " m at " << Fixed(f.speed_mps, 1) << " m/s "
     << Fixed(job.frame_rate_hz, 1) << " fps, N " << cw.frames_per_reference << ", noise " << Fixed(im.noise_sigma, 1)
-    << ", blur " << Fixed(im.blur_px, 1) << ", ss " << im.supersample << ", " << im.texture_filter << ", gamma "
+    << ", blur " << Fixed(im.blur_px, 1) << ", vignetting " << Fixed(im.vignetting, 2) << ", drift "
+    << Fixed(im.exposure_drift, 2) << ", ss " << im.supersample << ", " << im.texture_filter << ", gamma "
     << Fixed(im.gamma, 2) << ", " << im.bit_depth << " bit";
   cw.summary = s.str();
   TD_RETURN_IF_ERROR(job.Validate());

@@ -427,7 +427,11 @@ Status PlanarParallax::FilterOptions::Validate() const {
 }
 
 PlanarParallax::PlanarParallax(const Eigen::Matrix3d& K, int width, int height, const Options& options)
-    : K_(K), K_inv_(K.inverse()), width_(width), height_(height), options_(options) {}
+    : K_(K), K_inv_(K.inverse()), width_(width), height_(height), options_(options) {
+  const double cx = K(0, 2), cy = K(1, 2), fx = width - 1 - cx, fy = height - 1 - cy;
+  const double corner2 = std::max({cx * cx + cy * cy, fx * fx + cy * cy, cx * cx + fy * fy, fx * fx + fy * fy});
+  inv_corner2_ = corner2 > 0 ? 1 / corner2 : 1;
+}
 
 double PlanarParallax::noise_sigma() const {
   if (options_.noise_sigma > 0) return options_.noise_sigma;
@@ -587,7 +591,11 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   last_valid_fraction_ = stats.valid_fraction;
   if (stats.valid_fraction < options_.min_valid_fraction || tot.n < 100) return stats;  // skipped
 
-  FitGainBias(tot, &stats.gain, &stats.bias);
+  bool fitted = options_.fit_vignetting && FitPhotometric(G, &stats.gain, &stats.bias);
+  if (!fitted) FitGainBias(tot, &stats.gain, &stats.bias);
+  if (fitted && vignetting_.squaredNorm() > 0) ApplyVignetting(G, threads);
+  stats.vignetting_a1 = options_.fit_vignetting ? vignetting_.x() : 0;
+  stats.vignetting_a2 = options_.fit_vignetting ? vignetting_.y() : 0;
   const float gain = static_cast<float>(stats.gain), bias = static_cast<float>(stats.bias);
   const double sigma_r = std::max(ResidualSigma(gain, bias, threads), 0.05);
   stats.residual_sigma = sigma_r;
@@ -738,6 +746,125 @@ void PlanarParallax::FitGainBias(const SampleSums& tot, double* gain, double* bi
   }
 }
 
+double PlanarParallax::Rho2(double u, double v) const {
+  const double du = u - K_(0, 2), dv = v - K_(1, 2);
+  return (du * du + dv * dv) * inv_corner2_;
+}
+
+bool PlanarParallax::FitPhotometric(const Eigen::Matrix3d& G, double* gain, double* bias) {
+  // Block means: y (reference) at the block's centre c_r, x (frame sample)
+  // seen at c_i = G c_r (the plane's homography; parallax moves it by
+  // pixels, the falloff changes over hundreds). Model:
+  //   y = g x V(c_r) / V(c_i) + b,  V(rho2) = 1 + a1 rho2 + a2 rho2^2.
+  struct Block {
+    double x, y, rr, ri;  // means; rho^2 at c_r and c_i
+  };
+  const int h = height_, nbx = width_ / kGainBlock;
+  const float* row_blocks = scratch_.row_blocks.data();
+  std::vector<Block> blocks;
+  for (int by = 0; by + kGainBlock <= h; by += kGainBlock)
+    for (int bx = 0; bx < nbx; ++bx) {
+      double mx = 0, my = 0, cnt = 0;
+      for (int v = by; v < by + kGainBlock; ++v) {
+        const float* rb = row_blocks + (static_cast<size_t>(v) * nbx + bx) * 3;
+        mx += rb[0];
+        my += rb[1];
+        cnt += rb[2];
+      }
+      if (cnt < kGainBlock * kGainBlock * 9 / 10) continue;
+      const Eigen::Vector3d cr(bx * kGainBlock + 0.5 * (kGainBlock - 1), by + 0.5 * (kGainBlock - 1), 1.0);
+      const Eigen::Vector3d ci = G * cr;
+      if (!(ci.z() > 1e-9)) continue;
+      blocks.push_back({mx / cnt, my / cnt, Rho2(cr.x(), cr.y()), Rho2(ci.x() / ci.z(), ci.y() / ci.z())});
+    }
+  if (blocks.size() < 16) return false;
+  auto V = [](double rho2, const Eigen::Vector2d& a) { return 1 + a.x() * rho2 + a.y() * rho2 * rho2; };
+  // Start: the last frame's falloff, gain 1 and the median offset after it.
+  Eigen::Vector2d a = vignetting_;
+  double g = 1, b;
+  {
+    std::vector<double> off;
+    for (const Block& k : blocks) off.push_back(k.y - k.x * V(k.rr, a) / V(k.ri, a));
+    b = Median(std::move(off));
+  }
+  // A weak prior holds (a1, a2) at the last frame's where the blocks do not
+  // see them (a hovering camera: c_i = c_r, every ratio 1) [grey^2 per unit^2].
+  // Each frame fits its own: accumulating the frames' information instead
+  // locks in the first frames' fit, made before gamma settles, which then
+  // biases gamma (on a clean flight depth error rose 10 %).
+  constexpr double kPriorInformation = 1.0;
+  const Eigen::Vector2d a_prior = vignetting_;
+  std::vector<double> res(blocks.size());
+  for (int iter = 0; iter < 6; ++iter) {
+    for (size_t k = 0; k < blocks.size(); ++k) {
+      const Block& B = blocks[k];
+      res[k] = g * B.x * V(B.rr, a) / V(B.ri, a) + b - B.y;
+    }
+    std::vector<double> abs_res(res.size());
+    for (size_t k = 0; k < res.size(); ++k) abs_res[k] = std::abs(res[k]);
+    const double cut = 3 * 1.4826 * std::max(Median(std::move(abs_res)), 0.1);
+    Eigen::Matrix4d H = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d rhs = Eigen::Vector4d::Zero();
+    int used = 0;
+    for (size_t k = 0; k < blocks.size(); ++k) {
+      if (std::abs(res[k]) > cut) continue;  // occluded or moving: not the lens
+      const Block& B = blocks[k];
+      const double vr = V(B.rr, a), vi = V(B.ri, a), ratio = vr / vi;
+      Eigen::Vector4d J;
+      J << B.x * ratio, 1.0, g * B.x * (B.rr * vi - B.ri * vr) / (vi * vi),
+          g * B.x * (B.rr * B.rr * vi - B.ri * B.ri * vr) / (vi * vi);
+      H += J * J.transpose();
+      rhs -= J * res[k];
+      ++used;
+    }
+    if (used < 16) return false;
+    H(2, 2) += kPriorInformation;
+    H(3, 3) += kPriorInformation;
+    rhs.tail<2>() -= kPriorInformation * (a - a_prior);
+    const Eigen::Vector4d step = H.ldlt().solve(rhs);
+    if (!step.allFinite()) return false;
+    g += step(0);
+    b += step(1);
+    a += step.tail<2>();
+    if (step.norm() < 1e-6) break;
+  }
+  // Plausible: a positive gain within the old limits, and a falloff that
+  // stays between 5 % and 120 % of the centre's everywhere in the image.
+  bool plausible = g > 0.2 && g < 5 && std::isfinite(b) && a.allFinite();
+  for (double rho2 = 0; plausible && rho2 <= 1.0 + 1e-9; rho2 += 0.05) {
+    plausible = V(rho2, a) > 0.05 && V(rho2, a) < 1.2;
+  }
+  if (!plausible) return false;
+  *gain = g;
+  *bias = b;
+  vignetting_ = a;
+  return true;
+}
+
+void PlanarParallax::ApplyVignetting(const Eigen::Matrix3d& G, int threads) {
+  const int w = width_, h = height_;
+  Scratch& sc = scratch_;
+  const Eigen::Vector2d a = vignetting_;
+  // J's share of the frame's gradient: all of it, half (ESM) or none.
+  const double frame_share = options_.gradient == Options::Gradient::kFrame ? 1.0
+                             : options_.gradient == Options::Gradient::kEsm ? 0.5
+                                                                              : 0.0;
+  ParallelFor(0, h, threads, [&](int v) {
+    const size_t row = static_cast<size_t>(v) * w;
+    for (int u = 0; u < w; ++u) {
+      if (!sc.valid[row + u]) continue;
+      const Eigen::Vector3d ci = G * Eigen::Vector3d(u, v, 1.0);
+      const double rr = Rho2(u, v), ri = Rho2(ci.x() / ci.z(), ci.y() / ci.z());
+      const double ratio = (1 + a.x() * rr + a.y() * rr * rr) / (1 + a.x() * ri + a.y() * ri * ri);
+      sc.iw[row + u] = static_cast<float>(sc.iw[row + u] * ratio);
+      // J = share x (frame gradient) + (1 - share) x (reference gradient); the
+      // frame's is scaled with its samples, the reference's (already the
+      // corrected frame's, once matched) is not.
+      sc.jraw[row + u] = static_cast<float>(sc.jraw[row + u] * (frame_share * ratio + (1 - frame_share)));
+    }
+  });
+}
+
 // This frame's residual sigma against each pixel's current intensity
 // estimate: robust, from a histogram of |r| on a subsample.
 double PlanarParallax::ResidualSigma(float gain, float bias, int threads) const {
@@ -848,18 +975,31 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
   const Eigen::Vector3d c_last = -last.R.transpose() * last.T;  // last camera centre in the reference frame
   const double cos_min_parallax = std::cos(f.min_parallax_deg * M_PI / 180);
   const float prior = static_cast<float>(options_.prior_information);
+  // The a-posteriori variance factor of each window (Foerstner's
+  // sigma_0^2 = r'Wr / dof, per window instead of per image): its robust
+  // residuals over every frame against what image noise alone leaves
+  // (sigma_r). Noise is estimated over the whole image, where smooth ground
+  // dominates; interpolation and aliasing error grows with the texture's
+  // curvature, blur and sampling differences between frames with the
+  // local texture, so the windows that carry the most information are the
+  // ones whose residuals exceed noise. Never below 1: a window that fits
+  // better than noise is luck, not information. The residual gate bounds it
+  // (max_residual_sigmas^2).
+  auto variance_factor = [&](float window_r2) {
+    return options_.residual_variance_factor ? std::max(1.0, window_r2 / (sigma_r * sigma_r)) : 1.0;
+  };
   // Pass 1: depth and sigma wherever gamma is determined at all (texture,
   // information, in front, variance and parallax gates); the rest stays NaN.
   cv::Mat determined = cv::Mat::zeros(h, w, CV_8U);
   for (int v = 0; v < h; ++v) {
     const uint8_t* ptex = textured.ptr<uint8_t>(v);
-    const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v);
+    const float *pA = A_.ptr<float>(v), *pg = gamma_.ptr<float>(v), *pr = res2.ptr<float>(v);
     float *pd = est.depth.ptr<float>(v), *ps = est.depth_sigma.ptr<float>(v);
     uint8_t* pdet = determined.ptr<uint8_t>(v);
     for (int u = 0; u < w; ++u) {
       const double info = pA[u] + prior;
       if (!(pA[u] > 0) || !(info > 0) || !ptex[u]) continue;
-      const double var_g = sigma_w * sigma_w / info;
+      const double var_g = sigma_w * sigma_w * variance_factor(pr[u]) / info;
       const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
       const double denom = N.dot(x) - pg[u];
       if (!(denom < -1e-6)) continue;  // behind the camera or at infinity
@@ -897,7 +1037,7 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
     const float* pgmin = gmin.empty() ? nullptr : gmin.ptr<float>(v);
     for (int u = 0; u < w; ++u) {
       if (!pdet[u]) continue;
-      const double var_g = sigma_w * sigma_w / (pA[u] + prior);
+      const double var_g = sigma_w * sigma_w * variance_factor(pr[u]) / (pA[u] + prior);
       bool pass = true;
       // (the range of the window's noisy estimates alone reaches a few sigma)
       if (pgmax && (static_cast<double>(pgmax[u]) - pgmin[u]) * pd[u] > f.max_window_relief_m + 4 * ps[u]) {

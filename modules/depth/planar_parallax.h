@@ -47,6 +47,19 @@ class PlanarParallax {
     // 11 m up seen from 60 m is already 3 px off the plane in the first
     // frame; started on the plane it never recovers [px]. 0 = off.
     double initial_search_px = 12;
+    // Scale each window's gamma variance by its a-posteriori variance
+    // factor, max(1, its robust residuals' mean square / image noise's):
+    // the errors image noise does not explain (interpolation, aliasing,
+    // blur) widen the sigma where they occur (issue 22).
+    bool residual_variance_factor = true;
+    // Photometric model of each frame against the reference: gain and bias,
+    // and with this on the lens's radial falloff too, V(rho) = 1 + a1 rho^2
+    // + a2 rho^4 (rho: distance from the principal point over the corners'),
+    // so a ground point keeps its radiance wherever it crosses the image.
+    // Real lenses darken their corners by 10-50 %; unmodelled, that is a
+    // gamma error as systematic as the texture (issue 22's campaign: pixels
+    // within 1 sigma fell from 0.71 to 0.15 under 30 % vignetting).
+    bool fit_vignetting = true;
     int threads = 1;                 // rows split over threads; 0 = all cores
     Status Validate() const;
   };
@@ -71,7 +84,8 @@ class PlanarParallax {
     bool used = false;           // false: too little overlap (skipped, nothing accumulated)
     double valid_fraction = 0;   // reference pixels that warp inside the frame
     double residual_sigma = 0;   // robust sigma of this frame's residuals [grey levels]
-    double gain = 1, bias = 0;   // photometric compensation I_r ~ gain * I_i + bias
+    double gain = 1, bias = 0;   // photometric compensation I_r ~ gain * I_i * V(x_r) / V(x_i) + bias
+    double vignetting_a1 = 0, vignetting_a2 = 0;  // V's coefficients as fitted on this frame (0 without fit_vignetting)
     double baseline_m = 0;       // distance from the reference camera
   };
 
@@ -140,6 +154,14 @@ class PlanarParallax {
   };
   SampleSums WarpAndSample(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads);
   void FitGainBias(const SampleSums& tot, double* gain, double* bias) const;
+  // Gain, bias and V's coefficients (from vignetting_, the last frame's) by
+  // robust Gauss-Newton on the block means, each block's frame position
+  // taken through the plane's homography G; false (nothing changed) when
+  // the blocks do not determine them.
+  bool FitPhotometric(const Eigen::Matrix3d& G, double* gain, double* bias);
+  // Multiplies every valid pixel's frame sample and J by V(x_r) / V(G x_r).
+  void ApplyVignetting(const Eigen::Matrix3d& G, int threads);
+  double Rho2(double u, double v) const;  // squared normalised radius of a pixel position
   double ResidualSigma(float gain, float bias, int threads) const;
   void FoldAndUpdate(float gain, float bias, float huber, float gross, int threads);
   Rigid3d world_from_ref_, world_from_last_;
@@ -149,6 +171,8 @@ class PlanarParallax {
   int frames_ = 0;
   double sigma2_sum_ = 0;  // sum over frames of the image-noise variance estimate
   double full_scale_ = 255;
+  Eigen::Vector2d vignetting_ = Eigen::Vector2d::Zero();  // (a1, a2), carried from frame to frame and reference to reference
+  double inv_corner2_ = 1;  // 1 / (squared distance from the principal point to the farthest corner)
   double last_valid_fraction_ = 0, max_baseline_m_ = 0;
   bool have_reference_ = false;
 };

@@ -50,10 +50,11 @@ struct Flight {
 
 // Nadir line flight north at 8 m/s, 5 frames/s.
 Flight Fly(const sim::World& world, int frames, double agl, double noise = 1.0, double speed = 8,
-           int width = 320, int height = 240) {
+           int width = 320, int height = 240, double vignetting = 0) {
   const PinholeCamera cam = PinholeCamera::FromHorizontalFov(width, height, 60);
   sim::ImageOptions io;
   io.noise_sigma = noise;
+  io.vignetting = vignetting;
   const sim::Renderer r(world, cam, io);
   Flight f;
   for (int k = 0; k < frames; ++k) {
@@ -188,6 +189,55 @@ TEST_F(RmfppFlight, PredictedSigmaIsCalibrated) {
   EXPECT_LT(e.within1, 0.76);
   EXPECT_GT(e.within2, 0.90);
   EXPECT_LT(e.within2, 0.98);
+}
+
+// A lens that darkens its corners by 35 % (the renderer's V = 1 - 0.35 rho^4):
+// the photometric fit finds the falloff; depth loses only what the darker
+// corners' lower contrast costs, and its sigma stays near its band (0.56
+// within 1 sigma against 0.73 without vignetting: the fitted corner falloff
+// is 2-3 % off, weighting the corrected samples by their amplified noise
+// changed nothing).
+// Unmodelled, the same flight's error is 7x and its sigma far over-confident.
+TEST_F(RmfppFlight, VignettingIsFittedSoDepthAndSigmaStayHonest) {
+  const Flight vignetted = Fly(*world_, 40, 120, 1.0, 8, 320, 240, 0.35);
+  PlanarParallax pp(K320(), 320, 240, {});
+  ASSERT_TRUE(pp.Reset(vignetted.images[0], vignetted.poses[0], PlaneFromHeight(0.0, vignetted.poses[0])).ok());
+  PlanarParallax::FrameStats last;
+  for (int k = 1; k < 40; ++k) {
+    auto st = pp.AddFrame(vignetted.images[k], vignetted.poses[k]);
+    ASSERT_TRUE(st.ok());
+    last = *st;
+  }
+  const double corner = 1 + last.vignetting_a1 + last.vignetting_a2, mid = 1 + 0.25 * last.vignetting_a1 + 0.0625 * last.vignetting_a2;
+  std::printf("vignetting 0.35: fitted a1 %.3f a2 %.3f (V corner %.3f, half-way %.3f; truth 0.650, 0.978)\n",
+              last.vignetting_a1, last.vignetting_a2, corner, mid);
+  EXPECT_NEAR(corner, 0.65, 0.03);
+  EXPECT_NEAR(mid, 1 - 0.35 * 0.0625, 0.02);
+  const Errors plain = Evaluate(RunParallax(*flight_, 40).Current({}), flight_->depths[0]);
+  const Errors fitted = Evaluate(pp.Current({}), vignetted.depths[0]);
+  PlanarParallax::Options off;
+  off.fit_vignetting = false;
+  const Errors unmodelled = Evaluate(RunParallax(vignetted, 40, off).Current({}), vignetted.depths[0]);
+  std::printf("median rel err / within 1 sigma: no vignetting %.5f%% / %.3f, fitted %.5f%% / %.3f, unmodelled %.5f%% / %.3f\n",
+              100 * plain.median_rel, plain.within1, 100 * fitted.median_rel, fitted.within1, 100 * unmodelled.median_rel,
+              unmodelled.within1);
+  EXPECT_LT(fitted.median_rel, 1.7 * plain.median_rel);
+  EXPECT_LT(fitted.median_rel, 0.3 * unmodelled.median_rel);
+  EXPECT_GT(fitted.within1, 0.52);
+  EXPECT_LT(fitted.within1, 0.80);
+  EXPECT_GT(fitted.coverage, 0.9 * plain.coverage);
+  EXPECT_LT(unmodelled.within1, 0.5);  // what the fit is for
+  // Without vignetting the fit finds none and changes nothing.
+  PlanarParallax clean(K320(), 320, 240, {});
+  ASSERT_TRUE(clean.Reset(flight_->images[0], flight_->poses[0], PlaneFromHeight(0.0, flight_->poses[0])).ok());
+  for (int k = 1; k < 40; ++k) {
+    auto st = clean.AddFrame(flight_->images[k], flight_->poses[k]);
+    ASSERT_TRUE(st.ok());
+    last = *st;
+  }
+  EXPECT_NEAR(1 + last.vignetting_a1 + last.vignetting_a2, 1.0, 0.02);
+  const Errors not_fitted = Evaluate(RunParallax(*flight_, 40, off).Current({}), flight_->depths[0]);
+  EXPECT_LT(plain.median_rel, 1.05 * not_fitted.median_rel);
 }
 
 TEST_F(RmfppFlight, WorldPointsLandOnTheSurface) {
