@@ -37,7 +37,11 @@ struct LandingCriteria {
   // references: the plane fit's sigma (every point independent) times
   // error_correlation_m x sqrt(points per m^2 per reference), at least 1
   // (the references per cell: the batches it fused, ElevationMap::Insert).
-  double slope_margin_sigmas = 2.0;
+  // 3: over issue 22's campaign (30 worlds it was not tuned on, truth
+  // poses) the normalised site-slope errors' p5 was -2.39 sigma; at 2
+  // sigma 6 of its 25 false-safe sites were slope ones, at 3 none (recall
+  // 0.81 -> 0.77). The rest were rocks the map under-estimates.
+  double slope_margin_sigmas = 3.0;
   double error_correlation_m = 2.4;  // calibrated on seq120: normalised site-slope errors p5/p95 -1.59 / +1.75
   double max_rms_m = 0.1;             // plane-fit error
   double max_obstacle_m = 0.3;        // highest cell above its block's plane

@@ -219,7 +219,12 @@ TEST_F(PipelineTest, StopEndsARunPromptlyAndKeepsWhatWasMapped) {
   auto seq = SequenceReader::Open(Seq());
   ASSERT_TRUE(seq.ok());
   FastCamera cam(*seq, 1000000);
-  Pipeline p(TruthOptions(), seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  // References of 16 frames: 8 frames at 320 x 240 from 100 m leave too few
+  // pixels within the variance gate for the map to hold anything.
+  PipelineOptions o = TruthOptions();
+  o.depth.max_frames_per_reference = 16;
+  o.depth.reference_stride = 8;
+  Pipeline p(o, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
   // Stop once the map holds something: from the mapping thread, with its first batch.
   p.SetBatchObserver([&p](const PointBatch&) {
     if (p.points_inserted() > 0) p.Stop();

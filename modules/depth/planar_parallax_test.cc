@@ -50,11 +50,12 @@ struct Flight {
 
 // Nadir line flight north at 8 m/s, 5 frames/s.
 Flight Fly(const sim::World& world, int frames, double agl, double noise = 1.0, double speed = 8,
-           int width = 320, int height = 240, double vignetting = 0) {
+           int width = 320, int height = 240, double vignetting = 0, double blur_px = 0.5) {
   const PinholeCamera cam = PinholeCamera::FromHorizontalFov(width, height, 60);
   sim::ImageOptions io;
   io.noise_sigma = noise;
   io.vignetting = vignetting;
+  io.blur_px = blur_px;
   const sim::Renderer r(world, cam, io);
   Flight f;
   for (int k = 0; k < frames; ++k) {
@@ -238,6 +239,25 @@ TEST_F(RmfppFlight, VignettingIsFittedSoDepthAndSigmaStayHonest) {
   EXPECT_NEAR(1 + last.vignetting_a1 + last.vignetting_a2, 1.0, 0.02);
   const Errors not_fitted = Evaluate(RunParallax(*flight_, 40, off).Current({}), flight_->depths[0]);
   EXPECT_LT(plain.median_rel, 1.05 * not_fitted.median_rel);
+}
+
+// Issue 22's per-world band (0.55-0.80 within 1 sigma, 0.85-0.99 within 2)
+// on two flights whose images differ in noise (0.7 and 2.5 grey), optics
+// blur (0.3 and 1.8 px) and lens falloff (none and 20 %).
+TEST_F(RmfppFlight, SigmaIsCalibratedOnImagesThatDifferInNoiseBlurAndFalloff) {
+  struct Case {
+    double noise, blur, vignetting;
+  };
+  for (const Case c : {Case{0.7, 0.3, 0.0}, Case{2.5, 1.8, 0.2}}) {
+    const Flight f = Fly(*world_, 40, 120, c.noise, 8, 320, 240, c.vignetting, c.blur);
+    const Errors e = Evaluate(RunParallax(f, 40).Current({}), f.depths[0]);
+    std::printf("noise %.1f, blur %.1f px, vignetting %.1f: within 1/2 sigma %.3f/%.3f, median rel err %.5f%%\n", c.noise,
+                c.blur, c.vignetting, e.within1, e.within2, 100 * e.median_rel);
+    EXPECT_GT(e.within1, 0.55);
+    EXPECT_LT(e.within1, 0.80);
+    EXPECT_GT(e.within2, 0.85);
+    EXPECT_LT(e.within2, 0.99);
+  }
 }
 
 TEST_F(RmfppFlight, WorldPointsLandOnTheSurface) {
