@@ -42,10 +42,12 @@ CAMPAIGN_WORLDS ?= 30
 CAMPAIGN_SEED   ?= 1
 CAMPAIGN_POSES  ?= truth
 CAMPAIGN_DEM    ?= ../shared/data/dem/n00_e006_3arc_v2.dt1
+CAMPAIGN_DEM_AT ?= 0.3767,6.6808
 CAMPAIGN_OUT    ?= $(BUILD_DIR)/campaign-$(CAMPAIGN_POSES)
+campaign_dem := $(if $(wildcard $(CAMPAIGN_DEM)),--dem $(CAMPAIGN_DEM)@$(CAMPAIGN_DEM_AT))
 campaign: build
 	$(BUILD_DIR)/bin/touchdown eval campaign --worlds $(CAMPAIGN_WORLDS) --seed $(CAMPAIGN_SEED) --poses $(CAMPAIGN_POSES) \
-	  --out $(CAMPAIGN_OUT) $(if $(wildcard $(CAMPAIGN_DEM)),--dem $(CAMPAIGN_DEM)@0.3767,6.6808)
+	  --out $(CAMPAIGN_OUT) $(campaign_dem)
 
 demo: build
 	@scripts/demo $(BUILD_DIR)
