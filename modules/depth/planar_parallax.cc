@@ -687,8 +687,7 @@ PlanarParallax::SampleSums PlanarParallax::WarpAndSample(const Eigen::Matrix3d& 
 // least squares on kGainBlock-square block means. Fitting raw pixels would
 // bias the gain low (noise in the regressor: regression dilution); block
 // means average the noise away and keep the field-scale contrast.
-void PlanarParallax::FitGainBias(const SampleSums& tot, double* gain, double* bias) const {
-  struct BlockMean { double x, y; };
+std::vector<PlanarParallax::BlockMean> PlanarParallax::BlockMeans() const {
   const int h = height_, nbx = width_ / kGainBlock;
   const float* row_blocks = scratch_.row_blocks.data();
   std::vector<BlockMean> blocks;
@@ -701,8 +700,14 @@ void PlanarParallax::FitGainBias(const SampleSums& tot, double* gain, double* bi
         my += rb[1];
         cnt += rb[2];
       }
-      if (cnt >= kGainBlock * kGainBlock * 9 / 10) blocks.push_back({mx / cnt, my / cnt});
+      if (cnt < kGainBlock * kGainBlock * 9 / 10) continue;
+      blocks.push_back({mx / cnt, my / cnt, bx * kGainBlock + 0.5 * (kGainBlock - 1), by + 0.5 * (kGainBlock - 1)});
     }
+  return blocks;
+}
+
+void PlanarParallax::FitGainBias(const SampleSums& tot, double* gain, double* bias) const {
+  const std::vector<BlockMean> blocks = BlockMeans();
   // Robust fit: start from gain 1 and the median offset (occluded blocks are
   // high-leverage, so a plain first least-squares pass is already ruined),
   // drop blocks off by more than 3 robust sigmas, refit on the rest.
@@ -759,24 +764,12 @@ bool PlanarParallax::FitPhotometric(const Eigen::Matrix3d& G, double* gain, doub
   struct Block {
     double x, y, rr, ri;  // means; rho^2 at c_r and c_i
   };
-  const int h = height_, nbx = width_ / kGainBlock;
-  const float* row_blocks = scratch_.row_blocks.data();
   std::vector<Block> blocks;
-  for (int by = 0; by + kGainBlock <= h; by += kGainBlock)
-    for (int bx = 0; bx < nbx; ++bx) {
-      double mx = 0, my = 0, cnt = 0;
-      for (int v = by; v < by + kGainBlock; ++v) {
-        const float* rb = row_blocks + (static_cast<size_t>(v) * nbx + bx) * 3;
-        mx += rb[0];
-        my += rb[1];
-        cnt += rb[2];
-      }
-      if (cnt < kGainBlock * kGainBlock * 9 / 10) continue;
-      const Eigen::Vector3d cr(bx * kGainBlock + 0.5 * (kGainBlock - 1), by + 0.5 * (kGainBlock - 1), 1.0);
-      const Eigen::Vector3d ci = G * cr;
-      if (!(ci.z() > 1e-9)) continue;
-      blocks.push_back({mx / cnt, my / cnt, Rho2(cr.x(), cr.y()), Rho2(ci.x() / ci.z(), ci.y() / ci.z())});
-    }
+  for (const BlockMean& m : BlockMeans()) {
+    const Eigen::Vector3d ci = G * Eigen::Vector3d(m.u, m.v, 1.0);
+    if (!(ci.z() > 1e-9)) continue;
+    blocks.push_back({m.x, m.y, Rho2(m.u, m.v), Rho2(ci.x() / ci.z(), ci.y() / ci.z())});
+  }
   if (blocks.size() < 16) return false;
   auto V = [](double rho2, const Eigen::Vector2d& a) { return 1 + a.x() * rho2 + a.y() * rho2 * rho2; };
   // Start: the last frame's falloff, gain 1 and the median offset after it.

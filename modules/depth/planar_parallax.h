@@ -153,6 +153,12 @@ class PlanarParallax {
     double n = 0, x = 0, y = 0;  // valid pixels; sums of their frame samples and reference intensities
   };
   SampleSums WarpAndSample(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads);
+  // Means of the frame samples (x) and reference intensities (y) over each
+  // kGainBlock square at least 90 % valid, with the square's centre (u, v).
+  struct BlockMean {
+    double x, y, u, v;
+  };
+  std::vector<BlockMean> BlockMeans() const;
   void FitGainBias(const SampleSums& tot, double* gain, double* bias) const;
   // Gain, bias and V's coefficients (from vignetting_, the last frame's) by
   // robust Gauss-Newton on the block means, each block's frame position
