@@ -14,6 +14,12 @@ pipeline:
   detect_every: 5                  # frames between landing-target detector runs (0 = off)
   frame_queue: 8
   stage_queue: 16
+  max_waiting_frames: 64           # frames waiting for GPS/INS; older ones dropped beyond this
+  frame_gate:                      # before tracking: skip (and count) black, blown-out, uniform frames
+    enabled: true
+    max_dark_fraction: 0.9
+    max_saturated_fraction: 0.5
+    min_contrast_grey: 3
   depth:
     frames_per_reference: 40
     reference_stride: 20

@@ -5,12 +5,14 @@
 // cleanly, never hang or crash.
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 #include <yaml-cpp/yaml.h>
 
 #include "daemon/eval/eval_landing.h"
@@ -196,9 +198,182 @@ TEST_F(PipelineTest, BadFramesAreRefusedAndCountedAndTheRunGoesOn) {
   Pipeline p(o, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
   ASSERT_TRUE(p.Run(cam).ok());
   const auto st = p.stats();
-  EXPECT_EQ(st[0].errors, 8u);
-  EXPECT_NE(st[0].last_error.find("refused"), std::string::npos) << st[0].last_error;
+  EXPECT_EQ(st[0].errors, 0u);  // skipped and counted by cause, not a stage failure
+  EXPECT_EQ(p.frames_skipped(), (std::map<std::string, int>{{"wrong size", 8}}));
   EXPECT_EQ(p.poses().size(), 32u);
+}
+
+// The sequence with frame `k` made black, garbage (uniform noise: contrast
+// enough for the frame gate), unreadable, or left out altogether (its GPS/INS
+// going with the next frame).
+class Tampered final : public FrameSource {
+ public:
+  enum class Mode { kDrop, kBlack, kGarbage, kUnreadable };
+  Tampered(const SequenceReader& s, uint64_t k, Mode m) : inner_(s), k_(k), mode_(m) {}
+  StatusOr<std::optional<SourceItem>> Next() override {
+    auto it = inner_.Next();
+    if (!it.ok() || !it->has_value() || (*it)->frame.sequence != k_) return it;
+    SourceItem& item = **it;
+    cv::Mat& img = item.frame.image;
+    switch (mode_) {
+      case Mode::kDrop: {
+        auto next = inner_.Next();
+        if (next.ok() && next->has_value()) (*next)->gps.insert((*next)->gps.begin(), item.gps.begin(), item.gps.end());
+        return next;
+      }
+      case Mode::kBlack:
+        cv::randu(img, 0, 3);  // black with read noise
+        break;
+      case Mode::kGarbage:
+        cv::randu(img, 0, 256);
+        break;
+      case Mode::kUnreadable:
+        img.release();
+        item.unreadable = "frames/000021.png: cannot read image";
+        break;
+    }
+    return it;
+  }
+  size_t size_hint() const override { return inner_.size_hint(); }
+
+ private:
+  SequenceSource inner_;
+  uint64_t k_;
+  Mode mode_;
+};
+
+// Issue 25: with the STATE stream stopped, tracking ran ahead of stamping
+// without limit (RSS +1.4 MB/s). Frames waiting for GPS/INS are bounded now:
+// the oldest are dropped and counted; stamping resumes where GPS/INS does.
+TEST_F(PipelineTest, FramesWaitingForGpsInsAreBoundedAndCounted) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  class GpsStops final : public FrameSource {
+   public:
+    explicit GpsStops(const SequenceReader& s) : inner_(s), t_stop_(s.frames().front().timestamp.seconds() + 2.0) {}
+    StatusOr<std::optional<SourceItem>> Next() override {
+      auto it = inner_.Next();
+      if (it.ok() && it->has_value()) {
+        auto& g = (*it)->gps;
+        g.erase(std::remove_if(g.begin(), g.end(), [&](const GpsInsSample& x) { return x.timestamp.seconds() > t_stop_; }), g.end());
+      }
+      return it;
+    }
+   private:
+    SequenceSource inner_;
+    double t_stop_;
+  } src(*seq);
+  PipelineOptions o;
+  o.poses = "window";
+  o.frame_queue = 4;
+  o.max_waiting_frames = 8;
+  Pipeline p(o, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+  ASSERT_TRUE(p.Run(src).ok());
+  const auto skipped = p.frames_skipped();
+  ASSERT_EQ(skipped.count("no GPS/INS"), 1u);
+  // 48 frames at 5 Hz, GPS/INS for the first 2 s: the frames after it beyond the 8 that may wait are dropped.
+  EXPECT_GE(skipped.at("no GPS/INS"), 48 - 11 - 8 - 2);
+  EXPECT_LE(p.stats()[1].max_queue, static_cast<size_t>(o.max_waiting_frames + o.frame_queue + 1));
+  EXPECT_GE(p.poses().size(), 8u);  // what the GPS/INS covered was stamped
+}
+
+// A truncated frame file is an unreadable frame, not the end of the replay:
+// the source delivers it marked, with its time and GPS/INS.
+TEST_F(PipelineTest, ATruncatedFrameFileIsMarkedUnreadable) {
+  const fs::path dir = Out("truncated");
+  fs::remove_all(dir);
+  fs::copy(Seq(), dir, fs::copy_options::recursive);
+  auto seq0 = SequenceReader::Open(dir.string());
+  ASSERT_TRUE(seq0.ok());
+  const fs::path file = dir / seq0->frames()[21].file;
+  fs::resize_file(file, fs::file_size(file) / 3);
+  auto seq = SequenceReader::Open(dir.string());
+  ASSERT_TRUE(seq.ok());
+  SequenceSource src(*seq);
+  size_t gps = 0, n = 0;
+  while (true) {
+    auto it = src.Next();
+    ASSERT_TRUE(it.ok());
+    if (!it->has_value()) break;
+    gps += (*it)->gps.size();
+    EXPECT_EQ((*it)->unreadable.empty(), n != 21) << n;
+    if (n == 21) {
+      EXPECT_NE((*it)->unreadable.find("000021"), std::string::npos) << (*it)->unreadable;
+      EXPECT_TRUE((*it)->frame.image.empty());
+      EXPECT_DOUBLE_EQ((*it)->frame.timestamp.seconds(), seq->frames()[21].timestamp.seconds());
+    }
+    ++n;
+  }
+  EXPECT_EQ(n, 48u);
+  EXPECT_EQ(gps, seq->gpsins().size());  // every sample delivered
+}
+
+// Issue 25: one black frame in a 40-frame replay left 0 of 692 blocks. Now
+// a bad frame costs that frame and nothing more: the map is the one the
+// sequence gives without it, block for block and cell for cell. The frame
+// gate skips the black and the unreadable frame before tracking; a garbage
+// frame it lets through (gate off) every RMFPP reference refuses.
+TEST_F(PipelineTest, ABadFrameCostsThatFrameAndNothingMore) {
+  auto seq = SequenceReader::Open(Seq());
+  ASSERT_TRUE(seq.ok());
+  PipelineOptions o = TruthOptions();
+  o.frame_queue = 64;
+  o.detect_every = 0;
+  o.depth.max_frames_per_reference = 20;  // as ReplayWithTruthPosesReproducesEvalLanding: 8 frames certify nothing
+  o.depth.reference_stride = 10;
+  o.landing.min_fine_known_fraction = 0;  // 0.36 m pixels: see ReplayWithTruthPosesReproducesEvalLanding
+  auto run = [&](Tampered::Mode mode, bool gate, std::map<std::string, int>* skipped, int* refused) {
+    PipelineOptions po = o;
+    po.frame_gate.enabled = gate;
+    auto p = std::make_unique<Pipeline>(po, seq->camera().camera, seq->camera().cam_from_body, seq->origin());
+    Tampered src(*seq, 21, mode);
+    EXPECT_TRUE(p->Run(src).ok());
+    *skipped = p->frames_skipped();
+    *refused = p->depth_frames_refused();
+    return p;
+  };
+  std::map<std::string, int> skipped;
+  int refused = 0;
+  const auto clean = run(Tampered::Mode::kDrop, true, &skipped, &refused);
+  EXPECT_TRUE(skipped.empty());
+  EXPECT_EQ(refused, 0);
+  ASSERT_GT(clean->elevation_map().block_count(), 50u);
+  ASSERT_GT(clean->scorer().candidate_count(), 0u);
+  const struct {
+    Tampered::Mode mode;
+    bool gate;
+    std::map<std::string, int> skipped;
+    int refused;
+    const char* name;
+  } cases[] = {{Tampered::Mode::kBlack, true, {{"dark", 1}}, 0, "black"},
+               {Tampered::Mode::kUnreadable, true, {{"unreadable", 1}}, 0, "unreadable"},
+               {Tampered::Mode::kGarbage, false, {}, 1, "garbage, gate off"},
+               {Tampered::Mode::kBlack, false, {}, 1, "black, gate off"}};
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    const auto p = run(c.mode, c.gate, &skipped, &refused);
+    EXPECT_EQ(skipped, c.skipped);
+    EXPECT_EQ(refused, c.refused);
+    EXPECT_EQ(p->poses().size(), c.gate ? 47u : 48u);
+    const map::ElevationMap& a = clean->elevation_map();
+    const map::ElevationMap& b = p->elevation_map();
+    EXPECT_EQ(b.block_count(), a.block_count());
+    int differing = 0;
+    for (const map::Block* ba : a.Blocks()) {
+      const map::Block* bb = b.Find(ba->key);
+      if (!bb) {
+        ++differing;
+        continue;
+      }
+      for (int l = 0; l < map::kLevels; ++l)
+        for (size_t i = 0; i < ba->levels[l].cells.size(); ++i) {
+          const map::MapCell &ca = ba->levels[l].cells[i], &cb = bb->levels[l].cells[i];
+          differing += ca.z != cb.z || ca.w != cb.w;
+        }
+    }
+    EXPECT_EQ(differing, 0);
+    EXPECT_NEAR(static_cast<double>(p->scorer().candidate_count()), static_cast<double>(clean->scorer().candidate_count()), 1);
+  }
 }
 
 TEST_F(PipelineTest, AFailingSourceEndsTheRunWithItsErrorAndNoHang) {

@@ -5,6 +5,11 @@ namespace touchdown {
 void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.poses", &o->poses).Add("pipeline.detect_every", &o->detect_every);
   t.Add("pipeline.frame_queue", &o->frame_queue).Add("pipeline.stage_queue", &o->stage_queue);
+  t.Add("pipeline.max_waiting_frames", &o->max_waiting_frames);
+  auto& fg = o->frame_gate;
+  t.Add("pipeline.frame_gate.enabled", &fg.enabled).Add("pipeline.frame_gate.max_dark_fraction", &fg.max_dark_fraction);
+  t.Add("pipeline.frame_gate.max_saturated_fraction", &fg.max_saturated_fraction);
+  t.Add("pipeline.frame_gate.min_contrast_grey", &fg.min_contrast_grey);
   auto& tr = o->tracker;
   t.Add("pipeline.tracker.max_features", &tr.max_features).Add("pipeline.tracker.window_px", &tr.window_px);
   t.Add("pipeline.tracker.pyramid_levels", &tr.pyramid_levels).Add("pipeline.tracker.max_fb_error_px", &tr.max_fb_error_px);

@@ -65,6 +65,7 @@ Status PipelineOptions::Validate() const {
   if (std::find(std::begin(kPoses), std::end(kPoses), poses) == std::end(kPoses)) {
     return Status::Error("poses must be truth|gpsins|iekf|analytic|window, got '" + poses + "'");
   }
+  TD_RETURN_IF_ERROR(frame_gate.Validate());
   TD_RETURN_IF_ERROR(tracker.Validate());
   TD_RETURN_IF_ERROR(Stamping().Validate());
   TD_RETURN_IF_ERROR(depth.Validate());
@@ -73,6 +74,9 @@ Status PipelineOptions::Validate() const {
   TD_RETURN_IF_ERROR(landing.Validate());
   TD_RETURN_IF_ERROR(detector.Validate());
   if (detect_every < 0) return Status::Error("detect_every must be >= 0" + Got(detect_every));
+  if (max_waiting_frames < 1 || max_waiting_frames > 10000) {
+    return Status::Error("max_waiting_frames must be in [1, 10000]" + Got(max_waiting_frames));
+  }
   if (frame_queue < 1 || frame_queue > 1000) return Status::Error("frame_queue must be in [1, 1000]" + Got(frame_queue));
   if (stage_queue < 1 || stage_queue > 1000) return Status::Error("stage_queue must be in [1, 1000]" + Got(stage_queue));
   return Status::Ok();
@@ -152,9 +156,33 @@ struct Pipeline::Impl {
           end = true;
           return Status::Ok();
         }
-        gps.Append((*item)->gps);
-        const Status v = ValidateMonoImage((*item)->frame.image, p.camera_.width(), p.camera_.height());
-        if (!v.ok()) return v.WithContext("frame " + std::to_string((*item)->frame.sequence) + " refused");
+        gps.Append((*item)->gps);  // a skipped frame's GPS/INS still counts
+        const SourceItem& it = **item;
+        std::string cause, why;
+        if (!it.unreadable.empty()) {
+          cause = "unreadable";
+          why = it.unreadable;
+        } else if (const Status v = ValidateMonoImage(it.frame.image); !v.ok()) {
+          cause = it.frame.image.empty() ? "unreadable" : "wrong format";
+          why = v.message();
+        } else if (it.frame.image.cols != p.camera_.width() || it.frame.image.rows != p.camera_.height()) {
+          cause = "wrong size";
+          why = ValidateMonoImage(it.frame.image, p.camera_.width(), p.camera_.height()).message();
+        } else if (const capture::FrameFault f = capture::CheckFrame(it.frame.image, p.o_.frame_gate);
+                   f != capture::FrameFault::kNone) {
+          cause = capture::FrameFaultName(f);
+          why = cause;
+        }
+        if (!cause.empty()) {
+          // Skipped before tracking: it costs this frame and nothing else.
+          std::lock_guard lock(p.results_mutex_);
+          const int n = ++p.skipped_[cause];
+          if (n == 1 || n % 100 == 0) {
+            LOG(WARNING) << "capture: frame " << it.frame.sequence << " skipped (" << why << "); " << n << " so far for "
+                         << cause;
+          }
+          return Status::Ok();
+        }
         out = std::make_shared<const SourceItem>(std::move(**item));
         return Status::Ok();
       });
@@ -276,6 +304,15 @@ struct Pipeline::Impl {
     while (auto item = frames.Pop()) {
       ++p.taken_frames_;
       pending.push_back(*item);
+      if (static_cast<int>(pending.size()) > o.max_waiting_frames && !ready(*pending.front())) {
+        std::lock_guard lock(p.results_mutex_);
+        const int n = ++p.skipped_["no GPS/INS"];
+        if (n == 1 || n % 100 == 0) {
+          LOG(WARNING) << "stamping: no GPS/INS reaches past frame " << pending.front()->frame.sequence << "; dropped ("
+                       << n << " so far), " << pending.size() - 1 << " waiting";
+        }
+        pending.pop_front();
+      }
       // Stamp what the GPS/INS now covers (everything once the source has ended).
       while (!pending.empty() && ready(*pending.front())) {
         const auto next = pending.front();
@@ -365,6 +402,13 @@ struct Pipeline::Impl {
       f.image = und;
       auto r = mapper.AddFrame(f, s.world_from_cam, {}, gz);
       if (!r.ok()) return r.status();
+      if (r->refused > 0) {
+        const int n = ++p.depth_refused_;
+        if (n == 1 || n % 100 == 0) {
+          LOG(WARNING) << "depth: frame " << f.sequence << " refused by " << r->refused << " reference(s): " << r->refused_why
+                       << "; " << n << " so far";
+        }
+      }
       return insert(std::move(r->batches), f.timestamp.seconds());
     };
     auto start = [&]() -> Status {
@@ -499,6 +543,11 @@ std::map<uint64_t, Rigid3d> Pipeline::truth_poses() const {
 std::map<std::string, int> Pipeline::stamp_flags() const {
   std::lock_guard lock(results_mutex_);
   return flags_;
+}
+
+std::map<std::string, int> Pipeline::frames_skipped() const {
+  std::lock_guard lock(results_mutex_);
+  return skipped_;
 }
 
 std::map<uint64_t, Timestamp> Pipeline::frame_times() const {

@@ -30,6 +30,7 @@
 #include "map/batch_alignment.h"
 #include "map/elevation_map.h"
 #include "map/landing.h"
+#include "modules/capture/frame_gate.h"
 #include "modules/common/camera.h"
 #include "modules/common/geodesy.h"
 #include "modules/common/image.h"
@@ -48,6 +49,10 @@ namespace touchdown {
 // sequence with truth, the true camera pose.
 struct SourceItem {
   Frame frame;
+  // Non-empty: the frame could not be read (a truncated or corrupt file, a
+  // failed transfer); `frame` has its sequence number and time but no image.
+  // The pipeline skips it, counts it, and still takes its GPS/INS.
+  std::string unreadable;
   std::vector<GpsInsSample> gps;
   std::optional<Rigid3d> truth_world_from_cam;
 };
@@ -69,6 +74,7 @@ class FrameSource {
 struct PipelineOptions {
   PipelineOptions() { depth.filter.max_rel_sigma = 1e-3; }  // as eval landing: emit only points with sigma_z / z < 0.1 %
   std::string poses = "window";  // truth | gpsins | iekf | analytic | window
+  capture::FrameGateOptions frame_gate;  // before tracking: black, blown-out, uniform frames are skipped
   tracking::TrackerOptions tracker;
   stamping::IekfOptions iekf;
   stamping::AnalyticOptions analytic;
@@ -80,6 +86,11 @@ struct PipelineOptions {
   detection::DetectorOptions detector;
   int detect_every = 5;      // frames between target-detector runs (0 = off)
   int frame_queue = 8;       // capacity of the camera-fed queue
+  // Frames waiting for the GPS/INS to reach past them before they can be
+  // tracked and stamped. When it stops (no STATE from the flight computer,
+  // a GPS/INS outage) the oldest are dropped beyond this many, counted in
+  // frames_skipped as "no GPS/INS": memory stays flat however long it lasts.
+  int max_waiting_frames = 64;
   int stage_queue = 16;      // capacity of the others
   Status Validate() const;
   // The stamping method's options (for "truth", those of the default method: no stamper runs).
@@ -139,6 +150,12 @@ class Pipeline {
   // Frames the stamper stamped with a remark (no GPS/INS, GPS outlier, few features, reset...), by remark.
   std::map<std::string, int> stamp_flags() const;
   uint64_t points_inserted() const { return points_.load(); }
+  // Frames skipped before tracking, by cause: "unreadable", "wrong size",
+  // "wrong format", the frame gate's "dark", "saturated", "no contrast", and
+  // "no GPS/INS" (PipelineOptions::max_waiting_frames).
+  std::map<std::string, int> frames_skipped() const;
+  // Frames an RMFPP reference refused (PlanarParallax::Options::max_gain_ratio, max_sigma_ratio).
+  int depth_frames_refused() const { return depth_refused_.load(); }
 
  private:
   struct Impl;
@@ -152,6 +169,7 @@ class Pipeline {
   std::atomic<int64_t> queued_frames_{0};  // pushed to the capture queue and not dropped from it
   std::atomic<int64_t> taken_frames_{0};   // popped from it by the motion stage
   std::atomic<int> targets_{0};
+  std::atomic<int> depth_refused_{0};
   std::atomic<uint64_t> points_{0};
   mutable std::mutex map_mutex_;
   std::unique_ptr<map::ElevationMap> map_;
@@ -160,6 +178,7 @@ class Pipeline {
   std::map<uint64_t, Rigid3d> poses_, truth_;
   std::map<uint64_t, Timestamp> times_;
   std::map<std::string, int> flags_;
+  std::map<std::string, int> skipped_;
   mutable std::mutex stats_mutex_;
   std::vector<StageStats> stats_;
 };

@@ -11,10 +11,15 @@ SequenceSource::SequenceSource(const SequenceReader& seq) : seq_(seq), gps_(seq.
 StatusOr<std::optional<SourceItem>> SequenceSource::Next() {
   if (next_frame_ >= seq_.frames().size()) return std::optional<SourceItem>();
   const size_t k = next_frame_++;
-  auto f = seq_.ReadFrame(k);
-  if (!f.ok()) return f.status();
+  auto f = seq_.ReadFrame(k, /*check_size=*/false);
   SourceItem item;
-  item.frame = std::move(*f);
+  if (f.ok()) {
+    item.frame = std::move(*f);
+  } else {  // one bad file costs that frame: the pipeline skips and counts it
+    item.frame.sequence = static_cast<uint64_t>(seq_.frames()[k].index);
+    item.frame.timestamp = seq_.frames()[k].timestamp;
+    item.unreadable = f.status().message();
+  }
   const bool last = next_frame_ == seq_.frames().size();
   for (; next_gps_ < gps_.size() && (last || gps_[next_gps_].timestamp <= item.frame.timestamp); ++next_gps_) {
     item.gps.push_back(gps_[next_gps_]);

@@ -1,9 +1,9 @@
 touchdown_library(td_capture
-  SOURCES sequence.cc recorder.cc undistort.cc
+  SOURCES sequence.cc recorder.cc undistort.cc frame_gate.cc
   DEPS td_common opencv_imgcodecs opencv_calib3d
   PRIVATE_DEPS yaml-cpp)
 
-touchdown_test(td_capture_test SOURCES sequence_test.cc DEPS td_capture)
+touchdown_test(td_capture_test SOURCES sequence_test.cc frame_gate_test.cc DEPS td_capture)
 
 # Live cameras: Aravis (GigE Vision / USB3 Vision) and libdc1394 (FireWire).
 touchdown_library(td_camera

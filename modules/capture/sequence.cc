@@ -288,7 +288,7 @@ StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
   return r;
 }
 
-StatusOr<Frame> SequenceReader::ReadFrame(size_t k) const {
+StatusOr<Frame> SequenceReader::ReadFrame(size_t k, bool check_size) const {
   if (k >= frames_.size()) return Status::Error("frame " + std::to_string(k) + " is out of range");
   const std::string path = dir_ + "/" + frames_[k].file;
   Frame f;
@@ -296,6 +296,7 @@ StatusOr<Frame> SequenceReader::ReadFrame(size_t k) const {
   f.timestamp = frames_[k].timestamp;
   f.image = cv::imread(path, cv::IMREAD_UNCHANGED);
   if (f.image.empty()) return Status::Error(path + ": cannot read image");
+  if (!check_size) return f;
   TD_RETURN_IF_ERROR(ValidateMonoImage(f.image, camera_.camera.width(), camera_.camera.height()).WithContext(path));
   return f;
 }

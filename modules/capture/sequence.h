@@ -83,7 +83,9 @@ class SequenceReader {
   const std::vector<StampedPose>& truth_poses() const { return truth_poses_; }
 
   // Frame k (0-based position in frames.csv), checked to be mono 8/16-bit of the camera's size.
-  StatusOr<Frame> ReadFrame(size_t k) const;
+  // check_size = false: an image of another size or format is returned as it
+  // is (the pipeline skips and counts it by cause); unreadable is an error either way.
+  StatusOr<Frame> ReadFrame(size_t k, bool check_size = true) const;
   // truth/depth for frame k (CV_32FC1, metres; NaN where no ground).
   StatusOr<cv::Mat> ReadTruthDepth(size_t k) const;
   std::string TruthPath(const std::string& name) const { return dir_ + "/truth/" + name; }

@@ -9,7 +9,9 @@ Status DepthMapper::Options::Validate() const {
   TD_RETURN_IF_ERROR(filter.Validate());
   TD_RETURN_IF_ERROR(plane_fit.Validate());
   std::ostringstream e;
-  if (max_frames_per_reference < 2) e << "depth.max_frames_per_reference must be >= 2, got " << max_frames_per_reference;
+  if (max_frames_per_reference < 2 || max_frames_per_reference > 1000) {
+    e << "depth.max_frames_per_reference must be in [2, 1000], got " << max_frames_per_reference;
+  }
   else if (reference_stride < 1 || reference_stride > max_frames_per_reference) e << "depth.reference_stride must be in [1, max_frames_per_reference], got " << reference_stride;
   else if (!(min_overlap >= 0 && min_overlap < 1)) e << "depth.min_overlap must be in [0, 1), got " << min_overlap;
   else if (max_active < 1 || max_active > 16) e << "depth.max_active must be in [1, 16], got " << max_active;
@@ -33,9 +35,13 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
   if (!world_from_cam.IsFinite()) return Status::Error("frame " + std::to_string(frame.sequence) + ": pose is not finite");
   FrameResult result;
   // Existing references take the frame first; retire on count or overlap.
+  // Oldest first: once a reference with history refuses the frame, the
+  // younger ones never see it.
   for (size_t k = 0; k < active_.size();) {
+    if (result.refused > 0) break;
     auto stats = active_[k].parallax->AddFrame(frame.image, world_from_cam);
     if (!stats.ok()) return stats.status();
+    if (!stats->refused.empty() && result.refused++ == 0) result.refused_why = stats->refused;
     const bool full = active_[k].parallax->frames() >= options_.max_frames_per_reference;
     const bool left = stats->valid_fraction < options_.min_overlap;
     if (full || left) {
@@ -44,6 +50,10 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
     } else {
       ++k;
     }
+  }
+  if (result.refused > 0) {  // as if it never came: it neither counts towards the stride nor starts a reference
+    result.active_references = static_cast<int>(active_.size());
+    return result;
   }
   ++frames_since_start_;
   if (active_.empty() || frames_since_start_ >= options_.reference_stride) {
@@ -66,6 +76,9 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
       if (!last_ground_z_) last_ground_z_ = *z;
     }
     auto p = std::make_unique<PlanarParallax>(K_, width_, height_, options_.parallax);
+    for (const Active& a : active_) {  // the newest reference's typical residual judges the new one's first frames
+      if (a.parallax->typical_frame_sigma() > 0) p->set_prior_frame_sigma(a.parallax->typical_frame_sigma());
+    }
     const Status s = p->Reset(frame.image, world_from_cam, *plane, frame.timestamp, frame.sequence);
     if (s.ok()) {
       active_.push_back({std::move(p), frame.sequence});

@@ -7,6 +7,7 @@
 
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -37,6 +38,10 @@ class DepthMapper {
     std::vector<PointBatch> batches;  // references retired at this frame
     int active_references = 0;
     bool started_reference = false;
+    // Active references that refused the frame (PlanarParallax::FrameStats::refused),
+    // and the first one's reason. A refused frame starts no reference either.
+    int refused = 0;
+    std::string refused_why;
   };
 
   DepthMapper(const Eigen::Matrix3d& K, int width, int height, const Options& options);

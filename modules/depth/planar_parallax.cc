@@ -412,6 +412,8 @@ Status PlanarParallax::Options::Validate() const {
   else if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1)) e << "depth.min_valid_fraction must be in [0, 1], got " << min_valid_fraction;
   else if (threads < 0 || threads > 256) e << "depth.threads must be in [0, 256], got " << threads;
   else if (!(initial_search_px >= 0 && initial_search_px <= 64)) e << "depth.initial_search_px must be in [0, 64], got " << initial_search_px;
+  else if (!(max_gain_ratio == 0 || (max_gain_ratio > 1 && max_gain_ratio <= 1000))) e << "depth.max_gain_ratio must be 0 (off) or in (1, 1000], got " << max_gain_ratio;
+  else if (!(max_sigma_ratio == 0 || (max_sigma_ratio > 1 && max_sigma_ratio <= 1000))) e << "depth.max_sigma_ratio must be 0 (off) or in (1, 1000], got " << max_sigma_ratio;
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
 }
 
@@ -467,6 +469,7 @@ Status PlanarParallax::Reset(const cv::Mat& image, const Rigid3d& world_from_ref
   sequence_ = sequence;
   frames_ = 0;
   sigma2_sum_ = 0;
+  frame_sigmas_.clear();
   last_valid_fraction_ = 1;
   max_baseline_m_ = 0;
   have_reference_ = true;
@@ -564,6 +567,8 @@ void PlanarParallax::InitialSearch(const Eigen::Matrix3d& G_full, const Eigen::V
   }
 }
 
+double PlanarParallax::typical_frame_sigma() const { return frame_sigmas_.empty() ? 0.0 : Median(frame_sigmas_); }
+
 StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& image, const Rigid3d& world_from_cam) {
   if (!have_reference_) return Status::Error("no reference image (call Reset first)");
   TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("frame"));
@@ -591,14 +596,31 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   last_valid_fraction_ = stats.valid_fraction;
   if (stats.valid_fraction < options_.min_valid_fraction || tot.n < 100) return stats;  // skipped
 
+  const Eigen::Vector2d vignetting_before = vignetting_;
   bool fitted = options_.fit_vignetting && FitPhotometric(G, &stats.gain, &stats.bias);
   if (!fitted) FitGainBias(tot, &stats.gain, &stats.bias);
+  if (options_.max_gain_ratio > 0 &&
+      !(stats.gain >= 1 / options_.max_gain_ratio && stats.gain <= options_.max_gain_ratio)) {
+    vignetting_ = vignetting_before;
+    stats.refused = "photometric gain " + std::to_string(stats.gain) + " against the reference";
+    return stats;
+  }
   if (fitted && vignetting_.squaredNorm() > 0) ApplyVignetting(G, threads);
   stats.vignetting_a1 = options_.fit_vignetting ? vignetting_.x() : 0;
   stats.vignetting_a2 = options_.fit_vignetting ? vignetting_.y() : 0;
   const float gain = static_cast<float>(stats.gain), bias = static_cast<float>(stats.bias);
   const double sigma_r = std::max(ResidualSigma(gain, bias, threads), 0.05);
   stats.residual_sigma = sigma_r;
+  const double typical = frame_sigmas_.size() >= 2 ? Median(frame_sigmas_) : prior_frame_sigma_;
+  if (options_.max_sigma_ratio > 0 && typical > 0) {
+    if (!(sigma_r <= options_.max_sigma_ratio * typical)) {
+      vignetting_ = vignetting_before;
+      stats.refused = "residual sigma " + std::to_string(sigma_r) + " grey, " + std::to_string(sigma_r / typical) +
+                      " times the reference's median";
+      return stats;
+    }
+  }
+  frame_sigmas_.push_back(sigma_r);
   // Residual = interpolated frame noise (kInterpolatedNoise sigma^2) plus
   // the intensity estimate's (about that over the samples so far).
   const double samples = frames_ + 1.0;

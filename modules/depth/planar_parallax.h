@@ -13,6 +13,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -60,6 +61,16 @@ class PlanarParallax {
     // gamma error as systematic as the texture (issue 22's campaign: pixels
     // within 1 sigma fell from 0.71 to 0.15 under 30 % vignetting).
     bool fit_vignetting = true;
+    // A frame whose photometric fit says it is not this scene (a corrupt,
+    // garbage or wrongly exposed frame that the capture gate let through)
+    // is refused with nothing accumulated: its fitted gain outside
+    // [1 / max_gain_ratio, max_gain_ratio], or its residual sigma over
+    // max_sigma_ratio times the median of the reference's frames so far
+    // (from its third frame). Folded in, one such frame would drag every
+    // pixel's recursive estimate for the rest of the reference (issue 25:
+    // one black frame left 0 of 692 blocks). 0 = off.
+    double max_gain_ratio = 4.0;
+    double max_sigma_ratio = 4.0;
     int threads = 1;                 // rows split over threads; 0 = all cores
     Status Validate() const;
   };
@@ -87,6 +98,7 @@ class PlanarParallax {
     double gain = 1, bias = 0;   // photometric compensation I_r ~ gain * I_i * V(x_r) / V(x_i) + bias
     double vignetting_a1 = 0, vignetting_a2 = 0;  // V's coefficients as fitted on this frame (0 without fit_vignetting)
     double baseline_m = 0;       // distance from the reference camera
+    std::string refused;         // non-empty: why the frame was refused (Options::max_gain_ratio, max_sigma_ratio)
   };
 
   PlanarParallax(const Eigen::Matrix3d& K, int width, int height, const Options& options);
@@ -104,6 +116,12 @@ class PlanarParallax {
   double noise_sigma() const;  // the image-noise sigma in use [grey levels]
   double last_valid_fraction() const { return last_valid_fraction_; }
   double max_baseline_m() const { return max_baseline_m_; }
+  // The median residual sigma of the frames folded in so far (0 before any).
+  double typical_frame_sigma() const;
+  // Until this reference has two frames of its own, frames are judged
+  // against this sigma (Options::max_sigma_ratio): a previous reference's
+  // typical_frame_sigma(), so that a young reference is protected too. 0 = none.
+  void set_prior_frame_sigma(double sigma) { prior_frame_sigma_ = sigma; }
   const Rigid3d& world_from_ref() const { return world_from_ref_; }
   const ReferencePlane& plane() const { return plane_; }
 
@@ -176,6 +194,8 @@ class PlanarParallax {
   uint64_t sequence_ = 0;
   int frames_ = 0;
   double sigma2_sum_ = 0;  // sum over frames of the image-noise variance estimate
+  std::vector<double> frame_sigmas_;  // residual sigma of each frame folded in
+  double prior_frame_sigma_ = 0;
   double full_scale_ = 255;
   Eigen::Vector2d vignetting_ = Eigen::Vector2d::Zero();  // (a1, a2), carried from frame to frame and reference to reference
   double inv_corner2_ = 1;  // 1 / (squared distance from the principal point to the farthest corner)
