@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <mutex>
@@ -14,10 +15,11 @@ namespace touchdown::map {
 
 Status ExportOptions::Validate() const {
   if (!(resolution_m >= 0 && resolution_m <= 100)) return Status::Error("--resolution must be in [0, 100] m" + Got(resolution_m));
+  if (!(max_pixels >= 1 && max_pixels <= 1e10)) return Status::Error("export max_pixels must be in [1, 1e10]" + Got(max_pixels));
   return Status::Ok();
 }
 
-MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& o) {
+StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& o) {
   MapRaster r;
   const auto& mo = map.options();
   r.level = 0;
@@ -32,8 +34,17 @@ MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const 
     ky0 = std::min(ky0, b->key.y); ky1 = std::max(ky1, b->key.y);
   }
   const int n = static_cast<int>(std::lround(mo.block_size_m / r.cell_m));
-  r.width = (kx1 - kx0 + 1) * n;
-  r.height = (ky1 - ky0 + 1) * n;
+  const double w_px = (static_cast<double>(kx1) - kx0 + 1) * n, h_px = (static_cast<double>(ky1) - ky0 + 1) * n;
+  if (w_px * h_px > o.max_pixels) {
+    char msg[256];
+    std::snprintf(msg, sizeof(msg),
+                  "the map spans %.0f x %.0f m (%zu blocks): %.0f x %.0f pixels at %.2f m is more than the export's %.0f; "
+                  "export coarser (--resolution) or a part of it",
+                  w_px * r.cell_m, h_px * r.cell_m, blocks.size(), w_px, h_px, r.cell_m, o.max_pixels);
+    return Status::Error(msg);
+  }
+  r.width = static_cast<int>(w_px);
+  r.height = static_cast<int>(h_px);
   r.x0 = kx0 * mo.block_size_m;
   r.y_top = (ky1 + 1) * mo.block_size_m;
   const float nan = std::numeric_limits<float>::quiet_NaN();

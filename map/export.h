@@ -16,6 +16,11 @@ namespace touchdown::map {
 
 struct ExportOptions {
   double resolution_m = 0;  // 0 = the finest cell size; otherwise the level nearest at or below
+  // The raster covers every block's bounding box: a map whose blocks lie
+  // far apart (two flights 100 km apart, or a damaged snapshot) would need
+  // more than this many pixels per band and is refused, naming the extent
+  // (64 M: 2 x 2 km at 0.25 m, 1.3 GB over the five bands).
+  double max_pixels = 64e6;
   Status Validate() const;
 };
 
@@ -26,7 +31,8 @@ struct MapRaster {
   int level = 0;
   std::vector<float> elevation, variance, appearance, score, candidate;  // row 0 = north; NaN = unknown
 };
-MapRaster Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& options);
+// Errors: the raster would exceed options.max_pixels.
+StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& options);
 
 // Bands: 1 elevation [m] (ENU up + origin height), 2 variance [m^2],
 // 3 appearance [0, 1], 4 landing score (lower is better), 5 candidate (0/1).

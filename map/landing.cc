@@ -295,13 +295,19 @@ void LandingScorer::UpdateAll() {
   quality_.clear();
   queue_.clear();
   queued_score_.clear();
-  if (blocks.empty()) return;
-  int x0 = blocks[0]->key.x, x1 = x0, y0 = blocks[0]->key.y, y1 = y0;
+  // Tile by tile (64 x 64 blocks), each tile over its own blocks' extent:
+  // the work and the buffers follow the block count, never the bounding
+  // box (two blocks 10^6 m apart are two small rescorings, not 10^10 cells).
+  constexpr int kTileShift = 6;
+  std::map<std::pair<int, int>, std::array<int, 4>> tiles;  // x0, y0, x1, y1
   for (const Block* b : blocks) {
-    x0 = std::min(x0, b->key.x); x1 = std::max(x1, b->key.x);
-    y0 = std::min(y0, b->key.y); y1 = std::max(y1, b->key.y);
+    const std::pair<int, int> t{b->key.x >> kTileShift, b->key.y >> kTileShift};
+    auto [it, fresh] = tiles.try_emplace(t, std::array<int, 4>{b->key.x, b->key.y, b->key.x, b->key.y});
+    if (fresh) continue;
+    std::array<int, 4>& e = it->second;
+    e = {std::min(e[0], b->key.x), std::min(e[1], b->key.y), std::max(e[2], b->key.x), std::max(e[3], b->key.y)};
   }
-  Rescore(x0, y0, x1, y1);
+  for (const auto& [t, e] : tiles) Rescore(e[0], e[1], e[2], e[3]);
 }
 
 const SiteQuality* LandingScorer::Quality(const BlockKey& k) const {

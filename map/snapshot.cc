@@ -162,6 +162,12 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
   r.Get(&out.origin.lat_deg);
   r.Get(&out.origin.lon_deg);
   r.Get(&out.origin.height_m);
+  // A checksum only says the file is what was written; what was written can
+  // still be wrong (an edited or hand-made file): every field is checked.
+  if (!(std::abs(out.origin.lat_deg) <= 90 && std::abs(out.origin.lon_deg) <= 180 && std::abs(out.origin.height_m) <= 1e5)) {
+    return Status::Error(path + ": snapshot origin is not a place (" + std::to_string(out.origin.lat_deg) + ", " +
+                         std::to_string(out.origin.lon_deg) + ", " + std::to_string(out.origin.height_m) + " m)");
+  }
   if (expected_origin && (std::abs(expected_origin->lat_deg - out.origin.lat_deg) > 1e-9 ||
                           std::abs(expected_origin->lon_deg - out.origin.lon_deg) > 1e-9 ||
                           std::abs(expected_origin->height_m - out.origin.height_m) > 1e-6)) {
@@ -180,12 +186,32 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
   if (count > static_cast<uint64_t>(map->options().max_blocks)) {
     return Status::Error(path + ": snapshot holds " + std::to_string(count) + " blocks, more than map.max_blocks");
   }
+  // Every block holds at least its cells' z, w and a: a count the file
+  // cannot hold is refused before anything is allocated.
+  size_t min_block_bytes = 2 * sizeof(int32_t) + sizeof(double);
+  for (int l = 0; l < kLevels; ++l) {
+    const size_t n = static_cast<size_t>(std::lround(bs / cs[l]));
+    min_block_bytes += sizeof(int32_t) + n * n * 3 * sizeof(float);
+  }
+  if (count > (data.size() - r.pos()) / min_block_bytes) {
+    return Status::Error(path + ": snapshot claims " + std::to_string(count) + " blocks, more than its size can hold");
+  }
+  // Block keys: within the map's coordinate bound (MapOptions::max_abs_coordinate_m), each once.
+  const double max_key = map->options().max_abs_coordinate_m / bs + 1;
   // Into a fresh map, swapped in only when everything read.
   ElevationMap fresh(map->options());
   for (uint64_t k = 0; k < count; ++k) {
     BlockKey key;
     double last;
     if (!r.Get(&key.x) || !r.Get(&key.y) || !r.Get(&last)) return Status::Error(path + ": snapshot is truncated");
+    if (!(std::abs(static_cast<double>(key.x)) <= max_key && std::abs(static_cast<double>(key.y)) <= max_key)) {
+      return Status::Error(path + ": snapshot block key (" + std::to_string(key.x) + ", " + std::to_string(key.y) +
+                           ") is beyond map.max_abs_coordinate_m");
+    }
+    if (fresh.Find(key)) {
+      return Status::Error(path + ": snapshot holds block (" + std::to_string(key.x) + ", " + std::to_string(key.y) + ") twice");
+    }
+    if (!std::isfinite(last)) return Status::Error(path + ": snapshot block update time is not finite");
     Block* b = fresh.CreateBlockForLoad(key, last);
     for (Level& L : b->levels) {
       int32_t n = 0;

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <climits>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -138,6 +139,80 @@ TEST(Snapshot, BadSnapshotsAreRejectedAndLeaveTheMapUntouched) {
   fs::remove(good);
 }
 
+// A snapshot with a valid checksum whose content is wrong (an edited or
+// hand-made file, issue 25): a key at INT_MAX, a key twice, a NaN origin,
+// a block count the file cannot hold. Each is refused by name and the map
+// is untouched; blocks far apart load, score and refuse to rasterise
+// without allocating by their bounding box.
+std::string WithChecksum(std::string body) {
+  uint64_t h = 1469598103934665603ull;
+  for (char c : body) {
+    h ^= static_cast<uint8_t>(c);
+    h *= 1099511628211ull;
+  }
+  body.append(reinterpret_cast<const char*>(&h), sizeof(h));
+  return body;
+}
+
+TEST(Snapshot, EditedSnapshotsWithValidChecksumsAreRefusedByName) {
+  ElevationMap map({});
+  ASSERT_TRUE(map.Insert(Surface(0, 0, 9.9, 4.9, 0.25, 0.03, 0.0), 0).ok());  // two blocks
+  ASSERT_EQ(map.block_count(), 2u);
+  const std::string good = Tmp("edit.tdmap");
+  ASSERT_TRUE(SaveSnapshot(good, map, kOrigin).ok());
+  std::string body = Bytes(good);
+  body.resize(body.size() - sizeof(uint64_t));
+  // Layout: magic 8, version 4, origin 3 doubles, block size + cell sizes
+  // (1 + kLevels doubles), count 8, then per block: key x, key y (int32), last update (double), levels.
+  const size_t origin_at = 12, count_at = origin_at + 3 * 8 + (1 + kLevels) * 8, first_key = count_at + 8;
+  const size_t block_bytes = (body.size() - first_key) / 2;
+  ElevationMap target({});
+  ASSERT_TRUE(target.Insert(Surface(100, 100, 110, 110, 0.25, 0.03, 0.0), 0).ok());
+  const size_t before = target.block_count();
+  auto expect_refused = [&](const std::string& content, const std::string& expect) {
+    const std::string p = Tmp("edited.tdmap");
+    std::ofstream(p, std::ios::binary) << WithChecksum(content);
+    auto r = LoadSnapshot(p, &target, nullptr);
+    EXPECT_FALSE(r.ok()) << expect;
+    if (!r.ok()) {
+      EXPECT_NE(r.status().message().find(expect), std::string::npos) << r.status().message();
+    }
+    EXPECT_EQ(target.block_count(), before);
+    fs::remove(p);
+  };
+  auto put_i32 = [](std::string* s, size_t at, int32_t v) { std::memcpy(&(*s)[at], &v, sizeof(v)); };
+  std::string e = body;
+  put_i32(&e, first_key, INT32_MAX);
+  expect_refused(e, "beyond map.max_abs_coordinate_m");
+  e = body;  // the second block's key made the first's
+  std::memcpy(&e[first_key + block_bytes], &e[first_key], 2 * sizeof(int32_t));
+  expect_refused(e, "twice");
+  e = body;
+  const double nan = std::nan("");
+  std::memcpy(&e[origin_at], &nan, sizeof(nan));
+  expect_refused(e, "origin is not a place");
+  e = body;
+  const uint64_t huge = 1000;
+  std::memcpy(&e[count_at], &huge, sizeof(huge));
+  expect_refused(e, "more than its size can hold");
+  // Far apart but valid: 900 km between the two blocks.
+  e = body;
+  put_i32(&e, first_key + block_bytes, 180000);
+  const std::string far = Tmp("far.tdmap");
+  std::ofstream(far, std::ios::binary) << WithChecksum(e);
+  ElevationMap loaded({});
+  auto r = LoadSnapshot(far, &loaded, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  LandingScorer scorer(loaded, {});
+  scorer.UpdateAll();  // two small rescorings, not a 180000-block-wide one
+  EXPECT_NE(scorer.Quality({180000, 0}), nullptr);
+  auto raster = Rasterise(loaded, scorer, {});
+  ASSERT_FALSE(raster.ok());
+  EXPECT_NE(raster.status().message().find("--resolution"), std::string::npos) << raster.status().message();
+  fs::remove(far);
+  fs::remove(good);
+}
+
 // A save killed part way (SIGKILL of a child process) never corrupts the
 // last good snapshot: the new one is written beside it and renamed.
 TEST(Snapshot, CrashDuringSaveKeepsTheLastGoodSnapshot) {
@@ -181,7 +256,9 @@ TEST(Export, GeoTiffHasTheGeoreferenceAndBandsAndAgreesWithGdaldem) {
   ASSERT_TRUE(st.ok());
   LandingScorer scorer(map, {});
   scorer.Update(*st);
-  const MapRaster r = Rasterise(map, scorer, {});
+  auto rr = Rasterise(map, scorer, {});
+  ASSERT_TRUE(rr.ok()) << rr.status().message();
+  const MapRaster& r = *rr;
   const std::string tif = Tmp("map.tif"), png = Tmp("map.png"), ply = Tmp("map.ply"), slope_tif = Tmp("slope.tif");
   const LocalFrame frame(kOrigin);
   ASSERT_TRUE(WriteMapGeoTiff(tif, r, frame).ok());

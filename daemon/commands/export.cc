@@ -25,7 +25,9 @@ Status RunExport(const ExportCommandOptions& o) {
   map::ExportOptions eo;
   eo.resolution_m = o.resolution_m;
   TD_RETURN_IF_ERROR(eo.Validate());
-  const map::MapRaster raster = map::Rasterise(m, scorer, eo);
+  auto rr = map::Rasterise(m, scorer, eo);
+  if (!rr.ok()) return rr.status().WithContext(o.snapshot);
+  const map::MapRaster& raster = *rr;
   const LocalFrame frame(snap->origin);
   TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.geotiff, raster, frame));
   if (!o.png.empty()) TD_RETURN_IF_ERROR(map::WriteMapPng(o.png, raster, m, scorer));

@@ -129,7 +129,9 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
 
   // Outputs.
   TD_RETURN_IF_ERROR(map::SaveSnapshot(o.out_dir + "/map.tdmap", m, seq.origin()));
-  const map::MapRaster raster = map::Rasterise(m, scorer, {});
+  auto rr = map::Rasterise(m, scorer, {});
+  if (!rr.ok()) return rr.status();
+  const map::MapRaster& raster = *rr;
   TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.out_dir + "/map.tif", raster, frame));
   TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, m, scorer, track));
   TD_RETURN_IF_ERROR(map::WriteCandidatesJson(o.out_dir + "/candidates.json", m, scorer, frame));

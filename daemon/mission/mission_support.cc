@@ -50,6 +50,10 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
     j.EndObject();
   }
   j.EndObject();
+  j.Key("frames_skipped").BeginObject();  // before tracking, by cause
+  for (const auto& [cause, n] : pipeline.frames_skipped()) j.Key(cause).Value(n);
+  j.EndObject();
+  j.Key("depth_frames_refused").Value(pipeline.depth_frames_refused());
   WriteAlignment(j, pipeline.alignment());
 }
 
@@ -93,8 +97,8 @@ MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, Plan
     const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
     if (now - cache->first > 2.0) {  // rasterising the whole map is not free: at most every 2 s
       std::lock_guard lock(pipeline.map_mutex());
-      cache->second = map::MapPngBytes(map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {}), pipeline.elevation_map(),
-                                       pipeline.scorer());
+      auto raster = map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {});
+      cache->second = raster.ok() ? map::MapPngBytes(*raster, pipeline.elevation_map(), pipeline.scorer()) : std::vector<uint8_t>();
       cache->first = now;
     }
     return cache->second;
@@ -127,7 +131,9 @@ Status WriteMissionOutputs(const std::string& out_dir, const Pipeline& pipeline,
   const map::ElevationMap& m = pipeline.elevation_map();
   const map::LandingScorer& scorer = pipeline.scorer();
   if (m.block_count() > 0) {
-    const map::MapRaster raster = map::Rasterise(m, scorer, {});
+    auto rr = map::Rasterise(m, scorer, {});
+    if (!rr.ok()) return rr.status();
+    const map::MapRaster& raster = *rr;
     TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(out_dir + "/map.tif", raster, world));
     TD_RETURN_IF_ERROR(map::WriteMapPng(out_dir + "/map.png", raster, m, scorer, track, mark));
   }

@@ -106,8 +106,10 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   }
   TD_RETURN_IF_ERROR(WriteTum(o.out_dir + "/poses.tum", tum));
   TD_RETURN_IF_ERROR(map::SaveSnapshot(o.out_dir + "/map.tdmap", m, seq.origin()));
-  const map::MapRaster raster = map::Rasterise(m, scorer, {});
   if (m.block_count() > 0) {
+    auto rr = map::Rasterise(m, scorer, {});
+    if (!rr.ok()) return rr.status();
+    const map::MapRaster& raster = *rr;
     TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.out_dir + "/map.tif", raster, frame));
     TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, m, scorer, track));
   }
