@@ -43,7 +43,13 @@ Status PlannerOptions::Validate() const {
   pos(max_vertical_speed_mps, "max_vertical_speed_mps");
   pos(max_yaw_rate_rps, "max_yaw_rate_rps");
   if (e.str().empty()) {
-    if (spiral_turns < 1 || spiral_points_per_turn < 4) e << "planner.spiral_turns >= 1 and spiral_points_per_turn >= 4";
+    if (spiral_turns < 1 || spiral_turns > 100) e << "planner.spiral_turns must be in [1, 100], got " << spiral_turns;
+    else if (spiral_points_per_turn < 4 || spiral_points_per_turn > 360) {
+      e << "planner.spiral_points_per_turn must be in [4, 360], got " << spiral_points_per_turn;
+    } else if (static_cast<int64_t>(spiral_turns) * spiral_points_per_turn > 10000) {
+      e << "planner.spiral_turns x spiral_points_per_turn must be at most 10000 waypoints, got "
+        << static_cast<int64_t>(spiral_turns) * spiral_points_per_turn;
+    }
     else if (!(reject_score_factor >= 1)) e << "planner.reject_score_factor must be >= 1";
     else if (!(state_abort_timeout_s > state_hold_timeout_s)) e << "planner.state_abort_timeout_s must exceed state_hold_timeout_s";
     else if (!(min_agl_m >= 0 && max_agl_m > min_agl_m)) e << "planner.min_agl_m / max_agl_m must satisfy 0 <= min < max";

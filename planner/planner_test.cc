@@ -187,6 +187,16 @@ TEST(PlannerOptions, ValidationAndEnableChecks) {
   o = {};
   o.cruise_speed_mps = 50;
   EXPECT_FALSE(o.Validate().ok());
+  // Issue 25: 2^30 turns of 4 points overflowed int and crashed the planner.
+  o = {};
+  o.spiral_turns = 1073741824;
+  o.spiral_points_per_turn = 4;
+  EXPECT_NE(o.Validate().message().find("planner.spiral_turns"), std::string::npos);
+  o.spiral_turns = 100;
+  o.spiral_points_per_turn = 360;
+  EXPECT_NE(o.Validate().message().find("at most 10000"), std::string::npos);
+  o.spiral_points_per_turn = 100;
+  EXPECT_TRUE(o.Validate().ok());
   Planner pl(PlannerOptions{});
   EXPECT_FALSE(pl.Enable({0, {0, 0, 5}}, 0).ok());     // 5 m AGL: below the envelope
   EXPECT_FALSE(pl.Enable({0, {NAN, 0, 100}}, 0).ok());

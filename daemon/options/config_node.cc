@@ -1,6 +1,8 @@
 #include "daemon/options/config_node.h"
 
 #include <cmath>
+#include <set>
+#include <type_traits>
 
 namespace touchdown {
 
@@ -18,6 +20,19 @@ StatusOr<YAML::Node> LoadYamlMap(const std::string& path) {
 ConfigNode::ConfigNode(YAML::Node node, std::string path, std::shared_ptr<std::vector<std::string>> errors)
     : node_(std::move(node)), path_(std::move(path)), errors_(std::move(errors)) {
   if (node_ && !node_.IsNull() && !node_.IsMap()) errors_->push_back(path_ + " must be a map");
+  // YAML lets a map name a key twice and keeps one of them silently (a
+  // second `mode:` pasted below the first): refused, by path.
+  if (node_ && node_.IsMap()) {
+    std::set<std::string> seen;
+    for (const auto& kv : node_) {
+      if (!kv.first.IsScalar()) {
+        errors_->push_back((path_.empty() ? std::string("the config") : path_) + " has a key that is not a name");
+        continue;
+      }
+      const std::string key = kv.first.Scalar();
+      if (!seen.insert(key).second) errors_->push_back("duplicate key '" + Path(key) + "'");
+    }
+  }
 }
 
 ConfigNode ConfigNode::Root(YAML::Node node, const std::string& file) {
@@ -51,12 +66,24 @@ std::string Got(const YAML::Node& n) {
 
 template <typename T>
 bool Convert(const YAML::Node& n, T* out) {
+  if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+    // Decimal only: YAML reads 010 as octal 8 and 0x10 as 16.
+    const std::string& t = n.Scalar();
+    size_t i = (!t.empty() && (t[0] == '-' || t[0] == '+')) ? 1 : 0;
+    if (i == t.size() || (t.size() - i > 1 && t[i] == '0')) return false;
+    for (; i < t.size(); ++i)
+      if (t[i] < '0' || t[i] > '9') return false;
+  }
   try {
     *out = n.as<T>();
     return true;
   } catch (const YAML::Exception&) {
     return false;
   }
+}
+template <typename T>
+const char* Decimal() {
+  return std::is_integral_v<T> && !std::is_same_v<T, bool> ? " (decimal digits, no leading zeros)" : "";
 }
 }  // namespace
 
@@ -66,7 +93,7 @@ bool Convert(const YAML::Node& n, T* out) {
     if (!Has(key)) return;                                                                \
     TYPE v{};                                                                             \
     if (!node_[key].IsScalar() || !Convert(node_[key], &v)) {                             \
-      errors_->push_back(Path(key) + " must be " NAME + Got(node_[key]));                  \
+      errors_->push_back(Path(key) + " must be " NAME + Decimal<TYPE>() + Got(node_[key])); \
       return;                                                                             \
     }                                                                                     \
     *out = v;                                                                             \

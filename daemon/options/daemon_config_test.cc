@@ -56,7 +56,7 @@ TEST(DaemonConfig, TheEffectiveConfigRoundTripsThroughItsOwnTable) {
 TEST(DaemonConfig, ABadValueIsNamedWithItsKeyAndWhatWasGiven) {
   auto c = LoadDaemonConfig(WriteConfig("pipeline:\n  frame_queue: lots\n  landing: {max_slope_deg: [1, 2]}\n"));
   ASSERT_FALSE(c.ok());
-  EXPECT_NE(c.status().message().find("pipeline.frame_queue must be an integer, got 'lots'"), std::string::npos) << c.status().message();
+  EXPECT_NE(c.status().message().find("pipeline.frame_queue must be an integer (decimal digits, no leading zeros), got 'lots'"), std::string::npos) << c.status().message();
   EXPECT_NE(c.status().message().find("pipeline.landing.max_slope_deg must be a finite number, got a list"), std::string::npos)
       << c.status().message();
 }
@@ -89,6 +89,23 @@ TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
   c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {window: {gps_velocity_sigma_mps: -1}}\n"));
   ASSERT_TRUE(c.ok());
   EXPECT_NE(c->Validate().message().find("gps_velocity_sigma_mps"), std::string::npos) << c->Validate().message();
+  // Issue 25's config quirks: a second `mode:` was accepted, 010 read as
+  // octal 8, frames_per_reference 2000000000 accepted.
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nmode: flight\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("duplicate key 'mode'"), std::string::npos) << c.status().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {reference_stride: 3}, depth: {}}\n"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("duplicate key 'pipeline.depth'"), std::string::npos) << c.status().message();
+  for (const char* v : {"010", "0x10", "1e3", "12.0", "+"}) {
+    c = LoadDaemonConfig(WriteConfig(std::string("mode: replay\ncamera: replay:/x\npipeline: {frame_queue: ") + v + "}\n"));
+    ASSERT_FALSE(c.ok()) << v;
+    EXPECT_NE(c.status().message().find("pipeline.frame_queue must be an integer (decimal"), std::string::npos) << c.status().message();
+  }
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {depth: {frames_per_reference: 2000000000}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("depth.max_frames_per_reference must be in [2, 1000]"), std::string::npos)
+      << c->Validate().message();
   c = LoadDaemonConfig("/nonexistent/touchdownd.yaml");
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.status().message().find("/nonexistent/touchdownd.yaml"), std::string::npos);
