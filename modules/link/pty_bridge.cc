@@ -6,6 +6,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <stdlib.h>
+#include <sys/stat.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -13,6 +14,26 @@ namespace touchdown::link {
 namespace {
 
 std::string Errno(const std::string& what) { return what + ": " + std::strerror(errno); }
+
+// What `path` links to when it is a symbolic link ("" otherwise).
+std::string LinkTarget(const std::string& path) {
+  char buf[512];
+  const ssize_t n = readlink(path.c_str(), buf, sizeof buf - 1);
+  return n > 0 ? std::string(buf, static_cast<size_t>(n)) : std::string();
+}
+
+// The bridge replaces only what a bridge leaves: nothing, or a symbolic
+// link to a pseudo-terminal (a stale one from a killed bridge). A regular
+// file, a directory or a device at the path is someone's, and is refused.
+Status CheckReplaceable(const std::string& path) {
+  struct stat st {};
+  if (lstat(path.c_str(), &st) != 0) {
+    if (errno == ENOENT) return Status::Ok();
+    return Status::Error(Errno("pty bridge: " + path));
+  }
+  if (S_ISLNK(st.st_mode) && LinkTarget(path).rfind("/dev/pts/", 0) == 0) return Status::Ok();
+  return Status::Error("pty bridge: " + path + " exists and is not a pseudo-terminal link; refusing to replace it");
+}
 
 }  // namespace
 
@@ -42,12 +63,17 @@ Status PtyBridge::Start() {
     }
     cfmakeraw(&t);  // no echo, no line discipline: a byte is a byte
     tcsetattr(slave_keep_[s], TCSANOW, &t);
+    if (const Status c = CheckReplaceable(paths_[s]); !c.ok()) {
+      CloseAll();
+      return c;
+    }
     unlink(paths_[s].c_str());
     if (symlink(name, paths_[s].c_str()) != 0) {
       const Status e = Status::Error(Errno("pty bridge: cannot link " + paths_[s]));
       CloseAll();
       return e;
     }
+    pts_[s] = name;
   }
   if (pipe2(wake_, O_CLOEXEC | O_NONBLOCK) != 0) {
     CloseAll();
@@ -70,7 +96,8 @@ void PtyBridge::CloseAll() {
   std::lock_guard<std::mutex> lock(write_mutex_);
   for (int s = 0; s < 2; ++s) {
     if (master_[s] >= 0) {
-      unlink(paths_[s].c_str());
+      if (!pts_[s].empty() && LinkTarget(paths_[s]) == pts_[s]) unlink(paths_[s].c_str());  // only our own link
+      pts_[s].clear();
       close(master_[s]);  // clients' descriptors on the slave now read EOF/EIO
     }
     if (slave_keep_[s] >= 0) close(slave_keep_[s]);

@@ -48,6 +48,7 @@ class PtyBridge {
   void CloseAll();
 
   std::string paths_[2];
+  std::string pts_[2];  // the pseudo-terminal each path links to, while we own the link
   int master_[2] = {-1, -1};
   int slave_keep_[2] = {-1, -1};  // held open so a client closing its end does not hang up the master
   int wake_[2] = {-1, -1};        // self-pipe to stop the thread

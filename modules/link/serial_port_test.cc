@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -138,6 +139,37 @@ TEST(SerialPort, MissingDeviceIsAnErrorNamingIt) {
   EXPECT_NE(s.message().find("/nonexistent/ttyUSB9"), std::string::npos) << s.message();
   std::vector<uint8_t> out;
   EXPECT_EQ(p.Read(&out, 0.01), 0u);  // no crash, nothing read
+}
+
+// Issue 25: `pty-bridge PATH` with PATH a regular file deleted the file.
+// The bridge replaces only its own kind of link, and removes only its own.
+TEST(PtyBridge, RefusesToReplaceAnythingButAPseudoTerminalLink) {
+  char tmpl[] = "/tmp/td-pty-XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl, file = dir + "/notes.txt", sub = dir + "/sub", b = dir + "/b";
+  { std::ofstream(file) << "keep me"; }
+  std::filesystem::create_directory(sub);
+  for (const std::string& taken : {file, sub}) {
+    PtyBridge bridge(taken, b);
+    const Status s = bridge.Start();
+    ASSERT_FALSE(s.ok()) << taken;
+    EXPECT_NE(s.message().find("refusing to replace"), std::string::npos) << s.message();
+  }
+  EXPECT_TRUE(std::filesystem::is_regular_file(file));
+  EXPECT_TRUE(std::filesystem::is_directory(sub));
+  EXPECT_FALSE(std::filesystem::exists(b));  // nothing left behind for the side that was free
+  // A stale link from a killed bridge is replaced; on stop the bridge removes its own link only.
+  std::filesystem::create_symlink("/dev/pts/999", dir + "/a");
+  {
+    PtyBridge bridge(dir + "/a", b);
+    ASSERT_TRUE(bridge.Start().ok());
+    EXPECT_NE(std::filesystem::read_symlink(dir + "/a").string(), "/dev/pts/999");
+    std::filesystem::remove(b);
+    std::filesystem::create_symlink(file, b);  // someone else's link now
+  }
+  EXPECT_FALSE(std::filesystem::is_symlink(dir + "/a"));
+  EXPECT_TRUE(std::filesystem::is_symlink(b));
+  std::filesystem::remove_all(dir);
 }
 
 TEST(SerialOptions, ValidationNamesTheKey) {
