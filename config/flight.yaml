@@ -26,6 +26,7 @@ capture:
 state:
   dir: touchdown-state             # map snapshots (map.tdmap); a restart continues this map
   snapshot_interval_s: 30
+  on_corrupt: quarantine           # a snapshot that cannot be loaded at start: quarantine (rename, start empty) | refuse
 output:
   dir: touchdown-out               # report.json, map.tif, map.png, candidates.json, poses.tum at the end
   record_dir: ""                   # raw frames + GPS/INS as a sequence directory (or --record DIR)

@@ -7,6 +7,7 @@ camera: replay:demo-out/sequence   # replay:SEQDIR (override with --camera)
 state:
   dir: touchdown-state             # map snapshots: STATE/map.tdmap, loaded at start when present
   snapshot_interval_s: 30
+  on_corrupt: quarantine           # a snapshot that cannot be loaded at start: quarantine (rename, empty map) | refuse
 output:
   dir: touchdown-out               # map.tif, map.png, map.tdmap, candidates.json, poses.tum, report.json
 pipeline:

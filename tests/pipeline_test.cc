@@ -9,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -18,6 +19,7 @@
 #include "daemon/eval/eval_landing.h"
 #include "daemon/eval/eval_motion.h"
 #include "daemon/pipeline/pipeline.h"
+#include "daemon/mission/mission_support.h"
 #include "daemon/mission/replay.h"
 #include "sim/render_sequence.h"
 
@@ -92,6 +94,39 @@ TEST_F(PipelineTest, ReplayWithTruthPosesReproducesEvalLanding) {
                         "unknown_fraction", "obstacle_m", "target_quality"}) {
     EXPECT_TRUE(c[0][k].IsDefined()) << k;
   }
+}
+
+// Issue 25: a corrupt snapshot in the state dir kept the daemon from
+// starting. Quarantined now (renamed, logged, reported) and the run maps
+// afresh; `state.on_corrupt: refuse` keeps the old behaviour.
+TEST_F(PipelineTest, ACorruptSnapshotAtStartIsQuarantinedAndTheRunGoesOn) {
+  const fs::path state = Out("corrupt_state");
+  fs::remove_all(state);
+  fs::create_directories(state);
+  const std::string snap = (state / "map.tdmap").string();
+  ReplayOptions r;
+  r.sequence_dir = Seq();
+  r.pipeline.poses = "truth";
+  r.state_dir = state.string();
+  r.on_corrupt = "refuse";
+  r.out_dir = Out("corrupt_refused");
+  std::ofstream(snap) << "TDMAPSNP but then nothing a snapshot should hold";
+  const Status refused = RunReplay(r, {});
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("cannot be loaded"), std::string::npos) << refused.message();
+  EXPECT_TRUE(fs::exists(snap));  // refused: left where it was
+  r.on_corrupt = "quarantine";
+  r.out_dir = Out("corrupt_quarantined");
+  ASSERT_TRUE(RunReplay(r, {}).ok());
+  const YAML::Node rep = YAML::LoadFile(r.out_dir + "/report.json");
+  ASSERT_TRUE(rep["quarantined_snapshot"].IsDefined());
+  const std::string moved = rep["quarantined_snapshot"].as<std::string>();
+  EXPECT_NE(moved.find("map.tdmap.corrupt-"), std::string::npos) << moved;
+  EXPECT_TRUE(fs::exists(moved));
+  EXPECT_FALSE(rep["resumed_from_snapshot"].as<bool>());
+  EXPECT_EQ(rep["frames_stamped"].as<int>(), 48);
+  EXPECT_GT(fs::file_size(snap), 1000u);
+  EXPECT_EQ(ValidateOnCorrupt("ignore").message(), "state.on_corrupt must be quarantine|refuse, got 'ignore'");
 }
 
 TEST_F(PipelineTest, ReplayWithWindowStampsBeatsTheGpsIns) {

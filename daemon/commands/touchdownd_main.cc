@@ -66,6 +66,7 @@ int Main(int argc, char** argv) {
     o.pipeline = c.pipeline;
     o.state_dir = c.state_dir;
     o.snapshot_interval_s = c.snapshot_interval_s;
+    o.on_corrupt = c.on_corrupt;
     o.stop = &stop;
     LOG(INFO) << "touchdownd: replay of " << o.sequence_dir << ", poses " << o.pipeline.poses << ", state in " << c.state_dir
               << ", outputs in " << c.out_dir;

@@ -89,7 +89,7 @@ void WriteCameraCounters(Json& j, const capture::Camera& camera) {
 StatusOr<Geodetic> SnapshotOrigin(const FlightOptions& o, const std::string& snapshot) {
   map::ElevationMap scratch(o.pipeline.map);
   auto loaded = map::LoadSnapshot(snapshot, &scratch);
-  if (!loaded.ok()) return loaded.status().WithContext("state: the previous map cannot be loaded (move it away to start afresh)");
+  if (!loaded.ok()) return loaded.status().WithContext("state: the previous map cannot be loaded");
   if (o.origin && (std::abs(o.origin->lat_deg - loaded->origin.lat_deg) > 1e-9 ||
                    std::abs(o.origin->lon_deg - loaded->origin.lon_deg) > 1e-9)) {
     return Status::Error("capture.origin differs from the origin of the map in " + snapshot + " (move it away to start afresh)");
@@ -267,12 +267,19 @@ Status RunFlight(const FlightOptions& o) {
   // The world frame: the previous snapshot's (a restart continues its map), the config's, or the first fix.
   const std::string snapshot = o.state_dir + "/map.tdmap";
   std::error_code ec;
-  const bool resume = fs::exists(snapshot, ec);
+  bool resume = fs::exists(snapshot, ec);
   std::optional<Geodetic> origin = o.origin;
   if (resume) {
     auto saved_origin = SnapshotOrigin(o, snapshot);
-    if (!saved_origin.ok()) return saved_origin.status();
-    origin = *saved_origin;
+    if (saved_origin.ok()) {
+      origin = *saved_origin;
+    } else if (saved_origin.status().message().find("capture.origin differs") != std::string::npos) {
+      return saved_origin.status();  // a configuration conflict, not damage: the operator decides
+    } else {
+      auto moved = QuarantineSnapshot(snapshot, o.on_corrupt, saved_origin.status(), "flight");
+      if (!moved.ok()) return moved.status();
+      resume = false;
+    }
   }
   auto camera = capture::OpenCamera(co);
   if (!camera.ok()) return camera.status();

@@ -29,6 +29,7 @@ struct FlightOptions {
   double camera_latency_s = 0;       // exposure to host arrival
   std::optional<Geodetic> origin;    // world frame (see above)
   std::string state_dir = "touchdown-state";
+  std::string on_corrupt = "quarantine";  // a snapshot that cannot be loaded at start: quarantine | refuse
   std::string out_dir = "touchdown-out";
   std::string record_dir;            // empty: no recording; one holding a recording: the first free of DIR-2, DIR-3, ...
   double snapshot_interval_s = 30;

@@ -1,5 +1,9 @@
 #include "daemon/mission/mission_support.h"
 
+#include <filesystem>
+
+#include <ctime>
+
 #include <malloc.h>
 #include <unistd.h>
 
@@ -55,6 +59,28 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   j.EndObject();
   j.Key("depth_frames_refused").Value(pipeline.depth_frames_refused());
   WriteAlignment(j, pipeline.alignment());
+}
+
+StatusOr<std::string> QuarantineSnapshot(const std::string& path, const std::string& policy, const Status& load_error,
+                                         const std::string& context) {
+  if (policy != "quarantine") return load_error.WithContext(context + " (state.on_corrupt: refuse; move it away to start afresh)");
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char stamp[32];
+  std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%SZ", &tm);
+  std::string moved = path + ".corrupt-" + stamp;
+  for (int k = 1; std::filesystem::exists(moved); ++k) moved = path + ".corrupt-" + stamp + "-" + std::to_string(k);
+  std::error_code ec;
+  std::filesystem::rename(path, moved, ec);
+  if (ec) return load_error.WithContext(context + " (and it cannot be moved aside: " + ec.message() + ")");
+  LOG(ERROR) << context << ": " << load_error.message() << "; quarantined as " << moved << ", starting with an empty map";
+  return moved;
+}
+
+Status ValidateOnCorrupt(const std::string& policy) {
+  if (policy == "quarantine" || policy == "refuse") return Status::Ok();
+  return Status::Error("state.on_corrupt must be quarantine|refuse, got '" + policy + "'");
 }
 
 void ReleaseFreeMemory() {

@@ -36,6 +36,17 @@ void WriteAlignment(Json& j, const map::AlignmentCounters& a);
 // "stages" (per stage: items, ms, drops, errors, max_ms, max_queue, last_error) and "alignment".
 void WriteStageStats(Json& j, const Pipeline& pipeline);
 
+// A snapshot that cannot be loaded at start (corrupt, truncated, from
+// another build) under policy "quarantine" is renamed to
+// PATH.corrupt-YYYYMMDDTHHMMSSZ and logged at ERROR; the run starts with an
+// empty map (in flight, a damaged cache must not keep vision and the
+// planner down). Returns the new name. Under "refuse" (or if the rename
+// fails) the load error itself, with `context`.
+StatusOr<std::string> QuarantineSnapshot(const std::string& path, const std::string& policy, const Status& load_error,
+                                         const std::string& context);
+// state.on_corrupt values: "quarantine" | "refuse".
+Status ValidateOnCorrupt(const std::string& policy);
+
 // Returns the allocator's free pages to the system (glibc malloc_trim). The
 // live modes call it after each periodic snapshot: large transient buffers
 // (snapshots, rasters) otherwise leave the heap's resident size stepped up

@@ -60,14 +60,20 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   });
   std::string snapshot;
   bool resumed = false;
+  std::string quarantined;  // where a snapshot that could not be loaded went
   if (!o.state_dir.empty()) {
     TD_RETURN_IF_ERROR(CreateDirectories(o.state_dir));
     snapshot = o.state_dir + "/map.tdmap";
     if (fs::exists(snapshot)) {
       const Status s = pipeline.LoadMap(snapshot);
-      if (!s.ok()) return s.WithContext("state: the previous map cannot be loaded (move it away to start afresh)");
-      resumed = true;
-      LOG(INFO) << "replay: continuing from " << snapshot << " (" << pipeline.elevation_map().block_count() << " blocks)";
+      if (s.ok()) {
+        resumed = true;
+        LOG(INFO) << "replay: continuing from " << snapshot << " (" << pipeline.elevation_map().block_count() << " blocks)";
+      } else {
+        auto moved = QuarantineSnapshot(snapshot, o.on_corrupt, s, "state: the previous map cannot be loaded");
+        if (!moved.ok()) return moved.status();
+        quarantined = *moved;
+      }
     }
   }
   SequenceSource source(seq);
@@ -123,6 +129,7 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
   j.Key("sequence_frames").Value(static_cast<int>(seq.frames().size()));
   j.Key("frames").Value(static_cast<int>(frames)).Key("frames_stamped").Value(static_cast<int>(poses.size()));
   j.Key("stopped_early").Value(o.stop && o.stop->load()).Key("resumed_from_snapshot").Value(resumed);
+  if (!quarantined.empty()) j.Key("quarantined_snapshot").Value(quarantined);
   j.Key("wall_s").Value(wall_s).Key("fps").Value(wall_s > 0 ? frames / wall_s : NAN);
   WriteStageStats(j, pipeline);
   j.Key("blocks").Value(static_cast<int>(m.block_count())).Key("candidates").Value(static_cast<int>(scorer.candidate_count()));

@@ -25,6 +25,7 @@ struct ReplayOptions {
   // early (SIGINT/SIGTERM), the outputs are still written.
   std::string state_dir;
   double snapshot_interval_s = 30;
+  std::string on_corrupt = "quarantine";  // a snapshot that cannot be loaded: quarantine | refuse (mission_support.h)
   const std::atomic<bool>* stop = nullptr;
   Status Validate() const;
 };

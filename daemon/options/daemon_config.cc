@@ -4,6 +4,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "daemon/mission/mission_support.h"
 #include "daemon/options/config_node.h"
 #include "daemon/options/key_table.h"
 #include "daemon/options/pipeline_config.h"
@@ -26,6 +27,7 @@ Status DaemonConfig::Validate() const {
     return Status::Error("mode flight needs camera aravis:ID or dc1394:GUID, got '" + camera + "'");
   }
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
+  TD_RETURN_IF_ERROR(ValidateOnCorrupt(on_corrupt));
   if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0" + Got(snapshot_interval_s));
   if (mode == "sim") {
     TD_RETURN_IF_ERROR(SimOptions().Validate());  // pipeline and monitor included
@@ -61,6 +63,7 @@ SimMissionOptions DaemonConfig::SimOptions() const { return WithCommonKeys(sim, 
 
 FlightOptions DaemonConfig::FlightRunOptions() const {
   FlightOptions o = WithCommonKeys(flight, *this);
+  o.on_corrupt = on_corrupt;
   (void)capture::ParseCameraSpec(camera, &o.camera);  // Validate() checked the form
   o.record_dir = record_dir;
   return o;
@@ -79,6 +82,7 @@ void RelativeToConfig(const std::string& config_path, std::string* p) {
 void BindDaemonKeys(KeyTable& t, DaemonConfig* c) {
   t.Add("mode", &c->mode).Add("camera", &c->camera);
   t.Add("state.dir", &c->state_dir).Add("state.snapshot_interval_s", &c->snapshot_interval_s);
+  t.Add("state.on_corrupt", &c->on_corrupt);
   t.Add("output.dir", &c->out_dir).Add("output.record_dir", &c->record_dir);
   MonitorOptions& m = c->monitor;
   t.Add("monitor.port", &m.port).Add("monitor.bind", &m.bind);

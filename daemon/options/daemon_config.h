@@ -20,6 +20,7 @@ struct DaemonConfig {
   std::string camera;            // replay:SEQDIR | sim | aravis:ID | dc1394:GUID
   std::string state_dir = "touchdown-state";
   double snapshot_interval_s = 30;
+  std::string on_corrupt = "quarantine";  // state.on_corrupt: a snapshot that cannot be loaded at start: quarantine | refuse
   std::string out_dir = "touchdown-out";  // replay: the map, candidates, poses and report at the end
   std::string record_dir;        // flight: raw frames and state as a sequence (empty = off)
   std::string serial;            // vehicle link device (sim: the daemon's end of the pty)
