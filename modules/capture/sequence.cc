@@ -3,6 +3,9 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <optional>
+#include <cstring>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +17,88 @@
 namespace touchdown {
 namespace fs = std::filesystem;
 namespace {
+
+// The image size from its file header, before anything is decoded (a
+// 30000 x 30000 frame must not allocate 960 MB to be refused): PNG, PNM,
+// TIFF (baseline, either byte order) and JPEG. nullopt: not one of those or
+// no size found.
+std::optional<std::pair<int64_t, int64_t>> HeaderSize(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::vector<uint8_t> h(64 * 1024);
+  in.read(reinterpret_cast<char*>(h.data()), static_cast<std::streamsize>(h.size()));
+  h.resize(static_cast<size_t>(in.gcount()));
+  auto be = [&](size_t at, int n) {
+    int64_t v = 0;
+    for (int k = 0; k < n; ++k) v = (v << 8) | h[at + k];
+    return v;
+  };
+  if (h.size() >= 24 && std::memcmp(h.data(), "\x89PNG\r\n\x1a\n", 8) == 0) return std::pair{be(16, 4), be(20, 4)};
+  if (h.size() >= 3 && h[0] == 'P' && h[1] >= '1' && h[1] <= '6') {  // PNM: P5 W H MAXVAL (comments allowed)
+    std::string text(h.begin() + 2, h.end());
+    std::istringstream ss(text);
+    std::string tok;
+    std::vector<int64_t> v;
+    while (v.size() < 2 && ss >> tok) {
+      if (tok[0] == '#') {
+        std::getline(ss, tok);
+        continue;
+      }
+      try {
+        v.push_back(std::stoll(tok));
+      } catch (...) {
+        return std::nullopt;
+      }
+    }
+    if (v.size() == 2) return std::pair{v[0], v[1]};
+    return std::nullopt;
+  }
+  if (h.size() >= 8 && ((h[0] == 'I' && h[1] == 'I') || (h[0] == 'M' && h[1] == 'M'))) {  // TIFF: the first IFD's 256/257
+    const bool le = h[0] == 'I';
+    auto rd = [&](size_t at, int n) -> int64_t {
+      if (at + n > h.size()) return -1;
+      int64_t v = 0;
+      for (int k = 0; k < n; ++k) v |= static_cast<int64_t>(h[at + (le ? k : n - 1 - k)]) << (8 * k);
+      return v;
+    };
+    const int64_t ifd = rd(4, 4), n = rd(static_cast<size_t>(std::max<int64_t>(ifd, 0)), 2);
+    if (ifd < 8 || n < 0) return std::nullopt;
+    int64_t w = -1, hh = -1;
+    for (int64_t e = 0; e < n; ++e) {
+      const size_t at = static_cast<size_t>(ifd + 2 + 12 * e);
+      const int64_t tag = rd(at, 2), type = rd(at + 2, 2);
+      const int64_t val = type == 3 ? rd(at + 8, 2) : rd(at + 8, 4);
+      if (tag == 256) w = val;
+      if (tag == 257) hh = val;
+    }
+    if (w >= 0 && hh >= 0) return std::pair{w, hh};
+    return std::nullopt;
+  }
+  if (h.size() >= 4 && h[0] == 0xFF && h[1] == 0xD8) {  // JPEG: the first SOFn segment
+    for (size_t at = 2; at + 9 < h.size();) {
+      if (h[at] != 0xFF) return std::nullopt;
+      const int m = h[at + 1];
+      if (m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC) return std::pair{be(at + 7, 2), be(at + 5, 2)};
+      at += 2 + static_cast<size_t>(be(at + 2, 2));
+    }
+  }
+  return std::nullopt;
+}
+
+// A frames.csv path must name a file inside the sequence directory:
+// relative, and still inside once symbolic links are resolved.
+Status ConfinedToDirectory(const std::string& dir, const std::string& file) {
+  const fs::path rel(file);
+  if (file.empty() || rel.is_absolute()) return Status::Error("frame file '" + file + "' must be a path relative to the sequence");
+  for (const auto& part : rel) {
+    if (part == "..") return Status::Error("frame file '" + file + "' leaves the sequence directory");
+  }
+  std::error_code ec;
+  const fs::path root = fs::canonical(dir, ec);
+  const fs::path real = fs::weakly_canonical(fs::path(dir) / rel, ec);
+  const std::string r = root.string() + "/", p = real.string();
+  if (ec || p.compare(0, r.size(), r) != 0) return Status::Error("frame file '" + file + "' resolves outside the sequence directory");
+  return Status::Ok();
+}
 
 std::string Fmt(const char* fmt, double v) {
   char buf[64];
@@ -233,8 +318,9 @@ StatusOr<std::vector<FrameRecord>> ReadFramesCsv(const std::string& fpath, const
     FrameRecord f;
     char* end = nullptr;
     const std::string idx = line.substr(0, a), ts = line.substr(a + 1, b - a - 1);
-    f.index = static_cast<int>(std::strtol(idx.c_str(), &end, 10));
-    const bool idx_ok = end != idx.c_str() && *end == '\0';
+    const long long index = std::strtoll(idx.c_str(), &end, 10);
+    const bool idx_ok = end != idx.c_str() && *end == '\0' && index >= 0 && index <= INT32_MAX;  // never truncated
+    f.index = static_cast<int>(index);
     const double t = std::strtod(ts.c_str(), &end);
     if (!idx_ok || end == ts.c_str() || !std::isfinite(t)) {
       return Status::Error(fpath + ": line " + std::to_string(ln) + ": bad index or timestamp");
@@ -243,6 +329,11 @@ StatusOr<std::vector<FrameRecord>> ReadFramesCsv(const std::string& fpath, const
     f.file = Trim(line.substr(b + 1));
     if (!frames.empty() && (f.index <= frames.back().index || f.timestamp <= frames.back().timestamp)) {
       return Status::Error(fpath + ": line " + std::to_string(ln) + ": index and timestamp must increase");
+    }
+    if (!dir.empty()) {
+      if (const Status c = ConfinedToDirectory(dir, f.file); !c.ok()) {
+        return Status::Error(fpath + ": line " + std::to_string(ln) + ": " + c.message());
+      }
     }
     if (!dir.empty() && !fs::exists(dir + "/" + f.file)) {
       return Status::Error(fpath + ": line " + std::to_string(ln) + ": missing frame file " + f.file);
@@ -294,6 +385,15 @@ StatusOr<Frame> SequenceReader::ReadFrame(size_t k, bool check_size) const {
   Frame f;
   f.sequence = static_cast<uint64_t>(frames_[k].index);
   f.timestamp = frames_[k].timestamp;
+  // The size from the header first: at most 4x the camera's pixels is decoded
+  // (anything larger is refused unread), and a format with no readable header is not a frame.
+  const auto size = HeaderSize(path);
+  if (!size) return Status::Error(path + ": not a PNG, PNM, TIFF or JPEG image, or its header is damaged");
+  const int64_t cw = camera_.camera.width(), ch = camera_.camera.height();
+  if (size->first <= 0 || size->second <= 0 || size->first * size->second > 4 * cw * ch) {
+    return Status::Error(path + ": image is " + std::to_string(size->first) + "x" + std::to_string(size->second) + ", expected " +
+                         std::to_string(cw) + "x" + std::to_string(ch) + " (not decoded)");
+  }
   f.image = cv::imread(path, cv::IMREAD_UNCHANGED);
   if (f.image.empty()) return Status::Error(path + ": cannot read image");
   if (!check_size) return f;

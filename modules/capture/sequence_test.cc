@@ -161,6 +161,61 @@ TEST_F(SequenceTest, WrongFrameSizeAndMissingFramesAreReported) {
   EXPECT_NE(r.status().message().find("missing frame file frames/000002.png"), std::string::npos);
 }
 
+// Issue 25: frames.csv naming ../../etc/passwd was opened; a 30000 x 30000
+// PNG allocated 960 MB before the size check; index 99999999999 was
+// silently truncated.
+TEST_F(SequenceTest, FramePathsStayInTheSequenceAndSizesAreReadBeforeDecoding) {
+  const std::string dir = WriteSample(/*truth=*/false);
+  const std::string head = "index,timestamp_s,file\n";
+  auto open_with = [&](const std::string& rows) {
+    std::ofstream(dir + "/frames.csv") << head << rows;
+    return SequenceReader::Open(dir);
+  };
+  struct {
+    std::string rows, expect;
+  } bad[] = {{"0,1.0,../../../../etc/passwd\n", "leaves the sequence directory"},
+             {"0,1.0,/etc/passwd\n", "must be a path relative"},
+             {"99999999999,1.0,frames/000000.png\n", "bad index"},
+             {"-1,1.0,frames/000000.png\n", "bad index"}};
+  for (const auto& b : bad) {
+    auto r = open_with(b.rows);
+    ASSERT_FALSE(r.ok()) << b.rows;
+    EXPECT_NE(r.status().message().find(b.expect), std::string::npos) << r.status().message();
+  }
+  fs::create_symlink("/etc/hostname", dir + "/frames/outside.png");
+  auto r = open_with("0,1.0,frames/outside.png\n");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("resolves outside"), std::string::npos) << r.status().message();
+  // A PNG header claiming 30000 x 30000 (and nothing after it): refused unread.
+  {
+    std::ofstream png(dir + "/frames/huge.png", std::ios::binary);
+    const unsigned char hdr[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                                 0, 0, 0x75, 0x30, 0, 0, 0x75, 0x30, 8, 0, 0, 0, 0};
+    png.write(reinterpret_cast<const char*>(hdr), sizeof hdr);
+  }
+  r = open_with("0,1.0,frames/huge.png\n1,1.2,frames/000001.png\n");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  auto f = r->ReadFrame(0);
+  ASSERT_FALSE(f.ok());
+  EXPECT_NE(f.status().message().find("30000x30000"), std::string::npos) << f.status().message();
+  EXPECT_NE(f.status().message().find("not decoded"), std::string::npos) << f.status().message();
+  // Every format the header reader knows still reads.
+  const cv::Mat img(48, 64, CV_8UC1, cv::Scalar(77));
+  for (const char* ext : {"pgm", "tiff", "jpg"}) {
+    const std::string name = std::string("frames/other.") + ext;
+    ASSERT_TRUE(cv::imwrite(dir + "/" + name, img)) << ext;
+    r = open_with("0,1.0," + name + "\n");
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    auto g = r->ReadFrame(0);
+    ASSERT_TRUE(g.ok()) << ext << ": " << g.status().message();
+    EXPECT_EQ(g->image.cols, 64);
+  }
+  std::ofstream(dir + "/frames/text.png") << "just some text";
+  r = open_with("0,1.0,frames/text.png\n");
+  ASSERT_TRUE(r.ok());
+  EXPECT_NE(r->ReadFrame(0).status().message().find("not a PNG"), std::string::npos);
+}
+
 TEST(Tum, RejectsMalformedLines) {
   const std::string path = (fs::temp_directory_path() / "td_bad.tum").string();
   std::ofstream(path) << "0 1 2 3 0 0 0 1\n1 2 3\n";
