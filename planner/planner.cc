@@ -91,28 +91,30 @@ Status Planner::Enable(const VehicleFix& fix, double ground_z_m) {
   return Status::Ok();
 }
 
-bool Planner::OnOperator(OperatorCommand command, uint32_t sequence) {
-  if (last_sequence_ && sequence <= *last_sequence_) return false;  // duplicate or out of order
-  last_sequence_ = sequence;
+Planner::OperatorOutcome Planner::OnOperator(OperatorCommand command, uint32_t sequence, OperatorSource source) {
+  std::optional<uint32_t>& last = last_sequence_[static_cast<int>(source)];
+  if (last && !SequenceAfter(sequence, *last)) return OperatorOutcome::kDuplicate;  // duplicate or out of order
+  last = sequence;
   switch (command) {
     case OperatorCommand::kAbort:
       hold_point_ = last_position_;
       phase_ = Phase::kAbort;
-      break;
+      return OperatorOutcome::kTaken;
     case OperatorCommand::kApproveLanding:
-      if (phase_ == Phase::kHoldForApproval) approved_ = true;
-      break;
+      if (phase_ != Phase::kHoldForApproval) return OperatorOutcome::kNotNow;
+      approved_ = true;
+      return OperatorOutcome::kTaken;
     case OperatorCommand::kRejectSite:
-      if (phase_ == Phase::kSpiral || phase_ == Phase::kHoldForApproval) RejectSite();
-      break;
+      if (phase_ != Phase::kSpiral && phase_ != Phase::kHoldForApproval) return OperatorOutcome::kNotNow;
+      RejectSite();
+      return OperatorOutcome::kTaken;
     case OperatorCommand::kResumeSearch:
-      if (phase_ != Phase::kDisabled && phase_ != Phase::kLanded) {
-        site_.reset();
-        phase_ = Phase::kBoxSearch;
-      }
-      break;
+      if (phase_ == Phase::kDisabled || phase_ == Phase::kLanded) return OperatorOutcome::kNotNow;
+      site_.reset();
+      phase_ = Phase::kBoxSearch;
+      return OperatorOutcome::kTaken;
   }
-  return true;
+  return OperatorOutcome::kNotNow;
 }
 
 void Planner::RejectSite() {

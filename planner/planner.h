@@ -75,6 +75,10 @@ struct VehicleFix {
 };
 
 
+// RFC 1982 serial-number order for 32-bit sequence numbers: a comes after
+// b when it is less than 2^31 ahead of it (modulo 2^32).
+inline bool SequenceAfter(uint32_t a, uint32_t b) { return a != b && static_cast<uint32_t>(a - b) < 0x80000000u; }
+
 class Planner {
  public:
   explicit Planner(const PlannerOptions& options);
@@ -82,8 +86,16 @@ class Planner {
   // Enables at the vehicle's position and altitude; `ground_z_m` is the
   // ground height there (AGL bounds are taken from it).
   Status Enable(const VehicleFix& fix, double ground_z_m);
-  // Operator commands; duplicate or out-of-order sequence numbers are ignored (returns false).
-  bool OnOperator(OperatorCommand command, uint32_t sequence);
+  // Operator commands. Each source (the flight computer's link, the
+  // monitor) numbers its commands in its own sequence space; a duplicate or
+  // out-of-order number from a source is ignored (kDuplicate). Numbers
+  // compare in serial-number arithmetic (RFC 1982), so a source's counter
+  // may wrap past 0xFFFFFFFF. kNotNow: new, but the phase does not accept
+  // the command (approve outside hold-for-approval, reject with no site,
+  // resume when disabled or landed); nothing changed.
+  enum class OperatorSource { kLink = 0, kMonitor = 1 };
+  enum class OperatorOutcome { kTaken, kDuplicate, kNotNow };
+  OperatorOutcome OnOperator(OperatorCommand command, uint32_t sequence, OperatorSource source = OperatorSource::kLink);
   // One planning step with the latest vehicle fix (nullopt: none yet).
   std::optional<WaypointCommand> Step(double now_s, const std::optional<VehicleFix>& latest, const CandidateSource& candidates);
 
@@ -117,7 +129,7 @@ class Planner {
   std::optional<Candidate> site_;
   double site_score_at_choice_ = 0;
   std::vector<uint64_t> rejected_;
-  std::optional<uint32_t> last_sequence_;
+  std::optional<uint32_t> last_sequence_[2];  // per OperatorSource
   bool approved_ = false;
   Eigen::Vector3d last_position_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d hold_point_ = Eigen::Vector3d::Zero();

@@ -105,11 +105,11 @@ TEST(Planner, VisionOrOperatorRejectionMovesOnAndAbortHolds) {
   step(0.1);
   ASSERT_EQ(pl.phase(), Phase::kSpiral);
   EXPECT_EQ(pl.site()->id, 2u);
-  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kRejectSite, 1));
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kRejectSite, 1), Planner::OperatorOutcome::kTaken);
   const auto c = step(0.2);
   EXPECT_EQ(pl.phase(), Phase::kBoxSearch);  // no candidate left
   EXPECT_EQ(c.mode, FlightMode::kBoxSearch);
-  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kAbort, 2));
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kAbort, 2), Planner::OperatorOutcome::kTaken);
   const auto a = step(0.3);
   EXPECT_EQ(pl.phase(), Phase::kAbort);
   EXPECT_EQ(a.mode, FlightMode::kAbort);
@@ -139,12 +139,29 @@ TEST(Planner, StateLossHoldsThenAbortsAndRecovers) {
 TEST(Planner, DuplicateOrOutOfOrderOperatorSequencesAreIgnored) {
   Planner pl(Options());
   ASSERT_TRUE(pl.Enable({0, {0, 0, 100}}, 0).ok());
-  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kResumeSearch, 10));
-  EXPECT_FALSE(pl.OnOperator(OperatorCommand::kAbort, 10));
-  EXPECT_FALSE(pl.OnOperator(OperatorCommand::kAbort, 3));
+  using O = Planner::OperatorOutcome;
+  using S = Planner::OperatorSource;
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 10), O::kTaken);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kAbort, 10), O::kDuplicate);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kAbort, 3), O::kDuplicate);
   EXPECT_EQ(pl.phase(), Phase::kBoxSearch);
-  EXPECT_TRUE(pl.OnOperator(OperatorCommand::kAbort, 11));
+  // Issue 25: the monitor has its own sequence space; its commands never make the link's next one a duplicate.
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kApproveLanding, 1, S::kMonitor), O::kNotNow);  // no site to approve
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kRejectSite, 2, S::kMonitor), O::kNotNow);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kRejectSite, 2, S::kMonitor), O::kDuplicate);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 11), O::kTaken);  // the link's next
+  // Wrap-safe: the link's counter runs through 0xFFFFFFFF to 0 and on.
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 0xFFFFFFFEu), O::kDuplicate);  // 13 behind 11, modulo 2^32
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 0x7FFFFFF0u), O::kTaken);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 0xFFFFFFE0u), O::kTaken);  // (exactly 2^31 ahead is undefined in RFC 1982: not after)
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 0xFFFFFFFFu), O::kTaken);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 0), O::kTaken);
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kResumeSearch, 0xFFFFFFFFu), O::kDuplicate);  // behind 0 now
+  EXPECT_EQ(pl.OnOperator(OperatorCommand::kAbort, 1), O::kTaken);
   EXPECT_EQ(pl.phase(), Phase::kAbort);
+  EXPECT_TRUE(SequenceAfter(0, 0xFFFFFFFFu));
+  EXPECT_FALSE(SequenceAfter(0xFFFFFFFFu, 0));
+  EXPECT_FALSE(SequenceAfter(5, 5));
 }
 
 // Randomised candidate lists and operator commands: no command ever leaves the envelope.

@@ -89,12 +89,16 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   // The operator: watches /api/status and, at the hold, approves with the token
   // (first without it: refused, and the vehicle keeps holding).
   std::atomic<bool> mission_over{false};
-  std::atomic<int> unauthorised{0}, approved{0};
+  std::atomic<int> unauthorised{0}, approved{0}, too_early{0};
   std::thread op([&] {
     while (!mission_over.load()) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
       if (port.load() == 0 || approved.load()) continue;
       const auto st = Http(port.load(), http::verb::get, "/api/status");
+      // Approving before the hold: 409, the planner did not take it (issue 25: it answered 200 and did nothing).
+      if (st.first == 200 && too_early.load() == 0 && st.second.find("\"phase\":\"box-search\"") != std::string::npos) {
+        too_early = Http(port.load(), http::verb::post, "/api/operator", "{\"command\": \"approve\"}", "Bearer t0ken").first;
+      }
       if (st.first != 200 || st.second.find("\"phase\":\"hold-for-approval\"") == std::string::npos) continue;
       unauthorised = Http(port.load(), http::verb::post, "/api/operator", "{\"command\": \"approve\"}").first;
       approved = Http(port.load(), http::verb::post, "/api/operator", "{\"command\": \"approve\"}", "Bearer t0ken").first;
@@ -106,6 +110,7 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   ASSERT_TRUE(s.ok()) << s.message();
   EXPECT_EQ(unauthorised.load(), 401);
   EXPECT_EQ(approved.load(), 200);
+  EXPECT_EQ(too_early.load(), 409);
   const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
   std::string log;
   for (const auto& l : r["planner_log"]) log += l.as<std::string>() + "\n";

@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include <ctime>
+#include <future>
 
 #include <malloc.h>
 #include <unistd.h>
@@ -134,7 +135,21 @@ MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, Plan
                                       : c == "reject" ? link::OperatorCommand::kRejectSite
                                       : c == "abort"  ? link::OperatorCommand::kAbort
                                                       : link::OperatorCommand::kResumeSearch;
-    stage.InjectOperator(cmd);
+    // 200 only when the planner took it; 409 when its phase does not accept
+    // it (or it did not answer within 2 s: not running).
+    auto outcome = stage.InjectOperator(cmd);
+    if (outcome.wait_for(std::chrono::seconds(2)) != std::future_status::ready) {
+      return Status::Error("the planner did not take '" + c + "' (not running)");
+    }
+    planner::Planner::OperatorOutcome got;
+    try {
+      got = outcome.get();
+    } catch (const std::future_error&) {  // the stage stopped with the command queued
+      return Status::Error("the planner did not take '" + c + "' (stopping)");
+    }
+    if (got != planner::Planner::OperatorOutcome::kTaken) {
+      return Status::Error("'" + c + "' is not accepted in phase " + planner::PhaseName(stage.published_phase()));
+    }
     return Status::Ok();
   };
   return mp;

@@ -94,34 +94,38 @@ void PlannerStage::Handle(const link::Message& m, double now) {
     if (state_observer_) state_observer_(*s);
   } else if (const auto* op = std::get_if<link::OperatorMsg>(&m)) {
     ++counters_.operator_commands;
-    max_operator_sequence_ = std::max(max_operator_sequence_, op->sequence);
-    const bool acted = planner_.OnOperator(op->command, op->sequence);
-    if (!acted) ++counters_.operator_ignored;
+    const auto outcome = planner_.OnOperator(op->command, op->sequence, planner::Planner::OperatorSource::kLink);
+    if (outcome == planner::Planner::OperatorOutcome::kDuplicate) ++counters_.operator_ignored;
     Log(std::string("operator command ") + std::to_string(static_cast<int>(op->command)) + " seq " +
-        std::to_string(op->sequence) + (acted ? "" : " ignored (duplicate or out of order)"));
+        std::to_string(op->sequence) +
+        (outcome == planner::Planner::OperatorOutcome::kDuplicate ? " ignored (duplicate or out of order)"
+         : outcome == planner::Planner::OperatorOutcome::kNotNow  ? " not applicable in this phase"
+                                                                  : ""));
   } else if (std::holds_alternative<link::HeartbeatMsg>(m)) {
     ++counters_.heartbeats_in;
   }
 }
 
-void PlannerStage::InjectOperator(link::OperatorCommand command) {
+std::future<planner::Planner::OperatorOutcome> PlannerStage::InjectOperator(link::OperatorCommand command) {
   std::lock_guard lock(inject_mutex_);
-  injected_.push_back(command);
+  injected_.emplace_back(command, std::promise<planner::Planner::OperatorOutcome>());
+  return injected_.back().second.get_future();
 }
 
 void PlannerStage::RunOnce(double poll_s) {
   for (const link::Message& m : link_.Poll(poll_s)) Handle(m, clock_->Now().seconds());
-  std::vector<link::OperatorCommand> injected;
+  std::vector<std::pair<link::OperatorCommand, std::promise<planner::Planner::OperatorOutcome>>> injected;
   {
     std::lock_guard lock(inject_mutex_);
     injected.swap(injected_);
   }
-  for (const link::OperatorCommand c : injected) {
-    link::OperatorMsg op;
-    op.command = c;
-    op.sequence = max_operator_sequence_ + 1;
-    Log("monitor: operator command " + std::to_string(static_cast<int>(c)));
-    Handle(op, clock_->Now().seconds());
+  for (auto& [c, promise] : injected) {
+    // The monitor's own sequence space: its commands never consume the link's numbers.
+    const auto outcome = planner_.OnOperator(c, ++monitor_sequence_, planner::Planner::OperatorSource::kMonitor);
+    ++counters_.operator_commands;
+    Log("monitor: operator command " + std::to_string(static_cast<int>(c)) +
+        (outcome == planner::Planner::OperatorOutcome::kTaken ? "" : " not applicable in this phase"));
+    promise.set_value(outcome);
   }
   const double now = clock_->Now().seconds();
   if (now >= next_heartbeat_) {

@@ -8,6 +8,7 @@
 // sent (counted). The world frame is `origin` if given, else the enable point.
 
 #include <atomic>
+#include <future>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -59,9 +60,10 @@ class PlannerStage {
 
   planner::Phase phase() const { return planner_.phase(); }
   // An operator command from the monitor, from any thread: handled at the
-  // next RunOnce exactly like an OPERATOR packet, with the next sequence
-  // number after the highest seen on the link.
-  void InjectOperator(link::OperatorCommand command);
+  // next RunOnce like an OPERATOR packet, numbered in the monitor's own
+  // sequence space (the link's is the flight computer's). The future says
+  // whether the planner took it or its phase does not accept it.
+  std::future<planner::Planner::OperatorOutcome> InjectOperator(link::OperatorCommand command);
   // The phase as of the last step, safe to read from another thread while Run() runs.
   planner::Phase published_phase() const { return published_phase_.load(); }
   const planner::Planner& planner() const { return planner_; }
@@ -92,8 +94,8 @@ class PlannerStage {
   std::optional<uint64_t> last_site_;
   std::atomic<planner::Phase> published_phase_{planner::Phase::kDisabled};
   std::mutex inject_mutex_;
-  std::vector<link::OperatorCommand> injected_;
-  uint32_t max_operator_sequence_ = 0;
+  std::vector<std::pair<link::OperatorCommand, std::promise<planner::Planner::OperatorOutcome>>> injected_;
+  uint32_t monitor_sequence_ = 0;
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;
   std::function<void(const std::string&)> log_;
