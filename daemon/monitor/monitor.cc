@@ -10,7 +10,11 @@
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-#include <yaml-cpp/yaml.h>
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <glog/logging.h>
+#include <nlohmann/json.hpp>
 
 namespace touchdown {
 namespace {
@@ -74,6 +78,11 @@ tick(); setInterval(tick,1000);
 </script></body></html>
 )html";
 
+// {"error": msg} with msg escaped as JSON (any bytes: invalid UTF-8 is replaced).
+std::string ErrorJson(const std::string& msg) {
+  return nlohmann::json{{"error", msg}}.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
 bool ConstantTimeEqual(const std::string& a, const std::string& b) {
   unsigned char d = a.size() == b.size() ? 0 : 1;
   for (size_t i = 0; i < std::max(a.size(), b.size()); ++i) {
@@ -90,6 +99,9 @@ Status MonitorOptions::Validate() const {
   if (ec) return Status::Error("monitor.bind: '" + bind + "' is not an IP address");
   if (port < 0 || port > 65535) return Status::Error("monitor.port must be in [0, 65535]" + Got(port));
   if (!(max_commands_per_s > 0) || !std::isfinite(max_commands_per_s)) return Status::Error("monitor.max_commands_per_s must be > 0" + Got(max_commands_per_s));
+  if (!asio::ip::make_address(bind).is_loopback() && !allow_remote) {
+    return Status::Error("monitor.bind '" + bind + "' serves beyond this machine (the page and map need no token): set monitor.allow_remote: true to mean it");
+  }
   return Status::Ok();
 }
 
@@ -128,11 +140,7 @@ struct Monitor::Impl {
     const std::string path = target.substr(0, target.find('?'));
     const unsigned v = req.version();
     auto json = [&](http::status s, const std::string& body) { return Reply(s, body, "application/json", v); };
-    auto error = [&](http::status s, const std::string& msg) {
-      YAML::Emitter e;
-      e << YAML::DoubleQuoted << msg;
-      return json(s, std::string("{\"error\": ") + e.c_str() + "}");
-    };
+    auto error = [&](http::status s, const std::string& msg) { return json(s, ErrorJson(msg)); };
     if (path == "/api/operator") {
       if (req.method() != http::verb::post) return error(http::status::method_not_allowed, "POST only");
       const std::string auth(req[http::field::authorization]);
@@ -141,21 +149,18 @@ struct Monitor::Impl {
       }
       if (!TakeToken()) return error(http::status::too_many_requests, "rate limited: at most " + std::to_string(o.max_commands_per_s) + " per second");
       std::string command;
-      try {
-        const YAML::Node n = YAML::Load(req.body());
-        if (!n.IsMap() || !n["command"] || !n["command"].IsScalar()) {
-          return error(http::status::bad_request, "body must be a JSON object {\"command\": \"approve|reject|abort|resume\"}");
-        }
-        command = n["command"].as<std::string>();
-      } catch (const std::exception& e) {
-        return error(http::status::bad_request, std::string("body is not JSON: ") + e.what());
+      const nlohmann::json n = nlohmann::json::parse(req.body(), nullptr, /*allow_exceptions=*/false);
+      if (n.is_discarded()) return error(http::status::bad_request, "body is not JSON");
+      if (!n.is_object() || !n.contains("command") || !n["command"].is_string()) {
+        return error(http::status::bad_request, "body must be a JSON object {\"command\": \"approve|reject|abort|resume\"}");
       }
+      command = n["command"].get<std::string>();
       if (command != "approve" && command != "reject" && command != "abort" && command != "resume") {
         return error(http::status::bad_request, "command must be approve|reject|abort|resume, got '" + command + "'");
       }
       const Status s = p.operator_command ? p.operator_command(command) : Status::Error("no planner");
       if (!s.ok()) return error(http::status::conflict, s.message());
-      return json(http::status::ok, "{\"ok\": true, \"command\": \"" + command + "\"}");
+      return json(http::status::ok, nlohmann::json{{"ok", true}, {"command", command}}.dump());
     }
     if (req.method() != http::verb::get && req.method() != http::verb::head) return error(http::status::method_not_allowed, "GET only");
     if (path == "/" || path == "/index.html") return Reply(http::status::ok, kPage, "text/html; charset=utf-8", v);
@@ -180,14 +185,19 @@ struct Monitor::Impl {
     http::async_read(*stream, *buffer, *parser, [this, stream, buffer, parser](beast::error_code ec, size_t) {
       http::response<http::string_body> res;
       if (ec == http::error::body_limit || ec == http::error::header_limit) {
-        res = Reply(http::status::payload_too_large, "{\"error\": \"request too large (8 KiB at most)\"}", "application/json", 11);
-      } else if (ec) {
+        res = Reply(http::status::payload_too_large, ErrorJson("request too large (8 KiB at most)"), "application/json", 11);
+      } else if (ec == beast::error::timeout || ec == http::error::end_of_stream || ec == asio::error::eof ||
+                 ec == asio::error::connection_reset || ec == http::error::partial_message) {
         return;  // timeout or a closed connection: nothing to answer
+      } else if (ec && ec.category() == beast::error_code(http::error::bad_version).category()) {  // a parse error
+        res = Reply(http::status::bad_request, ErrorJson("malformed HTTP request: " + ec.message()), "application/json", 11);
+      } else if (ec) {
+        return;
       } else {
         try {
           res = Handle(parser->get());
         } catch (const std::exception& e) {
-          res = Reply(http::status::internal_server_error, std::string("{\"error\": \"internal\"}"), "application/json", 11);
+          res = Reply(http::status::internal_server_error, ErrorJson("internal"), "application/json", 11);
         }
       }
       res.keep_alive(false);
@@ -199,10 +209,33 @@ struct Monitor::Impl {
     });
   }
 
+  // Out of descriptors (EMFILE/ENFILE), accept fails at once and a naive
+  // loop spins on it: give the reserve descriptor back, take the waiting
+  // connection and close it (the client sees a reset, not a hang), retake
+  // the reserve, and wait 100 ms before accepting again.
+  int reserve_fd = -1;
+  asio::steady_timer backoff{ioc};
   void Accept() {
     acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
       if (ec) {
         if (ec == asio::error::operation_aborted) return;
+        if (ec == asio::error::no_descriptors || ec.value() == ENFILE) {
+          if (reserve_fd >= 0) {
+            ::close(reserve_fd);
+            reserve_fd = -1;
+          }
+          beast::error_code ignored;
+          tcp::socket shed(ioc);
+          acceptor.accept(shed, ignored);
+          shed.close(ignored);
+          reserve_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+          LOG_EVERY_N(WARNING, 100) << "monitor: out of file descriptors; shedding connections";
+          backoff.expires_after(std::chrono::milliseconds(100));
+          backoff.async_wait([this](beast::error_code e) {
+            if (!e) Accept();
+          });
+          return;
+        }
       } else {
         Serve(std::move(socket));
       }
@@ -230,6 +263,10 @@ Status Monitor::Start() {
   if (!ec) impl_->acceptor.listen(asio::socket_base::max_listen_connections, ec);
   if (ec) return Status::Error("monitor: cannot listen on " + where + ": " + ec.message());
   impl_->port = impl_->acceptor.local_endpoint().port();
+  if (!asio::ip::make_address(impl_->o.bind).is_loopback()) {
+    LOG(WARNING) << "monitor: serving on " << where << ", beyond this machine (monitor.allow_remote); the page and the map need no token";
+  }
+  impl_->reserve_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
   impl_->Accept();
   impl_->thread = std::thread([this] {
     try {
@@ -247,6 +284,8 @@ void Monitor::Stop() {
   impl_->thread.join();
   boost::system::error_code ec;
   impl_->acceptor.close(ec);
+  if (impl_->reserve_fd >= 0) ::close(impl_->reserve_fd);
+  impl_->reserve_fd = -1;
 }
 
 int Monitor::port() const { return impl_->port.load(); }

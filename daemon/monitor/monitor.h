@@ -7,7 +7,11 @@
 // feeds the planner exactly like an OPERATOR packet; it needs
 // `Authorization: Bearer <token>` (401 without or with a wrong one), a
 // well-formed body (400 naming the problem), and is rate-limited (429).
-// Requests over 8 KiB are refused (413); other paths 404, other methods 405.
+// Requests over 8 KiB are refused (413); malformed HTTP framing gets 400;
+// other paths 404, other methods 405; every error body is JSON {"error": ...}.
+// When the process runs out of file descriptors the accept loop backs off
+// (100 ms) and sheds the waiting connection on a reserve descriptor instead
+// of spinning.
 
 #include <functional>
 #include <memory>
@@ -23,6 +27,9 @@ struct MonitorOptions {
   int port = 8080;                 // 0: any free port (tests)
   std::string token;               // operator actions need it; empty: operator actions refused
   double max_commands_per_s = 1;   // token bucket, burst of 3
+  // Serving beyond this machine (bind not a loopback address) must be asked
+  // for: the page and the map need no token. Start() logs a warning then.
+  bool allow_remote = false;
   Status Validate() const;
 };
 

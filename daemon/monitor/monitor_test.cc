@@ -97,7 +97,50 @@ TEST_F(MonitorTest, OperatorActionsNeedTheTokenAWellFormedBodyAndAreRateLimited)
   EXPECT_EQ(Request(port, http::verb::post, "/api/operator", std::string(20000, 'x'), "Bearer s3cret").status, 413);
 }
 
+// Raw bytes to the monitor, its raw reply (the connection closes after one).
+std::string RawExchange(int port, const std::string& bytes) {
+  boost::asio::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  boost::asio::write(s, boost::asio::buffer(bytes));
+  std::string out;
+  beast::error_code ec;
+  char buf[4096];
+  for (;;) {
+    const size_t n = s.read_some(boost::asio::buffer(buf), ec);
+    if (ec) break;
+    out.append(buf, n);
+  }
+  return out;
+}
+
+// Issue 25: malformed framing (Content-Length -1, overflowing, duplicated)
+// got the connection closed with no reply; error bodies carried invalid
+// JSON escapes (\x85) from the YAML emitter.
+TEST_F(MonitorTest, MalformedFramingGets400AndEveryErrorBodyIsJson) {
+  const int port = monitor->port();
+  for (const char* cl : {"-1", "99999999999999999999999", "5\r\nContent-Length: 7"}) {
+    const std::string reply = RawExchange(port, std::string("POST /api/operator HTTP/1.1\r\nHost: x\r\nContent-Length: ") + cl +
+                                                     "\r\n\r\n{\"command\": \"approve\"}");
+    EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << cl << ": " << reply;
+    EXPECT_NE(reply.find("{\"error\":\"malformed HTTP request"), std::string::npos) << reply;
+  }
+  EXPECT_EQ(commands.load(), 0);
+  // A command with bytes that are not UTF-8: the error body is still valid JSON.
+  const Reply bad = Request(port, http::verb::post, "/api/operator", "{\"command\": \"\x85\xff\"}", "Bearer s3cret");
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_EQ(bad.body.find("\\x85"), std::string::npos) << bad.body;
+  const Reply nf = Request(port, http::verb::get, "/no/\"such\"");
+  EXPECT_EQ(nf.status, 404);
+  EXPECT_NE(nf.body.find("\\\"such\\\""), std::string::npos) << nf.body;  // quotes escaped
+}
+
 TEST(MonitorOptions, BadBindAndPortAreNamed) {
+  MonitorOptions r;
+  r.bind = "0.0.0.0";
+  EXPECT_NE(r.Validate().message().find("monitor.allow_remote"), std::string::npos) << r.Validate().message();
+  r.allow_remote = true;
+  EXPECT_TRUE(r.Validate().ok());
   MonitorOptions o;
   o.bind = "localhost:80";
   EXPECT_NE(o.Validate().message().find("monitor.bind"), std::string::npos);

@@ -89,7 +89,7 @@ void BindDaemonKeys(KeyTable& t, DaemonConfig* c) {
   t.AddCustom(
       "monitor.token", [&m](ConfigNode& n, const std::string& key) { n.Get(key, &m.token); },
       [&m](YAML::Emitter& e) { e << (m.token.empty() ? "" : "(set, not shown)"); });
-  t.Add("monitor.max_commands_per_s", &m.max_commands_per_s);
+  t.Add("monitor.max_commands_per_s", &m.max_commands_per_s).Add("monitor.allow_remote", &m.allow_remote);
   SimMissionOptions& s = c->sim;
   t.Add("sim.world", &s.world_yaml).Add("sim.enable_agl_m", &s.enable_agl_m).Add("sim.clock_rate", &s.clock_rate);
   t.Add("sim.pace_to_pipeline", &s.pace_to_pipeline);
