@@ -50,6 +50,7 @@ int Main(int argc, char** argv) {
   if (!args.Int("monitor-port", &c.monitor.port)) return UsageError(args.error());
   if (const Status s = c.Validate(); !s.ok()) return Fail(s.WithContext(args.Str("config")));
   if (args.Has("check-config")) {
+    if (const Status s = CheckConfigFiles(c); !s.ok()) return Fail(s.WithContext(args.Str("config")));
     std::cout << "# " << args.Str("config") << ": OK (mode " << c.mode << ", camera " << c.camera << "); the effective config:\n"
               << EffectiveConfigYaml(c);
     return 0;

@@ -27,6 +27,7 @@
 #include "sim/render_sequence.h"
 #include "sim/renderer.h"
 #include "sim/safe_mask.h"
+#include "sim/georaster.h"
 #include "sim/world.h"
 #include "modules/common/files.h"
 
@@ -35,7 +36,15 @@ namespace fs = std::filesystem;
 
 Status SimMissionOptions::Validate() const {
   if (world_yaml.empty()) return Status::Error("sim.world: a world YAML is needed");
-  if (auto job = LoadRenderJob(world_yaml); !job.ok()) return job.status().WithContext("sim.world");  // --check-config reads it too
+  auto job = LoadRenderJob(world_yaml);  // --check-config reads it too
+  if (!job.ok()) return job.status().WithContext("sim.world");
+  // The rasters it names are opened as the run would (issue 25: a missing DEM passed --check-config).
+  const std::pair<const char*, std::string> rasters[] = {{"terrain.dem", job->world.dem_path},
+                                                         {"appearance.ortho", job->world.appearance.ortho_path}};
+  for (const auto& [key, path] : rasters) {
+    if (path.empty()) continue;
+    if (auto r = sim::GeoRaster::Open(path); !r.ok()) return r.status().WithContext(std::string("sim.world ") + world_yaml + ": " + key);
+  }
   if (out_dir.empty()) return Status::Error("sim.out_dir must not be empty");
   if (!(enable_agl_m >= 20 && enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]" + Got(enable_agl_m));
   if (!(clock_rate > 0 && clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]" + Got(clock_rate));

@@ -5,6 +5,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "daemon/mission/mission_support.h"
+#include "modules/capture/sequence.h"
 #include "daemon/options/config_node.h"
 #include "daemon/options/key_table.h"
 #include "daemon/options/pipeline_config.h"
@@ -58,6 +59,14 @@ RunOptions WithCommonKeys(RunOptions o, const DaemonConfig& c) {
   return o;
 }
 }  // namespace
+
+Status CheckConfigFiles(const DaemonConfig& c) {
+  if (c.mode == "replay") {
+    auto seq = SequenceReader::Open(c.camera_arg());
+    if (!seq.ok()) return seq.status().WithContext("camera replay:" + c.camera_arg());
+  }
+  return Status::Ok();
+}
 
 SimMissionOptions DaemonConfig::SimOptions() const { return WithCommonKeys(sim, *this); }
 

@@ -45,6 +45,10 @@ struct DaemonConfig {
 };
 
 StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path);
+// --check-config beyond Validate() (which already reads the sim world with
+// its DEM and ortho, and the flight intrinsics): the replay sequence is
+// opened and its frame list checked, as the run would.
+Status CheckConfigFiles(const DaemonConfig& config);
 // Every key with the value the run will use, as YAML (`touchdownd
 // --check-config` prints it; the monitor token is not shown).
 std::string EffectiveConfigYaml(const DaemonConfig& config);

@@ -106,6 +106,15 @@ TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
   ASSERT_TRUE(c.ok());
   EXPECT_NE(c->Validate().message().find("depth.max_frames_per_reference must be in [2, 1000]"), std::string::npos)
       << c->Validate().message();
+  // --check-config opens what the config names (issue 25: a missing DEM or sequence said OK).
+  const std::string world = WriteConfig("origin: {lat_deg: 0.3, lon_deg: 6.7, height_m: 0}\nterrain: {dem: /nonexistent/x.dt1}\n");
+  c = LoadDaemonConfig(WriteConfig("mode: sim\ncamera: sim\nsim: {world: " + world + "}\n"));
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_NE(c->Validate().message().find("terrain.dem: /nonexistent/x.dt1"), std::string::npos) << c->Validate().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/nonexistent/seq\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_TRUE(c->Validate().ok());
+  EXPECT_NE(CheckConfigFiles(*c).message().find("/nonexistent/seq: not a directory"), std::string::npos);
   c = LoadDaemonConfig("/nonexistent/touchdownd.yaml");
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.status().message().find("/nonexistent/touchdownd.yaml"), std::string::npos);
