@@ -26,6 +26,8 @@ StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scor
   for (int l = 0; l < kLevels; ++l)
     if (o.resolution_m > 0 && mo.cell_size_m[l] <= o.resolution_m + 1e-9) r.level = l;
   r.cell_m = mo.cell_size_m[r.level];
+  r.block_m = mo.block_size_m;
+  for (const auto& c : scorer.Candidates()) r.candidates.push_back(map.BlockCentre(c.key));
   const auto blocks = map.Blocks();
   if (blocks.empty()) return r;
   int kx0 = blocks[0]->key.x, kx1 = kx0, ky0 = blocks[0]->key.y, ky1 = ky0;
@@ -114,8 +116,7 @@ Status WriteMapGeoTiff(const std::string& path, const MapRaster& r, const LocalF
 
 namespace {
 
-cv::Mat DrawMap(const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer, const std::vector<Eigen::Vector2d>& overlay,
-                const std::optional<Eigen::Vector2d>& mark) {
+cv::Mat DrawMap(const MapRaster& r, const std::vector<Eigen::Vector2d>& overlay, const std::optional<Eigen::Vector2d>& mark) {
   cv::Mat img(r.height, r.width, CV_8UC3, cv::Scalar(40, 40, 40));
   const double az = 315 * M_PI / 180, el = 45 * M_PI / 180;
   const Eigen::Vector3d sun(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
@@ -135,10 +136,9 @@ cv::Mat DrawMap(const MapRaster& r, const ElevationMap& map, const LandingScorer
   auto to_px = [&](const Eigen::Vector2d& p) {
     return cv::Point(static_cast<int>((p.x() - r.x0) / r.cell_m), static_cast<int>((r.y_top - p.y()) / r.cell_m));
   };
-  const double half = 0.5 * map.options().block_size_m;
-  const auto cands = scorer.Candidates();
-  for (size_t i = 0; i < cands.size(); ++i) {
-    const Eigen::Vector2d c = map.BlockCentre(cands[i].key);
+  const double half = 0.5 * r.block_m;
+  for (size_t i = 0; i < r.candidates.size(); ++i) {
+    const Eigen::Vector2d& c = r.candidates[i];
     cv::rectangle(img, to_px(c + Eigen::Vector2d(-half, half)), to_px(c + Eigen::Vector2d(half, -half)),
                   i == 0 ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 200, 0), i == 0 ? 2 : 1);
   }
@@ -152,18 +152,17 @@ cv::Mat DrawMap(const MapRaster& r, const ElevationMap& map, const LandingScorer
 
 }  // namespace
 
-std::vector<uint8_t> MapPngBytes(const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
-                                 const std::vector<Eigen::Vector2d>& overlay) {
+std::vector<uint8_t> MapPngBytes(const MapRaster& r, const std::vector<Eigen::Vector2d>& overlay) {
   std::vector<uint8_t> out;
   if (r.width == 0) return out;
-  cv::imencode(".png", DrawMap(r, map, scorer, overlay, std::nullopt), out);
+  cv::imencode(".png", DrawMap(r, overlay, std::nullopt), out);
   return out;
 }
 
-Status WriteMapPng(const std::string& path, const MapRaster& r, const ElevationMap& map, const LandingScorer& scorer,
-                   const std::vector<Eigen::Vector2d>& overlay, const std::optional<Eigen::Vector2d>& mark) {
+Status WriteMapPng(const std::string& path, const MapRaster& r, const std::vector<Eigen::Vector2d>& overlay,
+                   const std::optional<Eigen::Vector2d>& mark) {
   if (r.width == 0) return Status::Error(path + ": the map is empty");
-  const cv::Mat img = DrawMap(r, map, scorer, overlay, mark);
+  const cv::Mat img = DrawMap(r, overlay, mark);
   if (!cv::imwrite(path, img)) return Status::Error(path + ": cannot write PNG");
   return Status::Ok();
 }

@@ -30,6 +30,11 @@ struct MapRaster {
   double x0 = 0, y_top = 0, cell_m = 1;  // west edge, north edge [m, ENU], cell size
   int level = 0;
   std::vector<float> elevation, variance, appearance, score, candidate;  // row 0 = north; NaN = unknown
+  // The candidate sites' centres, best first, and the block size: what the
+  // PNG outlines. With them the raster is a self-contained copy, drawn and
+  // encoded outside the map's lock (the monitor's live map).
+  std::vector<Eigen::Vector2d> candidates;
+  double block_m = 5;
 };
 // Errors: the raster would exceed options.max_pixels.
 StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& options);
@@ -39,11 +44,10 @@ StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scor
 Status WriteMapGeoTiff(const std::string& path, const MapRaster& raster, const LocalFrame& frame);
 // Hillshade x appearance, candidate sites outlined in green, the best in red;
 // `overlay_xy` (e.g. a trajectory) drawn in yellow, `mark` (e.g. the landing point) as a magenta ring.
-Status WriteMapPng(const std::string& path, const MapRaster& raster, const ElevationMap& map, const LandingScorer& scorer,
-                   const std::vector<Eigen::Vector2d>& overlay_xy = {}, const std::optional<Eigen::Vector2d>& mark = std::nullopt);
+Status WriteMapPng(const std::string& path, const MapRaster& raster, const std::vector<Eigen::Vector2d>& overlay_xy = {},
+                   const std::optional<Eigen::Vector2d>& mark = std::nullopt);
 // The same image PNG-encoded in memory (the monitor's live map); empty when the map is.
-std::vector<uint8_t> MapPngBytes(const MapRaster& raster, const ElevationMap& map, const LandingScorer& scorer,
-                                 const std::vector<Eigen::Vector2d>& overlay_xy = {});
+std::vector<uint8_t> MapPngBytes(const MapRaster& raster, const std::vector<Eigen::Vector2d>& overlay_xy = {});
 // ASCII PLY: one vertex per known cell, grey from appearance.
 Status WriteMapPly(const std::string& path, const MapRaster& raster);
 

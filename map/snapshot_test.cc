@@ -262,7 +262,7 @@ TEST(Export, GeoTiffHasTheGeoreferenceAndBandsAndAgreesWithGdaldem) {
   const std::string tif = Tmp("map.tif"), png = Tmp("map.png"), ply = Tmp("map.ply"), slope_tif = Tmp("slope.tif");
   const LocalFrame frame(kOrigin);
   ASSERT_TRUE(WriteMapGeoTiff(tif, r, frame).ok());
-  ASSERT_TRUE(WriteMapPng(png, r, map, scorer).ok());
+  ASSERT_TRUE(WriteMapPng(png, r).ok());
   ASSERT_TRUE(WriteMapPly(ply, r).ok());
   GDALAllRegister();
   GDALDataset* ds = static_cast<GDALDataset*>(GDALOpen(tif.c_str(), GA_ReadOnly));

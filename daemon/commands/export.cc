@@ -30,7 +30,7 @@ Status RunExport(const ExportCommandOptions& o) {
   const map::MapRaster& raster = *rr;
   const LocalFrame frame(snap->origin);
   TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.geotiff, raster, frame));
-  if (!o.png.empty()) TD_RETURN_IF_ERROR(map::WriteMapPng(o.png, raster, m, scorer));
+  if (!o.png.empty()) TD_RETURN_IF_ERROR(map::WriteMapPng(o.png, raster));
   if (!o.ply.empty()) TD_RETURN_IF_ERROR(map::WriteMapPly(o.ply, raster));
   return Status::Ok();
 }

@@ -123,9 +123,15 @@ MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, Plan
   mp.map_png = [&pipeline, cache] {
     const double now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
     if (now - cache->first > 2.0) {  // rasterising the whole map is not free: at most every 2 s
-      std::lock_guard lock(pipeline.map_mutex());
-      auto raster = map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {});
-      cache->second = raster.ok() ? map::MapPngBytes(*raster, pipeline.elevation_map(), pipeline.scorer()) : std::vector<uint8_t>();
+      StatusOr<map::MapRaster> raster = Status::Error("");
+      {
+        // Only the copy under the map's lock; drawing and PNG encoding (the
+        // slow part) outside it, so a monitor client never holds up the
+        // mapping stage or the planner's candidate queries.
+        std::lock_guard lock(pipeline.map_mutex());
+        raster = map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {});
+      }
+      cache->second = raster.ok() ? map::MapPngBytes(*raster) : std::vector<uint8_t>();
       cache->first = now;
     }
     return cache->second;
@@ -176,7 +182,7 @@ Status WriteMissionOutputs(const std::string& out_dir, const Pipeline& pipeline,
     if (!rr.ok()) return rr.status();
     const map::MapRaster& raster = *rr;
     TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(out_dir + "/map.tif", raster, world));
-    TD_RETURN_IF_ERROR(map::WriteMapPng(out_dir + "/map.png", raster, m, scorer, track, mark));
+    TD_RETURN_IF_ERROR(map::WriteMapPng(out_dir + "/map.png", raster, track, mark));
   }
   TD_RETURN_IF_ERROR(map::WriteCandidatesJson(out_dir + "/candidates.json", m, scorer, world));
   std::vector<StampedPose> tum;

@@ -117,7 +117,7 @@ Status RunReplay(const ReplayOptions& o, const std::function<void(int, int)>& pr
     if (!rr.ok()) return rr.status();
     const map::MapRaster& raster = *rr;
     TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.out_dir + "/map.tif", raster, frame));
-    TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, m, scorer, track));
+    TD_RETURN_IF_ERROR(map::WriteMapPng(o.out_dir + "/map.png", raster, track));
   }
   TD_RETURN_IF_ERROR(map::WriteCandidatesJson(o.out_dir + "/candidates.json", m, scorer, frame));
 
