@@ -482,7 +482,18 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       ++st.edge_points;
       continue;
     }
+    // The finest level takes the depth stage's finer read-out when the point has one.
+    const bool fine = l_first == 0 && p.var_z_fine > 0 && std::isfinite(p.var_z_fine) && std::isfinite(p.z_fine) &&
+                      std::abs(p.z_fine) <= 1e5;
+    TerrainPoint pf;
+    if (fine) {
+      pf = p;
+      pf.xyz.z() = p.z_fine;
+    }
     for (int l = l_first; l < kLevels; ++l) {
+      const bool use_fine = fine && l == 0;
+      const TerrainPoint& pl = use_fine ? pf : p;
+      const float wl = use_fine ? 1.0f / p.var_z_fine : wp;
       Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];
       const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
@@ -497,11 +508,11 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       if (defer[l]) {
         // First touch: the old contribution out (the final one goes in after the batch).
         if (first && c.w >= w_min_) ApplyDeltaToQuads(L.quad, i, j, L.n, Contribution(c, -1.0), x, y);
-        Fuse(p, wp, gate2, first, &c, l == 0 ? &st.cells_reset : nullptr);
+        Fuse(pl, wl, gate2, first, &c, l == 0 ? &st.cells_reset : nullptr);
         continue;
       }
       const MapCell old = c;
-      Fuse(p, wp, gate2, first, &c, l == 0 ? &st.cells_reset : nullptr);
+      Fuse(pl, wl, gate2, first, &c, l == 0 ? &st.cells_reset : nullptr);
       // Statistics: the cell's old contribution out, the new one in (known
       // cells only), as one difference.
       const double k0 = old.w >= w_min_, k1 = c.w >= w_min_;

@@ -251,6 +251,44 @@ TEST(ElevationMap, PointsFeedOnlyCellsAtLeastTheirPixel) {
   EXPECT_EQ(sb->rejected_nonfinite, 2u);
 }
 
+// The depth stage's finer read-out (TerrainPoint::z_fine) feeds the finest
+// level only, fused by its own variance; the coarser levels take the window
+// estimate; a point without one feeds every level its z.
+TEST(ElevationMap, TheFinestLevelFusesTheFineReadout) {
+  MapOptions o;
+  o.min_points_per_block = 1;
+  ElevationMap map(o);
+  PointBatch b;
+  TerrainPoint p;
+  p.footprint_m = 0.05f;
+  p.var_z = 0.01f;
+  p.xyz = Eigen::Vector3f(1.1f, 1.1f, 10.0f);
+  p.z_fine = 10.4f;  // a rock top the window smoothed
+  p.var_z_fine = 0.04f;
+  b.points.push_back(p);
+  p.xyz.x() = 1.12f;
+  p.z_fine = 10.2f;
+  p.var_z_fine = 0.01f;
+  b.points.push_back(p);
+  ASSERT_TRUE(map.Insert(b, 0).ok());
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 0).z, (10.4 / 0.04 + 10.2 / 0.01) / (1 / 0.04 + 1 / 0.01), 1e-4);
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 0).var, 1 / (1 / 0.04 + 1 / 0.01), 1e-6);
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 1).z, 10.0, 1e-5);
+  EXPECT_NEAR(map.Cell(1.1, 1.1, 2).z, 10.0, 1e-5);
+  // Without a fine read-out (var_z_fine 0), or a non-finite one, the finest level takes z.
+  b.points.clear();
+  p.xyz = Eigen::Vector3f(3.1f, 3.1f, 12.0f);
+  p.var_z_fine = 0;
+  b.points.push_back(p);
+  p.xyz.x() = 3.6f;
+  p.z_fine = NAN;
+  p.var_z_fine = 0.01f;
+  b.points.push_back(p);
+  ASSERT_TRUE(map.Insert(b, 1).ok());
+  EXPECT_NEAR(map.Cell(3.1, 3.1, 0).z, 12.0, 1e-5);
+  EXPECT_NEAR(map.Cell(3.6, 3.1, 0).z, 12.0, 1e-5);
+}
+
 TEST(MapOptions, Validation) {
   EXPECT_TRUE(MapOptions().Validate().ok());
   MapOptions o;

@@ -30,6 +30,7 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.depth.min_overlap", &d.min_overlap).Add("pipeline.depth.max_active", &d.max_active);
   t.Add("pipeline.depth.max_rel_sigma", &d.filter.max_rel_sigma).Add("pipeline.depth.initial_search_px", &d.parallax.initial_search_px);
   t.Add("pipeline.depth.residual_variance_factor", &d.parallax.residual_variance_factor);
+  t.Add("pipeline.depth.fine_window_radius", &d.parallax.fine_window_radius);
   auto& m = o->map;
   t.Add("pipeline.map.block_size_m", &m.block_size_m).Add("pipeline.map.max_blocks", &m.max_blocks);
   t.Add("pipeline.map.stale_after_s", &m.stale_after_s);

@@ -24,6 +24,12 @@ struct TerrainPoint {
   // wall, a boulder's flank): its height is unreliable, but the ground there
   // is certainly not flat. The map keeps it as obstacle evidence only.
   bool edge = false;
+  // The same point from the depth stage's finer read-out (PlanarParallax::
+  // Options::fine_window_radius): its world height and vertical variance,
+  // which the map's finest level fuses instead of xyz.z / var_z (var_z_fine
+  // 0: none; the finest level takes xyz.z).
+  float z_fine = 0;
+  float var_z_fine = 0;
 };
 
 struct PointBatch {

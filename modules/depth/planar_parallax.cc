@@ -410,6 +410,9 @@ Status PlanarParallax::Options::Validate() const {
   else if (!(noise_sigma >= 0 && noise_sigma < 100)) e << "depth.noise_sigma must be in [0, 100), got " << noise_sigma;
   else if (!(prior_information >= 0)) e << "depth.prior_information must be >= 0, got " << prior_information;
   else if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1)) e << "depth.min_valid_fraction must be in [0, 1], got " << min_valid_fraction;
+  else if (fine_window_radius < -1 || fine_window_radius >= window_radius) {
+    e << "depth.fine_window_radius must be -1 (off) or in [0, window_radius), got " << fine_window_radius;
+  }
   else if (threads < 0 || threads > 256) e << "depth.threads must be in [0, 256], got " << threads;
   else if (!(initial_search_px >= 0 && initial_search_px <= 64)) e << "depth.initial_search_px must be in [0, 64], got " << initial_search_px;
   else if (!(max_gain_ratio == 0 || (max_gain_ratio > 1 && max_gain_ratio <= 1000))) e << "depth.max_gain_ratio must be 0 (off) or in (1, 1000], got " << max_gain_ratio;
@@ -1087,7 +1090,58 @@ PlanarParallax::Estimate PlanarParallax::Current(const FilterOptions& f) const {
       }
     }
   }
+  if (options_.fine_window_radius >= 0) FineReadout(est, sigma_w, variance_factor, mean_r2);
   return est;
+}
+
+// The fine read-out: each pixel's own quadratic cost, a = Sjj - Sj^2/Sw and
+// b = Sjy - Sj Sy/Sw (as FoldRow forms them, accumulated over every frame at
+// the window estimate's linearisation points), summed over the finer
+// window: gamma_f = -B_f / (A_f + prior), var = sigma_w^2 vf / (A_f + prior)
+// with vf the fine window's own a-posteriori variance factor. Where the
+// terrain is smooth it is the window estimate with more noise; over a rock
+// it follows the rock (2r+1)/(2f+1) times more closely.
+void PlanarParallax::FineReadout(Estimate& est, double sigma_w, const std::function<double(float)>& variance_factor,
+                                 const cv::Mat& mean_r2) const {
+  const int w = width_, h = height_;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  cv::Mat a(h, w, CV_32F), b(h, w, CV_32F);
+  for (int v = 0; v < h; ++v) {
+    const float *psw = sw_.ptr<float>(v), *psj = sj_.ptr<float>(v), *psjj = sjj_.ptr<float>(v), *psy = sy_.ptr<float>(v),
+                *psjy = sjy_.ptr<float>(v);
+    float *pa = a.ptr<float>(v), *pb = b.ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      const float inv_sw = 1.0f / psw[u];
+      pa[u] = psjj[u] - psj[u] * psj[u] * inv_sw;
+      pb[u] = psjy[u] - psj[u] * psy[u] * inv_sw;
+    }
+  }
+  cv::Mat A, B, res2;
+  BoxSum2(a, b, options_.fine_window_radius, &A, &B);
+  const int k = 2 * options_.fine_window_radius + 1;
+  cv::boxFilter(mean_r2, res2, CV_32F, {k, k}, {-1, -1}, true, cv::BORDER_REPLICATE);
+  est.depth_fine = cv::Mat(h, w, CV_32F, cv::Scalar(nan));
+  est.depth_fine_sigma = cv::Mat(h, w, CV_32F, cv::Scalar(nan));
+  const double prior = options_.prior_information, d = plane_.d;
+  for (int v = 0; v < h; ++v) {
+    const uint8_t* pk = est.known.ptr<uint8_t>(v);
+    const float *pA = A.ptr<float>(v), *pB = B.ptr<float>(v), *pr = res2.ptr<float>(v);
+    float *pd = est.depth_fine.ptr<float>(v), *ps = est.depth_fine_sigma.ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      if (!pk[u]) continue;
+      const double info = pA[u] + prior;
+      if (!(info > 0)) continue;
+      const double g = -pB[u] / info;
+      const Eigen::Vector3d x = K_inv_ * Eigen::Vector3d(u, v, 1);
+      const double denom = plane_.N.dot(x) - g;
+      if (!(denom < -1e-6)) continue;
+      const double z = -d / denom;
+      const double sigma_z = z * z / d * std::sqrt(sigma_w * sigma_w * variance_factor(pr[u]) / info);
+      if (!std::isfinite(z) || !std::isfinite(sigma_z)) continue;
+      pd[u] = static_cast<float>(z);
+      ps[u] = static_cast<float>(sigma_z);
+    }
+  }
 }
 
 PointBatch PlanarParallax::Points(const FilterOptions& f) const {
@@ -1121,6 +1175,14 @@ PointBatch PlanarParallax::Points(const FilterOptions& f) const {
       TerrainPoint p;
       p.xyz = X.cast<float>();
       p.var_z = static_cast<float>(vz * vz);
+      if (!est.depth_fine.empty()) {
+        const float zf = est.depth_fine.at<float>(v, u), sf = est.depth_fine_sigma.at<float>(v, u);
+        if (std::isfinite(zf) && std::isfinite(sf)) {
+          const double vf = (R * x).z() * sf;
+          p.z_fine = static_cast<float>((world_from_ref_ * (zf * x)).z());
+          p.var_z_fine = static_cast<float>(vf * vf);
+        }
+      }
       // The pixel on level ground: range / f, stretched by the ray's slant.
       const Eigen::Vector3d ray = R * x;
       p.footprint_m = static_cast<float>(pd[u] * x.norm() / f_pix / std::max(std::abs(ray.z()) / ray.norm(), 0.05));

@@ -13,6 +13,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,16 @@ class PlanarParallax {
  public:
   struct Options {
     int window_radius = 2;           // box window of (2r+1)^2 pixels over which gamma is locally constant
+    // A second, finer read-out of the same accumulated costs: each pixel's
+    // quadratic cost (accumulated at the window estimate's linearisation
+    // point) summed over a (2f+1)^2 window instead. The window estimate
+    // sees the terrain through a (2r+1)-pixel box: from 115 m a 1.25 m,
+    // 0.6 m rock came out at 0.31 m (issue 22's campaign, where such rocks
+    // were most of the false-safe sites). The fine read-out resolves it
+    // (2r+1)/(2f+1) times finer at sqrt of that squared times the noise;
+    // the map's finest level fuses it (TerrainPoint::z_fine), its coarser
+    // levels the window estimate. -1 = off.
+    int fine_window_radius = 1;
     // Image gradient in J = grad I . dw/dgamma: the new frame's at w, the
     // reference's mapped through the local warp Jacobian, or their mean (ESM).
     enum class Gradient { kFrame, kReference, kEsm };
@@ -131,6 +142,9 @@ class PlanarParallax {
     cv::Mat depth_sigma;  // CV_32F [m] predicted 1-sigma, NaN where unknown
     cv::Mat known;        // CV_8U, 255 where the filter passed
     cv::Mat edge;         // CV_8U, 255 where the window straddles a height discontinuity (depth NaN)
+    // The fine read-out (Options::fine_window_radius) where `known`; NaN
+    // elsewhere, and empty when it is off.
+    cv::Mat depth_fine, depth_fine_sigma;
   };
   // Depth and its predicted sigma where every gate passes; unknown elsewhere.
   Estimate Current(const FilterOptions& filter) const;
@@ -166,6 +180,8 @@ class PlanarParallax {
   Scratch scratch_;
   // Sets gamma_ from the initial search against the first frame (scratch_.img).
   void InitialSearch(const Eigen::Matrix3d& G, const Eigen::Vector3d& e, int threads);
+  void FineReadout(Estimate& est, double sigma_w, const std::function<double(float)>& variance_factor,
+                   const cv::Mat& mean_r2) const;
   // AddFrame's steps, each over the whole image (rows in parallel).
   struct SampleSums {
     double n = 0, x = 0, y = 0;  // valid pixels; sums of their frame samples and reference intensities

@@ -22,9 +22,21 @@ using sim::HeightGrid;
 
 // A tilted plane with Gaussian bumps, textured with fractal noise; an
 // optional square untextured patch, and an optional box (8 x 8 m at (20, -10), box_m high).
-std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = false, double box_m = 5) {
-  const int n = 1601;
-  const double s = 0.25;
+double Ground(double x, double y) {
+  return 0.05 * x + 0.03 * y + 6 * std::exp(-((x - 10) * (x - 10) + (y - 20) * (y - 20)) / (2 * 12 * 12)) +
+         4 * std::exp(-((x + 20) * (x + 20) + (y - 60) * (y - 60)) / (2 * 8 * 8));
+}
+// Rocks for the resolution test: half-ellipsoids 0.5 m tall, 1.2 m across, in a row along the flight.
+std::vector<Eigen::Vector2d> Rocks() {
+  std::vector<Eigen::Vector2d> r;
+  for (int k = 0; k < 8; ++k) r.emplace_back(-6 + 4 * (k % 4), 2 + 5 * (k / 4));
+  return r;
+}
+constexpr double kRockM = 0.5, kRockRadiusM = 0.6;
+
+std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = false, double box_m = 5, bool rocks = false) {
+  const int n = rocks ? 3201 : 1601;
+  const double s = rocks ? 0.125 : 0.25;
   HeightGrid h(n, n, -200, -200, s);
   Grid<uint8_t> tex(n, n, -200, -200, s);
   for (int j = 0; j < n; ++j)
@@ -34,6 +46,12 @@ std::unique_ptr<sim::World> TiltedWorld(bool flat_patch = false, bool box = fals
       z += 6 * std::exp(-((x - 10) * (x - 10) + (y - 20) * (y - 20)) / (2 * 12 * 12));
       z += 4 * std::exp(-((x + 20) * (x + 20) + (y - 60) * (y - 60)) / (2 * 8 * 8));
       if (box && std::abs(x - 20) < 4 && std::abs(y + 10) < 4) z += box_m;
+      if (rocks) {
+        for (const Eigen::Vector2d& c : Rocks()) {
+          const double r2 = ((x - c.x()) * (x - c.x()) + (y - c.y()) * (y - c.y())) / (kRockRadiusM * kRockRadiusM);
+          if (r2 < 1) z += kRockM * std::sqrt(1 - r2);
+        }
+      }
       h.at(i, j) = static_cast<float>(z);
       double a = 0.5 + 0.22 * sim::Fbm(x / 5, y / 5, 5, 0.65, 3) + 0.1 * sim::Fbm(x / 40, y / 40, 2, 0.5, 4);
       if (flat_patch && std::abs(x - 0) < 6 && std::abs(y - 40) < 6) a = 0.5;
@@ -374,6 +392,72 @@ TEST(Rmfpp, ABoxsRimIsAnEdgeNotADepth) {
   EXPECT_EQ(edge_points, cv::countNonZero(pp.Current({}).edge));
 }
 
+// The fine read-out (Options::fine_window_radius): from 60 m a 320-pixel
+// camera's 5-pixel window spans 1.1 m, so a 0.5 m rock 1.2 m across comes
+// out at a fraction of its height (issue 22's campaign: such rocks were
+// most of the false-safe sites). The 3-pixel read-out of the same costs
+// recovers more of it; on smooth ground it is the window estimate with
+// about (5/3) times the noise, and its sigma says so.
+TEST(Rmfpp, TheFineReadoutResolvesRocksTheWindowSmoothsAway) {
+  const auto world = TiltedWorld(false, false, 0, /*rocks=*/true);
+  const Flight f = Fly(*world, 40, 60, 1.0, 4);
+  const PlanarParallax pp = RunParallax(f, 40);
+  const auto est = pp.Current({});
+  ASSERT_FALSE(est.depth_fine.empty());
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(320, 240, 60);
+  const auto rocks = Rocks();
+  std::vector<double> peak(rocks.size(), -1), peak_fine(rocks.size(), -1);
+  std::vector<double> e, ef, z_fine_in_sigma;
+  for (int v = 0; v < 240; ++v)
+    for (int u = 0; u < 320; ++u) {
+      if (!est.known.at<uint8_t>(v, u)) continue;
+      const Eigen::Vector3d ray = cam.Unproject({double(u), double(v)});
+      const Eigen::Vector3d X = f.poses[0] * (ray * est.depth.at<float>(v, u));
+      const Eigen::Vector3d Xf = f.poses[0] * (ray * est.depth_fine.at<float>(v, u));
+      double near_rock = 1e9;
+      for (size_t k = 0; k < rocks.size(); ++k) {
+        const double d = (X.head<2>() - rocks[k]).norm();
+        near_rock = std::min(near_rock, d);
+        if (d < 0.35) {
+          peak[k] = std::max(peak[k], X.z() - Ground(X.x(), X.y()));
+          peak_fine[k] = std::max(peak_fine[k], Xf.z() - Ground(Xf.x(), Xf.y()));
+        }
+      }
+      if (near_rock > 3) {  // smooth ground
+        const double zt = f.depths[0].at<float>(v, u);
+        e.push_back(est.depth.at<float>(v, u) - zt);
+        ef.push_back(est.depth_fine.at<float>(v, u) - zt);
+        z_fine_in_sigma.push_back(std::abs(ef.back()) <= est.depth_fine_sigma.at<float>(v, u));
+      }
+    }
+  double sum = 0, sum_fine = 0;
+  int seen = 0;
+  for (size_t k = 0; k < rocks.size(); ++k) {
+    if (peak[k] < -0.5 || peak_fine[k] < -0.5) continue;
+    sum += peak[k] / kRockM;
+    sum_fine += peak_fine[k] / kRockM;
+    ++seen;
+  }
+  ASSERT_GE(seen, 4);
+  auto rms = [](const std::vector<double>& v) {
+    double s2 = 0;
+    for (double x : v) s2 += x * x;
+    return std::sqrt(s2 / static_cast<double>(v.size()));
+  };
+  double within = 0;
+  for (double w : z_fine_in_sigma) within += w;
+  within /= static_cast<double>(z_fine_in_sigma.size());
+  std::printf("rocks (%d seen): window estimate %.2f of their height, fine read-out %.2f; smooth ground: rms %.3f vs %.3f m "
+              "(x%.2f), fine within 1 sigma %.2f\n",
+              seen, sum / seen, sum_fine / seen, rms(e), rms(ef), rms(ef) / rms(e), within);
+  EXPECT_LT(sum / seen, 0.8);
+  EXPECT_GT(sum_fine / seen, sum / seen + 0.1);
+  EXPECT_GT(rms(ef) / rms(e), 1.1);
+  EXPECT_LT(rms(ef) / rms(e), 3.0);
+  EXPECT_GT(within, 0.55);
+  EXPECT_LT(within, 0.85);
+}
+
 TEST(Rmfpp, ATallRoofOutsideTheFirstFramesBasinIsFoundByTheInitialSearch) {
   // A 15 m roof seen from 60 m: in the first frame (3.2 m on) it is 5 px
   // off the reference plane, beyond where the Gauss-Newton updates converge.
@@ -467,6 +551,11 @@ TEST(Rmfpp, OptionsValidation) {
   PlanarParallax::Options o;
   o.window_radius = -1;
   EXPECT_NE(o.Validate().message().find("depth.window_radius"), std::string::npos);
+  o = {};
+  o.fine_window_radius = 2;  // not finer than the window
+  EXPECT_NE(o.Validate().message().find("depth.fine_window_radius"), std::string::npos);
+  o.fine_window_radius = -1;
+  EXPECT_TRUE(o.Validate().ok());
   o = {};
   o.huber_k = 0;
   EXPECT_NE(o.Validate().message().find("depth.huber_k"), std::string::npos);
