@@ -26,3 +26,13 @@ endif()
 # fake camera at a time (it binds the GVCP port).
 touchdown_test(td_camera_test SOURCES camera_test.cc DEPS td_camera
   PROPERTIES RESOURCE_LOCK fake_gige_camera)
+
+# libFuzzer target for the sequence text files (clang only): `make fuzz`.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND TOUCHDOWN_FUZZ)
+  add_executable(td_sequence_fuzzer sequence_fuzzer.cc sequence.cc)
+  target_include_directories(td_sequence_fuzzer PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(td_sequence_fuzzer PRIVATE td_common opencv_imgcodecs yaml-cpp)
+  target_compile_options(td_sequence_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1)
+  target_link_options(td_sequence_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
+  set_target_properties(td_sequence_fuzzer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+endif()

@@ -253,6 +253,7 @@ StatusOr<std::vector<GpsInsSample>> ReadGpsInsCsv(const std::string& path) {
     if (!ParseDoubles(line, &v) || v.size() != 10) {
       return Status::Error(path + ": line " + std::to_string(ln) + ": expected 10 finite numbers");
     }
+    if (!Timestamp::ValidSeconds(v[0])) return Status::Error(path + ": line " + std::to_string(ln) + ": timestamp out of range");
     GpsInsSample s;
     s.timestamp = Timestamp::FromSeconds(v[0]);
     s.position = {v[1], v[2], v[3]};
@@ -292,6 +293,7 @@ StatusOr<std::vector<StampedPose>> ReadTum(const std::string& path) {
     if (!ss || !std::all_of(std::begin(v), std::end(v), [](double x) { return std::isfinite(x); })) {
       return Status::Error(path + ": line " + std::to_string(ln) + ": expected 8 finite numbers 't tx ty tz qx qy qz qw'");
     }
+    if (!Timestamp::ValidSeconds(v[0])) return Status::Error(path + ": line " + std::to_string(ln) + ": timestamp out of range");
     const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
     if (std::abs(q.norm() - 1.0) > 1e-3) {
       return Status::Error(path + ": line " + std::to_string(ln) + ": quaternion is not unit length");
@@ -322,7 +324,7 @@ StatusOr<std::vector<FrameRecord>> ReadFramesCsv(const std::string& fpath, const
     const bool idx_ok = end != idx.c_str() && *end == '\0' && index >= 0 && index <= INT32_MAX;  // never truncated
     f.index = static_cast<int>(index);
     const double t = std::strtod(ts.c_str(), &end);
-    if (!idx_ok || end == ts.c_str() || !std::isfinite(t)) {
+    if (!idx_ok || end == ts.c_str() || !Timestamp::ValidSeconds(t)) {
       return Status::Error(fpath + ": line " + std::to_string(ln) + ": bad index or timestamp");
     }
     f.timestamp = Timestamp::FromSeconds(t);

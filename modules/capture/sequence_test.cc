@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/core.hpp>
@@ -176,7 +177,9 @@ TEST_F(SequenceTest, FramePathsStayInTheSequenceAndSizesAreReadBeforeDecoding) {
   } bad[] = {{"0,1.0,../../../../etc/passwd\n", "leaves the sequence directory"},
              {"0,1.0,/etc/passwd\n", "must be a path relative"},
              {"99999999999,1.0,frames/000000.png\n", "bad index"},
-             {"-1,1.0,frames/000000.png\n", "bad index"}};
+             {"-1,1.0,frames/000000.png\n", "bad index"},
+             // Found by the sequence fuzzer: 4.4e75 s overflowed the nanosecond timestamp (UB).
+             {"0,4.4e75,frames/000000.png\n", "bad index or timestamp"}};
   for (const auto& b : bad) {
     auto r = open_with(b.rows);
     ASSERT_FALSE(r.ok()) << b.rows;
@@ -217,6 +220,16 @@ TEST_F(SequenceTest, FramePathsStayInTheSequenceAndSizesAreReadBeforeDecoding) {
 }
 
 TEST(Tum, RejectsMalformedLines) {
+  {
+    const std::string p = (fs::temp_directory_path() / "td_far.tum").string();
+    std::ofstream(p) << "1e300 0 0 0 0 0 0 1\n";
+    auto t = ReadTum(p);
+    ASSERT_FALSE(t.ok());
+    EXPECT_NE(t.status().message().find("timestamp out of range"), std::string::npos) << t.status().message();
+    EXPECT_EQ(Timestamp::FromSeconds(1e300).ns, Timestamp::FromSeconds(Timestamp::kMaxSeconds).ns);  // saturates, no UB
+    EXPECT_EQ(Timestamp::FromSeconds(std::nan("")).ns, 0);
+    fs::remove(p);
+  }
   const std::string path = (fs::temp_directory_path() / "td_bad.tum").string();
   std::ofstream(path) << "0 1 2 3 0 0 0 1\n1 2 3\n";
   auto p = ReadTum(path);

@@ -10,7 +10,15 @@ namespace touchdown {
 struct Timestamp {
   int64_t ns = 0;
 
+  // The seconds a Timestamp holds: int64 nanoseconds span +-292 years; files
+  // are checked against this (ValidSeconds) before they are converted.
+  static constexpr double kMaxSeconds = 9.2e9;
+  static constexpr bool ValidSeconds(double s) { return s >= -kMaxSeconds && s <= kMaxSeconds; }  // false for NaN
+  // Out of range (or NaN) saturates (NaN to 0) rather than overflowing.
   static constexpr Timestamp FromSeconds(double s) {
+    if (!(s == s)) return Timestamp{0};
+    if (s > kMaxSeconds) s = kMaxSeconds;
+    if (s < -kMaxSeconds) s = -kMaxSeconds;
     return Timestamp{static_cast<int64_t>(s * 1e9 + (s >= 0 ? 0.5 : -0.5))};
   }
   static constexpr Timestamp FromNanoseconds(int64_t n) { return Timestamp{n}; }
