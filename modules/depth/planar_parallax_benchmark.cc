@@ -60,6 +60,29 @@ void BM_RmfppFrameUpdate640x480(benchmark::State& state) {
 }
 BENCHMARK(BM_RmfppFrameUpdate640x480)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
+// Emitting a converged reference's points (once per reference, every
+// reference_stride frames): arg 1 with the fine read-out for the map's
+// finest level, 0 without.
+void BM_RmfppPoints640x480(benchmark::State& state) {
+  const Scene& s = GetScene();
+  PlanarParallax::Options o;
+  o.threads = 1;
+  o.fine_window_radius = state.range(0) ? 1 : -1;
+  PlanarParallax pp(s.cam.K(), 640, 480, o);
+  (void)pp.Reset(s.images[0], s.poses[0], PlaneFromHeight(s.world->HeightAt(0, -100), s.poses[0]));
+  for (int k = 1; k < 40; ++k) (void)pp.AddFrame(s.images[k], s.poses[k]);
+  PlanarParallax::FilterOptions f;
+  f.max_rel_sigma = 1e-3;
+  size_t n = 0;
+  for (auto _ : state) {
+    const PointBatch b = pp.Points(f);
+    n = b.points.size();
+    benchmark::DoNotOptimize(b.points.data());
+  }
+  state.counters["points"] = static_cast<double>(n);
+}
+BENCHMARK(BM_RmfppPoints640x480)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
 void BM_SgbmPair640x480(benchmark::State& state) {
   const Scene& s = GetScene();
   for (auto _ : state) {
