@@ -59,6 +59,9 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   for (const auto& [cause, n] : pipeline.frames_skipped()) j.Key(cause).Value(n);
   j.EndObject();
   j.Key("depth_frames_refused").Value(pipeline.depth_frames_refused());
+  const Pipeline::PoseRefinementStats pr = pipeline.pose_refinement();
+  j.Key("pose_refinement").BeginObject().Key("tried").Value(pr.tried).Key("refined").Value(pr.refined);
+  j.Key("kept_stamp").Value(pr.tried - pr.refined).Key("mean_ms").Value(pr.mean_ms).EndObject();
   WriteAlignment(j, pipeline.alignment());
 }
 

@@ -31,6 +31,13 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.depth.max_rel_sigma", &d.filter.max_rel_sigma).Add("pipeline.depth.initial_search_px", &d.parallax.initial_search_px);
   t.Add("pipeline.depth.residual_variance_factor", &d.parallax.residual_variance_factor);
   t.Add("pipeline.depth.fine_window_radius", &d.parallax.fine_window_radius);
+  auto& rf = d.parallax.refine;
+  t.Add("pipeline.depth.refine.enabled", &rf.enabled).Add("pipeline.depth.refine.levels", &rf.levels);
+  t.Add("pipeline.depth.refine.points", &rf.points).Add("pipeline.depth.refine.max_iterations", &rf.max_iterations);
+  t.Add("pipeline.depth.refine.prior_rotation_deg", &rf.prior_rotation_deg);
+  t.Add("pipeline.depth.refine.prior_translation_m", &rf.prior_translation_m);
+  t.Add("pipeline.depth.refine.max_correction_sigmas", &rf.max_correction_sigmas);
+  t.Add("pipeline.depth.refine.min_frames", &rf.min_frames).Add("pipeline.depth.refine.hold_along_baseline", &rf.hold_along_baseline);
   auto& m = o->map;
   t.Add("pipeline.map.block_size_m", &m.block_size_m).Add("pipeline.map.max_blocks", &m.max_blocks);
   t.Add("pipeline.map.stale_after_s", &m.stale_after_s);

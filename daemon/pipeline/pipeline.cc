@@ -402,6 +402,12 @@ struct Pipeline::Impl {
       f.image = und;
       auto r = mapper.AddFrame(f, s.world_from_cam, {}, gz);
       if (!r.ok()) return r.status();
+      if (r->refine_ran) {
+        ++p.refine_tried_;
+        if (r->refined) ++p.refine_used_;
+        p.refine_us_.fetch_add(static_cast<int64_t>(r->refine_ms * 1000));
+        VLOG_IF(1, !r->refined) << "depth: frame " << f.sequence << " kept its stamp: " << r->refine_fallback;
+      }
       if (r->refused > 0) {
         const int n = ++p.depth_refused_;
         if (n == 1 || n % 100 == 0) {
@@ -543,6 +549,14 @@ std::map<uint64_t, Rigid3d> Pipeline::truth_poses() const {
 std::map<std::string, int> Pipeline::stamp_flags() const {
   std::lock_guard lock(results_mutex_);
   return flags_;
+}
+
+Pipeline::PoseRefinementStats Pipeline::pose_refinement() const {
+  PoseRefinementStats st;
+  st.tried = refine_tried_.load();
+  st.refined = refine_used_.load();
+  st.mean_ms = st.tried > 0 ? refine_us_.load() / 1000.0 / st.tried : 0;
+  return st;
 }
 
 std::map<std::string, int> Pipeline::frames_skipped() const {

@@ -156,6 +156,14 @@ class Pipeline {
   std::map<std::string, int> frames_skipped() const;
   // Frames an RMFPP reference refused (PlanarParallax::Options::max_gain_ratio, max_sigma_ratio).
   int depth_frames_refused() const { return depth_refused_.load(); }
+  // Photometric pose refinement (pipeline.depth.refine): frames a reference
+  // tried to refine, those whose refined pose was used (the rest kept the
+  // stamp), and the refinement's mean cost per tried frame.
+  struct PoseRefinementStats {
+    int tried = 0, refined = 0;
+    double mean_ms = 0;
+  };
+  PoseRefinementStats pose_refinement() const;
 
  private:
   struct Impl;
@@ -170,6 +178,8 @@ class Pipeline {
   std::atomic<int64_t> taken_frames_{0};   // popped from it by the motion stage
   std::atomic<int> targets_{0};
   std::atomic<int> depth_refused_{0};
+  std::atomic<int> refine_tried_{0}, refine_used_{0};
+  std::atomic<int64_t> refine_us_{0};
   std::atomic<uint64_t> points_{0};
   mutable std::mutex map_mutex_;
   std::unique_ptr<map::ElevationMap> map_;

@@ -1,5 +1,5 @@
 touchdown_library(td_depth
-  SOURCES planar_parallax.cc reference_plane.cc depth_mapper.cc
+  SOURCES planar_parallax.cc pose_refiner.cc reference_plane.cc depth_mapper.cc
   DEPS td_common opencv_imgproc)
 
 # OpenCV StereoSGBM on pose-rectified pairs: the peer RMFPP is measured against.

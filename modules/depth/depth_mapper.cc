@@ -34,12 +34,37 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
   TD_RETURN_IF_ERROR(ValidateMonoImage(frame.image, width_, height_).WithContext("frame " + std::to_string(frame.sequence)));
   if (!world_from_cam.IsFinite()) return Status::Error("frame " + std::to_string(frame.sequence) + ": pose is not finite");
   FrameResult result;
+  result.world_from_cam = world_from_cam;
+  // The pose: refined once, against the most settled reference that can
+  // (the oldest whose last frame still overlapped it by half, else the
+  // oldest that can), and used by every reference and for a new one.
+  PlanarParallax* refiner = nullptr;
+  for (Active& a : active_) {
+    if (!a.parallax->CanRefine()) continue;
+    if (!refiner) refiner = a.parallax.get();
+    if (a.parallax->last_valid_fraction() >= 0.5) {
+      refiner = a.parallax.get();
+      break;
+    }
+  }
+  if (refiner) {
+    auto r = refiner->RefinePose(frame.image, world_from_cam);
+    if (!r.ok()) return r.status();
+    result.refine_ran = true;
+    result.refined = r->result.refined;
+    result.refine_fallback = r->result.fallback;
+    result.refine_rotation_deg = r->result.rotation_deg;
+    result.refine_translation_m = r->result.translation_m;
+    result.refine_ms = r->ms;
+    result.world_from_cam = r->world_from_cam;
+  }
+  const Rigid3d& pose = result.world_from_cam;
   // Existing references take the frame first; retire on count or overlap.
   // Oldest first: once a reference with history refuses the frame, the
   // younger ones never see it.
   for (size_t k = 0; k < active_.size();) {
     if (result.refused > 0) break;
-    auto stats = active_[k].parallax->AddFrame(frame.image, world_from_cam);
+    auto stats = active_[k].parallax->AddFrame(frame.image, pose);
     if (!stats.ok()) return stats.status();
     if (!stats->refused.empty() && result.refused++ == 0) result.refused_why = stats->refused;
     const bool full = active_[k].parallax->frames() >= options_.max_frames_per_reference;
@@ -65,13 +90,13 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
     // at the ground height we know best.
     StatusOr<ReferencePlane> plane = Status::Error("no features");
     if (static_cast<int>(sparse.size()) >= options_.plane_fit.min_points) {
-      plane = FitPlaneToWorldPoints(sparse, world_from_cam, options_.plane_fit);
+      plane = FitPlaneToWorldPoints(sparse, pose, options_.plane_fit);
     }
     if (!plane.ok()) {
       const std::optional<double> z = ground_z ? ground_z : last_ground_z_;
       if (!z) return Status::Error("frame " + std::to_string(frame.sequence) +
                                    ": no feature points and no ground height for the reference plane");
-      plane = PlaneFromHeight(*z, world_from_cam);
+      plane = PlaneFromHeight(*z, pose);
       // Until a batch gives a measured height, later references start from this one.
       if (!last_ground_z_) last_ground_z_ = *z;
     }
@@ -79,7 +104,7 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
     for (const Active& a : active_) {  // the newest reference's typical residual judges the new one's first frames
       if (a.parallax->typical_frame_sigma() > 0) p->set_prior_frame_sigma(a.parallax->typical_frame_sigma());
     }
-    const Status s = p->Reset(frame.image, world_from_cam, *plane, frame.timestamp, frame.sequence);
+    const Status s = p->Reset(frame.image, pose, *plane, frame.timestamp, frame.sequence);
     if (s.ok()) {
       active_.push_back({std::move(p), frame.sequence});
       result.started_reference = true;

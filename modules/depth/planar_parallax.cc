@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <opencv2/imgproc.hpp>
@@ -417,7 +418,8 @@ Status PlanarParallax::Options::Validate() const {
   else if (!(initial_search_px >= 0 && initial_search_px <= 64)) e << "depth.initial_search_px must be in [0, 64], got " << initial_search_px;
   else if (!(max_gain_ratio == 0 || (max_gain_ratio > 1 && max_gain_ratio <= 1000))) e << "depth.max_gain_ratio must be 0 (off) or in (1, 1000], got " << max_gain_ratio;
   else if (!(max_sigma_ratio == 0 || (max_sigma_ratio > 1 && max_sigma_ratio <= 1000))) e << "depth.max_sigma_ratio must be 0 (off) or in (1, 1000], got " << max_sigma_ratio;
-  return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+  if (!e.str().empty()) return Status::Error(e.str());
+  return refine.enabled ? refine.Validate() : Status::Ok();
 }
 
 Status PlanarParallax::FilterOptions::Validate() const {
@@ -432,7 +434,8 @@ Status PlanarParallax::FilterOptions::Validate() const {
 }
 
 PlanarParallax::PlanarParallax(const Eigen::Matrix3d& K, int width, int height, const Options& options)
-    : K_(K), K_inv_(K.inverse()), width_(width), height_(height), options_(options) {
+    : K_(K), K_inv_(K.inverse()), width_(width), height_(height), options_(options),
+      refiner_(K, width, height, options.refine) {
   const double cx = K(0, 2), cy = K(1, 2), fx = width - 1 - cx, fy = height - 1 - cy;
   const double corner2 = std::max({cx * cx + cy * cy, fx * fx + cy * cy, cx * cx + fy * fy, fx * fx + fy * fy});
   inv_corner2_ = corner2 > 0 ? 1 / corner2 : 1;
@@ -465,12 +468,14 @@ Status PlanarParallax::Reset(const cv::Mat& image, const Rigid3d& world_from_ref
   A_ = cv::Mat::zeros(height_, width_, CV_32F);
   gamma_ = cv::Mat::zeros(height_, width_, CV_32F);
   sr2_ = cv::Mat::zeros(height_, width_, CV_32F);
+  if (options_.refine.enabled) refiner_.SetReference(ref_);
   world_from_ref_ = world_from_ref;
   world_from_last_ = world_from_ref;
   plane_ = plane;
   timestamp_ = timestamp;
   sequence_ = sequence;
   frames_ = 0;
+  gauge_information_ = 0;
   sigma2_sum_ = 0;
   frame_sigmas_.clear();
   last_valid_fraction_ = 1;
@@ -572,6 +577,36 @@ void PlanarParallax::InitialSearch(const Eigen::Matrix3d& G_full, const Eigen::V
 
 double PlanarParallax::typical_frame_sigma() const { return frame_sigmas_.empty() ? 0.0 : Median(frame_sigmas_); }
 
+bool PlanarParallax::CanRefine() const {
+  return have_reference_ && options_.refine.enabled && frames_ >= options_.refine.min_frames;
+}
+
+StatusOr<PlanarParallax::Refined> PlanarParallax::RefinePose(const cv::Mat& image, const Rigid3d& world_from_cam) {
+  if (!have_reference_) return Status::Error("no reference image (call Reset first)");
+  TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("frame"));
+  if (!world_from_cam.IsFinite()) return Status::Error("frame pose is not finite");
+  Refined out;
+  out.world_from_cam = world_from_cam;
+  if (!CanRefine()) {
+    out.result.fallback = "reference too young";
+    return out;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  cv::Mat img;
+  image.convertTo(img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
+  const Falloff falloff{vignetting_.x(), vignetting_.y(), K_(0, 2), K_(1, 2), inv_corner2_};
+  out.result = refiner_.Refine(img, RelativeMotionBetween(world_from_ref_, world_from_cam), gamma_, plane_, falloff,
+                               gauge_information_);
+  if (out.result.refined) {
+    // cam_from_ref = (R, T), so world_from_cam = world_from_ref (R^T, -R^T T).
+    const RelativeMotion& m = out.result.motion;
+    out.world_from_cam.R = world_from_ref_.R * m.R.transpose();
+    out.world_from_cam.t = world_from_ref_.t - out.world_from_cam.R * m.T;
+  }
+  out.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
 StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& image, const Rigid3d& world_from_cam) {
   if (!have_reference_) return Status::Error("no reference image (call Reset first)");
   TD_RETURN_IF_ERROR(ValidateMonoImage(image, width_, height_).WithContext("frame"));
@@ -579,13 +614,12 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   const size_t n = static_cast<size_t>(width_) * height_;
   FrameStats stats;
   const RelativeMotion m = RelativeMotionBetween(world_from_ref_, world_from_cam);
+  Scratch& sc = scratch_;
+  image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   stats.baseline_m = (world_from_cam.t - world_from_ref_.t).norm();
   // The plane-induced homography and the epipole (DESIGN "RMFPP").
   const Eigen::Matrix3d G = K_ * (m.R - m.T * plane_.N.transpose() / plane_.d) * K_inv_;
   const Eigen::Vector3d e = K_ * m.T / plane_.d;
-
-  Scratch& sc = scratch_;
-  image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   if (options_.gradient != Options::Gradient::kReference) {
     // Interleaved (I, dI/dx, dI/dy, 0) so one bilinear lookup fetches all three.
     sc.quad.resize(n);
@@ -634,6 +668,10 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   FoldAndUpdate(gain, bias, static_cast<float>(options_.huber_k * sigma_use),
                 static_cast<float>(options_.gross_outlier_k * sigma_use), threads);
   ++frames_;
+  {  // this frame's parallax per unit gamma at the image centre, for RefinePose's gauge
+    const Eigen::Vector3d c = G * Eigen::Vector3d(K_(0, 2), K_(1, 2), 1);
+    if (c.z() > 1e-9) gauge_information_ += ((e.head<2>() - c.head<2>() / c.z() * e.z()) / c.z()).squaredNorm();
+  }
   world_from_last_ = world_from_cam;
   max_baseline_m_ = std::max(max_baseline_m_, stats.baseline_m);
   stats.used = true;

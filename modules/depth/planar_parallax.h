@@ -24,6 +24,7 @@
 #include "modules/common/status.h"
 #include "modules/common/terrain_points.h"
 #include "modules/common/time.h"
+#include "modules/depth/pose_refiner.h"
 #include "modules/depth/reference_plane.h"
 
 namespace touchdown::depth {
@@ -82,6 +83,9 @@ class PlanarParallax {
     // one black frame left 0 of 692 blocks). 0 = off.
     double max_gain_ratio = 4.0;
     double max_sigma_ratio = 4.0;
+    // Photometric refinement of a frame's pose against this reference's
+    // plane plus current gamma (RefinePose; issue 21). Off: no pyramid is built.
+    PoseRefiner::Options refine;
     int threads = 1;                 // rows split over threads; 0 = all cores
     Status Validate() const;
   };
@@ -122,6 +126,20 @@ class PlanarParallax {
   // non-finite pose, no reference. A frame with too little overlap is
   // skipped and reported in FrameStats.
   StatusOr<FrameStats> AddFrame(const cv::Mat& image, const Rigid3d& world_from_cam);
+
+  // A frame's pose refined against this reference (Options::refine): the
+  // stamp itself while the reference has folded fewer than
+  // refine.min_frames frames (its gamma, from short baselines only, would
+  // pass its errors on to the pose: each later frame follows it in
+  // proportion to its baseline), or when the refinement falls back.
+  // Errors: no reference, wrong image, non-finite pose.
+  struct Refined {
+    Rigid3d world_from_cam;
+    PoseRefiner::Result result;
+    double ms = 0;  // its cost
+  };
+  bool CanRefine() const;
+  StatusOr<Refined> RefinePose(const cv::Mat& image, const Rigid3d& world_from_cam);
 
   int frames() const { return frames_; }
   double noise_sigma() const;  // the image-noise sigma in use [grey levels]
@@ -204,11 +222,13 @@ class PlanarParallax {
   double Rho2(double u, double v) const;  // squared normalised radius of a pixel position
   double ResidualSigma(float gain, float bias, int threads) const;
   void FoldAndUpdate(float gain, float bias, float huber, float gross, int threads);
+  PoseRefiner refiner_;
   Rigid3d world_from_ref_, world_from_last_;
   ReferencePlane plane_;
   Timestamp timestamp_;
   uint64_t sequence_ = 0;
   int frames_ = 0;
+  double gauge_information_ = 0;  // sum over frames of (parallax per unit gamma at the centre)^2 [px^2]
   double sigma2_sum_ = 0;  // sum over frames of the image-noise variance estimate
   std::vector<double> frame_sigmas_;  // residual sigma of each frame folded in
   double prior_frame_sigma_ = 0;

@@ -594,3 +594,122 @@ TEST(ReferencePlane, RobustFitIgnoresOutliers) {
 
 }  // namespace
 }  // namespace touchdown::depth
+
+namespace touchdown::depth {
+namespace {
+
+// RMS image distance between where the true surface lands under two
+// relative poses (cam_from_ref), over a grid of reference pixels [px].
+double WarpError(const RelativeMotion& a, const RelativeMotion& b, const cv::Mat& depth) {
+  const Eigen::Matrix3d K = K320(), Ki = K.inverse();
+  double d2 = 0;
+  int n = 0;
+  for (int v = 10; v < depth.rows; v += 20)
+    for (int u = 10; u < depth.cols; u += 20) {
+      const Eigen::Vector3d P = depth.at<float>(v, u) * (Ki * Eigen::Vector3d(u, v, 1));
+      const Eigen::Vector3d qa = K * (a.R * P + a.T), qb = K * (b.R * P + b.T);
+      d2 += (qa.head<2>() / qa.z() - qb.head<2>() / qb.z()).squaredNorm();
+      ++n;
+    }
+  return std::sqrt(d2 / n);
+}
+
+PlanarParallax::Options RefineOn() {
+  PlanarParallax::Options o;
+  o.refine.enabled = true;
+  return o;
+}
+
+TEST_F(RmfppFlight, PoseRefinementLeavesTruePosesWhereTheyAre) {
+  // Every frame refined against the reference's own gamma and folded in at
+  // the refined pose: without holding the along-baseline shift this drifted
+  // 0.5 px by frame 40 (each frame following gamma's early error).
+  PlanarParallax pp(K320(), 320, 240, RefineOn());
+  ASSERT_TRUE(pp.Reset(flight_->images[0], flight_->poses[0], PlaneFromHeight(0.0, flight_->poses[0])).ok());
+  double worst = 0;
+  int refined = 0;
+  for (int k = 1; k < 40; ++k) {
+    auto r = pp.RefinePose(flight_->images[k], flight_->poses[k]);
+    ASSERT_TRUE(r.ok());
+    refined += r->result.refined;
+    worst = std::max(worst, WarpError(RelativeMotionBetween(flight_->poses[0], r->world_from_cam),
+                                      RelativeMotionBetween(flight_->poses[0], flight_->poses[k]), flight_->depths[0]));
+    ASSERT_TRUE(pp.AddFrame(flight_->images[k], r->world_from_cam).ok());
+  }
+  const Errors with = Evaluate(pp.Current({}), flight_->depths[0]);
+  const Errors without = Evaluate(RunParallax(*flight_, 40).Current({}), flight_->depths[0]);
+  std::printf("truth poses refined: %d of 39 frames, worst warp change %.3f px; depth %.4f%% (unrefined %.4f%%)\n", refined,
+              worst, 100 * with.median_rel, 100 * without.median_rel);
+  EXPECT_GE(refined, 30);
+  EXPECT_LT(worst, 0.06);
+  EXPECT_LT(with.median_rel, 1.15 * without.median_rel);
+}
+
+TEST_F(RmfppFlight, PoseRefinementRecoversAnErrorAcrossTheBaseline) {
+  // Twenty frames folded at truth, then frame 25's stamp off by 0.05 deg
+  // about the baseline and 0.1 m across it: a 0.45 px shift across the
+  // parallax, which the per-pixel recursion cannot explain.
+  PlanarParallax pp(K320(), 320, 240, RefineOn());
+  ASSERT_TRUE(pp.Reset(flight_->images[0], flight_->poses[0], PlaneFromHeight(0.0, flight_->poses[0])).ok());
+  for (int k = 1; k <= 20; ++k) ASSERT_TRUE(pp.AddFrame(flight_->images[k], flight_->poses[k]).ok());
+  const int k = 25;
+  const RelativeMotion truth = RelativeMotionBetween(flight_->poses[0], flight_->poses[k]);
+  RelativeMotion off = truth;
+  const Eigen::Vector3d along = truth.T.normalized();
+  const Eigen::Vector3d across = Eigen::Vector3d::UnitZ().cross(along).normalized();
+  off.R = Eigen::AngleAxisd(0.05 * M_PI / 180, along).toRotationMatrix() * truth.R;
+  off.T = truth.T - 0.1 * across;  // the sign that adds to the rotation's shift
+  // The stamp as a world pose: world_from_cam = world_from_ref (R^T, -R^T T).
+  Rigid3d stamp;
+  stamp.R = flight_->poses[0].R * off.R.transpose();
+  stamp.t = flight_->poses[0].t - stamp.R * off.T;
+  const double before = WarpError(off, truth, flight_->depths[0]);
+  auto r = pp.RefinePose(flight_->images[k], stamp);
+  ASSERT_TRUE(r.ok());
+  ASSERT_TRUE(r->result.refined) << r->result.fallback;
+  const RelativeMotion got = RelativeMotionBetween(flight_->poses[0], r->world_from_cam);
+  const double after = WarpError(got, truth, flight_->depths[0]);
+  const double rot_err = Eigen::AngleAxisd(got.R * truth.R.transpose()).angle() * 180 / M_PI;
+  std::printf("injected 0.05 deg + 0.1 m across: warp error %.3f -> %.3f px; pose error %.4f deg, %.3f m (%.2f ms)\n",
+              before, after, rot_err, (got.T - truth.T).norm(), r->ms);
+  EXPECT_GT(before, 0.3);
+  EXPECT_LT(after, 0.05);
+  EXPECT_LT(after, 0.15 * before);
+}
+
+TEST_F(RmfppFlight, PoseRefinementFallsBackToTheStampOnAFrameThatIsNotTheScene) {
+  PlanarParallax pp(K320(), 320, 240, RefineOn());
+  ASSERT_TRUE(pp.Reset(flight_->images[0], flight_->poses[0], PlaneFromHeight(0.0, flight_->poses[0])).ok());
+  // Too young: the stamp, said so.
+  auto young = pp.RefinePose(flight_->images[1], flight_->poses[1]);
+  ASSERT_TRUE(young.ok());
+  EXPECT_FALSE(young->result.refined);
+  EXPECT_FALSE(young->result.fallback.empty());
+  for (int k = 1; k <= 10; ++k) ASSERT_TRUE(pp.AddFrame(flight_->images[k], flight_->poses[k]).ok());
+  cv::Mat noise(240, 320, CV_8U);
+  cv::randu(noise, 0, 256);
+  for (const cv::Mat& bad : {cv::Mat(cv::Mat::zeros(240, 320, CV_8U)), noise}) {
+    auto r = pp.RefinePose(bad, flight_->poses[12]);
+    ASSERT_TRUE(r.ok());
+    EXPECT_TRUE(r->world_from_cam.IsFinite());
+    if (r->result.refined) {  // whatever it did, it stayed within the prior
+      EXPECT_LE(r->result.mahalanobis, PoseRefiner::Options{}.max_correction_sigmas);
+    } else {
+      EXPECT_FALSE(r->result.fallback.empty());
+    }
+  }
+  // A pose that is not finite is an error, not a NaN pose.
+  Rigid3d nan_pose = flight_->poses[12];
+  nan_pose.t.x() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(pp.RefinePose(flight_->images[12], nan_pose).ok());
+  // Options.
+  PoseRefiner::Options o;
+  o.levels = 0;
+  EXPECT_NE(o.Validate().message().find("depth.refine.levels"), std::string::npos);
+  o = {};
+  o.min_points = o.points + 1;
+  EXPECT_NE(o.Validate().message().find("depth.refine.min_points"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace touchdown::depth
