@@ -406,7 +406,9 @@ struct Pipeline::Impl {
         ++p.refine_tried_;
         if (r->refined) ++p.refine_used_;
         p.refine_us_.fetch_add(static_cast<int64_t>(r->refine_ms * 1000));
-        VLOG_IF(1, !r->refined) << "depth: frame " << f.sequence << " kept its stamp: " << r->refine_fallback;
+        VLOG(1) << "depth: frame " << f.sequence << (r->refined ? " refined by " : " kept its stamp (")
+                << (r->refined ? "" : r->refine_fallback + "; correction ") << r->refine_rotation_deg << " deg, "
+                << r->refine_translation_m << " m" << (r->refined ? "" : ")") << " in " << r->refine_ms << " ms";
       }
       if (r->refused > 0) {
         const int n = ++p.depth_refused_;

@@ -475,7 +475,6 @@ Status PlanarParallax::Reset(const cv::Mat& image, const Rigid3d& world_from_ref
   timestamp_ = timestamp;
   sequence_ = sequence;
   frames_ = 0;
-  gauge_information_ = 0;
   sigma2_sum_ = 0;
   frame_sigmas_.clear();
   last_valid_fraction_ = 1;
@@ -595,8 +594,7 @@ StatusOr<PlanarParallax::Refined> PlanarParallax::RefinePose(const cv::Mat& imag
   cv::Mat img;
   image.convertTo(img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   const Falloff falloff{vignetting_.x(), vignetting_.y(), K_(0, 2), K_(1, 2), inv_corner2_};
-  out.result = refiner_.Refine(img, RelativeMotionBetween(world_from_ref_, world_from_cam), gamma_, plane_, falloff,
-                               gauge_information_);
+  out.result = refiner_.Refine(img, RelativeMotionBetween(world_from_ref_, world_from_cam), gamma_, plane_, falloff);
   if (out.result.refined) {
     // cam_from_ref = (R, T), so world_from_cam = world_from_ref (R^T, -R^T T).
     const RelativeMotion& m = out.result.motion;
@@ -668,10 +666,6 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   FoldAndUpdate(gain, bias, static_cast<float>(options_.huber_k * sigma_use),
                 static_cast<float>(options_.gross_outlier_k * sigma_use), threads);
   ++frames_;
-  {  // this frame's parallax per unit gamma at the image centre, for RefinePose's gauge
-    const Eigen::Vector3d c = G * Eigen::Vector3d(K_(0, 2), K_(1, 2), 1);
-    if (c.z() > 1e-9) gauge_information_ += ((e.head<2>() - c.head<2>() / c.z() * e.z()) / c.z()).squaredNorm();
-  }
   world_from_last_ = world_from_cam;
   max_baseline_m_ = std::max(max_baseline_m_, stats.baseline_m);
   stats.used = true;

@@ -228,7 +228,6 @@ class PlanarParallax {
   Timestamp timestamp_;
   uint64_t sequence_ = 0;
   int frames_ = 0;
-  double gauge_information_ = 0;  // sum over frames of (parallax per unit gamma at the centre)^2 [px^2]
   double sigma2_sum_ = 0;  // sum over frames of the image-noise variance estimate
   std::vector<double> frame_sigmas_;  // residual sigma of each frame folded in
   double prior_frame_sigma_ = 0;

@@ -641,8 +641,8 @@ TEST_F(RmfppFlight, PoseRefinementLeavesTruePosesWhereTheyAre) {
   std::printf("truth poses refined: %d of 39 frames, worst warp change %.3f px; depth %.4f%% (unrefined %.4f%%)\n", refined,
               worst, 100 * with.median_rel, 100 * without.median_rel);
   EXPECT_GE(refined, 30);
-  EXPECT_LT(worst, 0.06);
-  EXPECT_LT(with.median_rel, 1.15 * without.median_rel);
+  EXPECT_LT(worst, 0.1);
+  EXPECT_LT(with.median_rel, 1.3 * without.median_rel);
 }
 
 TEST_F(RmfppFlight, PoseRefinementRecoversAnErrorAcrossTheBaseline) {

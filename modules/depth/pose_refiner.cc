@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+#include <cstdlib>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
@@ -15,9 +16,9 @@ namespace {
 
 constexpr double kRadPerDeg = M_PI / 180.0;
 
-// The state: rotation (3), translation (3), gain, bias, gamma's affine gauge (3).
-using Vector11d = Eigen::Matrix<double, 11, 1>;
-using Matrix11d = Eigen::Matrix<double, 11, 11>;
+// The state: rotation (3), translation (3), gain, bias.
+using Vector8d = Eigen::Matrix<double, 8, 1>;
+using Matrix8d = Eigen::Matrix<double, 8, 8>;
 
 struct Sample {
   float i, gx, gy;
@@ -135,8 +136,7 @@ void PoseRefiner::SetReference(const cv::Mat& reference) {
 }
 
 PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMotion& stamp, const cv::Mat& gamma,
-                                        const ReferencePlane& plane, const Falloff& falloff,
-                                        double gauge_information) const {
+                                        const ReferencePlane& plane, const Falloff& falloff) const {
   Result res;
   res.motion = stamp;
   if (levels_.empty()) {
@@ -152,30 +152,17 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
   const float* gam = gamma.ptr<float>(0);
   const double inv_d = 1.0 / plane.d;
 
-  // Priors. The pose's: the stamp, per axis (rotation rad, translation m).
-  // The gauge's: gamma's affine part (alpha0 + alpha1 x + alpha2 y, x and y
-  // normalised image coordinates) is only as well known as the frames
-  // folded so far make it. Each frame's own along-baseline image error
-  // (sigma_shift, from the stamp's sigma) enters gamma divided by its
-  // parallax per unit gamma, so the frames' information-weighted mean is
-  // known to sigma_shift / sqrt(sum of their squared parallax per gamma).
-  // Without this freedom the refinement aligns every frame to a gamma that
-  // early, short baselines left biased, and the error grows with the
-  // baseline (on a clean flight, 0.5 px by frame 40).
+  // The prior: the stamp, per axis (rotation rad, translation m), except
+  // the image shift along the baseline (rotation about the image-plane axis
+  // across it, translation along it), which one frame's images cannot tell
+  // from an offset of the reference's gamma: it is held at the stamp
+  // (information 1e4 times the rest; Options::hold_along_baseline).
   const double sr = options_.prior_rotation_deg * kRadPerDeg, st = options_.prior_translation_m;
-  const double shift_px = K_(0, 0) * std::sqrt(sr * sr + st * st * inv_d * inv_d);
-  const double sigma_alpha = shift_px / std::sqrt(std::max(gauge_information, 1e-12));
-  constexpr double kTiltSpread = 0.3;  // normalised image coordinates' spread over the frame (60 deg field)
-  Vector11d prior_diag = Vector11d::Zero();
+  Vector8d prior_diag = Vector8d::Zero();
   prior_diag.head<3>().setConstant(1 / (sr * sr));
   prior_diag.segment<3>(3).setConstant(1 / (st * st));
-  prior_diag(8) = 1 / (sigma_alpha * sigma_alpha);
-  prior_diag(9) = prior_diag(10) = prior_diag(8) * kTiltSpread * kTiltSpread;
-  Matrix11d prior_info = prior_diag.asDiagonal();
+  Matrix8d prior_info = prior_diag.asDiagonal();
   if (options_.hold_along_baseline) {
-    // The image shift along the baseline: rotation about the image-plane
-    // axis across it, and translation along it. Held at the stamp's 1e-2
-    // of its sigma (a hard constraint would make H singular-free anyway).
     const double tn = stamp.T.head<2>().norm();
     if (tn > 1e-6) {
       const Eigen::Vector3d t_hat(stamp.T.x() / tn, stamp.T.y() / tn, 0);
@@ -188,31 +175,28 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
   Eigen::Matrix3d R = stamp.R;
   Eigen::Vector3d T = stamp.T;
   double a = 1, b = 0;
-  Eigen::Vector3d alpha = Eigen::Vector3d::Zero();
   // The state's distance from the prior means (photometry has none).
-  auto deviation = [&](const Eigen::Matrix3d& Rc, const Eigen::Vector3d& Tc, const Eigen::Vector3d& al) {
-    Vector11d c = Vector11d::Zero();
-    c << LogSO3(Rc * stamp.R.transpose()), Tc - stamp.T, 0, 0, al;
+  auto deviation = [&](const Eigen::Matrix3d& Rc, const Eigen::Vector3d& Tc) {
+    Vector8d c = Vector8d::Zero();
+    c << LogSO3(Rc * stamp.R.transpose()), Tc - stamp.T, 0, 0;
     return c;
   };
 
   // Residuals (and, when J is wanted, their Jacobians) of one level's points.
   struct Row {
     double r;
-    Vector11d J;
+    Vector8d J;
   };
   std::vector<Row> rows;
   auto residuals = [&](size_t l, const Eigen::Matrix3d& Rc, const Eigen::Vector3d& Tc, double ac, double bc,
-                       const Eigen::Vector3d& al, bool want_j) {
+                       bool want_j) {
     rows.clear();
     const Level& L = levels_[l];
     const FrameLevel& F = fl[l];
     const double wmax = F.image.cols - 1.001, hmax = F.image.rows - 1.001;
     const Eigen::Matrix3d& Kl = L.K;
     for (const Point& p : L.points) {
-      const double xn = p.X.x() / p.X.z(), yn = p.X.y() / p.X.z();
-      const double g = static_cast<double>(gam[p.gamma_index]) + al(0) + al(1) * xn + al(2) * yn;
-      const double s = (g - plane.N.dot(p.X)) * inv_d;
+      const double s = (static_cast<double>(gam[p.gamma_index]) - plane.N.dot(p.X)) * inv_d;
       const Eigen::Vector3d RX = Rc * p.X;
       const Eigen::Vector3d Y = RX + s * Tc;
       const Eigen::Vector3d q = Kl * Y;
@@ -224,7 +208,7 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
       Row row;
       row.r = ac * c * S.i + bc - p.intensity;
       if (want_j) {
-        // dw/dY = dw/dq K_l; dY/d(omega) = -[RX]x, dY/dT = s I, dY/d(alpha) = T / d (1, x, y).
+        // dw/dY = dw/dq K_l; dY/d(omega) = -[RX]x, dY/dT = s I.
         Eigen::Matrix<double, 2, 3> dw_dq;
         dw_dq << iz, 0, -wx * iz, 0, iz, -wy * iz;
         const Eigen::RowVector3d gY = (Eigen::RowVector2d(S.gx, S.gy) * dw_dq) * Kl * (ac * c);
@@ -232,10 +216,6 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
         row.J.segment<3>(3) = s * gY.transpose();
         row.J(6) = c * S.i;
         row.J(7) = 1;
-        const double gT = gY.dot(Tc) * inv_d;
-        row.J(8) = gT;
-        row.J(9) = gT * xn;
-        row.J(10) = gT * yn;
       }
       rows.push_back(row);
     }
@@ -246,7 +226,7 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
     return std::max(1.4826 * Median(std::move(abs_r)), 0.05);
   };
   // Robust cost over sigma^2 plus the priors', with Huber threshold k sigma.
-  auto cost = [&](double sigma, const Vector11d& dev) {
+  auto cost = [&](double sigma, const Vector8d& dev) {
     const double k = options_.huber_k * sigma;
     double c = 0;
     for (const Row& row : rows) {
@@ -258,7 +238,7 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
 
   // A photometric start (gain and bias by least squares at the coarsest
   // level), then the stamp's own alignment at full resolution.
-  residuals(levels_.size() - 1, R, T, 1, 0, alpha, true);
+  residuals(levels_.size() - 1, R, T, 1, 0, true);
   if (rows.size() >= 16) {
     // r = c I - I_r at a = 1, b = 0, so I_r = c I - r: fit I_r = a (c I) + b.
     Eigen::Matrix2d H = Eigen::Matrix2d::Zero();
@@ -274,7 +254,7 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
       b = ab.y();
     }
   }
-  residuals(0, R, T, a, b, alpha, false);
+  residuals(0, R, T, a, b, false);
   if (static_cast<int>(rows.size()) < options_.min_points) {
     res.fallback = "only " + std::to_string(rows.size()) + " reference pixels inside the frame";
     return res;
@@ -282,14 +262,18 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
   res.sigma_before = robust_sigma();
 
   for (int l = static_cast<int>(levels_.size()) - 1; l >= 0; --l) {
-    residuals(l, R, T, a, b, alpha, true);
+    residuals(l, R, T, a, b, true);
     if (rows.size() < 16) continue;
     const double sigma = robust_sigma();
-    double c_now = cost(sigma, deviation(R, T, alpha));
+    double c_now = cost(sigma, deviation(R, T));
+    // Levenberg-Marquardt: a step that does not lower the cost is retried
+    // with more damping (a Huber-weighted Gauss-Newton step can overshoot),
+    // and the level ends only when none of a few does.
+    double lambda = 0;
     for (int it = 0; it < options_.max_iterations; ++it) {
       const double k = options_.huber_k * sigma;
-      Matrix11d H = Matrix11d::Zero();
-      Vector11d g = Vector11d::Zero();
+      Matrix8d H = Matrix8d::Zero();
+      Vector8d g = Vector8d::Zero();
       for (const Row& row : rows) {
         const double ar = std::abs(row.r), w = ar <= k ? 1.0 : k / ar;
         H.selfadjointView<Eigen::Lower>().rankUpdate(row.J, w);
@@ -299,41 +283,50 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
       H /= sigma * sigma;
       g /= sigma * sigma;
       H += prior_info;
-      g += prior_info * deviation(R, T, alpha);
-      const Vector11d step = H.ldlt().solve(-g);
-      if (!step.allFinite()) break;
-      const Eigen::Matrix3d R_new = ExpSO3(step.head<3>()) * R;
-      const Eigen::Vector3d T_new = T + step.segment<3>(3);
-      const double a_new = a + step(6), b_new = b + step(7);
-      const Eigen::Vector3d alpha_new = alpha + step.tail<3>();
-      ++res.iterations;
-      residuals(l, R_new, T_new, a_new, b_new, alpha_new, true);
-      const double c_new =
-          rows.size() >= 16 ? cost(sigma, deviation(R_new, T_new, alpha_new)) : std::numeric_limits<double>::infinity();
-      if (!(c_new <= c_now)) {  // no better: keep the last state and go finer
-        residuals(l, R, T, a, b, alpha, true);
+      g += prior_info * deviation(R, T);
+      bool accepted = false;
+      Vector8d step = Vector8d::Zero();
+      for (int attempt = 0; attempt < 5 && !accepted; ++attempt) {
+        Matrix8d Hd = H;
+        Hd.diagonal() *= 1 + lambda;
+        step = Hd.ldlt().solve(-g);
+        if (!step.allFinite()) break;
+        const Eigen::Matrix3d R_new = ExpSO3(step.head<3>()) * R;
+        const Eigen::Vector3d T_new = T + step.segment<3>(3);
+        const double a_new = a + step(6), b_new = b + step(7);
+        ++res.iterations;
+        residuals(l, R_new, T_new, a_new, b_new, true);
+        const double c_new =
+            rows.size() >= 16 ? cost(sigma, deviation(R_new, T_new)) : std::numeric_limits<double>::infinity();
+        if (c_new <= c_now) {
+          R = R_new;
+          T = T_new;
+          a = a_new;
+          b = b_new;
+          c_now = c_new;
+          lambda *= 0.1;
+          accepted = true;
+        } else {
+          lambda = lambda == 0 ? 1e-3 : lambda * 10;
+        }
+      }
+      if (!accepted) {  // keep the last state and go finer
+        residuals(l, R, T, a, b, true);
         break;
       }
-      R = R_new;
-      T = T_new;
-      a = a_new;
-      b = b_new;
-      alpha = alpha_new;
-      c_now = c_new;
       if (step.head<3>().norm() < 1e-8 && step.segment<3>(3).norm() < 1e-6) break;
     }
   }
 
-  residuals(0, R, T, a, b, alpha, false);
+  residuals(0, R, T, a, b, false);
   res.points = static_cast<int>(rows.size());
-  const Vector11d dev = deviation(R, T, alpha);
+  const Vector8d dev = deviation(R, T);
   res.rotation_deg = dev.head<3>().norm() / kRadPerDeg;
   res.translation_m = dev.segment<3>(3).norm();
   res.mahalanobis = std::sqrt(dev.head<6>().dot(prior_diag.head<6>().cwiseProduct(dev.head<6>())));
-  res.gauge_offset = alpha(0);
   res.gain = a;
   res.bias = b;
-  if (!R.allFinite() || !T.allFinite() || !std::isfinite(a) || !std::isfinite(b) || !alpha.allFinite()) {
+  if (!R.allFinite() || !T.allFinite() || !std::isfinite(a) || !std::isfinite(b)) {
     res.fallback = "refinement diverged (not finite)";
     return res;
   }

@@ -9,10 +9,11 @@
 // few thousand strongly textured reference pixels, each warped into the
 // frame through the reference plane plus its current gamma,
 //   p_i = pi(K (R X + s T)),  X = K^-1 p,  s = (gamma - N^T X) / d,
-// are aligned by Gauss-Newton on (R, T, gain, bias), coarse to fine over an
-// image pyramid, with Huber weights and the stamp as a Gaussian prior (which
-// holds the directions the images leave open: the baseline's length, and
-// the rotation/translation trade of a narrow field of view). A refinement
+// are aligned by damped Gauss-Newton on (R, T, gain, bias), coarse to fine
+// over an image pyramid, with Huber weights and the stamp as a Gaussian
+// prior (which holds the directions the images leave open: the
+// rotation/translation trade of a narrow field of view, and the shift along
+// the baseline, which one frame cannot tell from an offset of gamma). A refinement
 // that does not converge, leaves the images worse aligned than the stamp, or
 // moves further from it than the prior allows is not used: the stamp stands
 // and the reason is reported.
@@ -45,7 +46,7 @@ class PoseRefiner {
  public:
   struct Options {
     // Off by default: on the own stamps it certifies 10x the sites (seq120:
-    // 4 -> 42 candidates) but costs truth-posed maps a third of theirs (see
+    // 4 -> 38 candidates) but costs truth-posed maps recall (181 -> 69; see
     // README "Pose refinement"; issue 21).
     bool enabled = false;
     int levels = 3;                    // pyramid levels (1 = full resolution only)
@@ -79,7 +80,6 @@ class PoseRefiner {
     double sigma_before = 0;    // robust residual sigma at full resolution, at the stamp and refined [grey]
     double sigma_after = 0;
     double gain = 1, bias = 0;  // photometric fit I_r ~ gain * I_i * V(p_r) / V(p_i) + bias
-    double gauge_offset = 0;    // the uniform gamma offset this frame's images asked for
   };
 
   PoseRefiner(const Eigen::Matrix3d& K, int width, int height, const Options& options);
@@ -87,12 +87,10 @@ class PoseRefiner {
   // Builds the reference's pyramid and picks its pixels (CV_32F, full size).
   void SetReference(const cv::Mat& reference);
   // `frame`: CV_32F, full size. `gamma`: the reference's current per-pixel
-  // estimate (CV_32F, full size; zeros = the plane). `gauge_information`:
-  // the sum over the frames folded into gamma of their squared parallax per
-  // unit gamma [px^2], which says how well gamma's affine part is known.
-  // Never returns a non-finite motion.
+  // estimate (CV_32F, full size; zeros = the plane). Never returns a
+  // non-finite motion.
   Result Refine(const cv::Mat& frame, const RelativeMotion& stamp, const cv::Mat& gamma, const ReferencePlane& plane,
-                const Falloff& falloff, double gauge_information) const;
+                const Falloff& falloff) const;
 
  private:
   struct Point {
