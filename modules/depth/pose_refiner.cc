@@ -14,8 +14,6 @@
 namespace touchdown::depth {
 namespace {
 
-constexpr double kRadPerDeg = M_PI / 180.0;
-
 // The state: rotation (3), translation (3), gain, bias.
 using Vector8d = Eigen::Matrix<double, 8, 1>;
 using Matrix8d = Eigen::Matrix<double, 8, 8>;
@@ -34,12 +32,6 @@ Sample SampleAt(const cv::Mat& img, double x, double y) {
   const float dx0 = r0[1] - r0[0], dx1 = r1[1] - r1[0];
   const float top = r0[0] + a * dx0, bot = r1[0] + a * dx1;
   return {top + b * (bot - top), dx0 + b * (dx1 - dx0), bot - top};
-}
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d S;
-  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return S;
 }
 
 Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w) {
