@@ -56,6 +56,8 @@ StatusOr<Eigen::Matrix3d> ReadRotationYaml(const std::string& path) {
     return R;
   } catch (const YAML::Exception& ex) {
     return Status::Error(path + ": " + ex.what());
+  } catch (const std::exception& ex) {  // a directory throws std::ios_base::failure on its first read
+    return Status::Error(path + ": cannot be read (" + ex.what() + ")");
   }
 }
 

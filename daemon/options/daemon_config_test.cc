@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -165,6 +166,99 @@ TEST(DaemonConfig, BadFlightKeysAreNamed) {
   invalid("mode: flight\ncamera: sim\ncapture: {intrinsics: " + intr + "}\n", "mode flight needs camera aravis:ID or dc1394:GUID");
   invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + "}\npipeline: {poses: truth}\nlink: {device: /dev/ttyS0}\n",
           "no truth poses");
+}
+
+}  // namespace
+}  // namespace touchdown
+
+namespace touchdown {
+namespace {
+
+// A short, deterministic fuzz of the config readers (issue 25; it runs under
+// ASan+UBSan in make test-sanitize): the shipped files and their effective
+// configs, mutated a few thousand ways (a value swapped for a hostile one, a
+// line deleted, duplicated, re-indented or cut, bytes inserted). Each either
+// loads or fails with a message, and never throws; what loads and validates
+// prints an effective config that loads back to itself. Its first run found
+// `world: "\0"` (the config's own folder) escaping Validate as an exception.
+TEST(ConfigFuzz, MutatedConfigsLoadOrFailWithAMessageAndNeverCrash) {
+  const std::vector<std::string> hostile = {"",      "-1",    "0",      "1e308", "-1e308", "nan",  ".inf", "-.inf",
+                                            "1e-320", "99999999999999999999", "0x10", "true", "[1, 2]", "{a: 1}",
+                                            "~",     "'text'", "007",    "3.5",   "-0",    "1e3",  "\"\\0\"", "&a",
+                                            "*a",    "!!binary AAAA", "|", ">-", "2147483648", "-2147483649"};
+  std::vector<std::string> seeds;
+  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml"}) {
+    std::ifstream in(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
+    seeds.emplace_back(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
+    ASSERT_TRUE(c.ok()) << c.status().message();
+    c->monitor.token.clear();
+    seeds.push_back(EffectiveConfigYaml(*c));
+  }
+  const fs::path path = fs::temp_directory_path() / ("td_cfgfuzz_" + std::to_string(::getpid()) + ".yaml");
+  std::mt19937 rng(25);
+  int loaded = 0, validated = 0, refused = 0;
+  for (int iter = 0; iter < 3000; ++iter) {
+    std::string text = seeds[rng() % seeds.size()];
+    const int mutations = 1 + static_cast<int>(rng() % 3);
+    for (int m = 0; m < mutations && !text.empty(); ++m) {
+      std::vector<size_t> starts = {0};
+      for (size_t i = 0; i + 1 < text.size(); ++i)
+        if (text[i] == '\n') starts.push_back(i + 1);
+      const size_t line = starts[rng() % starts.size()];
+      const size_t end = std::min(text.find('\n', line), text.size());
+      switch (rng() % 6) {
+        case 0: {  // a value swapped for a hostile one
+          const size_t colon = text.find(": ", line);
+          if (colon != std::string::npos && colon < end)
+            text.replace(colon + 2, end - colon - 2, hostile[rng() % hostile.size()]);
+          break;
+        }
+        case 1: text.erase(line, end - line); break;                                   // line emptied
+        case 2: text.insert(line, text.substr(line, end - line) + "\n"); break;       // line duplicated
+        case 3: text.insert(line, std::string(1 + rng() % 3, ' ')); break;            // re-indented
+        case 4: text.resize(rng() % text.size()); break;                              // cut short
+        default: text.insert(rng() % text.size(), 1, static_cast<char>(rng() % 256));  // a stray byte
+      }
+    }
+    { std::ofstream(path, std::ios::binary | std::ios::trunc) << text; }
+    StatusOr<DaemonConfig> c = Status::Error("not loaded");
+    try {
+      c = LoadDaemonConfig(path.string());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "load threw " << e.what() << " on\n" << text;
+      break;
+    }
+    if (!c.ok()) {
+      EXPECT_FALSE(c.status().message().empty()) << text;
+      ++refused;
+      continue;
+    }
+    ++loaded;
+    Status valid = Status::Error("not validated");
+    try {  // Validate reads the sim world and the intrinsics the config names
+      valid = c->Validate();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "validate threw " << e.what() << " on\n" << text;
+      break;
+    }
+    if (!valid.ok()) {
+      EXPECT_FALSE(valid.message().empty());
+      continue;
+    }
+    ++validated;
+    c->monitor.token.clear();
+    const std::string yaml = EffectiveConfigYaml(*c);
+    { std::ofstream(path, std::ios::binary | std::ios::trunc) << yaml; }
+    auto again = LoadDaemonConfig(path.string());
+    ASSERT_TRUE(again.ok()) << again.status().message() << "\nfrom\n" << text;
+    EXPECT_EQ(EffectiveConfigYaml(*again), yaml) << "from\n" << text;
+  }
+  fs::remove(path);
+  std::printf("3000 mutated configs: %d refused on load, %d loaded (%d of them valid, their effective configs round-trip)\n",
+              refused, loaded, validated);
+  EXPECT_GT(refused, 300);
+  EXPECT_GT(validated, 100);
 }
 
 }  // namespace

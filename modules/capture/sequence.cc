@@ -180,6 +180,8 @@ StatusOr<SequenceCamera> ReadCameraYaml(const std::string& path) {
     root = YAML::LoadFile(path);
   } catch (const YAML::Exception& ex) {
     return Status::Error(path + ": " + ex.what());
+  } catch (const std::exception& ex) {  // a directory throws std::ios_base::failure on its first read
+    return Status::Error(path + ": cannot be read (" + ex.what() + ")");
   }
   if (!root.IsMap()) return Status::Error(path + ": not a YAML map");
   int w = 0, h = 0;
@@ -361,6 +363,8 @@ StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
     r.origin_ = {o["lat_deg"].as<double>(), o["lon_deg"].as<double>(), o["height_m"].as<double>()};
   } catch (const YAML::Exception& ex) {
     return Status::Error(dir + "/world.yaml: " + ex.what());
+  } catch (const std::exception& ex) {
+    return Status::Error(dir + "/world.yaml: cannot be read (" + ex.what() + ")");
   }
   TD_RETURN_IF_ERROR(ValidateGeodetic(r.origin_, "origin").WithContext(dir + "/world.yaml"));
   auto frames = ReadFramesCsv(dir + "/frames.csv", dir);

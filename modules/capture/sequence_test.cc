@@ -148,6 +148,21 @@ TEST_F(SequenceTest, BadFilesAreNamedWithLineNumbers) {
   EXPECT_NE(r.status().message().find("focal"), std::string::npos) << r.status().message();
 }
 
+// A directory where a YAML file should be opens as a stream and throws on
+// its first read (not a YAML::Exception): an error naming the file, not an escape.
+TEST_F(SequenceTest, AFolderWhereAYamlFileShouldBeIsAnErrorNotAnException) {
+  for (const char* name : {"camera.yaml", "world.yaml"}) {
+    const std::string dir = WriteSample();
+    fs::remove(dir + "/" + name);
+    fs::create_directory(dir + "/" + name);
+    StatusOr<SequenceReader> r = Status::Error("not opened");
+    EXPECT_NO_THROW(r = SequenceReader::Open(dir)) << name;
+    ASSERT_FALSE(r.ok()) << name;
+    EXPECT_NE(r.status().message().find(name), std::string::npos) << r.status().message();
+    fs::remove_all(dir);
+  }
+}
+
 TEST_F(SequenceTest, WrongFrameSizeAndMissingFramesAreReported) {
   const std::string dir = WriteSample();
   cv::imwrite(dir + "/frames/000001.png", cv::Mat(10, 10, CV_8UC1, cv::Scalar(0)));
