@@ -1,6 +1,14 @@
 #include "daemon/monitor/monitor.h"
 
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <thread>
+#include <vector>
 #include <string>
 
 #include <boost/asio.hpp>
@@ -133,6 +141,48 @@ TEST_F(MonitorTest, MalformedFramingGets400AndEveryErrorBodyIsJson) {
   const Reply nf = Request(port, http::verb::get, "/no/\"such\"");
   EXPECT_EQ(nf.status, 404);
   EXPECT_NE(nf.body.find("\\\"such\\\""), std::string::npos) << nf.body;  // quotes escaped
+}
+
+// Out of descriptors, accept fails at once; the monitor sheds the waiting
+// connection (the client sees it closed, not a hang), backs off, and serves
+// again once descriptors are free.
+TEST_F(MonitorTest, OutOfFileDescriptorsShedsConnectionsAndRecovers) {
+  rlimit old{};
+  ASSERT_EQ(::getrlimit(RLIMIT_NOFILE, &old), 0);
+  int open_now = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) ++open_now;
+  // The client's descriptors first (its io_context and socket), then fill the table.
+  boost::asio::io_context ioc;
+  tcp::socket client(ioc);
+  client.open(tcp::v4());
+  rlimit low = old;
+  low.rlim_cur = static_cast<rlim_t>(open_now + 16);
+  ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &low), 0);
+  std::vector<int> filler;
+  for (int fd; (fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC)) >= 0;) filler.push_back(fd);
+  ASSERT_EQ(errno, EMFILE);
+  client.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(monitor->port())));
+  http::request<http::string_body> req{http::verb::get, "/api/status", 11};
+  req.set(http::field::host, "127.0.0.1");
+  beast::tcp_stream stream(std::move(client));
+  http::write(stream, req);
+  beast::flat_buffer buf;
+  http::response<http::string_body> res;
+  beast::error_code ec;
+  stream.expires_after(std::chrono::seconds(3));
+  http::async_read(stream, buf, res, [&](beast::error_code e, size_t) { ec = e; });
+  ioc.run();  // the monitor cannot accept it: shed, so the read ends at once with an error
+  EXPECT_TRUE(ec) << "served with " << res.result_int() << " although out of descriptors";
+  EXPECT_NE(ec, beast::error::timeout) << "the waiting connection hung instead of being closed";
+  for (int fd : filler) ::close(fd);
+  ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &old), 0);
+  Reply ok;
+  for (int i = 0; i < 40 && ok.status != 200; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    ok = Request(monitor->port(), http::verb::get, "/api/status");
+  }
+  EXPECT_EQ(ok.status, 200) << "served again once descriptors are free";
+  EXPECT_NE(ok.body.find("hold-for-approval"), std::string::npos);
 }
 
 TEST(MonitorOptions, BadBindAndPortAreNamed) {
