@@ -1,6 +1,10 @@
 #include "daemon/monitor/monitor.h"
 
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -151,29 +155,32 @@ TEST_F(MonitorTest, OutOfFileDescriptorsShedsConnectionsAndRecovers) {
   ASSERT_EQ(::getrlimit(RLIMIT_NOFILE, &old), 0);
   int open_now = 0;
   for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) ++open_now;
-  // The client's descriptors first (its io_context and socket), then fill the table.
-  boost::asio::io_context ioc;
-  tcp::socket client(ioc);
-  client.open(tcp::v4());
+  // The client's socket first (plain POSIX, so nothing else needs a
+  // descriptor later), then fill the table.
+  const int client = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  ASSERT_GE(client, 0);
   rlimit low = old;
   low.rlim_cur = static_cast<rlim_t>(open_now + 16);
   ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &low), 0);
   std::vector<int> filler;
   for (int fd; (fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC)) >= 0;) filler.push_back(fd);
   ASSERT_EQ(errno, EMFILE);
-  client.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(monitor->port())));
-  http::request<http::string_body> req{http::verb::get, "/api/status", 11};
-  req.set(http::field::host, "127.0.0.1");
-  beast::tcp_stream stream(std::move(client));
-  http::write(stream, req);
-  beast::flat_buffer buf;
-  http::response<http::string_body> res;
-  beast::error_code ec;
-  stream.expires_after(std::chrono::seconds(3));
-  http::async_read(stream, buf, res, [&](beast::error_code e, size_t) { ec = e; });
-  ioc.run();  // the monitor cannot accept it: shed, so the read ends at once with an error
-  EXPECT_TRUE(ec) << "served with " << res.result_int() << " although out of descriptors";
-  EXPECT_NE(ec, beast::error::timeout) << "the waiting connection hung instead of being closed";
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(monitor->port()));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(client, reinterpret_cast<const sockaddr*>(&addr), sizeof(addr)), 0);
+  const std::string req = "GET /api/status HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n";
+  ASSERT_EQ(::send(client, req.data(), req.size(), MSG_NOSIGNAL), static_cast<ssize_t>(req.size()));
+  // The monitor cannot accept it: shed, so the client sees the connection
+  // end (EOF or reset) at once, not a reply and not a hang.
+  pollfd pfd{client, POLLIN, 0};
+  const int ready = ::poll(&pfd, 1, 3000);
+  EXPECT_EQ(ready, 1) << "the waiting connection hung instead of being closed";
+  char byte = 0;
+  const ssize_t got = ready == 1 ? ::recv(client, &byte, 1, 0) : 1;
+  EXPECT_LE(got, 0) << "served although out of descriptors";
+  ::close(client);
   for (int fd : filler) ::close(fd);
   ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &old), 0);
   Reply ok;

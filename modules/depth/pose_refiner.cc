@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
-#include <cstdlib>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
