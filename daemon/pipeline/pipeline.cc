@@ -404,11 +404,11 @@ struct Pipeline::Impl {
       if (!r.ok()) return r.status();
       if (r->refine_ran) {
         ++p.refine_tried_;
-        if (r->refined) ++p.refine_used_;
+        const depth::PoseRefiner::Result& rf = r->refine;
+        if (rf.refined) ++p.refine_used_;
         p.refine_us_.fetch_add(static_cast<int64_t>(r->refine_ms * 1000));
-        VLOG(1) << "depth: frame " << f.sequence << (r->refined ? " refined by " : " kept its stamp (")
-                << (r->refined ? "" : r->refine_fallback + "; correction ") << r->refine_rotation_deg << " deg, "
-                << r->refine_translation_m << " m" << (r->refined ? "" : ")") << " in " << r->refine_ms << " ms";
+        VLOG(1) << "depth: frame " << f.sequence << (rf.refined ? " refined" : " kept its stamp (" + rf.fallback + ")")
+                << ", correction " << rf.rotation_deg << " deg, " << rf.translation_m << " m, " << r->refine_ms << " ms";
       }
       if (r->refused > 0) {
         const int n = ++p.depth_refused_;

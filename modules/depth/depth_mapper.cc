@@ -51,10 +51,7 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
     auto r = refiner->RefinePose(frame.image, world_from_cam);
     if (!r.ok()) return r.status();
     result.refine_ran = true;
-    result.refined = r->result.refined;
-    result.refine_fallback = r->result.fallback;
-    result.refine_rotation_deg = r->result.rotation_deg;
-    result.refine_translation_m = r->result.translation_m;
+    result.refine = r->result;
     result.refine_ms = r->ms;
     result.world_from_cam = r->world_from_cam;
   }

@@ -44,12 +44,11 @@ class DepthMapper {
     std::string refused_why;
     // The frame's pose as folded in: refined against the most settled
     // active reference (PlanarParallax::RefinePose) when one can, else the
-    // stamp. refine_ran: a reference tried; refined: its pose was used
-    // (else refine_fallback says why not).
+    // stamp. refine_ran: a reference tried, and `refine` says how it went.
     Rigid3d world_from_cam;
-    bool refine_ran = false, refined = false;
-    std::string refine_fallback;
-    double refine_rotation_deg = 0, refine_translation_m = 0, refine_ms = 0;
+    bool refine_ran = false;
+    PoseRefiner::Result refine;
+    double refine_ms = 0;
   };
 
   DepthMapper(const Eigen::Matrix3d& K, int width, int height, const Options& options);

@@ -591,15 +591,11 @@ StatusOr<PlanarParallax::Refined> PlanarParallax::RefinePose(const cv::Mat& imag
     return out;
   }
   const auto t0 = std::chrono::steady_clock::now();
-  cv::Mat img;
-  image.convertTo(img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   const Falloff falloff{vignetting_.x(), vignetting_.y(), K_(0, 2), K_(1, 2), inv_corner2_};
-  out.result = refiner_.Refine(img, RelativeMotionBetween(world_from_ref_, world_from_cam), gamma_, plane_, falloff);
-  if (out.result.refined) {
-    // cam_from_ref = (R, T), so world_from_cam = world_from_ref (R^T, -R^T T).
-    const RelativeMotion& m = out.result.motion;
-    out.world_from_cam.R = world_from_ref_.R * m.R.transpose();
-    out.world_from_cam.t = world_from_ref_.t - out.world_from_cam.R * m.T;
+  out.result = refiner_.Refine(ToFloatGrey(image), RelativeMotionBetween(world_from_ref_, world_from_cam), gamma_,
+                               plane_, falloff);
+  if (out.result.refined) {  // (R, T) is cam_from_ref
+    out.world_from_cam = world_from_ref_ * Rigid3d(out.result.motion.R, out.result.motion.T).Inverse();
   }
   out.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return out;
@@ -612,12 +608,13 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   const size_t n = static_cast<size_t>(width_) * height_;
   FrameStats stats;
   const RelativeMotion m = RelativeMotionBetween(world_from_ref_, world_from_cam);
-  Scratch& sc = scratch_;
-  image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   stats.baseline_m = (world_from_cam.t - world_from_ref_.t).norm();
   // The plane-induced homography and the epipole (DESIGN "RMFPP").
   const Eigen::Matrix3d G = K_ * (m.R - m.T * plane_.N.transpose() / plane_.d) * K_inv_;
   const Eigen::Vector3d e = K_ * m.T / plane_.d;
+
+  Scratch& sc = scratch_;
+  image.convertTo(sc.img, CV_32F, image.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
   if (options_.gradient != Options::Gradient::kReference) {
     // Interleaved (I, dI/dx, dI/dy, 0) so one bilinear lookup fetches all three.
     sc.quad.resize(n);

@@ -659,10 +659,7 @@ TEST_F(RmfppFlight, PoseRefinementRecoversAnErrorAcrossTheBaseline) {
   const Eigen::Vector3d across = Eigen::Vector3d::UnitZ().cross(along).normalized();
   off.R = Eigen::AngleAxisd(0.05 * M_PI / 180, along).toRotationMatrix() * truth.R;
   off.T = truth.T - 0.1 * across;  // the sign that adds to the rotation's shift
-  // The stamp as a world pose: world_from_cam = world_from_ref (R^T, -R^T T).
-  Rigid3d stamp;
-  stamp.R = flight_->poses[0].R * off.R.transpose();
-  stamp.t = flight_->poses[0].t - stamp.R * off.T;
+  const Rigid3d stamp = flight_->poses[0] * Rigid3d(off.R, off.T).Inverse();  // off is cam_from_ref
   const double before = WarpError(off, truth, flight_->depths[0]);
   auto r = pp.RefinePose(flight_->images[k], stamp);
   ASSERT_TRUE(r.ok());

@@ -44,10 +44,6 @@ Eigen::Vector3d LogSO3(const Eigen::Matrix3d& R) {
   return aa.angle() * aa.axis();
 }
 
-struct FrameLevel {
-  cv::Mat image;
-};
-
 }  // namespace
 
 Status PoseRefiner::Options::Validate() const {
@@ -85,10 +81,9 @@ void PoseRefiner::SetReference(const cv::Mat& reference) {
     Level L;
     L.image = img;
     L.scale = std::ldexp(1.0, l);
-    L.offset = 0;  // pyrDown centres pixel i of a level on pixel 2i of the one below
-    Eigen::Matrix3d A;  // full-resolution p = A p_l
-    A << L.scale, 0, L.offset, 0, L.scale, L.offset, 0, 0, 1;
-    L.K = A.inverse() * K_;
+    // pyrDown centres pixel i of a level on pixel 2i of the one below, so
+    // full-resolution p = scale p_l and K_l = diag(1/scale, 1/scale, 1) K.
+    L.K = Eigen::Vector3d(1 / L.scale, 1 / L.scale, 1).asDiagonal() * K_;
     // One pixel per square cell, the one of largest gradient, where it is
     // textured at all: spread over the image (a rigid motion is fixed by
     // the whole field, not by the few sharpest edges).
@@ -113,8 +108,8 @@ void PoseRefiner::SetReference(const cv::Mat& reference) {
         constexpr float kMinGradient = 1.0f;  // grey levels per pixel
         if (bu < 0 || best < kMinGradient * kMinGradient) continue;
         Point p;
-        p.u0 = L.scale * bu + L.offset;
-        p.v0 = L.scale * bv + L.offset;
+        p.u0 = L.scale * bu;
+        p.v0 = L.scale * bv;
         p.X = K_inv * Eigen::Vector3d(p.u0, p.v0, 1.0);
         p.intensity = img.at<float>(bv, bu);
         const int gu = std::clamp(static_cast<int>(std::lround(p.u0)), 0, width_ - 1);
@@ -135,10 +130,10 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
     return res;
   }
   // The frame's pyramid.
-  std::vector<FrameLevel> fl(levels_.size());
+  std::vector<cv::Mat> fl(levels_.size());
   for (size_t l = 0; l < levels_.size(); ++l) {
-    if (l == 0) fl[l].image = frame;
-    else cv::pyrDown(fl[l - 1].image, fl[l].image);
+    if (l == 0) fl[l] = frame;
+    else cv::pyrDown(fl[l - 1], fl[l]);
   }
   const float* gam = gamma.ptr<float>(0);
   const double inv_d = 1.0 / plane.d;
@@ -183,8 +178,8 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
                        bool want_j) {
     rows.clear();
     const Level& L = levels_[l];
-    const FrameLevel& F = fl[l];
-    const double wmax = F.image.cols - 1.001, hmax = F.image.rows - 1.001;
+    const cv::Mat& F = fl[l];
+    const double wmax = F.cols - 1.001, hmax = F.rows - 1.001;
     const Eigen::Matrix3d& Kl = L.K;
     for (const Point& p : L.points) {
       const double s = (static_cast<double>(gam[p.gamma_index]) - plane.N.dot(p.X)) * inv_d;
@@ -194,8 +189,8 @@ PoseRefiner::Result PoseRefiner::Refine(const cv::Mat& frame, const RelativeMoti
       if (!(q.z() > 1e-9)) continue;
       const double iz = 1 / q.z(), wx = q.x() * iz, wy = q.y() * iz;
       if (!(wx >= 0 && wy >= 0 && wx < wmax && wy < hmax)) continue;
-      const Sample S = SampleAt(F.image, wx, wy);
-      const double c = falloff.At(p.u0, p.v0) / falloff.At(L.scale * wx + L.offset, L.scale * wy + L.offset);
+      const Sample S = SampleAt(F, wx, wy);
+      const double c = falloff.At(p.u0, p.v0) / falloff.At(L.scale * wx, L.scale * wy);
       Row row;
       row.r = ac * c * S.i + bc - p.intensity;
       if (want_j) {

@@ -102,7 +102,7 @@ class PoseRefiner {
   struct Level {
     cv::Mat image;  // reference at this level
     Eigen::Matrix3d K;     // intrinsics at this level
-    double scale, offset;  // full-resolution p = scale * p_l + offset
+    double scale;          // full-resolution p = scale * p_l
     std::vector<Point> points;
   };
   Eigen::Matrix3d K_;
