@@ -643,8 +643,15 @@ StatusOr<PlanarParallax::FrameStats> PlanarParallax::AddFrame(const cv::Mat& ima
   const float gain = static_cast<float>(stats.gain), bias = static_cast<float>(stats.bias);
   const double sigma_r = std::max(ResidualSigma(gain, bias, threads), 0.05);
   stats.residual_sigma = sigma_r;
-  const double typical = frame_sigmas_.size() >= 2 ? Median(frame_sigmas_) : prior_frame_sigma_;
+  // The gate's yardstick has a floor: a frame that repeats the reference's
+  // own image (a camera that re-sends a buffer, a test source that cycles
+  // images) warps with residual ~0, and a median of those would refuse
+  // every real frame after it. A real 8-bit camera's interpolated residual
+  // is never under about 1 grey (quantisation plus read noise).
+  constexpr double kMinTypicalSigma = 1.0;
+  double typical = frame_sigmas_.size() >= 2 ? Median(frame_sigmas_) : prior_frame_sigma_;
   if (options_.max_sigma_ratio > 0 && typical > 0) {
+    typical = std::max(typical, kMinTypicalSigma);
     if (!(sigma_r <= options_.max_sigma_ratio * typical)) {
       vignetting_ = vignetting_before;
       stats.refused = "residual sigma " + std::to_string(sigma_r) + " grey, " + std::to_string(sigma_r / typical) +

@@ -177,6 +177,31 @@ TEST_F(RmfppFlight, EveryGradientModeRecoversTheSurface) {
   EXPECT_LE(rel[2], std::min(rel[0], rel[1]) * 1.02);
 }
 
+TEST_F(RmfppFlight, FramesThatRepeatTheReferenceDoNotMakeItRefuseTheScene) {
+  // A source that re-sends the reference's own image (residual ~0) must not
+  // set the refusal gate's yardstick to zero: the CI run of stop 33 saw a
+  // cycling test camera whose every later frame (1.4 grey) was refused.
+  PlanarParallax pp(K320(), 320, 240, PlanarParallax::Options{});
+  ASSERT_TRUE(pp.Reset(flight_->images[0], flight_->poses[0], PlaneFromHeight(0.0, flight_->poses[0])).ok());
+  for (int k = 0; k < 3; ++k) {
+    auto same = pp.AddFrame(flight_->images[0], flight_->poses[0]);
+    ASSERT_TRUE(same.ok());
+    EXPECT_TRUE(same->used);
+    EXPECT_LT(same->residual_sigma, 0.5);
+  }
+  for (int k = 1; k <= 4; ++k) {
+    auto real = pp.AddFrame(flight_->images[k], flight_->poses[k]);
+    ASSERT_TRUE(real.ok());
+    EXPECT_TRUE(real->used) << "frame " << k << ": " << real->refused;
+    EXPECT_TRUE(real->refused.empty());
+  }
+  // The gate still refuses what is not the scene.
+  auto black = pp.AddFrame(cv::Mat::zeros(240, 320, CV_8U), flight_->poses[5]);
+  ASSERT_TRUE(black.ok());
+  EXPECT_FALSE(black->used);
+  EXPECT_FALSE(black->refused.empty());
+}
+
 TEST_F(RmfppFlight, PointsCarryTheirPixelsGroundFootprint) {
   const PointBatch batch = RunParallax(*flight_, 40).Points({});
   ASSERT_FALSE(batch.points.empty());
