@@ -10,7 +10,7 @@ CMAKE_ARGS ?=
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-sanitize soak demo bench fuzz campaign clean
+.PHONY: all deps configure build test test-sanitize soak chaos demo bench fuzz campaign clean
 
 all: build
 
@@ -48,6 +48,11 @@ campaign_dem := $(if $(wildcard $(CAMPAIGN_DEM)),--dem $(CAMPAIGN_DEM)@$(CAMPAIG
 campaign: build
 	$(BUILD_DIR)/bin/touchdown eval campaign --worlds $(CAMPAIGN_WORLDS) --seed $(CAMPAIGN_SEED) --poses $(CAMPAIGN_POSES) \
 	  --out $(CAMPAIGN_OUT) $(campaign_dem)
+
+# The fault campaign (issue 25): the sim mission under scripted faults, a SIGKILL and a restart
+# that must land (scripts/chaos; about 5 minutes); the table lands in chaos-out/chaos.md.
+chaos: build
+	@BUILD_DIR=$(BUILD_DIR) scripts/chaos
 
 demo: build
 	@scripts/demo $(BUILD_DIR)

@@ -243,11 +243,21 @@ FlightComputerSim::Snapshot FlightComputerSim::snapshot() const {
   return snapshot_;
 }
 
+void FlightComputerSim::SetStateOffset(const Eigen::Vector3d& offset_enu_m) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  state_offset_ = offset_enu_m;
+}
+
 link::StateMsg FlightComputerSim::MakeState(double t) {
   std::normal_distribution<double> n01(0, 1);
   auto noise = [&](double s) { return s > 0 ? s * n01(rng_) : 0.0; };
-  const Eigen::Vector3d p = model_->position() + Eigen::Vector3d(noise(o_.position_sigma_m), noise(o_.position_sigma_m),
-                                                                 noise(o_.position_sigma_m));
+  Eigen::Vector3d offset;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    offset = state_offset_;
+  }
+  const Eigen::Vector3d p = model_->position() + offset +
+                            Eigen::Vector3d(noise(o_.position_sigma_m), noise(o_.position_sigma_m), noise(o_.position_sigma_m));
   const link::GeoPoint g = link::ToGeoPoint(frame_.ToGeodetic(p));
   const Eigen::Vector3d v = model_->velocity();
   link::StateMsg s;

@@ -125,8 +125,10 @@ class FlightComputerSim {
 
   // Ground station -> vision, relayed over the link with the next sequence number.
   void RelayOperator(link::OperatorCommand command);
-  // Fault injection: stop / resume STATE output.
+  // Fault injection: stop / resume STATE output; offset the position STATE
+  // reports (a GPS jump; zero: none).
   void SetStateOutput(bool on) { state_output_ = on; }
+  void SetStateOffset(const Eigen::Vector3d& offset_enu_m);
 
   Snapshot snapshot() const;
   const LocalFrame& frame() const { return frame_; }
@@ -145,8 +147,9 @@ class FlightComputerSim {
   std::mt19937_64 rng_;
   std::thread thread_;
   std::atomic<bool> running_{false}, state_output_{true};
-  mutable std::mutex mutex_;  // guards snapshot_, relays_
+  mutable std::mutex mutex_;  // guards snapshot_, relays_, state_offset_
   Snapshot snapshot_;
+  Eigen::Vector3d state_offset_ = Eigen::Vector3d::Zero();
   std::deque<link::OperatorCommand> relays_;
   uint32_t operator_sequence_ = 0;
   std::function<void(const FlightCommand&)> on_waypoint_;

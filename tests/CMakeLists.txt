@@ -83,3 +83,7 @@ target_link_libraries(td_soak_check PRIVATE yaml-cpp)
 add_test(NAME cli.eval_campaign_smoke
   COMMAND touchdown eval campaign --worlds 3 --frames 40 --seed 3 --out ${CMAKE_BINARY_DIR}/cli-campaign)
 set_tests_properties(cli.eval_campaign_smoke PROPERTIES PASS_REGULAR_EXPRESSION "wrote .*cli-campaign/campaign.json" TIMEOUT 600)
+
+# make chaos's checker (scripts/chaos).
+add_executable(td_chaos_check chaos_check.cc)
+target_link_libraries(td_chaos_check PRIVATE yaml-cpp)

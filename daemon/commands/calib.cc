@@ -10,6 +10,7 @@
 
 #include "daemon/commands/cli_args.h"
 #include "calib/chessboard_calibration.h"
+#include "modules/common/files.h"
 #include "modules/capture/sequence.h"
 #include "sim/calib_scene.h"
 
@@ -32,16 +33,7 @@ Status WriteRotationYaml(const std::string& path, const Eigen::Matrix3d& R, cons
     e << YAML::Key << "rotation_residual_deg_rms" << YAML::Value << c->residual_deg_rms;
   }
   e << YAML::EndMap;
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << e.c_str() << "\n";
-    if (!out) return Status::Error(path + ": cannot write");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return Status::Error(path + ": cannot write (" + ec.message() + ")");
-  return Status::Ok();
+  return WriteFileAtomically(path, std::string(e.c_str()) + "\n");
 }
 
 StatusOr<Eigen::Matrix3d> ReadRotationYaml(const std::string& path) {

@@ -13,6 +13,7 @@
 #include <glog/logging.h>
 
 #include "daemon/mission/mission_runner.h"
+#include "daemon/mission/monitor_flood.h"
 #include "daemon/mission/mission_support.h"
 #include "daemon/mission/report.h"
 #include "daemon/options/world_config.h"
@@ -54,6 +55,11 @@ Status SimMissionOptions::Validate() const {
   if (!(resource_sample_s > 0 && resource_sample_s <= 3600)) return Status::Error("sim.resource_sample_s must be in (0, 3600]" + Got(resource_sample_s));
   if (monitor_enabled) TD_RETURN_IF_ERROR(monitor.Validate());
   if (!(max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0" + Got(max_mission_s));
+  TD_RETURN_IF_ERROR(ValidateOnCorrupt(on_corrupt));
+  TD_RETURN_IF_ERROR(ValidateFaults(faults));
+  for (const SimFault& f : faults) {
+    if (f.kind == SimFault::Kind::kMonitorFlood && !monitor_enabled) return Status::Error("sim.faults: monitor_flood needs the monitor");
+  }
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   return Status::Ok();
 }
@@ -180,11 +186,15 @@ class MissionLog {
 };
 
 struct SimOutcome {
-  std::string end;  // landed, timed_out, stopped
+  std::string end;  // landed, aborted, timed_out, stopped
   bool landed = false, truth_safe = false;
   Eigen::Vector3d landing = Eigen::Vector3d::Zero();  // world ENU where the vehicle ended
   double mission_s = 0;
   int frames = 0, rejections = 0;
+  // A continued map (sim.resume): where from and what it held at the start; or the snapshot quarantined instead.
+  std::string resumed_from, quarantined;
+  int resumed_blocks = 0, resumed_candidates = 0;
+  const FaultCampaign* faults = nullptr;
 };
 
 // OUT/report.json and the closing log line.
@@ -200,10 +210,13 @@ void WriteSimReport(const SimMissionOptions& o, const sim::RenderJob& job, const
   j.Key("mission_s").Value(out.mission_s).Key("frames").Value(out.frames);
   run.WriteCommonReport(j);
   j.Key("operator_rejections").Value(out.rejections);
+  j.Key("resumed").BeginObject().Key("from").Value(out.resumed_from).Key("blocks").Value(out.resumed_blocks);
+  j.Key("candidates").Value(out.resumed_candidates).Key("quarantined").Value(out.quarantined).EndObject();
+  if (out.faults && !out.faults->empty()) out.faults->WriteJson(j);
   log.WriteResources(j);
   j.EndObject();
   std::ofstream(o.out_dir + "/report.json") << j.str() << "\n";
-  LOG(INFO) << "sim: " << (out.landed ? "landed" : out.end == "timed_out" ? "timed out" : "stopped") << " at E " << out.landing.x()
+  LOG(INFO) << "sim: " << (out.end == "timed_out" ? "timed out" : out.end) << " at E " << out.landing.x()
             << " N " << out.landing.y() << " (truth-safe: " << (out.truth_safe ? "yes" : "no") << ") after " << out.mission_s
             << " s, " << out.frames << " frames; wrote " << o.out_dir << "/report.json, map.png, truth/";
 }
@@ -235,6 +248,7 @@ class SimRig {
         camera_(sw.job, *sw.world, fc_, &clock_, frames_, done_) {}
 
   Status Start() {
+    TD_RETURN_IF_ERROR(Resume());
     TD_RETURN_IF_ERROR(bridge_.Start());
     TD_RETURN_IF_ERROR(fc_.Start());
     run_.CapturePlannerLog();
@@ -250,7 +264,10 @@ class SimRig {
         j.Key("vehicle").BeginObject().Key("east_m").Value(p.x()).Key("north_m").Value(p.y()).Key("up_m").Value(p.z());
         j.Key("speed_mps").Value(snap.velocity.norm()).Key("landed").Value(snap.landed).EndObject();
       };
-      run_.StartMonitor(o_.monitor, sw_.world->frame(), vehicle, [this] { return camera_.frames(); }, o_.monitor_started);
+      run_.StartMonitor(o_.monitor, sw_.world->frame(), vehicle, [this] { return camera_.frames(); }, [this](int port) {
+        monitor_port_ = port;
+        if (o_.monitor_started) o_.monitor_started(port);
+      });
     }
     return Status::Ok();
   }
@@ -267,15 +284,27 @@ class SimRig {
     lo.snapshot_interval_s = o_.snapshot_interval_s;
     lo.now = [this] { return clock_.Now().seconds(); };
     lo.stop = o_.stop;
+    campaign_ = std::make_unique<FaultCampaign>(o_.faults, Hooks(), o_.planner.planner.state_hold_timeout_s,
+                                                o_.planner.planner.state_abort_timeout_s, o_.out_dir);
+    FaultCampaign& campaign = *campaign_;
+    out->faults = campaign_.get();
+    double abort_since = -1;
     out->end = run_.Loop(lo, [&](double now) -> std::optional<std::string> {
       const auto snap = fc_.snapshot();
       log_->Record(now, frames_.SimToWorld(snap.enu).head<2>());
-      op.Watch(now, stage_.published_phase() == planner::Phase::kHoldForApproval);
+      const planner::Phase phase = stage_.published_phase();
+      op.Watch(now, phase == planner::Phase::kHoldForApproval);
+      if (!campaign.empty()) campaign.Tick(t_start, now, Probe());
       if (snap.landed) return "landed";
+      // ABORT is final: the flight computer is given a few seconds to obey, then the mission ends.
+      if (phase != planner::Phase::kAbort) abort_since = -1;
+      if (phase == planner::Phase::kAbort && abort_since < 0) abort_since = now;
+      if (abort_since >= 0 && now - abort_since > 3 && (campaign.empty() || campaign.all_decided())) return "aborted";
       if (now - t_start > o_.max_mission_s) return "timed_out";
       return std::nullopt;
     });
     out->mission_s = clock_.Now().seconds() - t_start;
+    if (!campaign.empty()) campaign.Finish(clock_.Now().seconds(), Probe());
     const Status pipeline_status = run_.Stop(done_);
     const auto last = fc_.snapshot();
     fc_.Stop();
@@ -285,6 +314,10 @@ class SimRig {
     out->truth_safe = last.landed && sw_.TruthSafeAt(out->landing.head<2>());
     out->frames = camera_.frames();
     out->rejections = op.rejections();
+    out->resumed_from = resumed_from_;
+    out->quarantined = quarantined_;
+    out->resumed_blocks = resumed_blocks_;
+    out->resumed_candidates = resumed_candidates_;
     *log_out = log_.get();
     TD_RETURN_IF_ERROR(pipeline_.SaveMap(o_.state_dir + "/map.tdmap"));
     return pipeline_status;
@@ -294,6 +327,89 @@ class SimRig {
   const MissionRunner& runner() const { return run_; }
 
  private:
+  // sim.resume: the state dir's snapshot, when there is one, continues
+  // (it must be of this world); one that cannot be loaded goes by on_corrupt.
+  Status Resume() {
+    const std::string snapshot = o_.state_dir + "/map.tdmap";
+    std::error_code ec;
+    if (!o_.resume || !fs::exists(snapshot, ec)) return Status::Ok();
+    map::ElevationMap scratch(o_.pipeline.map);
+    auto loaded = map::LoadSnapshot(snapshot, &scratch);
+    Status s = loaded.ok() ? Status::Ok() : loaded.status();
+    if (s.ok()) {
+      const Geodetic& w = sw_.job.world.origin;
+      if (std::abs(loaded->origin.lat_deg - w.lat_deg) > 1e-9 || std::abs(loaded->origin.lon_deg - w.lon_deg) > 1e-9) {
+        return Status::Error("sim.resume: the map in " + snapshot + " is of another world (its origin differs from " + o_.world_yaml +
+                             "'s); move it away to start afresh");
+      }
+      s = pipeline_.LoadMap(snapshot);
+    }
+    if (!s.ok()) {
+      auto moved = QuarantineSnapshot(snapshot, o_.on_corrupt, s, "sim: the previous map cannot be loaded");
+      if (!moved.ok()) return moved.status();
+      quarantined_ = *moved;
+      return Status::Ok();
+    }
+    resumed_from_ = snapshot;
+    resumed_blocks_ = static_cast<int>(pipeline_.elevation_map().block_count());
+    resumed_candidates_ = static_cast<int>(candidates_.Candidates().size());
+    LOG(INFO) << "sim: continuing the map in " << snapshot << " (" << resumed_blocks_ << " blocks, " << resumed_candidates_
+              << " candidates)";
+    return Status::Ok();
+  }
+
+  // What the fault campaign reads each tick.
+  MissionProbe Probe() const {
+    MissionProbe p;
+    p.phase = stage_.published_phase();
+    for (const auto& [cause, n] : pipeline_.frames_skipped()) p.frames_lost += n;
+    p.frames_lost += pipeline_.depth_frames_refused();
+    for (const auto& [flag, n] : pipeline_.stamp_flags()) p.frames_flagged += n;
+    for (const StageStats& st : pipeline_.stats())
+      if (st.name == "mapping") p.frames_mapped = st.items;
+    const PlannerStage::Health h = stage_.health();
+    p.jumps_rejected = h.counters.state_jumps_rejected;
+    p.jumps_accepted = h.counters.state_jumps_accepted;
+    p.garbage_bytes = h.decoder.garbage_bytes;
+    p.bad_crc = h.decoder.bad_crc;
+    return p;
+  }
+
+  // How the fault campaign injects: into the camera, the flight computer, the link and the monitor.
+  FaultHooks Hooks() {
+    FaultHooks h;
+    h.stall_camera = [this](double until) { camera_.StallUntil(until); };
+    h.withhold_gpsins = [this](double until) { camera_.WithholdGpsInsUntil(until); };
+    h.corrupt_frames = [this](int n) { camera_.CorruptNext(n); };
+    h.state_offset = [this](const Eigen::Vector3d& d) { fc_.SetStateOffset(d); };
+    h.state_output = [this](bool on) { fc_.SetStateOutput(on); };
+    h.link_garbage = [this](int bytes, int bad_frames) {
+      std::mt19937 rng(static_cast<uint32_t>(bytes) * 7919u + 1);
+      std::vector<uint8_t> garbage(static_cast<size_t>(bytes));
+      for (auto& b : garbage) b = static_cast<uint8_t>(rng());
+      bridge_.InjectToB(garbage);
+      link::StateMsg far;  // somewhere else entirely: were it decoded, it would be a jump
+      far.lat_rad = 0.1;
+      far.lon_rad = 0.2;
+      far.height_m = 5000;
+      far.status = 3;
+      for (int k = 0; k < bad_frames; ++k) {
+        std::vector<uint8_t> f = link::Encode(far);
+        f.back() ^= 0x5a;  // the CRC's last byte
+        bridge_.InjectToB(f);
+      }
+    };
+    h.monitor_flood = [this](int connections, double sim_s) {
+      return StartMonitorFlood(monitor_port_.load(), connections, sim_s / o_.clock_rate);
+    };
+    h.candidates = [this] {
+      std::vector<uint64_t> ids;
+      for (const planner::Candidate& c : candidates_.Candidates()) ids.push_back(c.id);
+      return ids;
+    };
+    return h;
+  }
+
   static link::SerialOptions FcSerial(const link::PtyBridge& bridge) {
     link::SerialOptions s;
     s.device = bridge.path_a();
@@ -323,6 +439,10 @@ class SimRig {
   std::atomic<bool> done_{false};
   SimCamera camera_;
   std::unique_ptr<MissionLog> log_;
+  std::unique_ptr<FaultCampaign> campaign_;
+  std::atomic<int> monitor_port_{0};
+  std::string resumed_from_, quarantined_;
+  int resumed_blocks_ = 0, resumed_candidates_ = 0;
 };
 
 }  // namespace

@@ -12,7 +12,9 @@
 #include <atomic>
 #include <functional>
 #include <string>
+#include <vector>
 
+#include "daemon/mission/fault_campaign.h"
 #include "daemon/monitor/monitor.h"
 #include "daemon/pipeline/pipeline.h"
 #include "daemon/pipeline/planner_stage.h"
@@ -33,6 +35,15 @@ struct SimMissionOptions {
   double resource_sample_s = 10; // simulated seconds between memory samples (report.json "resources")
   double max_mission_s = 1200;   // simulated seconds before giving up
   double snapshot_interval_s = 30;
+  // Continue the map in state_dir/map.tdmap when there is one (a restart
+  // after a crash: `make chaos`); off, every mission maps afresh. A snapshot
+  // that cannot be loaded is handled by on_corrupt (state.on_corrupt); one
+  // of another world (origin) is an error.
+  bool resume = false;
+  std::string on_corrupt = "quarantine";
+  // The fault campaign (README "Fault campaign"): injected on the mission's
+  // clock, each outcome judged and written to OUT/faults.{json,md}.
+  std::vector<SimFault> faults;
   PipelineOptions pipeline;
   PlannerStageOptions planner;
   bool monitor_enabled = true;
@@ -42,10 +53,10 @@ struct SimMissionOptions {
   Status Validate() const;
 };
 
-// Writes OUT/report.json (landed, landing_east_m, landing_north_m,
+// Writes OUT/report.json (end: landed|aborted|timed_out|stopped, landed, landing_east_m, landing_north_m,
 // landing_site_truth_safe, mission_s, frames, phases, candidates, stages with
 // their deepest queues, resources: the daemon's resident memory over the
-// mission), OUT/map.png
+// mission; resumed; faults), OUT/map.png
 // (the map with the trajectory and the landing point), OUT/map.tif,
 // OUT/candidates.json, OUT/poses.tum and OUT/truth/{dem,safe_mask}.tif.
 Status RunSimMission(const SimMissionOptions& options);

@@ -63,6 +63,26 @@ ConfigNode ConfigNode::Child(const std::string& key) {
   return ConfigNode(Has(key) ? node_[key] : YAML::Node(), Path(key), errors_);
 }
 
+std::vector<ConfigNode> ConfigNode::Elements(const std::string& key) {
+  used_.insert(key);
+  std::vector<ConfigNode> out;
+  if (!Has(key) || node_[key].IsNull()) return out;
+  const YAML::Node list = node_[key];
+  if (!list.IsSequence()) {
+    errors_->push_back(Path(key) + " must be a list");
+    return out;
+  }
+  for (size_t i = 0; i < list.size(); ++i) {
+    const std::string path = Path(key) + "[" + std::to_string(i) + "]";
+    if (!list[i].IsMap()) {
+      errors_->push_back(path + " must be a map");
+      continue;
+    }
+    out.emplace_back(list[i], path, errors_);
+  }
+  return out;
+}
+
 namespace {
 // What a bad value is, for the message: its text, or its kind.
 std::string Got(const YAML::Node& n) {

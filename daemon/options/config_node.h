@@ -25,6 +25,9 @@ class ConfigNode {
   // For optional keys: marks the key read; true when it is present and not null (~).
   bool HasValue(const std::string& key);
   ConfigNode Child(const std::string& key);  // an absent child reads as empty
+  // A list of maps: one node per element, its path "key[i]"; absent or ~:
+  // none; anything but a list: an error naming the key.
+  std::vector<ConfigNode> Elements(const std::string& key);
   // Leave `*out` unchanged when the key is absent; record an error on a type mismatch.
   void Get(const std::string& key, double* out);
   void Get(const std::string& key, int* out);
@@ -34,6 +37,8 @@ class ConfigNode {
   void GetList(const std::string& key, size_t n, double* out);
   void GetList(const std::string& key, size_t n, int* out);
 
+  // A value that read but is not allowed (an unknown enum name): an error naming the key path.
+  void AddError(const std::string& key, const std::string& message) { errors_->push_back(Path(key) + ": " + message); }
   // Unknown keys in this map (not read by Get/Child) become errors.
   void RejectUnknownKeys();
   // All errors so far, joined; OK when none.

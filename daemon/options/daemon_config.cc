@@ -68,7 +68,11 @@ Status CheckConfigFiles(const DaemonConfig& c) {
   return Status::Ok();
 }
 
-SimMissionOptions DaemonConfig::SimOptions() const { return WithCommonKeys(sim, *this); }
+SimMissionOptions DaemonConfig::SimOptions() const {
+  SimMissionOptions o = WithCommonKeys(sim, *this);
+  o.on_corrupt = on_corrupt;
+  return o;
+}
 
 FlightOptions DaemonConfig::FlightRunOptions() const {
   FlightOptions o = WithCommonKeys(flight, *this);
@@ -104,6 +108,39 @@ void BindDaemonKeys(KeyTable& t, DaemonConfig* c) {
   t.Add("sim.pace_to_pipeline", &s.pace_to_pipeline);
   t.Add("sim.auto_approve_s", &s.auto_approve_s).Add("sim.auto_reject_s", &s.auto_reject_s);
   t.Add("sim.resource_sample_s", &s.resource_sample_s).Add("sim.max_mission_s", &s.max_mission_s);
+  t.Add("sim.resume", &s.resume);
+  t.AddCustom(
+      "sim.faults",
+      [&s](ConfigNode& n, const std::string& key) {
+        s.faults.clear();
+        for (ConfigNode& e : n.Elements(key)) {
+          SimFault f;
+          std::string kind;
+          e.Get("kind", &kind);
+          e.Get("at_s", &f.at_s);
+          e.Get("duration_s", &f.duration_s);
+          e.Get("count", &f.count);
+          e.Get("offset_m", &f.offset_m);
+          e.RejectUnknownKeys();
+          // A bad kind is named with its place in the list; Validate() judges the rest.
+          auto k = ParseFaultKind(kind);
+          if (!k.ok()) e.AddError("kind", k.status().message());
+          f.kind = k.ok() ? *k : SimFault::Kind::kCameraStall;
+          s.faults.push_back(f);
+        }
+      },
+      [&s](YAML::Emitter& e) {
+        e << YAML::BeginSeq;
+        for (const SimFault& f : s.faults) {
+          e << YAML::Flow << YAML::BeginMap << YAML::Key << "kind" << YAML::Value << FaultKindName(f.kind) << YAML::Key << "at_s"
+            << YAML::Value << f.at_s;
+          if (f.duration_s != 0) e << YAML::Key << "duration_s" << YAML::Value << f.duration_s;
+          if (f.count != 0) e << YAML::Key << "count" << YAML::Value << f.count;
+          if (f.kind == SimFault::Kind::kGpsJump) e << YAML::Key << "offset_m" << YAML::Value << f.offset_m;
+          e << YAML::EndMap;
+        }
+        e << YAML::EndSeq;
+      });
   FlightOptions& f = c->flight;
   capture::CameraOptions& cam = f.camera;
   t.Add("capture.intrinsics", &f.intrinsics_yaml).Add("capture.pixel_format", &cam.pixel_format);

@@ -41,7 +41,7 @@ TEST(DaemonConfig, ShippedReplayFileHoldsTheDefaultsAndValidates) {
 // One key table drives reading and the printed effective config: what
 // --check-config prints loads back to the same config, for every shipped file.
 TEST(DaemonConfig, TheEffectiveConfigRoundTripsThroughItsOwnTable) {
-  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml"}) {
+  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml", "chaos.yaml", "soak.yaml"}) {
     auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
     ASSERT_TRUE(c.ok()) << name << ": " << c.status().message();
     c->monitor.token.clear();  // printed masked
@@ -51,6 +51,36 @@ TEST(DaemonConfig, TheEffectiveConfigRoundTripsThroughItsOwnTable) {
     auto again = LoadDaemonConfig(WriteConfig(yaml));
     ASSERT_TRUE(again.ok()) << name << ": " << again.status().message() << "\n" << yaml;
     EXPECT_EQ(EffectiveConfigYaml(*again), yaml) << name;
+  }
+}
+
+// sim.faults (make chaos): a list of maps, each named by its place when wrong.
+TEST(DaemonConfig, TheFaultScheduleIsReadAndItsErrorsNamed) {
+  auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/chaos.yaml");
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  ASSERT_EQ(c->sim.faults.size(), 8u);
+  EXPECT_EQ(c->sim.faults[3].kind, SimFault::Kind::kGpsJump);
+  EXPECT_DOUBLE_EQ(c->sim.faults[3].offset_m, 50);
+  EXPECT_EQ(c->sim.faults[5].count, 3000);
+  EXPECT_TRUE(c->sim.resume);
+  EXPECT_TRUE(c->Validate().ok()) << c->Validate().message();
+  const std::string head = "mode: sim\ncamera: sim\nsim:\n  world: " + std::string(TOUCHDOWN_SOURCE_DIR) + "/config/worlds/procedural.yaml\n";
+  struct Case {
+    const char* faults;
+    const char* names;
+  } cases[] = {
+      {"  faults: {kind: state_loss}\n", "sim.faults must be a list"},
+      {"  faults: [state_loss]\n", "sim.faults[0] must be a map"},
+      {"  faults: [{kind: cosmic_ray, at_s: 3}]\n", "sim.faults[0].kind: must be camera_stall|"},
+      {"  faults: [{kind: state_loss, at_s: 3, duration_s: 2, when: now}]\n", "sim.faults[0].when"},
+      {"  faults: [{kind: state_loss, at_s: 3, duration_s: lots}]\n", "sim.faults[0].duration_s"},
+      {"  faults: [{kind: state_loss, at_s: 3}]\n", "sim.faults[0] (state_loss): duration_s"},
+      {"  faults: [{kind: corrupt_frames, at_s: 3, count: 3}, {kind: camera_stall, at_s: 5, duration_s: 1}]\n", "sim.faults[1] (camera_stall): at_s"},
+  };
+  for (const Case& k : cases) {
+    auto bad = LoadDaemonConfig(WriteConfig(head + k.faults));
+    const std::string msg = bad.ok() ? bad->Validate().message() : bad.status().message();
+    EXPECT_NE(msg.find(k.names), std::string::npos) << k.faults << " -> " << msg;
   }
 }
 
@@ -187,7 +217,7 @@ TEST(ConfigFuzz, MutatedConfigsLoadOrFailWithAMessageAndNeverCrash) {
                                             "~",     "'text'", "007",    "3.5",   "-0",    "1e3",  "\"\\0\"", "&a",
                                             "*a",    "!!binary AAAA", "|", ">-", "2147483648", "-2147483649"};
   std::vector<std::string> seeds;
-  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml"}) {
+  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml", "chaos.yaml"}) {
     std::ifstream in(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
     seeds.emplace_back(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
     auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);

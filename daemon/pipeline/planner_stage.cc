@@ -112,8 +112,17 @@ std::future<planner::Planner::OperatorOutcome> PlannerStage::InjectOperator(link
   return injected_.back().second.get_future();
 }
 
+PlannerStage::Health PlannerStage::health() const {
+  std::lock_guard lock(health_mutex_);
+  return health_;
+}
+
 void PlannerStage::RunOnce(double poll_s) {
   for (const link::Message& m : link_.Poll(poll_s)) Handle(m, clock_->Now().seconds());
+  {
+    std::lock_guard lock(health_mutex_);
+    health_ = {counters_, link_.decoder_counters()};
+  }
   std::vector<std::pair<link::OperatorCommand, std::promise<planner::Planner::OperatorOutcome>>> injected;
   {
     std::lock_guard lock(inject_mutex_);

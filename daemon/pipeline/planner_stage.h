@@ -71,6 +71,13 @@ class PlannerStage {
   const LocalFrame* frame() const { return frame_.get(); }  // null until enabled
   const Counters& counters() const { return counters_; }
   const link::SerialLink& link() const { return link_; }
+  // The STATE and link-decoder counters as of the last RunOnce, safe to read
+  // from another thread while Run() runs (the sim mission's fault campaign).
+  struct Health {
+    Counters counters;
+    link::Decoder::Counters decoder;
+  };
+  Health health() const;
   // Called on the planner's thread with every accepted STATE (GPS valid, not
   // a rejected jump), right after it arrived; set before Run().
   void SetStateObserver(std::function<void(const link::StateMsg&)> f) { state_observer_ = std::move(f); }
@@ -98,6 +105,8 @@ class PlannerStage {
   uint32_t monitor_sequence_ = 0;
   double next_step_ = 0, next_heartbeat_ = 0;
   Counters counters_;
+  mutable std::mutex health_mutex_;
+  Health health_;
   std::function<void(const std::string&)> log_;
   std::function<void(const link::StateMsg&)> state_observer_;
 };

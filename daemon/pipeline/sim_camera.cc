@@ -5,6 +5,7 @@
 #include <thread>
 
 #include <Eigen/Geometry>
+#include <opencv2/core.hpp>
 
 #include "sim/gpsins.h"
 
@@ -12,8 +13,13 @@ namespace touchdown {
 
 StatusOr<std::optional<SourceItem>> SimCamera::Next() {
   if (done_.load()) return std::optional<SourceItem>();
-  const Timestamp due = start_ + static_cast<double>(k_) / job_.frame_rate_hz;
-  if (!clock_->SleepUntil(due) || done_.load()) return std::optional<SourceItem>();
+  // A stalled camera: the frames due meanwhile never come.
+  for (;;) {
+    const Timestamp due = start_ + static_cast<double>(k_ + stalled_) / job_.frame_rate_hz;
+    if (!clock_->SleepUntil(due) || done_.load()) return std::optional<SourceItem>();
+    if (due.seconds() >= stall_until_.load()) break;
+    ++stalled_;
+  }
   // Paced: the clock stands still from the frame's time until it is
   // rendered and the pipeline has taken the one before.
   const bool paced = behind_ && pace_clock_;
@@ -29,15 +35,34 @@ StatusOr<std::optional<SourceItem>> SimCamera::Next() {
   const double t = clock_->Now().seconds();
   const Rigid3d world_from_body = BodyPose(snap);
   SourceItem item;
-  item.frame.sequence = k_.fetch_add(1);
+  item.frame.sequence = k_.fetch_add(1) + stalled_.load();
   item.frame.timestamp = Timestamp::FromSeconds(t);
   const Rigid3d world_from_cam = world_from_body * body_from_cam_;
   item.frame.image = renderer_.Render(world_from_cam, t, job_.world.seed * 100003 + item.frame.sequence).image;
   item.truth_world_from_cam = world_from_cam;
-  // GPS/INS at its rate since the last frame, between the two true poses.
+  if (corrupt_.load() > 0) {
+    --corrupt_;
+    const cv::Mat& good = item.frame.image;
+    switch (corrupted_++ % 3) {
+      case 0: item.frame.image = cv::Mat::zeros(good.size(), good.type()); break;
+      case 1: {
+        cv::Mat noise(good.size(), good.type());
+        cv::randu(noise, 0, good.depth() == CV_16U ? 65536 : 256);
+        item.frame.image = noise;
+        break;
+      }
+      default: item.frame.image = cv::Mat(good.rows / 2, good.cols / 2, good.type(), cv::Scalar(128)); break;
+    }
+  }
+  // GPS/INS at its rate since the last frame, between the two true poses
+  // (none while a gap withholds it).
   if (last_) {
     const double dt = 1 / job_.gpsins.rate_hz;
     for (double tg = std::max(last_t_ + dt, next_gps_); tg <= t; tg += dt) {
+      if (tg < gpsins_gap_until_.load()) {
+        next_gps_ = tg + dt;
+        continue;
+      }
       const double a = (tg - last_t_) / std::max(1e-9, t - last_t_);
       Rigid3d p;
       p.t = (1 - a) * last_->t + a * world_from_body.t;

@@ -54,6 +54,17 @@ class SimCamera final : public FrameSource {
   }
   int frames() const { return static_cast<int>(k_.load()); }
 
+  // Fault injection (the sim mission's sim.faults, `make chaos`), from any
+  // thread; times are the clock's seconds. A stall delivers no frame until
+  // then (the frames due meanwhile are lost, their sequence numbers
+  // skipped); corrupt frames replace the next `n` images, in turn, with an
+  // all-black one, uniform noise and one of half the size; a GPS/INS gap
+  // withholds the samples due until then.
+  void StallUntil(double t_s) { stall_until_ = t_s; }
+  void CorruptNext(int n) { corrupt_ += n; }
+  void WithholdGpsInsUntil(double t_s) { gpsins_gap_until_ = t_s; }
+  int frames_lost_to_stalls() const { return static_cast<int>(stalled_.load()); }
+
  private:
   Rigid3d BodyPose(const sim::FlightComputerSim::Snapshot& s) const;
   // The simulator's GPS/INS model (sim::NoisyGpsIns) on the interpolated true state.
@@ -71,7 +82,10 @@ class SimCamera final : public FrameSource {
   Timestamp start_;
   std::function<bool()> behind_;
   WallClock* pace_clock_ = nullptr;
-  std::atomic<uint64_t> k_{0};
+  std::atomic<uint64_t> k_{0}, stalled_{0};  // delivered; lost to stalls (sequence = k_ + stalled_)
+  std::atomic<double> stall_until_{-1}, gpsins_gap_until_{-1};
+  std::atomic<int> corrupt_{0};
+  int corrupted_ = 0;
   std::optional<Rigid3d> last_;
   double last_t_ = 0, next_gps_ = -1e300;
 };

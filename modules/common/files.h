@@ -10,4 +10,8 @@ namespace touchdown {
 // Creates `dir` and its parents (nothing when it exists): "DIR: cannot create (reason)" on failure.
 Status CreateDirectories(const std::string& dir);
 
+// Writes `contents` to PATH.tmp, then renames it over `path`: a reader (or a
+// crash) sees the old file or the new one, never half of one.
+Status WriteFileAtomically(const std::string& path, const std::string& contents);
+
 }  // namespace touchdown
