@@ -18,6 +18,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "daemon/mission/flight_mission.h"
+#include "daemon/mission/mission_support.h"
 #include "modules/capture/fake_camera_test_support.h"
 #include "modules/capture/sequence.h"
 #include "modules/common/clock.h"
@@ -74,6 +75,7 @@ class FlightModeTest : public ::testing::Test {
     serial.reopen_interval_s = 0.05;
     sim::FlightComputerSim fc(fso, serial, &clock);
     TD_RETURN_IF_ERROR(fc.Start());
+    fc_ = &fc;
     o.planner.serial.device = bridge.path_b();
     o.planner.enable_ground_height_m = 60;
     o.max_run_s = seconds;
@@ -85,6 +87,7 @@ class FlightModeTest : public ::testing::Test {
       if (during) during(t);
     }
     const Status result = run.get();
+    fc_ = nullptr;
     fc.Stop();
     bridge.Stop();
     return result;
@@ -93,6 +96,7 @@ class FlightModeTest : public ::testing::Test {
   YAML::Node Report() const { return YAML::LoadFile((dir_ / "out" / "report.json").string()); }
 
   fs::path dir_;
+  sim::FlightComputerSim* fc_ = nullptr;  // while Fly runs (for `during`)
 };
 
 TEST_F(FlightModeTest, FramesFlowIntoThePipelineStampedAndRecorded) {
@@ -189,6 +193,52 @@ TEST_F(FlightModeTest, TheCaptureReconnectsAfterACameraOutage) {
   EXPECT_GT(gap, 2.5) << "the outage shows as a gap in the frames";
   EXPECT_LT(gap, 3 + 5 + 1) << "frames within 5 s of the camera's return (outage 3 s)";
   EXPECT_GT(after_gap, 3) << "and they keep flowing";
+}
+
+// Issue 25: with STATE withheld in flight, tracking ran ahead of stamping
+// without limit (RSS 137 -> 237 MB in 65 s). Ten minutes of the flight's
+// 5 frames/s (3000 frames) without STATE, delivered at 50 frames/s: frames
+// wait at most pipeline.max_waiting_frames, the rest are dropped and counted
+// as "no GPS/INS"; memory stays flat; when STATE returns, frames are stamped again.
+TEST_F(FlightModeTest, StateWithheldForTenMinutesOfFramesKeepsMemoryFlatAndStampingResumes) {
+  capture::FakeCamera camera;
+  FlightOptions o = Options();
+  o.camera.frame_rate_hz = 50;
+  const double off = 5, on = 65, end = 75;
+  std::vector<std::pair<double, double>> rss;  // (s, MiB) while STATE is withheld
+  const Status s = Fly(o, end, [&](double t) {
+    if (!fc_) return;
+    fc_->SetStateOutput(!(t > off && t < on));
+    if (t > off && t < on) rss.emplace_back(t, ResidentMegabytes());
+  });
+  ASSERT_TRUE(s.ok()) << s.message();
+  const YAML::Node r = Report();
+  const int frames = r["frames"].as<int>(), dropped = r["frames_skipped"]["no GPS/INS"].as<int>(0);
+  // The level after 15 s of loss: the median of each third of the rest, within 10 % of the first third's.
+  std::vector<std::vector<double>> thirds(3);
+  for (const auto& [t, mb] : rss)
+    if (t > off + 15) thirds[std::min(2, static_cast<int>(3 * (t - off - 15) / (on - off - 15)))].push_back(mb);
+  std::vector<double> level;
+  for (auto& v : thirds) {
+    ASSERT_FALSE(v.empty());
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    level.push_back(v[v.size() / 2]);
+  }
+  std::printf("STATE withheld %.0f s: %d frames, %d dropped as no GPS/INS; RSS %.1f %.1f %.1f MB (thirds after 15 s)\n", on - off,
+              frames, dropped, level[0], level[1], level[2]);
+  EXPECT_GT(frames, 1500) << "the camera ran at tens of frames a second";
+  EXPECT_GT(dropped, frames / 2) << "frames without GPS/INS are dropped and counted, not kept";
+  EXPECT_LT(std::abs(level[2] / level[0] - 1), 0.10) << "memory flat while STATE is withheld";
+  EXPECT_LT(std::abs(level[1] / level[0] - 1), 0.10);
+  // Stamping resumed: poses (GPS time, the flight computer's clock started at 5000 s) after STATE came back.
+  std::ifstream tum(o.out_dir + "/poses.tum");
+  double t = 0, last = 0, x;
+  std::string line;
+  while (std::getline(tum, line)) {
+    std::istringstream ls(line);
+    if (ls >> t >> x) last = std::max(last, t);
+  }
+  EXPECT_GT(last, 5000 + on + 2) << "frames stamped again once STATE returned";
 }
 
 TEST_F(FlightModeTest, ACameraOfAnotherSizeThanTheIntrinsicsIsRefused) {

@@ -3,7 +3,8 @@
 // asked; after the warm-up (the first F of it) the resident-memory level —
 // the median of each quarter of the rest — stayed within G of the first
 // quarter's and no sample exceeded it by 2G; every stage's deepest queue
-// stayed within Q. Prints the figures; exit 0 when all hold.
+// stayed within Q; every fault the mission injected (its STATE dropouts)
+// was judged as expected. Prints the figures; exit 0 when all hold.
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -91,6 +92,24 @@ int main(int argc, char** argv) {
                 st.second["items"].as<double>(0), st.second["ms"].as<double>(0), st.second["max_ms"].as<double>(0),
                 st.second["drops"].as<double>(0), errors, q);
     if (q > max_queue) fail("stage " + name + ": queue reached " + std::to_string(q) + " (bound " + std::to_string(max_queue) + ")");
+  }
+  // The soak's STATE dropouts (sim.faults): every one injected must have held and flown on,
+  // never aborted. Their timing is make chaos's to judge (4x, paced): here, at 20x on two
+  // saturated cores, each wall millisecond of thread scheduling is 20 simulated ones.
+  if (const YAML::Node f = r["faults"]) {
+    int injected = 0, timely = 0;
+    for (const auto& row : f["rows"]) {
+      if (!row["decided"].as<bool>(false)) continue;
+      ++injected;
+      timely += row["pass"].as<bool>(false);
+      const std::string what = row["fault"].as<std::string>("?") + " at " + std::to_string(row["at_s"].as<double>(0)) + " s";
+      std::printf("  %s: %s\n", what.c_str(), row["observed"].as<std::string>("").c_str());
+      if (!row["held"].as<bool>(false) || row["aborted"].as<bool>(true) || !row["resumed"].as<bool>(false)) {
+        fail(what + ": did not hold and fly on");
+      }
+    }
+    std::printf("faults: %d STATE dropouts, each held and flew on; %d within make chaos's timing\n", injected, timely);
+    if (injected == 0) fail("no fault was injected");
   }
   std::printf(ok ? "soak: OK\n" : "soak: FAILED\n");
   return ok ? 0 : 1;

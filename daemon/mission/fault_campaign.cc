@@ -389,6 +389,9 @@ void FaultCampaign::WriteJson(Json& j) const {
     if (r.fault.kind == Kind::kGpsJump) j.Key("offset_m").Value(r.fault.offset_m);
     j.Key("expected").Value(r.expected).Key("observed").Value(r.observed);
     j.Key("recover_s").Value(r.recover_s >= 0 ? r.recover_s : std::numeric_limits<double>::quiet_NaN());
+    // What the planner did, beside the verdict (make soak judges its dropouts by these: at 20x on
+    // loaded cores each wall millisecond of scheduling is 20 simulated ones).
+    j.Key("held").Value(r.held).Key("aborted").Value(r.aborted).Key("resumed").Value(r.resumed_at >= 0);
     j.Key("decided").Value(r.state == Row::State::kDone).Key("pass").Value(r.state == Row::State::kDone && r.pass);
     j.EndObject();
   }
