@@ -9,7 +9,7 @@ sim:
   world: worlds/procedural.yaml    # relative to this file
   enable_agl_m: 120                # the vehicle starts hovering here above flight.start_m
   clock_rate: 4                    # simulated seconds per real second
-  auto_approve_s: 5                # the demo's operator approves 5 s into the hold (< 0: wait)
+  auto_approve_s: 5                # the demo's operator approves 5 s into the hold (-1: wait)
   max_mission_s: 1200
 state:
   dir: touchdown-state

@@ -25,10 +25,13 @@ struct CellResidual {
 Status AlignmentOptions::Validate() const {
   if (level < 0 || level >= kLevels) return Status::Error("align.level must be in [0, " + std::to_string(kLevels - 1) + "]" + Got(level));
   if (min_cells < 3) return Status::Error("align.min_cells must be >= 3" + Got(min_cells));
-  for (const auto& [name, v] : {std::pair<const char*, double>{"prior_offset_sigma_m", prior_offset_sigma_m},
-                                {"prior_tilt_sigma_deg", prior_tilt_sigma_deg}, {"max_offset_m", max_offset_m},
-                                {"max_tilt_deg", max_tilt_deg}, {"huber_k", huber_k}}) {
-    if (!(v > 0 && std::isfinite(v))) return Status::Error(std::string("align.") + name + " must be > 0 and finite" + Got(v));
+  struct Ranged {
+    const char* name;
+    double v, max;
+  };
+  for (const Ranged& k : {Ranged{"prior_offset_sigma_m", prior_offset_sigma_m, 1000}, Ranged{"prior_tilt_sigma_deg", prior_tilt_sigma_deg, 45},
+                          Ranged{"max_offset_m", max_offset_m, 1000}, Ranged{"max_tilt_deg", max_tilt_deg, 45}, Ranged{"huber_k", huber_k, 100}}) {
+    TD_RETURN_IF_ERROR(InRange(std::string("align.") + k.name, k.v, 0, k.max));
   }
   if (!(share > 0 && share <= 1)) return Status::Error("align.share must be in (0, 1]" + Got(share));
   if (!(max_tilt_deg < 45)) return Status::Error("align.max_tilt_deg must be < 45" + Got(max_tilt_deg));

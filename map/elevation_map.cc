@@ -161,7 +161,7 @@ Status MapOptions::Validate() const {
   }
   if (!e.str().empty()) return Status::Error(e.str());
   if (max_blocks < 9 || max_blocks > 10000000) e << "map.max_blocks must be in [9, 1e7], got " << max_blocks;
-  else if (!(stale_after_s > 0)) e << "map.stale_after_s must be > 0, got " << stale_after_s;
+  else if (!(stale_after_s > 0 && stale_after_s <= 1e6)) e << "map.stale_after_s must be in (0, 1e6], got " << stale_after_s;
   else if (min_points_per_block < 1) e << "map.min_points_per_block must be >= 1, got " << min_points_per_block;
   else if (!(gate_sigmas > 0)) e << "map.gate_sigmas must be > 0, got " << gate_sigmas;
   else if (!(min_evidence_sigma_m > 0)) e << "map.min_evidence_sigma_m must be > 0, got " << min_evidence_sigma_m;

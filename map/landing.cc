@@ -29,8 +29,8 @@ Status LandingCriteria::Validate() const {
   std::ostringstream e;
   if (site_radius_blocks < 0 || site_radius_blocks > 50) e << "landing.site_radius_blocks must be in [0, 50], got " << site_radius_blocks;
   else if (!(max_slope_deg > 0 && max_slope_deg < 90)) e << "landing.max_slope_deg must be in (0, 90), got " << max_slope_deg;
-  else if (!(max_rms_m > 0)) e << "landing.max_rms_m must be > 0";
-  else if (!(max_obstacle_m > 0)) e << "landing.max_obstacle_m must be > 0";
+  else if (!(max_rms_m > 0 && max_rms_m <= 100)) e << "landing.max_rms_m must be in (0, 100], got " << max_rms_m;
+  else if (!(max_obstacle_m > 0 && max_obstacle_m <= 100)) e << "landing.max_obstacle_m must be in (0, 100], got " << max_obstacle_m;
   else if (!(max_unknown_fraction >= 0 && max_unknown_fraction <= 1)) e << "landing.max_unknown_fraction must be in [0, 1]";
   else if (!(min_fine_known_fraction >= 0 && min_fine_known_fraction <= 1)) {
     e << "landing.min_fine_known_fraction must be in [0, 1], got " << min_fine_known_fraction;

@@ -23,25 +23,29 @@ std::string PhaseName(Phase p) {
 
 Status PlannerOptions::Validate() const {
   std::ostringstream e;
-  auto pos = [&](double v, const char* name) {
-    if (e.str().empty() && !(v > 0 && std::isfinite(v))) e << "planner." << name << " must be > 0, got " << v;
+  // Each in (0, max]: the physical envelope of a small rotorcraft, and
+  // bounded products (no leg or radius that would take a search past its fuel).
+  auto in = [&](double v, double max, const char* name) {
+    if (e.str().empty() && !(v > 0 && v <= max)) e << "planner." << name << " must be in (0, " << max << "], got " << v;
   };
-  pos(leg_spacing_m, "leg_spacing_m");
-  pos(cruise_speed_mps, "cruise_speed_mps");
-  pos(spiral_speed_mps, "spiral_speed_mps");
-  pos(spiral_radius_m, "spiral_radius_m");
-  pos(hover_height_m, "hover_height_m");
-  pos(slow_descent_agl_m, "slow_descent_agl_m");
-  pos(descent_speed_mps, "descent_speed_mps");
-  pos(final_descent_speed_mps, "final_descent_speed_mps");
-  pos(yaw_rate_rps, "yaw_rate_rps");
-  pos(max_candidate_distance_m, "max_candidate_distance_m");
-  pos(waypoint_reached_m, "waypoint_reached_m");
-  pos(state_hold_timeout_s, "state_hold_timeout_s");
-  pos(geofence_radius_m, "geofence_radius_m");
-  pos(max_speed_mps, "max_speed_mps");
-  pos(max_vertical_speed_mps, "max_vertical_speed_mps");
-  pos(max_yaw_rate_rps, "max_yaw_rate_rps");
+  in(leg_spacing_m, 5000, "leg_spacing_m");
+  in(cruise_speed_mps, 100, "cruise_speed_mps");
+  in(spiral_speed_mps, 100, "spiral_speed_mps");
+  in(spiral_radius_m, 5000, "spiral_radius_m");
+  in(hover_height_m, 10000, "hover_height_m");
+  in(slow_descent_agl_m, 10000, "slow_descent_agl_m");
+  in(descent_speed_mps, 30, "descent_speed_mps");
+  in(final_descent_speed_mps, 30, "final_descent_speed_mps");
+  in(yaw_rate_rps, 10, "yaw_rate_rps");
+  in(max_candidate_distance_m, 50000, "max_candidate_distance_m");
+  in(waypoint_reached_m, 1000, "waypoint_reached_m");
+  in(state_hold_timeout_s, 60, "state_hold_timeout_s");
+  in(state_abort_timeout_s, 3600, "state_abort_timeout_s");
+  in(geofence_radius_m, 50000, "geofence_radius_m");
+  in(max_speed_mps, 100, "max_speed_mps");
+  in(max_vertical_speed_mps, 30, "max_vertical_speed_mps");
+  in(max_yaw_rate_rps, 10, "max_yaw_rate_rps");
+  in(max_agl_m, 10000, "max_agl_m");
   if (e.str().empty()) {
     if (spiral_turns < 1 || spiral_turns > 100) e << "planner.spiral_turns must be in [1, 100], got " << spiral_turns;
     else if (spiral_points_per_turn < 4 || spiral_points_per_turn > 360) {
@@ -50,7 +54,7 @@ Status PlannerOptions::Validate() const {
       e << "planner.spiral_turns x spiral_points_per_turn must be at most 10000 waypoints, got "
         << static_cast<int64_t>(spiral_turns) * spiral_points_per_turn;
     }
-    else if (!(reject_score_factor >= 1)) e << "planner.reject_score_factor must be >= 1";
+    else if (!(reject_score_factor >= 1 && reject_score_factor <= 1000)) e << "planner.reject_score_factor must be in [1, 1000], got " << reject_score_factor;
     else if (!(state_abort_timeout_s > state_hold_timeout_s)) e << "planner.state_abort_timeout_s must exceed state_hold_timeout_s";
     else if (!(min_agl_m >= 0 && max_agl_m > min_agl_m)) e << "planner.min_agl_m / max_agl_m must satisfy 0 <= min < max";
     else if (!(hover_height_m >= min_agl_m && hover_height_m <= max_agl_m)) e << "planner.hover_height_m must lie within the AGL bounds";

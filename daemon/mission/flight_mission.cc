@@ -38,7 +38,7 @@ Status FlightOptions::Validate() const {
   if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "capture.origin"));
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
   if (out_dir.empty()) return Status::Error("output.dir must not be empty");
-  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0" + Got(snapshot_interval_s));
+  TD_RETURN_IF_ERROR(InRange("state.snapshot_interval_s", snapshot_interval_s, 0, 86400));
   if (!(max_run_s >= 0) || !std::isfinite(max_run_s)) return Status::Error("max_run_s must be >= 0 (0: until stopped)" + Got(max_run_s));
   TD_RETURN_IF_ERROR(pipeline.Validate().WithContext("pipeline"));
   if (pipeline.poses == "truth") return Status::Error("pipeline.poses: a flight has no truth poses (gpsins|iekf|analytic|window)");

@@ -25,7 +25,7 @@ namespace fs = std::filesystem;
 Status ReplayOptions::Validate() const {
   if (sequence_dir.empty()) return Status::Error("replay needs a SEQDIR");
   if (out_dir.empty()) return Status::Error("replay needs --out DIR");
-  if (!(snapshot_interval_s > 0)) return Status::Error("state.snapshot_interval_s must be > 0" + Got(snapshot_interval_s));
+  TD_RETURN_IF_ERROR(InRange("state.snapshot_interval_s", snapshot_interval_s, 0, 86400));
   return pipeline.Validate();
 }
 

@@ -49,12 +49,16 @@ Status SimMissionOptions::Validate() const {
   if (out_dir.empty()) return Status::Error("sim.out_dir must not be empty");
   if (!(enable_agl_m >= 20 && enable_agl_m <= 500)) return Status::Error("sim.enable_agl_m must be in [20, 500]" + Got(enable_agl_m));
   if (!(clock_rate > 0 && clock_rate <= 100)) return Status::Error("sim.clock_rate must be in (0, 100]" + Got(clock_rate));
-  if (!std::isfinite(auto_approve_s)) return Status::Error("sim.auto_approve_s must be finite (< 0: wait for an operator)" + Got(auto_approve_s));
-  if (!std::isfinite(auto_reject_s)) return Status::Error("sim.auto_reject_s must be finite (< 0: off)" + Got(auto_reject_s));
+  if (!(auto_approve_s == -1 || (auto_approve_s >= 0 && auto_approve_s <= 86400))) {
+    return Status::Error("sim.auto_approve_s must be -1 (wait for an operator) or in [0, 86400]" + Got(auto_approve_s));
+  }
+  if (!(auto_reject_s == -1 || (auto_reject_s >= 0 && auto_reject_s <= 86400))) {
+    return Status::Error("sim.auto_reject_s must be -1 (off) or in [0, 86400]" + Got(auto_reject_s));
+  }
   if (auto_approve_s >= 0 && auto_reject_s >= 0) return Status::Error("sim.auto_approve_s and sim.auto_reject_s: at most one may be >= 0");
   if (!(resource_sample_s > 0 && resource_sample_s <= 3600)) return Status::Error("sim.resource_sample_s must be in (0, 3600]" + Got(resource_sample_s));
   if (monitor_enabled) TD_RETURN_IF_ERROR(monitor.Validate());
-  if (!(max_mission_s > 0)) return Status::Error("sim.max_mission_s must be > 0" + Got(max_mission_s));
+  TD_RETURN_IF_ERROR(InRange("sim.max_mission_s", max_mission_s, 0, 1e6));
   TD_RETURN_IF_ERROR(ValidateOnCorrupt(on_corrupt));
   TD_RETURN_IF_ERROR(ValidateFaults(faults));
   for (const SimFault& f : faults) {

@@ -98,7 +98,7 @@ Status MonitorOptions::Validate() const {
   asio::ip::make_address(bind, ec);
   if (ec) return Status::Error("monitor.bind: '" + bind + "' is not an IP address");
   if (port < 0 || port > 65535) return Status::Error("monitor.port must be in [0, 65535]" + Got(port));
-  if (!(max_commands_per_s > 0) || !std::isfinite(max_commands_per_s)) return Status::Error("monitor.max_commands_per_s must be > 0" + Got(max_commands_per_s));
+  if (!(max_commands_per_s > 0 && max_commands_per_s <= 100)) return Status::Error("monitor.max_commands_per_s must be in (0, 100]" + Got(max_commands_per_s));
   if (!asio::ip::make_address(bind).is_loopback() && !allow_remote) {
     return Status::Error("monitor.bind '" + bind + "' serves beyond this machine (the page and map need no token): set monitor.allow_remote: true to mean it");
   }

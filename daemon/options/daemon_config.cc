@@ -29,7 +29,7 @@ Status DaemonConfig::Validate() const {
   }
   if (state_dir.empty()) return Status::Error("state.dir must not be empty");
   TD_RETURN_IF_ERROR(ValidateOnCorrupt(on_corrupt));
-  if (!(snapshot_interval_s > 0) || !std::isfinite(snapshot_interval_s)) return Status::Error("state.snapshot_interval_s must be > 0" + Got(snapshot_interval_s));
+  TD_RETURN_IF_ERROR(InRange("state.snapshot_interval_s", snapshot_interval_s, 0, 86400));
   if (mode == "sim") {
     TD_RETURN_IF_ERROR(SimOptions().Validate());  // pipeline and monitor included
   } else if (mode == "flight") {

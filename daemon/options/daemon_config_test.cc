@@ -293,3 +293,57 @@ TEST(ConfigFuzz, MutatedConfigsLoadOrFailWithAMessageAndNeverCrash) {
 
 }  // namespace
 }  // namespace touchdown
+
+namespace touchdown {
+namespace {
+namespace audit {
+void NumericPaths(const YAML::Node& n, const std::string& path, std::vector<std::string>* out) {
+  if (n.IsMap()) {
+    for (const auto& kv : n) NumericPaths(kv.second, (path.empty() ? "" : path + ".") + kv.first.Scalar(), out);
+  } else if (n.IsScalar()) {
+    double v;
+    if (YAML::convert<double>::decode(n, v) && n.Scalar() != "true" && n.Scalar() != "false") out->push_back(path);
+  }
+}
+YAML::Node At(YAML::Node root, const std::string& path) {
+  YAML::Node n = root;
+  size_t start = 0;
+  while (true) {
+    const size_t dot = path.find('.', start);
+    n.reset(n[path.substr(start, dot - start)]);
+    if (dot == std::string::npos) return n;
+    start = dot + 1;
+  }
+}
+}  // namespace audit
+
+// Issue 25: "every numeric key has a range". Each numeric key of the shipped
+// configs, set to 1e9 and to -1e9, must be refused by the mode that uses it
+// (a key another mode ignores is refused by the config of its own mode).
+TEST(ConfigAudit, EveryNumericKeyHasARange) {
+  std::map<std::string, bool> refused;  // "path=value" -> refused by some config
+  for (const char* name : {"sim.yaml", "flight.yaml", "replay.yaml"}) {
+    auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
+    ASSERT_TRUE(c.ok()) << c.status().message();
+    YAML::Node base = YAML::Load(EffectiveConfigYaml(*c));
+    base["monitor"]["token"] = "x";
+    std::vector<std::string> paths;
+    audit::NumericPaths(base, "", &paths);
+    for (const std::string& p : paths) {
+      for (const char* v : {"1e9", "-1e9"}) {
+        YAML::Node m = YAML::Clone(base);
+        audit::At(m, p) = YAML::Load(v);
+        YAML::Emitter e;
+        e << m;
+        auto d = LoadDaemonConfig(WriteConfig(e.c_str()));
+        bool& r = refused[p + "=" + v];
+        r = r || !d.ok() || !d->Validate().ok();
+      }
+    }
+  }
+  EXPECT_GT(refused.size(), 180u);  // about 100 numeric keys, each at both extremes
+  for (const auto& [key, was] : refused) EXPECT_TRUE(was) << key << " is accepted by every config";
+}
+
+}  // namespace
+}  // namespace touchdown

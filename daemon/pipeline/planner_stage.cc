@@ -17,11 +17,11 @@ Status PlannerStageOptions::Validate() const {
   TD_RETURN_IF_ERROR(serial.Validate());
   if (!(step_hz > 0 && step_hz <= 100)) return Status::Error("planner.step_hz must be in (0, 100]" + Got(step_hz));
   if (!(heartbeat_hz > 0 && heartbeat_hz <= 10)) return Status::Error("link.heartbeat_hz must be in (0, 10]" + Got(heartbeat_hz));
-  if (!(max_plausible_speed_mps > planner.max_speed_mps)) {
-    return Status::Error("planner.max_plausible_speed_mps must exceed planner.max_speed_mps (" + std::to_string(planner.max_speed_mps) + ")" +
+  if (!(max_plausible_speed_mps > planner.max_speed_mps && max_plausible_speed_mps <= 1000)) {
+    return Status::Error("planner.max_plausible_speed_mps must exceed planner.max_speed_mps (" + std::to_string(planner.max_speed_mps) + ") and be at most 1000" +
                          Got(max_plausible_speed_mps));
   }
-  if (jump_accept_count < 1) return Status::Error("planner.jump_accept_count must be >= 1" + Got(jump_accept_count));
+  if (jump_accept_count < 1 || jump_accept_count > 1000) return Status::Error("planner.jump_accept_count must be in [1, 1000]" + Got(jump_accept_count));
   if (origin) TD_RETURN_IF_ERROR(ValidateGeodetic(*origin, "world origin"));
   if (enable_ground_height_m && !std::isfinite(*enable_ground_height_m)) return Status::Error("planner.ground_height_m must be finite" + Got(*enable_ground_height_m));
   return Status::Ok();

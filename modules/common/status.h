@@ -69,6 +69,15 @@ std::string Got(T v) {
   return b;
 }
 
+// The range check most numeric options need: OK when lo < v <= hi (a NaN
+// fails), else "KEY must be in (LO, HI], got V".
+inline Status InRange(const std::string& key, double v, double lo_exclusive, double hi) {
+  if (v > lo_exclusive && v <= hi) return Status::Ok();
+  char b[96];
+  std::snprintf(b, sizeof b, " must be in (%.10g, %.10g]", lo_exclusive, hi);
+  return Status::Error(key + b + Got(v));
+}
+
 }  // namespace touchdown
 
 #define TD_RETURN_IF_ERROR(expr)            \

@@ -419,12 +419,12 @@ Status PlanarParallax::Options::Validate() const {
   else if (!(max_gain_ratio == 0 || (max_gain_ratio > 1 && max_gain_ratio <= 1000))) e << "depth.max_gain_ratio must be 0 (off) or in (1, 1000], got " << max_gain_ratio;
   else if (!(max_sigma_ratio == 0 || (max_sigma_ratio > 1 && max_sigma_ratio <= 1000))) e << "depth.max_sigma_ratio must be 0 (off) or in (1, 1000], got " << max_sigma_ratio;
   if (!e.str().empty()) return Status::Error(e.str());
-  return refine.enabled ? refine.Validate() : Status::Ok();
+  return refine.Validate();  // off too: a bad value is named before someone turns it on
 }
 
 Status PlanarParallax::FilterOptions::Validate() const {
   std::ostringstream e;
-  if (!(max_rel_sigma > 0)) e << "depth.max_rel_sigma must be > 0, got " << max_rel_sigma;
+  if (!(max_rel_sigma > 0 && max_rel_sigma <= 1)) e << "depth.max_rel_sigma must be in (0, 1], got " << max_rel_sigma;
   else if (!(max_residual_sigmas > 0)) e << "depth.max_residual_sigmas must be > 0, got " << max_residual_sigmas;
   else if (!(max_median_sigmas > 0)) e << "depth.max_median_sigmas must be > 0, got " << max_median_sigmas;
   else if (!(min_parallax_deg >= 0 && min_parallax_deg < 90)) e << "depth.min_parallax_deg must be in [0, 90), got " << min_parallax_deg;

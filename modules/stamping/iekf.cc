@@ -36,27 +36,32 @@ Status IekfOptions::Validate() const {
   if (max_subfilters < 0 || max_subfilters > 1000) return Status::Error("iekf.max_subfilters must be in [0, 1000]" + Got(max_subfilters));
   if (iterations < 1 || iterations > 20) return Status::Error("iekf.iterations must be in [1, 20]" + Got(iterations));
   auto pos = [](double v) { return std::isfinite(v) && v > 0; };
-  if (!pos(pixel_sigma)) return Status::Error("iekf.pixel_sigma must be > 0" + Got(pixel_sigma));
+  TD_RETURN_IF_ERROR(InRange("iekf.pixel_sigma", pixel_sigma, 0, 100));
   if (!pos(initial_depth_m)) return Status::Error("iekf.initial_depth_m must be > 0" + Got(initial_depth_m));
   if (!pos(initial_inverse_depth_sigma_frac)) return Status::Error("iekf.initial_inverse_depth_sigma_frac must be > 0" + Got(initial_inverse_depth_sigma_frac));
-  for (const auto& [name, v] : {std::pair<const char*, double>{"initial_velocity_sigma_mps", initial_velocity_sigma_mps},
-                                 {"initial_rate_sigma_radps", initial_rate_sigma_radps}, {"accel_sigma", accel_sigma},
-                                 {"angular_accel_sigma", angular_accel_sigma}, {"gps_position_sigma_m", gps_position_sigma_m},
-                                 {"gps_attitude_sigma_rad", gps_attitude_sigma_rad},
-                                 {"mount_rotation_sigma_rad", mount_rotation_sigma_rad},
-                                 {"mount_translation_sigma_m", mount_translation_sigma_m}}) {
-    if (!pos(v)) return Status::Error(std::string("iekf.") + name + " must be > 0 and finite" + Got(v));
+  struct Ranged {
+    const char* name;
+    double v, max;
+  };
+  for (const Ranged& k : {Ranged{"initial_velocity_sigma_mps", initial_velocity_sigma_mps, 100},
+                          Ranged{"initial_rate_sigma_radps", initial_rate_sigma_radps, 10}, Ranged{"accel_sigma", accel_sigma, 100},
+                          Ranged{"angular_accel_sigma", angular_accel_sigma, 100},
+                          Ranged{"gps_position_sigma_m", gps_position_sigma_m, 1000},
+                          Ranged{"gps_attitude_sigma_rad", gps_attitude_sigma_rad, 1},
+                          Ranged{"mount_rotation_sigma_rad", mount_rotation_sigma_rad, 1},
+                          Ranged{"mount_translation_sigma_m", mount_translation_sigma_m, 10}}) {
+    TD_RETURN_IF_ERROR(InRange(std::string("iekf.") + k.name, k.v, 0, k.max));
   }
   if (!pos(focal_walk_sigma_px)) return Status::Error("iekf.focal_walk_sigma_px must be > 0" + Got(focal_walk_sigma_px));
   if (warmup_innovations < 0) return Status::Error("iekf.warmup_innovations must be >= 0" + Got(warmup_innovations));
   if (!pos(promote_depth_sigma_m)) return Status::Error("iekf.promote_depth_sigma_m must be > 0" + Got(promote_depth_sigma_m));
   if (min_innovations_between_recentering < 0) return Status::Error("iekf.min_innovations_between_recentering must be >= 0" + Got(min_innovations_between_recentering));
   if (!std::isfinite(gate_chi2) || gate_chi2 < 0) return Status::Error("iekf.gate_chi2 must be >= 0" + Got(gate_chi2));
-  if (!std::isfinite(reference_walk_sigma_m) || reference_walk_sigma_m < 0) {
-    return Status::Error("iekf.reference_walk_sigma_m must be >= 0 and finite" + Got(reference_walk_sigma_m));
+  if (!(reference_walk_sigma_m >= 0 && reference_walk_sigma_m <= 100)) {
+    return Status::Error("iekf.reference_walk_sigma_m must be in [0, 100]" + Got(reference_walk_sigma_m));
   }
-  if (!std::isfinite(reference_walk_sigma_rad) || reference_walk_sigma_rad < 0) {
-    return Status::Error("iekf.reference_walk_sigma_rad must be >= 0 and finite" + Got(reference_walk_sigma_rad));
+  if (!(reference_walk_sigma_rad >= 0 && reference_walk_sigma_rad <= 1)) {
+    return Status::Error("iekf.reference_walk_sigma_rad must be in [0, 1]" + Got(reference_walk_sigma_rad));
   }
   return Status::Ok();
 }

@@ -63,7 +63,7 @@ Status TrackerOptions::Validate() const {
   if (!(quality_level > 0 && quality_level < 1)) return Status::Error("tracker.quality_level must be in (0, 1)" + Got(quality_level));
   if (window_px < 5 || window_px > 101 || window_px % 2 == 0) return Status::Error("tracker.window_px must be odd in [5, 101]" + Got(window_px));
   if (pyramid_levels < 0 || pyramid_levels > 8) return Status::Error("tracker.pyramid_levels must be in [0, 8]" + Got(pyramid_levels));
-  if (!(max_fb_error_px > 0)) return Status::Error("tracker.max_fb_error_px must be > 0" + Got(max_fb_error_px));
+  TD_RETURN_IF_ERROR(InRange("tracker.max_fb_error_px", max_fb_error_px, 0, 100));
   if (!(redetect_fraction > 0 && redetect_fraction <= 1)) return Status::Error("tracker.redetect_fraction must be in (0, 1]" + Got(redetect_fraction));
   if (!(border_px >= 0)) return Status::Error("tracker.border_px must be >= 0" + Got(border_px));
   if (!(derotate_min_deg >= 0 && derotate_min_deg < 45)) return Status::Error("tracker.derotate_min_deg must be in [0, 45) (0 = off)" + Got(derotate_min_deg));
