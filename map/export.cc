@@ -15,28 +15,104 @@ namespace touchdown::map {
 
 Status ExportOptions::Validate() const {
   if (!(resolution_m >= 0 && resolution_m <= 100)) return Status::Error("--resolution must be in [0, 100] m" + Got(resolution_m));
+  if (level < -1 || level >= kLevels) {
+    return Status::Error("--level must be in [0, " + std::to_string(kLevels - 1) + "] (or unset: every level)" + Got(level));
+  }
+  if (level >= 0 && resolution_m > 0) return Status::Error("--resolution and --level: give one or the other");
   if (!(max_pixels >= 1 && max_pixels <= 1e10)) return Status::Error("export max_pixels must be in [1, 1e10]" + Got(max_pixels));
   return Status::Ok();
 }
 
+namespace {
+
+// The blocks' key extent.
+struct KeyBox {
+  int kx0, kx1, ky0, ky1;
+};
+
+// `r` on level `grid`'s cells over `box`: each pixel from the finest level
+// in [grid, last] whose cell there is known (its value, not interpolated).
+void Fill(const ElevationMap& map, const LandingScorer& scorer, const std::vector<const Block*>& blocks, const KeyBox& box, int grid,
+          int last, MapRaster* r) {
+  const auto& mo = map.options();
+  r->level = grid;
+  r->cell_m = mo.cell_size_m[grid];
+  r->block_m = mo.block_size_m;
+  const int n = static_cast<int>(std::lround(mo.block_size_m / r->cell_m));
+  r->width = (box.kx1 - box.kx0 + 1) * n;
+  r->height = (box.ky1 - box.ky0 + 1) * n;
+  r->x0 = box.kx0 * mo.block_size_m;
+  r->y_top = (box.ky1 + 1) * mo.block_size_m;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const size_t cells = static_cast<size_t>(r->width) * r->height;
+  for (auto* band : {&r->elevation, &r->variance, &r->appearance, &r->score, &r->source_level}) band->assign(cells, nan);
+  r->candidate.assign(cells, 0.0f);
+  int ratio[kLevels];
+  for (int l = grid; l <= last; ++l) ratio[l] = static_cast<int>(std::lround(mo.cell_size_m[l] / r->cell_m));
+  const float w_min = map.min_known_weight();
+  for (const Block* b : blocks) {
+    const SiteQuality* q = scorer.Quality(b->key);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const int col = (b->key.x - box.kx0) * n + i;
+        const int row = (box.ky1 - b->key.y) * n + (n - 1 - j);
+        const size_t k = static_cast<size_t>(row) * r->width + col;
+        if (q) {
+          r->score[k] = static_cast<float>(q->score);
+          r->candidate[k] = q->candidate ? 1.0f : 0.0f;
+        }
+        for (int l = grid; l <= last; ++l) {
+          const Level& L = b->levels[l];
+          const MapCell& cell = L.cells[static_cast<size_t>(j / ratio[l]) * L.n + i / ratio[l]];
+          if (cell.w < w_min) continue;
+          r->elevation[k] = cell.z;
+          r->variance[k] = 1.0f / cell.w;
+          r->appearance[k] = cell.a;
+          r->source_level[k] = static_cast<float>(l);
+          break;
+        }
+      }
+  }
+}
+
+// The finest level with a known cell in any block (0 when none is).
+int FinestKnownLevel(const ElevationMap& map, const std::vector<const Block*>& blocks) {
+  const float w_min = map.min_known_weight();
+  for (int l = 0; l < kLevels; ++l)
+    for (const Block* b : blocks)
+      for (const MapCell& c : b->levels[l].cells)
+        if (c.w >= w_min) return l;
+  return 0;
+}
+
+}  // namespace
+
 StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& o) {
+  TD_RETURN_IF_ERROR(o.Validate());
   MapRaster r;
   const auto& mo = map.options();
-  r.level = 0;
-  for (int l = 0; l < kLevels; ++l)
-    if (o.resolution_m > 0 && mo.cell_size_m[l] <= o.resolution_m + 1e-9) r.level = l;
-  r.cell_m = mo.cell_size_m[r.level];
+  const auto blocks = map.Blocks();
+  int grid = 0, last = kLevels - 1;
+  if (o.level >= 0) {
+    grid = last = o.level;
+  } else if (o.resolution_m > 0) {
+    for (int l = 0; l < kLevels; ++l)
+      if (mo.cell_size_m[l] <= o.resolution_m + 1e-9) grid = l;
+  } else {
+    grid = FinestKnownLevel(map, blocks);
+  }
+  r.level = grid;
+  r.cell_m = mo.cell_size_m[grid];
   r.block_m = mo.block_size_m;
   for (const auto& c : scorer.Candidates()) r.candidates.push_back(map.BlockCentre(c.key));
-  const auto blocks = map.Blocks();
   if (blocks.empty()) return r;
-  int kx0 = blocks[0]->key.x, kx1 = kx0, ky0 = blocks[0]->key.y, ky1 = ky0;
+  KeyBox box{blocks[0]->key.x, blocks[0]->key.x, blocks[0]->key.y, blocks[0]->key.y};
   for (const Block* b : blocks) {
-    kx0 = std::min(kx0, b->key.x); kx1 = std::max(kx1, b->key.x);
-    ky0 = std::min(ky0, b->key.y); ky1 = std::max(ky1, b->key.y);
+    box.kx0 = std::min(box.kx0, b->key.x); box.kx1 = std::max(box.kx1, b->key.x);
+    box.ky0 = std::min(box.ky0, b->key.y); box.ky1 = std::max(box.ky1, b->key.y);
   }
   const int n = static_cast<int>(std::lround(mo.block_size_m / r.cell_m));
-  const double w_px = (static_cast<double>(kx1) - kx0 + 1) * n, h_px = (static_cast<double>(ky1) - ky0 + 1) * n;
+  const double w_px = (static_cast<double>(box.kx1) - box.kx0 + 1) * n, h_px = (static_cast<double>(box.ky1) - box.ky0 + 1) * n;
   if (w_px * h_px > o.max_pixels) {
     char msg[256];
     std::snprintf(msg, sizeof(msg),
@@ -45,37 +121,13 @@ StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scor
                   w_px * r.cell_m, h_px * r.cell_m, blocks.size(), w_px, h_px, r.cell_m, o.max_pixels);
     return Status::Error(msg);
   }
-  r.width = static_cast<int>(w_px);
-  r.height = static_cast<int>(h_px);
-  r.x0 = kx0 * mo.block_size_m;
-  r.y_top = (ky1 + 1) * mo.block_size_m;
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  const size_t cells = static_cast<size_t>(r.width) * r.height;
-  r.elevation.assign(cells, nan);
-  r.variance.assign(cells, nan);
-  r.appearance.assign(cells, nan);
-  r.score.assign(cells, nan);
-  r.candidate.assign(cells, 0.0f);
-  const float w_min = map.min_known_weight();
-  for (const Block* b : blocks) {
-    const Level& L = b->levels[r.level];
-    const SiteQuality* q = scorer.Quality(b->key);
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i) {
-        const int col = (b->key.x - kx0) * n + i;
-        const int row = (ky1 - b->key.y) * n + (n - 1 - j);
-        const size_t k = static_cast<size_t>(row) * r.width + col;
-        const int idx = j * L.n + i;
-        if (q) {
-          r.score[k] = static_cast<float>(q->score);
-          r.candidate[k] = q->candidate ? 1.0f : 0.0f;
-        }
-        const MapCell& cell = L.cells[idx];
-        if (cell.w < w_min) continue;
-        r.elevation[k] = cell.z;
-        r.variance[k] = 1.0f / cell.w;
-        r.appearance[k] = cell.a;
-      }
+  Fill(map, scorer, blocks, box, grid, last, &r);
+  if (o.overviews && o.level < 0) {
+    for (int l = grid + 1; l < kLevels; ++l) {
+      MapRaster ov;
+      Fill(map, scorer, blocks, box, l, last, &ov);
+      r.overviews.push_back(std::move(ov));
+    }
   }
   return r;
 }
@@ -89,22 +141,47 @@ Status WriteMapGeoTiff(const std::string& path, const MapRaster& r, const LocalF
   opts = CSLSetNameValue(opts, "TILED", "YES");
   opts = CSLSetNameValue(opts, "PREDICTOR", "3");
   const std::string tmp = path + ".tmp.tif";
-  GDALDataset* ds = GetGDALDriverManager()->GetDriverByName("GTiff")->Create(tmp.c_str(), r.width, r.height, 5, GDT_Float32, opts);
+  constexpr int kBands = 6;
+  GDALDataset* ds = GetGDALDriverManager()->GetDriverByName("GTiff")->Create(tmp.c_str(), r.width, r.height, kBands, GDT_Float32, opts);
   CSLDestroy(opts);
   if (!ds) return Status::Error(path + ": cannot create GeoTIFF");
   double gt[6] = {r.x0, r.cell_m, 0, r.y_top, 0, -r.cell_m};
   ds->SetGeoTransform(gt);
   ds->SetProjection(frame.TmercWkt().c_str());
-  std::vector<float> elev = r.elevation;
-  for (float& v : elev) v += static_cast<float>(frame.origin().height_m);
-  const std::vector<float>* bands[5] = {&elev, &r.variance, &r.appearance, &r.score, &r.candidate};
-  const char* names[5] = {"elevation [m]", "variance [m^2]", "appearance", "landing score", "candidate"};
-  CPLErr err = CE_None;
-  for (int b = 0; b < 5 && err == CE_None; ++b) {
+  const char* names[kBands] = {"elevation [m]", "variance [m^2]", "appearance", "landing score", "candidate", "level"};
+  // One raster's bands in order, the elevation in WGS84 height.
+  auto write = [&](const MapRaster& m, auto band_of) {
+    std::vector<float> elev = m.elevation;
+    for (float& v : elev) v += static_cast<float>(frame.origin().height_m);
+    const std::vector<float>* bands[kBands] = {&elev, &m.variance, &m.appearance, &m.score, &m.candidate, &m.source_level};
+    for (int b = 0; b < kBands; ++b) {
+      GDALRasterBand* band = band_of(b + 1);
+      if (!band || band->GetXSize() != m.width || band->GetYSize() != m.height) return CE_Failure;
+      const CPLErr e = band->RasterIO(GF_Write, 0, 0, m.width, m.height, const_cast<float*>(bands[b]->data()), m.width, m.height,
+                                      GDT_Float32, 0, 0);
+      if (e != CE_None) return e;
+    }
+    return CE_None;
+  };
+  for (int b = 0; b < kBands; ++b) {
     GDALRasterBand* band = ds->GetRasterBand(b + 1);
     band->SetDescription(names[b]);
-    if (b < 4) band->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
-    err = band->RasterIO(GF_Write, 0, 0, r.width, r.height, const_cast<float*>(bands[b]->data()), r.width, r.height, GDT_Float32, 0, 0);
+    if (b != 4) band->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
+  }
+  CPLErr err = write(r, [&](int b) { return ds->GetRasterBand(b); });
+  // Overviews: GDAL makes the levels (nearest), then each is overwritten by the map's own coarser level.
+  if (err == CE_None && !r.overviews.empty()) {
+    std::vector<int> factors;
+    for (const MapRaster& ov : r.overviews) factors.push_back(static_cast<int>(std::lround(ov.cell_m / r.cell_m)));
+    err = GDALBuildOverviews(GDALDataset::ToHandle(ds), "NEAREST", static_cast<int>(factors.size()), factors.data(), 0, nullptr, nullptr, nullptr);
+    for (size_t i = 0; i < r.overviews.size() && err == CE_None; ++i) {
+      err = write(r.overviews[i], [&](int b) -> GDALRasterBand* {
+        GDALRasterBand* band = ds->GetRasterBand(b);
+        for (int k = 0; k < band->GetOverviewCount(); ++k)
+          if (band->GetOverview(k)->GetXSize() == r.overviews[i].width) return band->GetOverview(k);
+        return nullptr;
+      });
+    }
   }
   GDALClose(ds);
   if (err != CE_None || std::rename(tmp.c_str(), path.c_str()) != 0) {
@@ -171,15 +248,16 @@ Status WriteMapPly(const std::string& path, const MapRaster& r) {
   size_t n = 0;
   for (float e : r.elevation) n += std::isfinite(e);
   std::ofstream out(path);
-  out << "ply\nformat ascii 1.0\ncomment touchdown map, ENU metres\nelement vertex " << n
-      << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  out << "ply\nformat ascii 1.0\ncomment touchdown map, ENU metres; level: the map level each vertex came from (0 = finest)\nelement vertex "
+      << n << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue"
+      << "\nproperty uchar level\nend_header\n";
   for (int y = 0; y < r.height; ++y)
     for (int x = 0; x < r.width; ++x) {
       const size_t k = static_cast<size_t>(y) * r.width + x;
       if (!std::isfinite(r.elevation[k])) continue;
       const int g = static_cast<int>(std::clamp(255.0f * r.appearance[k], 0.0f, 255.0f));
       out << r.x0 + (x + 0.5) * r.cell_m << " " << r.y_top - (y + 0.5) * r.cell_m << " " << r.elevation[k] << " " << g
-          << " " << g << " " << g << "\n";
+          << " " << g << " " << g << " " << static_cast<int>(r.source_level[k]) << "\n";
     }
   out.close();
   return out ? Status::Ok() : Status::Error(path + ": cannot write PLY");

@@ -1,8 +1,11 @@
 #pragma once
 // Map export for GIS tools (DESIGN §7): a multi-band GeoTIFF (elevation,
-// variance, appearance, landing score, candidate mask; NaN nodata where
-// unknown; local tmerc CRS of DESIGN §3), a PNG hillshade with appearance
-// and candidates drawn, and a PLY point cloud.
+// variance, appearance, landing score, candidate mask, source level; NaN
+// nodata where unknown; local tmerc CRS of DESIGN §3) with overviews made
+// of the map's own coarser levels, a PNG hillshade with appearance and
+// candidates drawn, and a PLY point cloud. Each output pixel comes from the
+// finest level that knows the ground there (issue 28: flown high, the map
+// holds its cells in the coarser levels and a finest-level export was empty).
 
 #include <optional>
 #include <string>
@@ -15,7 +18,13 @@
 namespace touchdown::map {
 
 struct ExportOptions {
-  double resolution_m = 0;  // 0 = the finest cell size; otherwise the level nearest at or below
+  // The output grid: 0 = the finest level that holds any known cell;
+  // otherwise the coarsest level whose cell is at or below this. Each pixel
+  // takes the finest level at or coarser than the grid's that knows it
+  // (the value is that cell's, never interpolated across levels).
+  double resolution_m = 0;
+  int level = -1;  // >= 0: exactly this level, nothing from the others (not with resolution_m)
+  bool overviews = true;  // MapRaster::overviews: one raster per coarser level (the GeoTIFF's overviews)
   // The raster covers every block's bounding box: a map whose blocks lie
   // far apart (two flights 100 km apart, or a damaged snapshot) would need
   // more than this many pixels per band and is refused, naming the extent
@@ -24,12 +33,17 @@ struct ExportOptions {
   Status Validate() const;
 };
 
-// A raster of the whole map (all blocks' bounding box) at one level.
+// A raster of the whole map (all blocks' bounding box) on one level's grid.
 struct MapRaster {
   int width = 0, height = 0;
   double x0 = 0, y_top = 0, cell_m = 1;  // west edge, north edge [m, ENU], cell size
-  int level = 0;
-  std::vector<float> elevation, variance, appearance, score, candidate;  // row 0 = north; NaN = unknown
+  int level = 0;                          // the grid's level
+  // Row 0 = north; NaN = unknown. variance is the source cell's (1/w);
+  // source_level the level each known pixel came from.
+  std::vector<float> elevation, variance, appearance, score, candidate, source_level;
+  // The same extent on each coarser level's grid (factors 2, 4, ...): the
+  // GeoTIFF's overviews, from the map's own levels, not resampled.
+  std::vector<MapRaster> overviews;
   // The candidate sites' centres, best first, and the block size: what the
   // PNG outlines. With them the raster is a self-contained copy, drawn and
   // encoded outside the map's lock (the monitor's live map).
@@ -40,7 +54,8 @@ struct MapRaster {
 StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& options);
 
 // Bands: 1 elevation [m] (ENU up + origin height), 2 variance [m^2],
-// 3 appearance [0, 1], 4 landing score (lower is better), 5 candidate (0/1).
+// 3 appearance [0, 1], 4 landing score (lower is better), 5 candidate (0/1),
+// 6 source level (0 = finest). Overviews: raster.overviews.
 Status WriteMapGeoTiff(const std::string& path, const MapRaster& raster, const LocalFrame& frame);
 // Hillshade x appearance, candidate sites outlined in green, the best in red;
 // `overlay_xy` (e.g. a trajectory) drawn in yellow, `mark` (e.g. the landing point) as a magenta ring.
@@ -48,7 +63,7 @@ Status WriteMapPng(const std::string& path, const MapRaster& raster, const std::
                    const std::optional<Eigen::Vector2d>& mark = std::nullopt);
 // The same image PNG-encoded in memory (the monitor's live map); empty when the map is.
 std::vector<uint8_t> MapPngBytes(const MapRaster& raster, const std::vector<Eigen::Vector2d>& overlay_xy = {});
-// ASCII PLY: one vertex per known cell, grey from appearance.
+// ASCII PLY: one vertex per known pixel, grey from appearance, with its source level.
 Status WriteMapPly(const std::string& path, const MapRaster& raster);
 
 // `candidates.json`: the scorer's candidates, best first, each an object of

@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <set>
+#include <tuple>
 #include <fstream>
 #include <random>
 
@@ -267,7 +269,7 @@ TEST(Export, GeoTiffHasTheGeoreferenceAndBandsAndAgreesWithGdaldem) {
   GDALAllRegister();
   GDALDataset* ds = static_cast<GDALDataset*>(GDALOpen(tif.c_str(), GA_ReadOnly));
   ASSERT_NE(ds, nullptr);
-  EXPECT_EQ(ds->GetRasterCount(), 5);
+  EXPECT_EQ(ds->GetRasterCount(), 6);
   EXPECT_EQ(ds->GetRasterXSize(), 240);
   EXPECT_EQ(ds->GetRasterYSize(), 160);
   double gt[6];
@@ -299,7 +301,121 @@ TEST(Export, GeoTiffHasTheGeoreferenceAndBandsAndAgreesWithGdaldem) {
   std::printf("slope: map %.3f deg, gdaldem %.3f deg\n", q->slope_deg, gd);
   EXPECT_NEAR(q->slope_deg, gd, 0.5);
   EXPECT_NE(Bytes(ply).find("element vertex 38400"), std::string::npos);
+  EXPECT_NE(Bytes(ply).find("property uchar level"), std::string::npos);
   if (!std::getenv("TD_KEEP")) for (const auto& p : {tif, png, ply, slope_tif}) fs::remove(p);
+}
+
+// Points whose pixel footprint is `footprint_m` (their first level: the finest cell at least that size).
+PointBatch SurfaceAt(double x0, double y0, double x1, double y1, double step, float footprint_m, double slope_x) {
+  PointBatch b = Surface(x0, y0, x1, y1, step, 0.03, slope_x);
+  for (TerrainPoint& p : b.points) p.footprint_m = footprint_m;
+  return b;
+}
+
+// The fraction of a band's pixels that are known, and its values' set.
+struct BandStats {
+  double known = 0;
+  std::set<float> values;
+};
+BandStats Stats(const std::vector<float>& band) {
+  BandStats s;
+  size_t n = 0;
+  for (float v : band)
+    if (std::isfinite(v)) {
+      ++n;
+      s.values.insert(v);
+    }
+  s.known = band.empty() ? 0 : static_cast<double>(n) / band.size();
+  return s;
+}
+
+// Issue 28: flown high, the map holds its cells in the coarser levels; a
+// finest-level export was empty.
+TEST(Export, AMapWithCellsOnlyInTheCoarsestLevelExportsAFullElevationBandFromIt) {
+  ElevationMap map({});
+  ASSERT_TRUE(map.Insert(SurfaceAt(0, 0, 20, 20, 0.2, 0.8, 0.05), 0).ok());  // 0.8 m footprints: level 2 (1 m) only
+  LandingScorer scorer(map, {});
+  scorer.UpdateAll();
+  auto r = Rasterise(map, scorer, {});
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->level, 2) << "the grid is the finest level holding anything";
+  EXPECT_DOUBLE_EQ(r->cell_m, 1.0);
+  EXPECT_DOUBLE_EQ(Stats(r->elevation).known, 1.0);
+  EXPECT_EQ(Stats(r->source_level).values, std::set<float>{2});
+  // On the finest grid (--resolution 0.25) every pixel still known, each the 1 m cell it lies in.
+  ExportOptions fine;
+  fine.resolution_m = 0.25;
+  auto f = Rasterise(map, scorer, fine);
+  ASSERT_TRUE(f.ok());
+  EXPECT_EQ(f->level, 0);
+  EXPECT_DOUBLE_EQ(Stats(f->elevation).known, 1.0);
+  EXPECT_EQ(Stats(f->source_level).values, std::set<float>{2});
+  const size_t k = static_cast<size_t>(40) * f->width + 50;  // pixel (50, 40): x 12.625, y 9.875
+  EXPECT_FLOAT_EQ(f->elevation[k], map.Cell(12.625, 9.875, 2).z);
+  EXPECT_FLOAT_EQ(f->variance[k], map.Cell(12.625, 9.875, 2).var);
+  // --level 0: exactly that level, which knows nothing.
+  ExportOptions l0;
+  l0.level = 0;
+  auto z = Rasterise(map, scorer, l0);
+  ASSERT_TRUE(z.ok());
+  EXPECT_DOUBLE_EQ(Stats(z->elevation).known, 0.0);
+  EXPECT_TRUE(z->overviews.empty());
+  // Both at once, or a level that does not exist: named.
+  l0.resolution_m = 1;
+  EXPECT_NE(Rasterise(map, scorer, l0).status().message().find("--resolution and --level"), std::string::npos);
+  ExportOptions l9;
+  l9.level = kLevels;
+  EXPECT_NE(Rasterise(map, scorer, l9).status().message().find("--level"), std::string::npos);
+}
+
+TEST(Export, AMixedMapTakesTheFinestKnownLevelPerPixelAndItsOverviewsAreTheCoarseLevels) {
+  ElevationMap map({});
+  ASSERT_TRUE(map.Insert(SurfaceAt(0, 0, 20, 20, 0.1, 0.1, 0.05), 0).ok());   // fine: every level
+  ASSERT_TRUE(map.Insert(SurfaceAt(20, 0, 40, 20, 0.2, 0.8, 0.05), 0).ok());  // coarse: level 2 only
+  LandingScorer scorer(map, {});
+  scorer.UpdateAll();
+  auto r = Rasterise(map, scorer, {});
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->level, 0);
+  EXPECT_GT(Stats(r->elevation).known, 0.99);
+  for (const auto& [x, y, want] : {std::tuple{5.1, 7.3, 0}, std::tuple{30.2, 11.8, 2}}) {
+    const size_t k = static_cast<size_t>((r->y_top - y) / r->cell_m) * r->width + static_cast<size_t>((x - r->x0) / r->cell_m);
+    EXPECT_EQ(r->source_level[k], want) << x << ", " << y;
+    EXPECT_FLOAT_EQ(r->elevation[k], map.Cell(x, y, want).z);
+  }
+  ASSERT_EQ(r->overviews.size(), 2u);
+  const std::string tif = Tmp("mixed.tif");
+  const LocalFrame frame(kOrigin);
+  ASSERT_TRUE(WriteMapGeoTiff(tif, *r, frame).ok());
+  GDALAllRegister();
+  GDALDataset* ds = static_cast<GDALDataset*>(GDALOpen(tif.c_str(), GA_ReadOnly));
+  ASSERT_NE(ds, nullptr);
+  GDALRasterBand* elev = ds->GetRasterBand(1);
+  ASSERT_EQ(elev->GetOverviewCount(), 2);
+  // Each overview is the map's own level (from the finest known at or above it), cell for cell.
+  int compared = 0;
+  for (int i = 0; i < 2; ++i) {
+    GDALRasterBand* ov = elev->GetOverview(i);
+    const int level = i + 1;
+    const double cell = map.options().cell_size_m[level];
+    ASSERT_EQ(ov->GetXSize(), static_cast<int>(40 / cell));
+    std::vector<float> px(static_cast<size_t>(ov->GetXSize()) * ov->GetYSize());
+    ASSERT_EQ(ov->RasterIO(GF_Read, 0, 0, ov->GetXSize(), ov->GetYSize(), px.data(), ov->GetXSize(), ov->GetYSize(), GDT_Float32, 0, 0),
+              CE_None);
+    for (int v = 0; v < ov->GetYSize(); ++v)
+      for (int u = 0; u < ov->GetXSize(); ++u) {
+        const double x = (u + 0.5) * cell, y = 20 - (v + 0.5) * cell;
+        int l = level;
+        while (l < kLevels - 1 && !map.Cell(x, y, l).known) ++l;
+        const ElevationMap::CellValue c = map.Cell(x, y, l);
+        ASSERT_TRUE(c.known) << x << ", " << y;
+        EXPECT_FLOAT_EQ(px[static_cast<size_t>(v) * ov->GetXSize() + u], c.z + static_cast<float>(kOrigin.height_m));
+        ++compared;
+      }
+  }
+  EXPECT_EQ(compared, 80 * 40 + 40 * 20);
+  GDALClose(ds);
+  fs::remove(tif);
 }
 
 }  // namespace

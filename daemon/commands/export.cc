@@ -1,5 +1,7 @@
 #include "daemon/commands/commands.h"
 
+#include <array>
+#include <cmath>
 #include <cstdio>
 
 #include "daemon/commands/cli_args.h"
@@ -14,6 +16,7 @@ namespace {
 struct ExportCommandOptions {
   std::string snapshot, geotiff, png, ply;
   double resolution_m = 0;
+  int level = -1;
 };
 
 Status RunExport(const ExportCommandOptions& o) {
@@ -24,6 +27,7 @@ Status RunExport(const ExportCommandOptions& o) {
   scorer.UpdateAll();
   map::ExportOptions eo;
   eo.resolution_m = o.resolution_m;
+  eo.level = o.level;
   TD_RETURN_IF_ERROR(eo.Validate());
   auto rr = map::Rasterise(m, scorer, eo);
   if (!rr.ok()) return rr.status().WithContext(o.snapshot);
@@ -32,13 +36,27 @@ Status RunExport(const ExportCommandOptions& o) {
   TD_RETURN_IF_ERROR(map::WriteMapGeoTiff(o.geotiff, raster, frame));
   if (!o.png.empty()) TD_RETURN_IF_ERROR(map::WriteMapPng(o.png, raster));
   if (!o.ply.empty()) TD_RETURN_IF_ERROR(map::WriteMapPly(o.ply, raster));
+  // What it holds: the grid, how much of the seen footprint has an elevation, and from which levels.
+  size_t scored = 0, known = 0;
+  std::array<size_t, map::kLevels> from{};
+  for (size_t k = 0; k < raster.score.size(); ++k) {
+    if (!std::isfinite(raster.score[k])) continue;
+    ++scored;
+    if (!std::isfinite(raster.elevation[k])) continue;
+    ++known;
+    ++from[static_cast<size_t>(raster.source_level[k])];
+  }
+  std::printf("%s: %d x %d at %.2f m (level %d), elevation in %.1f %% of the scored pixels (from levels 0..%d: ", o.geotiff.c_str(),
+              raster.width, raster.height, raster.cell_m, raster.level, scored ? 100.0 * known / scored : 0.0, map::kLevels - 1);
+  for (int l = 0; l < map::kLevels; ++l) std::printf("%s%.1f %%", l ? ", " : "", known ? 100.0 * from[l] / known : 0.0);
+  std::printf("), %zu overview%s\n", raster.overviews.size(), raster.overviews.size() == 1 ? "" : "s");
   return Status::Ok();
 }
 
 }  // namespace
 
 int ExportCommand(int argc, char** argv) {
-  Args args(argc, argv, 2, {{"geotiff", true}, {"png", true}, {"ply", true}, {"resolution", true}});
+  Args args(argc, argv, 2, {{"geotiff", true}, {"png", true}, {"ply", true}, {"resolution", true}, {"level", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1 || !args.Has("geotiff")) return UsageError("export needs MAP.tdmap --geotiff OUT.tif");
   ExportCommandOptions o;
@@ -47,9 +65,12 @@ int ExportCommand(int argc, char** argv) {
   o.png = args.Str("png");
   o.ply = args.Str("ply");
   if (!args.Num("resolution", &o.resolution_m)) return UsageError(args.error());
+  double level = -1;
+  if (!args.Num("level", &level)) return UsageError(args.error());
+  if (level != std::floor(level) || std::abs(level) > 1000) return UsageError("--level must be a level number (0 = finest)");
+  o.level = static_cast<int>(level);
   const Status s = RunExport(o);
   if (!s.ok()) return Fail(s);
-  std::printf("wrote %s\n", o.geotiff.c_str());
   return 0;
 }
 }  // namespace touchdown

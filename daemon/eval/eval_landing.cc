@@ -158,7 +158,7 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   if (seq.has_truth()) {
     LandingTruthSummary local;
     LandingTruthSummary* s = summary ? summary : &local;
-    TD_RETURN_IF_ERROR(WriteLandingTruthMetrics(seq, m, scorer, o.map, o.landing, &j, s));
+    TD_RETURN_IF_ERROR(WriteLandingTruthMetrics(seq, m, scorer, o.map, o.landing, &j, s, &raster));
     TD_RETURN_IF_ERROR(WriteSiteComparisonsCsv(o.out_dir + "/sites.csv", s->sites));
   } else {
     j.Key("note").Value(std::string("sequence has no truth/: landing metrics not computed"));

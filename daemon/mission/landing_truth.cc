@@ -1,6 +1,7 @@
 #include "daemon/mission/landing_truth.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -254,6 +255,65 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
   j->Key("known_cells_compared").Value(n);
 }
 
+// "export": the exported raster (issue 28) against the truth. level and
+// cell_m of its grid; elevation_known_fraction: of the pixels with a landing
+// score (the blocks the map has seen), the share with an elevation, and
+// the same over the interior blocks (elevation_known_fraction_interior);
+// from_level: the share of those from each map level; elev_rmse_m over
+// the exported source cells, each once, against the truth's mean over the cell.
+void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, double origin_height_m, const Truth& truth, Json* j) {
+  size_t scored = 0, known = 0;
+  std::array<size_t, map::kLevels> from{};
+  double sq = 0;
+  size_t cells = 0;
+  for (int row = 0; row < r.height; ++row)
+    for (int col = 0; col < r.width; ++col) {
+      const size_t k = static_cast<size_t>(row) * r.width + col;
+      if (!std::isfinite(r.score[k])) continue;
+      ++scored;
+      if (!std::isfinite(r.elevation[k])) continue;
+      ++known;
+      const int l = static_cast<int>(r.source_level[k]);
+      ++from[static_cast<size_t>(l)];
+      const int ratio = static_cast<int>(std::lround(mo.cell_size_m[l] / r.cell_m));
+      if (col % ratio || row % ratio) continue;  // the source cell's top-left pixel stands for it
+      const double x = r.x0 + (col + 0.5 * ratio) * r.cell_m, y = r.y_top - (row + 0.5 * ratio) * r.cell_m;
+      const auto h = truth.AreaMean(x, y, mo.cell_size_m[l]);
+      if (!h) continue;
+      const double e = r.elevation[k] + origin_height_m - *h;
+      sq += e * e;
+      ++cells;
+    }
+  // The same over the interior: blocks whose eight neighbours the map holds too (the
+  // footprint's edge blocks are seen in part, and what they did not see is rightly unknown).
+  const int n = static_cast<int>(std::lround(r.block_m / r.cell_m));
+  auto scored_block = [&](int bx, int by) {
+    if (bx < 0 || by < 0 || (bx + 1) * n > r.width || (by + 1) * n > r.height) return false;
+    return std::isfinite(r.score[static_cast<size_t>(by * n) * r.width + bx * n]);
+  };
+  size_t interior = 0, interior_known = 0;
+  for (int by = 0; by * n < r.height; ++by)
+    for (int bx = 0; bx * n < r.width; ++bx) {
+      bool inside = true;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) inside = inside && scored_block(bx + dx, by + dy);
+      if (!inside) continue;
+      for (int v = by * n; v < (by + 1) * n; ++v)
+        for (int u = bx * n; u < (bx + 1) * n; ++u) {
+          ++interior;
+          interior_known += std::isfinite(r.elevation[static_cast<size_t>(v) * r.width + u]);
+        }
+    }
+  j->Key("export").BeginObject().Key("level").Value(r.level).Key("cell_m").Value(r.cell_m);
+  j->Key("elevation_known_fraction").Value(scored ? static_cast<double>(known) / scored : NAN);
+  j->Key("elevation_known_fraction_interior").Value(interior ? static_cast<double>(interior_known) / interior : NAN);
+  j->Key("from_level").BeginArray();
+  for (size_t n : from) j->Value(known ? static_cast<double>(n) / known : NAN);
+  j->EndArray();
+  j->Key("elev_rmse_m").Value(cells ? std::sqrt(sq / cells) : NAN).Key("cells_compared").Value(static_cast<double>(cells));
+  j->EndObject();
+}
+
 }  // namespace
 
 Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteComparison>& sites) {
@@ -273,7 +333,7 @@ Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteCo
 
 Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
                                 const map::MapOptions& mo, const map::LandingCriteria& lc, Json* j,
-                                LandingTruthSummary* summary) {
+                                LandingTruthSummary* summary, const map::MapRaster* exported) {
   auto truth = Truth::Open(seq);
   if (!truth.ok()) return truth.status();
   truth->Cover(m);
@@ -285,6 +345,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   }
   WriteRecallAndSiteErrors(m, scorer, lc, *truth, j, summary);
   WriteElevationErrors(seq, m, mo, *truth, j, summary);
+  if (exported) WriteExportErrors(*exported, mo, seq.origin().height_m, *truth, j);
   return Status::Ok();
 }
 

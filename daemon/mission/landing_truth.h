@@ -9,6 +9,7 @@
 
 #include "daemon/mission/report.h"
 #include "map/elevation_map.h"
+#include "map/export.h"
 #include "map/landing.h"
 #include "modules/capture/sequence.h"
 #include "modules/common/status.h"
@@ -38,9 +39,10 @@ Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteCo
 // truth_safe_sites, recall, missed_by, site_slope_err_deg,
 // site_slope_err_sigmas, site_obstacle_err_m, elev_rmse_m,
 // elev_rmse_centre_m, elev_offset_m, elev_rmse_offset_m, elev_median_abs_m,
-// known_cells_compared.
+// known_cells_compared; with `exported`, export (the raster's elevation band:
+// its grid, known share of the scored footprint, share per level, RMSE).
 Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationMap& m, const map::LandingScorer& scorer,
                                 const map::MapOptions& map_options, const map::LandingCriteria& criteria, Json* j,
-                                LandingTruthSummary* summary = nullptr);
+                                LandingTruthSummary* summary = nullptr, const map::MapRaster* exported = nullptr);
 
 }  // namespace touchdown

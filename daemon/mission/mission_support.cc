@@ -131,8 +131,10 @@ MonitorProvider MissionMonitor(const std::string& mode, Pipeline& pipeline, Plan
         // Only the copy under the map's lock; drawing and PNG encoding (the
         // slow part) outside it, so a monitor client never holds up the
         // mapping stage or the planner's candidate queries.
+        map::ExportOptions eo;
+        eo.overviews = false;  // a PNG: the grid only
         std::lock_guard lock(pipeline.map_mutex());
-        raster = map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), {});
+        raster = map::Rasterise(pipeline.elevation_map(), pipeline.scorer(), eo);
       }
       cache->second = raster.ok() ? map::MapPngBytes(*raster) : std::vector<uint8_t>();
       cache->first = now;
