@@ -1,5 +1,6 @@
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -109,30 +110,183 @@ Rig MakeRig(int views, double corner_noise_px, bool single_axis, double attitude
 
 TEST(CameraToGpsIns, RecoversRotationWithin0p2DegFrom40ViewsAt0p3PxNoise) {
   const Rig rig = MakeRig(40, 0.3, false, 0.05);
-  auto c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, {});
-  ASSERT_TRUE(c.ok()) << c.status().message();
-  const double err = RotationAngleDeg(c->R.transpose(), rig.cam_from_body);
-  std::printf("camera-to-GPS/INS: error %.4f deg over %d pairs, residual %.3f deg RMS\n", err, c->pairs_used, c->residual_deg_rms);
-  EXPECT_LT(err, 0.2);
+  for (const char* method : {"pnp", "homography"}) {
+    CameraGpsInsOptions o;
+    o.method = method;
+    auto c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, o);
+    ASSERT_TRUE(c.ok()) << c.status().message();
+    const double err = RotationAngleDeg(c->rotation.R.transpose(), rig.cam_from_body);
+    std::printf("camera-to-GPS/INS (%s, pure rotation): error %.4f deg, %d used, residual %.3f deg RMS\n", method, err,
+                c->rotation.pairs_used, c->rotation.residual_deg_rms);
+    EXPECT_LT(err, 0.2) << method;
+    EXPECT_LT(c->translation_ratio, 0.03) << "PnP's centres scatter a little; the homography warning stays off";
+  }
 }
 
 TEST(CameraToGpsIns, DegenerateMotionIsAnError) {
   const Rig rig = MakeRig(20, 0.0, /*single_axis=*/true, 0.0);
-  auto c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, {});
-  ASSERT_FALSE(c.ok());
-  EXPECT_NE(c.status().message().find("degenerate motion"), std::string::npos) << c.status().message();
+  for (const char* method : {"pnp", "homography"}) {
+    CameraGpsInsOptions o;
+    o.method = method;
+    auto c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, o);
+    ASSERT_FALSE(c.ok());
+    EXPECT_NE(c.status().message().find("degenerate motion"), std::string::npos) << c.status().message();
+  }
 }
 
 TEST(CameraToGpsIns, TooFewCommonCornersOrTimeMatchesAreErrors) {
   Rig rig = MakeRig(20, 0.3, false, 0.05, 3, 3);  // 9 corners < 10
-  auto c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, {});
+  CameraGpsInsOptions homography;
+  homography.method = "homography";
+  auto c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, homography);
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.status().message().find("no view pair has 10 common chessboard corners"), std::string::npos) << c.status().message();
+  // PnP on a 9x6 board: 9 corners are a partial board in every view, each named.
+  auto p = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, {});
+  ASSERT_FALSE(p.ok());
+  EXPECT_NE(p.status().message().find("too few views with a board pose"), std::string::npos) << p.status().message();
   rig = MakeRig(20, 0.3, false, 0.05);
   for (auto& a : rig.attitudes) a.t_s += 5;  // clocks disagree
   c = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, {});
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.status().message().find("too few time-matched views"), std::string::npos);
+}
+
+// Issue 26: a camera that translates, as on every real session: a 9x6 board
+// of 5 cm squares lying flat, the camera 0.5-3 m above it, tilted up to 25
+// degrees, at any heading. `outliers` views get another view's attitude (a
+// time shift of the rig's clock on a moving rig).
+Rig MakeTranslatingRig(int views, double attitude_sigma_deg, uint64_t seed, int outliers = 0) {
+  Rig rig;
+  rig.camera = PinholeCamera::FromHorizontalFov(1024, 768, 60, Distortion{-0.1, 0.03, 0, 0, 0});
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::normal_distribution<double> n(0, 0.2);
+  const Eigen::Matrix3d body_from_cam = rig.cam_from_body.transpose();
+  const double s = 0.05;
+  const Eigen::Vector3d centre(4 * s, 2.5 * s, 0);  // the board's centre in its frame (= the world's here)
+  std::vector<Eigen::Matrix3d> truth_attitude;
+  while (static_cast<int>(rig.views.size()) < views) {
+    // The unit level-ish (roll, pitch up to 25 deg) at any heading; the camera looks down through the mount.
+    const Eigen::Matrix3d world_from_unit = NedFromBody(25 * u(rng) * kRadPerDeg, 25 * u(rng) * kRadPerDeg, M_PI * u(rng));
+    const Eigen::Matrix3d world_from_cam = world_from_unit * body_from_cam;
+    const double d = 0.5 + 2.5 * (0.5 + 0.5 * u(rng));
+    const Eigen::Vector3d c = centre - d * world_from_cam.col(2) + Eigen::Vector3d(0.1 * d * u(rng), 0.1 * d * u(rng), 0);
+    BoardView v;
+    v.t_s = 10 + 2.0 * rig.views.size();
+    bool in_view = true;
+    for (int j = 0; j < 6 && in_view; ++j)
+      for (int i = 0; i < 9 && in_view; ++i) {
+        const Eigen::Vector3d X(i * s, j * s, 0);
+        const auto p = rig.camera.Project(world_from_cam.transpose() * (X - c));
+        in_view = p && p->x() > 10 && p->y() > 10 && p->x() < 1014 && p->y() < 758;
+        if (in_view) v.corners_px.push_back(*p + Eigen::Vector2d(n(rng), n(rng)));
+      }
+    if (!in_view) continue;
+    rig.views.push_back(v);
+    truth_attitude.push_back(world_from_unit);
+  }
+  for (size_t k = 0; k < rig.views.size(); ++k) {
+    std::mt19937_64 arng(seed * 1000 + k);
+    const bool shifted = static_cast<int>(k) < outliers;
+    const Eigen::Matrix3d& att = truth_attitude[shifted ? (k + 7) % truth_attitude.size() : k];
+    rig.attitudes.push_back({rig.views[k].t_s + 0.004, Noisy(att, attitude_sigma_deg, arng)});
+  }
+  return rig;
+}
+
+CameraGpsInsOptions SmallBoard(const char* method = "pnp") {
+  CameraGpsInsOptions o;
+  o.board = {9, 6, 0.05};
+  o.method = method;
+  return o;
+}
+
+TEST(CameraToGpsIns, PnpHoldsWhenTheCameraTranslatesAndTheHomographyMethodIsWarnedAgainst) {
+  const Rig rig = MakeTranslatingRig(40, 0.1, 3);
+  auto p = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, SmallBoard());
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  const double err = RotationAngleDeg(p->rotation.R.transpose(), rig.cam_from_body);
+  auto h = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, SmallBoard("homography"));
+  ASSERT_TRUE(h.ok()) << h.status().message();
+  const double herr = RotationAngleDeg(h->rotation.R.transpose(), rig.cam_from_body);
+  std::printf("translating session (0.1 deg attitude noise): pnp %.4f deg (sigma %.3f %.3f %.3f, residual %.3f RMS), homography %.3f deg "
+              "(residual %.2f RMS); baseline / distance %.2f\n",
+              err, p->sigma_deg.x(), p->sigma_deg.y(), p->sigma_deg.z(), p->rotation.residual_deg_rms, herr, h->rotation.residual_deg_rms,
+              p->translation_ratio);
+  EXPECT_LT(err, 0.2);
+  EXPECT_GT(herr, 0.5) << "the seed's method is not exact here";
+  EXPECT_GT(p->translation_ratio, 0.05);
+  bool warned = false;
+  for (const auto& n : h->notes) warned = warned || n.find("translates between views") != std::string::npos;
+  EXPECT_TRUE(warned);
+  EXPECT_TRUE(p->sigma_deg.allFinite());
+  EXPECT_EQ(p->rotation.pairs_rejected, 0);
+  // At 0.05 deg attitude noise: within 0.1 deg.
+  const Rig fine = MakeTranslatingRig(40, 0.05, 4);
+  auto f = CalibrateCameraToGpsIns(fine.views, fine.camera, fine.attitudes, SmallBoard());
+  ASSERT_TRUE(f.ok());
+  EXPECT_LT(RotationAngleDeg(f->rotation.R.transpose(), fine.cam_from_body), 0.1);
+}
+
+TEST(CameraToGpsIns, ViewsWithAShiftedClockAreRejectedByNameAndTheAnswerHolds) {
+  const Rig rig = MakeTranslatingRig(40, 0.1, 5, /*outliers=*/4);
+  auto p = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, SmallBoard());
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  const double err = RotationAngleDeg(p->rotation.R.transpose(), rig.cam_from_body);
+  std::printf("4 of 40 views with another view's attitude: %.4f deg, %d rejected\n", err, p->rotation.pairs_rejected);
+  EXPECT_LT(err, 0.2);
+  EXPECT_EQ(p->rotation.pairs_rejected, 4);
+  std::string notes;
+  for (const auto& n : p->notes) notes += n + "\n";
+  for (int k = 0; k < 4; ++k) {
+    char at[32];
+    std::snprintf(at, sizeof at, "view at %.3f s", 10.0 + 2 * k);
+    EXPECT_NE(notes.find(std::string(at) + ": attitude residual"), std::string::npos) << notes;
+  }
+}
+
+// A 9x6 board looks the same turned 180 degrees: a detector may report its
+// corners from either end. Those views are taken reversed, and said so.
+TEST(CameraToGpsIns, ViewsWhoseCornersComeInTheOtherOrderAreTakenReversed) {
+  Rig rig = MakeTranslatingRig(40, 0.1, 6);
+  for (int k = 0; k < 6; ++k) std::reverse(rig.views[static_cast<size_t>(5 * k)].corners_px.begin(), rig.views[static_cast<size_t>(5 * k)].corners_px.end());
+  auto p = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, SmallBoard());
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  const double err = RotationAngleDeg(p->rotation.R.transpose(), rig.cam_from_body);
+  int reversed = 0;
+  for (const auto& n : p->notes) reversed += n.find("other order") != std::string::npos;
+  std::printf("6 of 40 views with reversed corners: %.4f deg, %d taken reversed, %d rejected\n", err, reversed, p->rotation.pairs_rejected);
+  EXPECT_LT(err, 0.2);
+  EXPECT_EQ(reversed, 6);
+  EXPECT_EQ(p->rotation.pairs_rejected, 0);
+}
+
+TEST(CameraToGpsIns, TheReportedSigmaCoversTheErrorOverTwentySessions) {
+  int covered = 0;
+  double worst = 0;
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    const Rig rig = MakeTranslatingRig(40, 0.1, 100 + seed);
+    auto p = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, SmallBoard());
+    ASSERT_TRUE(p.ok()) << p.status().message();
+    // The error as a rotation vector about the unit's axes (the sigma's frame): est = exp(e) truth.
+    const Eigen::AngleAxisd aa(p->rotation.R * rig.cam_from_body);
+    const Eigen::Vector3d e = aa.angle() * aa.axis() / kRadPerDeg;
+    covered += (e.array().abs() <= 2.5 * p->sigma_deg.array()).all();
+    worst = std::max(worst, (e.array().abs() / p->sigma_deg.array()).maxCoeff());
+  }
+  std::printf("worst |error| / sigma over the 20 sessions and 3 axes: %.2f\n", worst);
+  std::printf("sigma covers the error (every axis within 2.5 sigma) in %d of 20 sessions\n", covered);
+  EXPECT_GE(covered, 18);
+}
+
+TEST(CameraToGpsIns, BadOptionsAreNamed) {
+  CameraGpsInsOptions o;
+  o.method = "magic";
+  EXPECT_NE(o.Validate().message().find("--method"), std::string::npos);
+  o = {};
+  o.board.square_m = 0;
+  EXPECT_NE(o.Validate().message().find("--square-m"), std::string::npos);
 }
 
 TEST(AttitudeCsv, ExtraColumnsIgnoredAndBadLinesNamed) {
@@ -210,9 +364,49 @@ TEST(CalibSession, IntrinsicsAndCameraToGpsInsFromRenderedImages) {
   ASSERT_TRUE(att.ok());
   auto c = CalibrateCameraToGpsIns(views, in->camera, *att, {});
   ASSERT_TRUE(c.ok()) << c.status().message();
-  const double err = RotationAngleDeg(c->R.transpose(), truth->cam_from_body);
+  const double err = RotationAngleDeg(c->rotation.R.transpose(), truth->cam_from_body);
   std::printf("camera-to-GPS/INS from rendered images: error %.4f deg\n", err);
   EXPECT_LT(err, 0.2);
+  fs::remove_all(dir);
+}
+
+// Issue 26's session, rendered: the camera translating over a flat board
+// (0.5-3 m, tilted up to 25 degrees, any heading), corners detected in the images.
+TEST(CalibSession, ATranslatingSessionThroughRenderedImages) {
+  const std::string dir = (fs::temp_directory_path() / ("td_calib_tr_" + std::to_string(::getpid()))).string();
+  sim::CalibSessionOptions o;
+  o.translating = true;
+  o.intrinsics_views = 3;
+  o.rotation_views = 30;
+  o.unit_samples = 20;
+  o.gpsins_attitude_sigma_deg = 0.1;
+  auto truth = sim::WriteCalibSession(o, dir);
+  ASSERT_TRUE(truth.ok()) << truth.status().message();
+  std::vector<BoardView> views;
+  std::ifstream frames(dir + "/rotation/frames.csv");
+  std::string line;
+  std::getline(frames, line);
+  while (std::getline(frames, line)) {
+    const size_t a = line.find(','), b = line.find(',', a + 1);
+    BoardView v;
+    v.t_s = std::stod(line.substr(a + 1, b - a - 1));
+    if (auto c = DetectBoard(cv::imread(dir + "/rotation/" + line.substr(b + 1), cv::IMREAD_UNCHANGED), {9, 6, 0.1})) v.corners_px = *c;
+    views.push_back(v);
+  }
+  auto att = ReadAttitudeCsv(dir + "/rotation/gpsins.csv");
+  ASSERT_TRUE(att.ok());
+  auto p = CalibrateCameraToGpsIns(views, truth->camera, *att, {});
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  CameraGpsInsOptions ho;
+  ho.method = "homography";
+  auto h = CalibrateCameraToGpsIns(views, truth->camera, *att, ho);
+  const double err = RotationAngleDeg(p->rotation.R.transpose(), truth->cam_from_body);
+  std::printf("rendered translating session: pnp %.4f deg over %d views (sigma %.3f %.3f %.3f), homography %s; baseline / distance %.2f\n",
+              err, p->rotation.pairs_used, p->sigma_deg.x(), p->sigma_deg.y(), p->sigma_deg.z(),
+              h.ok() ? std::to_string(RotationAngleDeg(h->rotation.R.transpose(), truth->cam_from_body)).c_str() : h.status().message().c_str(),
+              p->translation_ratio);
+  EXPECT_LT(err, 0.2);
+  EXPECT_GT(p->translation_ratio, 0.05);
   fs::remove_all(dir);
 }
 

@@ -1,11 +1,19 @@
 #include "calib/chessboard_calibration.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <ceres/ceres.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <sstream>
+
+#include "modules/common/pose.h"
 
 namespace touchdown::calib {
 
@@ -87,58 +95,376 @@ StatusOr<IntrinsicsResult> CalibrateIntrinsics(const std::vector<std::string>& p
 }
 
 Status CameraGpsInsOptions::Validate() const {
-  if (!(max_dt_s >= 0)) return Status::Error("--max-dt-s must be >= 0");
+  if (method != "pnp" && method != "homography") return Status::Error("--method must be pnp|homography, got '" + method + "'");
+  TD_RETURN_IF_ERROR(board.Validate());
+  if (!(max_dt_s >= 0 && max_dt_s <= 10)) return Status::Error("--max-dt-s must be in [0, 10]" + Got(max_dt_s));
   if (min_common_corners < 4) return Status::Error("min_common_corners must be >= 4" + Got(min_common_corners));
   if (max_view_pairs < 1) return Status::Error("max_view_pairs must be >= 1" + Got(max_view_pairs));
+  if (!(max_translation_ratio > 0 && max_translation_ratio <= 1)) return Status::Error("max_translation_ratio must be in (0, 1]" + Got(max_translation_ratio));
+  if (!(max_reprojection_px > 0 && max_reprojection_px <= 100)) return Status::Error("max_reprojection_px must be in (0, 100]" + Got(max_reprojection_px));
+  if (!(attitude_sigma_deg > 0 && attitude_sigma_deg <= 10)) return Status::Error("--attitude-sigma-deg must be in (0, 10]" + Got(attitude_sigma_deg));
   return rotation.Validate();
 }
 
-StatusOr<RotationCalibration> CalibrateCameraToGpsIns(const std::vector<BoardView>& views, const PinholeCamera& camera,
-                                                      const std::vector<AttitudeSample>& attitudes,
-                                                      const CameraGpsInsOptions& o) {
+namespace {
+
+std::string At(double t_s) {
+  char b[48];
+  std::snprintf(b, sizeof b, "view at %.3f s", t_s);
+  return b;
+}
+
+// A view's board pose by PnP: cam_from_board and the corners' RMS reprojection error.
+struct BoardPose {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  double rms_px = 0;
+  // The rotation's covariance as a perturbation on the camera side, R' = exp(d) R [rad^2]:
+  // from the corners' reprojection Jacobian and their own residual (a far or
+  // oblique board pins its tilt down far less than its roll about the optical axis).
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d centre_in_board() const { return -R.transpose() * t; }
+};
+std::optional<BoardPose> SolveBoardPose(const std::vector<Eigen::Vector2d>& corners, const PinholeCamera& camera, const BoardSpec& board,
+                                        bool reversed) {
+  if (static_cast<int>(corners.size()) != board.cols * board.rows) return std::nullopt;
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> image;
+  for (int k = 0; k < board.cols * board.rows; ++k) {
+    // Reversed: the same corners in the other order (a symmetric board's 180-degree ambiguity).
+    const int c = reversed ? board.cols * board.rows - 1 - k : k;
+    object.emplace_back((k % board.cols) * board.square_m, (k / board.cols) * board.square_m, 0);
+    image.emplace_back(corners[static_cast<size_t>(c)].x(), corners[static_cast<size_t>(c)].y());
+  }
+  cv::Mat K(3, 3, CV_64F);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) K.at<double>(i, j) = camera.K()(i, j);
+  const Distortion& d = camera.distortion();
+  const cv::Mat dist = (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3);
+  cv::Mat rvec, tvec;
+  if (!cv::solvePnP(object, image, K, dist, rvec, tvec, false, cv::SOLVEPNP_IPPE)) return std::nullopt;
+  cv::solvePnPRefineLM(object, image, K, dist, rvec, tvec);
+  std::vector<cv::Point2d> back;
+  cv::Mat jac;
+  cv::projectPoints(object, rvec, tvec, K, dist, back, jac);
+  BoardPose p;
+  double sq = 0;
+  for (size_t k = 0; k < back.size(); ++k) sq += std::pow(back[k].x - image[k].x, 2) + std::pow(back[k].y - image[k].y, 2);
+  p.rms_px = std::sqrt(sq / back.size());
+  auto rotation = [](const cv::Mat& r) {
+    cv::Mat Rm;
+    cv::Rodrigues(r, Rm);
+    Eigen::Matrix3d R;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) R(i, j) = Rm.at<double>(i, j);
+    return R;
+  };
+  p.R = rotation(rvec);
+  for (int i = 0; i < 3; ++i) p.t(i) = tvec.at<double>(i);
+  // Covariance of (rvec, tvec): sigma^2 (J^T J)^-1 over the pose columns of the Jacobian, the
+  // corner noise from this view's own residual (at least 0.05 px); then the rvec block mapped
+  // to the camera-side perturbation by finite differences.
+  Eigen::MatrixXd J(jac.rows, 6);
+  for (int r = 0; r < jac.rows; ++r)
+    for (int c = 0; c < 6; ++c) J(r, c) = jac.at<double>(r, c);
+  const double sigma2 = std::max(sq / std::max(1, jac.rows - 6), 0.05 * 0.05);
+  const Eigen::Matrix<double, 6, 6> info = J.transpose() * J;
+  const Eigen::Matrix3d cov_rvec = (sigma2 * info.inverse()).topLeftCorner<3, 3>();
+  Eigen::Matrix3d M;
+  for (int c = 0; c < 3; ++c) {
+    cv::Mat d = rvec.clone();
+    d.at<double>(c) += 1e-6;
+    const Eigen::AngleAxisd aa(rotation(d) * p.R.transpose());
+    M.col(c) = aa.angle() * aa.axis() / 1e-6;
+  }
+  p.cov = M * cov_rvec * M.transpose();
+  if (!p.R.allFinite() || !p.t.allFinite() || !std::isfinite(p.rms_px) || !p.cov.allFinite()) return std::nullopt;
+  return p;
+}
+
+// The attitude residual of one view: B^T W X C, a small rotation when all
+// four agree, whitened by its covariance: the unit's attitude noise
+// (isotropic) plus the board pose's (C^T cov C on the board side).
+struct ViewAttitude {
+  Eigen::Quaterniond world_from_unit, cam_from_board;
+  Eigen::Matrix3d whiten;  // L with L^T L = the residual's inverse covariance
+  template <typename T>
+  bool operator()(const T* qx, const T* qb, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> X(qx), B(qb);
+    const Eigen::Quaternion<T> e = B.conjugate() * world_from_unit.cast<T>() * X * cam_from_board.cast<T>();
+    const T s = e.w() < T(0) ? T(-2) : T(2);
+    const Eigen::Matrix<T, 3, 1> v(s * e.x(), s * e.y(), s * e.z());
+    const Eigen::Matrix<T, 3, 1> w = whiten.cast<T>() * v;
+    r[0] = w(0);
+    r[1] = w(1);
+    r[2] = w(2);
+    return true;
+  }
+};
+
+// The chordal mean of rotations (the polar factor of their sum).
+Eigen::Matrix3d MeanRotation(const std::vector<Eigen::Matrix3d>& rs) {
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (const auto& r : rs) sum += r;
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d R = svd.matrixU() * svd.matrixV().transpose();
+  if (R.determinant() < 0) {
+    Eigen::Matrix3d U = svd.matrixU();
+    U.col(2) *= -1;
+    R = U * svd.matrixV().transpose();
+  }
+  return R;
+}
+
+struct JointSolve {
+  Eigen::Matrix3d X, B;
+  std::vector<double> residual_deg, mahalanobis;
+  Eigen::Vector3d sigma_deg = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+};
+// cam_from_body (as X = unit_from_cam) and the board's world orientation B over the used views.
+JointSolve SolveJointly(const std::vector<Eigen::Matrix3d>& W, const std::vector<Eigen::Matrix3d>& C,
+                        const std::vector<Eigen::Matrix3d>& whiten, const std::vector<uint8_t>& use, const Eigen::Matrix3d& X0) {
+  std::vector<Eigen::Matrix3d> b0;
+  for (size_t k = 0; k < W.size(); ++k)
+    if (use[k]) b0.push_back(W[k] * X0 * C[k]);
+  Eigen::Quaterniond qx(X0), qb(MeanRotation(b0));
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  ceres::EigenQuaternionManifold quat;
+  ceres::HuberLoss huber(3.0);  // in sigmas
+  for (size_t k = 0; k < W.size(); ++k) {
+    if (!use[k]) continue;
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ViewAttitude, 3, 4, 4>(
+                                 new ViewAttitude{Eigen::Quaterniond(W[k]), Eigen::Quaterniond(C[k]), whiten[k]}),
+                             &huber, qx.coeffs().data(), qb.coeffs().data());
+  }
+  problem.SetManifold(qx.coeffs().data(), &quat);
+  problem.SetManifold(qb.coeffs().data(), &quat);
+  ceres::Solver::Options so;
+  so.max_num_iterations = 50;
+  so.linear_solver_type = ceres::DENSE_QR;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  JointSolve out;
+  out.X = qx.normalized().toRotationMatrix();
+  out.B = qb.normalized().toRotationMatrix();
+  double chi2 = 0;
+  int n = 0;
+  for (size_t k = 0; k < W.size(); ++k) {
+    const Eigen::AngleAxisd e(out.B.transpose() * W[k] * out.X * C[k]);
+    out.residual_deg.push_back(e.angle() / kRadPerDeg);
+    out.mahalanobis.push_back((whiten[k] * (e.angle() * e.axis())).norm());
+    if (use[k]) {
+      chi2 += out.mahalanobis.back() * out.mahalanobis.back();
+      ++n;
+    }
+  }
+  // The covariance of X in its tangent space (rotations about the unit's axes), scaled up
+  // when the residuals say the noise is larger than modelled (chi^2 per degree of freedom > 1).
+  ceres::Covariance::Options co;
+  ceres::Covariance cov(co);
+  const std::vector<std::pair<const double*, const double*>> blocks = {{qx.coeffs().data(), qx.coeffs().data()}};
+  if (n > 2 && cov.Compute(blocks, &problem)) {
+    double c[9];
+    if (cov.GetCovarianceBlockInTangentSpace(qx.coeffs().data(), qx.coeffs().data(), c)) {
+      const double s2 = std::max(1.0, chi2 / std::max(1, 3 * n - 6));
+      // Ceres's quaternion tangent is half the rotation vector (Plus: [cos|d|, sin|d| d/|d|] * q).
+      for (int i = 0; i < 3; ++i) out.sigma_deg(i) = 2 * std::sqrt(std::max(0.0, c[4 * i]) * s2) / kRadPerDeg;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+StatusOr<CameraGpsInsCalibration> CalibrateCameraToGpsIns(const std::vector<BoardView>& views, const PinholeCamera& camera,
+                                                          const std::vector<AttitudeSample>& attitudes,
+                                                          const CameraGpsInsOptions& o) {
   TD_RETURN_IF_ERROR(o.Validate());
+  CameraGpsInsCalibration out;
   // Measurement pairs: a view with a board and the nearest attitude within max_dt.
   std::vector<AttitudeSample> view_times;
   std::vector<size_t> view_index;
   for (size_t k = 0; k < views.size(); ++k) {
-    if (views[k].corners_px.empty()) continue;
+    if (views[k].corners_px.empty()) {
+      out.notes.push_back(At(views[k].t_s) + ": no board found (left out)");
+      continue;
+    }
     view_times.push_back({views[k].t_s, Eigen::Matrix3d::Identity()});
     view_index.push_back(k);
   }
   const auto matched = PairByTime(view_times, attitudes, o.max_dt_s);
+  {
+    std::vector<uint8_t> has(view_times.size(), 0);
+    for (const auto& m : matched) has[m.first] = 1;
+    for (size_t k = 0; k < view_times.size(); ++k)
+      if (!has[k]) out.notes.push_back(At(view_times[k].t_s) + ": no GPS/INS sample within " + std::to_string(o.max_dt_s) + " s (left out)");
+  }
   if (matched.size() < 2) {
     return Status::Error("too few time-matched views: " + std::to_string(matched.size()) + " view(s) with a board have a GPS/INS sample within " +
                          std::to_string(o.max_dt_s) + " s");
   }
-  // Calibrated (undistorted, normalised) corner coordinates per matched view.
-  std::vector<std::vector<Eigen::Vector2d>> calibrated(matched.size());
-  for (size_t m = 0; m < matched.size(); ++m)
-    for (const auto& p : views[view_index[matched[m].first]].corners_px) calibrated[m].push_back(camera.Unproject(p).head<2>());
-  // Pairs of pairs (all, or a seeded random subset).
-  std::vector<std::pair<size_t, size_t>> candidates;
-  for (size_t a = 0; a < matched.size(); ++a)
-    for (size_t b = a + 1; b < matched.size(); ++b) candidates.emplace_back(a, b);
+  // Each matched view's board pose (PnP): the pnp method's measurement, and
+  // how far the camera translated between views (the homography method's assumption).
+  std::vector<std::optional<BoardPose>> pose(matched.size());
+  for (size_t m = 0; m < matched.size(); ++m) {
+    const BoardView& v = views[view_index[matched[m].first]];
+    pose[m] = SolveBoardPose(v.corners_px, camera, o.board, false);
+  }
+  {
+    std::vector<double> ratio;
+    for (size_t a = 0; a < matched.size(); ++a)
+      for (size_t b = a + 1; b < matched.size() && ratio.size() < 20000; ++b) {
+        if (!pose[a] || !pose[b]) continue;
+        const Eigen::Vector3d ca = pose[a]->centre_in_board(), cb = pose[b]->centre_in_board();
+        const double d = 0.5 * (std::abs(ca.z()) + std::abs(cb.z()));
+        if (d > 0) ratio.push_back((ca - cb).norm() / d);
+      }
+    if (!ratio.empty()) {
+      std::nth_element(ratio.begin(), ratio.begin() + ratio.size() / 2, ratio.end());
+      out.translation_ratio = ratio[ratio.size() / 2];
+    }
+  }
+  if (o.method == "homography" && out.translation_ratio > o.max_translation_ratio) {
+    char b[256];
+    std::snprintf(b, sizeof b,
+                  "warning: the camera translates between views (median baseline / board distance %.3f > %.3f): the homography method "
+                  "assumes it only rotates about its centre; use --method pnp",
+                  out.translation_ratio, o.max_translation_ratio);
+    out.notes.push_back(b);
+  }
   std::mt19937_64 rng(o.seed);
+  if (o.method == "homography") {
+    // Calibrated (undistorted, normalised) corner coordinates per matched view.
+    std::vector<std::vector<Eigen::Vector2d>> calibrated(matched.size());
+    for (size_t m = 0; m < matched.size(); ++m)
+      for (const auto& p : views[view_index[matched[m].first]].corners_px) calibrated[m].push_back(camera.Unproject(p).head<2>());
+    std::vector<std::pair<size_t, size_t>> candidates;
+    for (size_t a = 0; a < matched.size(); ++a)
+      for (size_t b = a + 1; b < matched.size(); ++b) candidates.emplace_back(a, b);
+    std::shuffle(candidates.begin(), candidates.end(), rng);
+    if (static_cast<int>(candidates.size()) > o.max_view_pairs) candidates.resize(o.max_view_pairs);
+    std::vector<RelativeRotationPair> pairs;
+    for (const auto& [a, b] : candidates) {
+      // Full-board detections share every corner, in the same order.
+      const size_t common = std::min(calibrated[a].size(), calibrated[b].size());
+      if (static_cast<int>(common) < o.min_common_corners || calibrated[a].size() != calibrated[b].size()) continue;
+      auto H = HomographyDlt(calibrated[a], calibrated[b]);
+      if (!H.ok()) continue;
+      RelativeRotationPair p;
+      p.camera_rel = RotationFromHomography(*H);
+      p.unit_rel = attitudes[matched[b].second].world_from_unit.transpose() * attitudes[matched[a].second].world_from_unit;
+      pairs.push_back(p);
+    }
+    if (pairs.empty()) return Status::Error("no view pair has " + std::to_string(o.min_common_corners) + " common chessboard corners");
+    auto r = CalibrateCameraToUnit(pairs, o.rotation);
+    if (!r.ok()) return r.status();
+    out.rotation = *r;
+    return out;
+  }
+
+  // pnp: the views whose board pose fits, their attitudes and poses.
+  std::vector<Eigen::Matrix3d> W, C, Ccov;
+  std::vector<double> t_of;
+  std::vector<const BoardView*> used_view;
+  for (size_t m = 0; m < matched.size(); ++m) {
+    const BoardView& v = views[view_index[matched[m].first]];
+    if (!pose[m]) {
+      out.notes.push_back(At(v.t_s) + ": no board pose (" + std::to_string(v.corners_px.size()) + " of " +
+                          std::to_string(o.board.cols * o.board.rows) + " corners; a partial board) (left out)");
+      continue;
+    }
+    if (pose[m]->rms_px > o.max_reprojection_px) {
+      char b[160];
+      std::snprintf(b, sizeof b, ": the board pose fits its corners to %.2f px RMS > %.2f (left out)", pose[m]->rms_px, o.max_reprojection_px);
+      out.notes.push_back(At(v.t_s) + b);
+      continue;
+    }
+    W.push_back(attitudes[matched[m].second].world_from_unit);
+    C.push_back(pose[m]->R);
+    Ccov.push_back(pose[m]->cov);
+    t_of.push_back(v.t_s);
+    used_view.push_back(&v);
+  }
+  if (static_cast<int>(W.size()) < o.rotation.min_pairs) {
+    return Status::Error("too few views with a board pose (" + std::to_string(W.size()) + " < " + std::to_string(o.rotation.min_pairs) + ")");
+  }
+  // Seed: the closed-form hand-eye (eq. 6.7) on relative rotations from the poses.
+  std::vector<std::pair<size_t, size_t>> candidates;
+  for (size_t a = 0; a < W.size(); ++a)
+    for (size_t b = a + 1; b < W.size(); ++b) candidates.emplace_back(a, b);
   std::shuffle(candidates.begin(), candidates.end(), rng);
   if (static_cast<int>(candidates.size()) > o.max_view_pairs) candidates.resize(o.max_view_pairs);
   std::vector<RelativeRotationPair> pairs;
-  for (const auto& [a, b] : candidates) {
-    // Full-board detections share every corner, in the same order.
-    const size_t common = std::min(calibrated[a].size(), calibrated[b].size());
-    if (static_cast<int>(common) < o.min_common_corners || calibrated[a].size() != calibrated[b].size()) continue;
-    auto H = HomographyDlt(calibrated[a], calibrated[b]);
-    if (!H.ok()) continue;
-    RelativeRotationPair p;
-    p.camera_rel = RotationFromHomography(*H);
-    const Eigen::Matrix3d& R1 = attitudes[matched[a].second].world_from_unit;
-    const Eigen::Matrix3d& R1p = attitudes[matched[b].second].world_from_unit;
-    p.unit_rel = R1p.transpose() * R1;
-    pairs.push_back(p);
+  for (const auto& [a, b] : candidates) pairs.push_back({W[b].transpose() * W[a], C[b] * C[a].transpose()});
+  RotationCalibrationOptions seed_options = o.rotation;
+  seed_options.min_pairs = std::min(seed_options.min_pairs, static_cast<int>(pairs.size()));
+  auto seed = CalibrateCameraToUnit(pairs, seed_options);
+  if (!seed.ok()) return seed.status();
+  // A symmetric board's corners may come in either order: each view takes the one that agrees.
+  {
+    std::vector<Eigen::Matrix3d> b0;
+    for (size_t k = 0; k < W.size(); ++k) b0.push_back(W[k] * seed->R * C[k]);
+    const Eigen::Matrix3d B0 = MeanRotation(b0);
+    for (size_t k = 0; k < W.size(); ++k) {
+      if (RotationAngleDeg(B0, W[k] * seed->R * C[k]) < 90) continue;
+      const auto flipped = SolveBoardPose(used_view[k]->corners_px, camera, o.board, true);
+      if (flipped && RotationAngleDeg(B0, W[k] * seed->R * flipped->R) < 90) {
+        C[k] = flipped->R;
+        Ccov[k] = flipped->cov;
+        out.notes.push_back(At(t_of[k]) + ": board corners in the other order (a symmetric board), taken reversed");
+      }
+    }
   }
-  if (pairs.empty()) {
-    return Status::Error("no view pair has " + std::to_string(o.min_common_corners) + " common chessboard corners");
+  // The joint solve, with views whose residual stands out rejected and the rest re-solved.
+  // Each view's residual covariance: the unit's attitude noise plus its board pose's.
+  std::vector<Eigen::Matrix3d> whiten(W.size());
+  const double att2 = std::pow(o.attitude_sigma_deg * kRadPerDeg, 2);
+  for (size_t k = 0; k < W.size(); ++k) {
+    const Eigen::Matrix3d cov = att2 * Eigen::Matrix3d::Identity() + C[k].transpose() * Ccov[k] * C[k];
+    whiten[k] = Eigen::LLT<Eigen::Matrix3d>(cov.inverse()).matrixU();
   }
-  return CalibrateCameraToUnit(pairs, o.rotation);
+  std::vector<uint8_t> use(W.size(), 1);
+  JointSolve js = SolveJointly(W, C, whiten, use, seed->R);
+  for (int round = 0; round < 3; ++round) {
+    // A view is rejected when its residual stands out: beyond the outlier factor times the
+    // median and beyond what 1 in 1000 inliers reach (a 3-dof chi at 4.0).
+    std::vector<double> r;
+    for (size_t k = 0; k < W.size(); ++k)
+      if (use[k]) r.push_back(js.mahalanobis[k]);
+    std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
+    const double limit = std::max(o.rotation.outlier_factor * r[r.size() / 2], 4.0);
+    bool changed = false;
+    for (size_t k = 0; k < W.size(); ++k) {
+      if (use[k] && js.mahalanobis[k] > limit) {
+        use[k] = 0;
+        changed = true;
+      }
+    }
+    const int kept = static_cast<int>(std::count(use.begin(), use.end(), 1));
+    if (!changed || kept < o.rotation.min_pairs) break;
+    js = SolveJointly(W, C, whiten, use, js.X);
+  }
+  RotationCalibration& rc = out.rotation;
+  rc.R = js.X;
+  double sq = 0;
+  for (size_t k = 0; k < W.size(); ++k) {
+    if (!use[k]) {
+      char b[128];
+      std::snprintf(b, sizeof b, ": attitude residual %.3f deg (%.1f sigma) stands out (rejected)", js.residual_deg[k], js.mahalanobis[k]);
+      out.notes.push_back(At(t_of[k]) + b);
+      ++rc.pairs_rejected;
+      continue;
+    }
+    ++rc.pairs_used;
+    rc.residuals_deg.push_back(js.residual_deg[k]);
+    sq += js.residual_deg[k] * js.residual_deg[k];
+  }
+  rc.residual_deg_rms = rc.pairs_used ? std::sqrt(sq / rc.pairs_used) : 0;
+  out.sigma_deg = js.sigma_deg;
+  return out;
 }
 
 }  // namespace touchdown::calib

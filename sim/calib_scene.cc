@@ -92,6 +92,10 @@ Status CalibSessionOptions::Validate() const {
   if (intrinsics_views < 3 || rotation_views < 3) return Status::Error("need >= 3 views per session");
   if (!(max_rotation_deg > 0 && max_rotation_deg < 30)) return Status::Error("max_rotation_deg must be in (0, 30)" + Got(max_rotation_deg));
   if (unit_samples < 10) return Status::Error("unit_samples must be >= 10" + Got(unit_samples));
+  if (!(min_board_distance_m > 0.1 && max_board_distance_m >= min_board_distance_m && max_board_distance_m <= 100)) {
+    return Status::Error("board distances must satisfy 0.1 < min <= max <= 100 m");
+  }
+  if (!(max_tilt_deg >= 0 && max_tilt_deg <= 60)) return Status::Error("max_tilt_deg must be in [0, 60]" + Got(max_tilt_deg));
   return Status::Ok();
 }
 
@@ -142,8 +146,18 @@ StatusOr<CalibSessionTruth> WriteCalibSession(const CalibSessionOptions& o, cons
   const Eigen::Matrix3d body_from_cam = truth.cam_from_body.transpose();
   for (int k = 0; k < o.rotation_views; ++k) {
     for (int attempt = 0; attempt < 200; ++attempt) {
-      const Eigen::Matrix3d world_from_cam = RotXyz({o.max_rotation_deg * u(rng), o.max_rotation_deg * u(rng), o.max_rotation_deg * u(rng)});
-      const Rigid3d cam_from_board = Rigid3d(world_from_cam, Eigen::Vector3d::Zero()).Inverse() * world_from_board;
+      Eigen::Matrix3d world_from_cam = RotXyz({o.max_rotation_deg * u(rng), o.max_rotation_deg * u(rng), o.max_rotation_deg * u(rng)});
+      Rigid3d cam_from_board = Rigid3d(world_from_cam, Eigen::Vector3d::Zero()).Inverse() * world_from_board;
+      if (o.translating) {
+        // The board flat on the ground (its frame the world's, NED), the unit tilted and headed at
+        // random, the camera looking down through the mount from a random distance along its axis.
+        const double tilt = o.max_tilt_deg * kRadPerDeg;
+        const Eigen::Matrix3d world_from_unit = NedFromBody(tilt * u(rng), tilt * u(rng), M_PI * u(rng));
+        world_from_cam = world_from_unit * body_from_cam;
+        const double d = o.min_board_distance_m + (o.max_board_distance_m - o.min_board_distance_m) * (0.5 + 0.5 * u(rng));
+        const Eigen::Vector3d c = board_centre - d * world_from_cam.col(2) + Eigen::Vector3d(0.1 * d * u(rng), 0.1 * d * u(rng), 0);
+        cam_from_board = Rigid3d(world_from_cam, c).Inverse();
+      }
       const auto out = renderer.Render(cam_from_board, o.image_noise_sigma, o.seed * 2000 + k);
       if (!out.all_in_view) continue;
       const double t = 10.0 + 2.0 * k;

@@ -51,6 +51,12 @@ struct CalibSessionOptions {
   int rotation_views = 40;
   double rotation_board_distance_m = 2.5;
   double max_rotation_deg = 9;           // rig rotations about every axis
+  // Translating session (issue 26): the board lies flat and the camera moves
+  // over it, min..max board distance along its axis, the unit tilted up to
+  // max_tilt_deg at any heading, as on every real session; off: the seed's
+  // rig rotating about the camera centre in front of a standing board.
+  bool translating = false;
+  double min_board_distance_m = 0.5, max_board_distance_m = 3.0, max_tilt_deg = 25;
   Eigen::Vector3d misalignment_deg{1.5, -0.8, 2.2};  // cam_from_body = nadir mount * this error (x, y, z)
   double gpsins_attitude_sigma_deg = 0.05;  // rig unit noise per roll/pitch/yaw
   int unit_samples = 300;                // two-unit session, 10 Hz

@@ -20,7 +20,7 @@ namespace {
 // R.yaml: R (9 numbers row-major), pairs_used, rotation_residual_deg_rms.
 // Written to a temporary file and renamed, so a failure leaves no file.
 Status WriteRotationYaml(const std::string& path, const Eigen::Matrix3d& R, const calib::RotationCalibration* c,
-                         const std::string& maps) {
+                         const std::string& maps, const calib::CameraGpsInsCalibration* cg = nullptr) {
   YAML::Emitter e;
   e.SetDoublePrecision(12);
   e << YAML::BeginMap << YAML::Key << "R" << YAML::Value << YAML::Flow << YAML::BeginSeq;
@@ -31,6 +31,16 @@ Status WriteRotationYaml(const std::string& path, const Eigen::Matrix3d& R, cons
     e << YAML::Key << "pairs_used" << YAML::Value << c->pairs_used;
     e << YAML::Key << "pairs_rejected" << YAML::Value << c->pairs_rejected;
     e << YAML::Key << "rotation_residual_deg_rms" << YAML::Value << c->residual_deg_rms;
+  }
+  if (cg) {
+    if (cg->sigma_deg.allFinite()) {
+      e << YAML::Key << "sigma_deg" << YAML::Value << YAML::Flow << YAML::BeginSeq << cg->sigma_deg.x() << cg->sigma_deg.y()
+        << cg->sigma_deg.z() << YAML::EndSeq << YAML::Comment("1-sigma about the GPS/INS unit's x, y, z axes");
+    }
+    e << YAML::Key << "translation_ratio" << YAML::Value << cg->translation_ratio;
+    e << YAML::Key << "notes" << YAML::Value << YAML::BeginSeq;
+    for (const auto& n : cg->notes) e << n;
+    e << YAML::EndSeq;
   }
   e << YAML::EndMap;
   return WriteFileAtomically(path, std::string(e.c_str()) + "\n");
@@ -53,8 +63,8 @@ StatusOr<Eigen::Matrix3d> ReadRotationYaml(const std::string& path) {
   }
 }
 
-void PrintResult(const char* what, const calib::RotationCalibration& c, const std::string& out) {
-  std::printf("%s: %d pairs used (%d rejected), rotation residual %.4f deg RMS; wrote %s\n", what, c.pairs_used,
+void PrintResult(const char* what, const calib::RotationCalibration& c, const std::string& out, const char* unit = "pairs") {
+  std::printf("%s: %d %s used (%d rejected), rotation residual %.4f deg RMS; wrote %s\n", what, c.pairs_used, unit,
               c.pairs_rejected, c.residual_deg_rms, out.c_str());
 }
 
@@ -119,16 +129,22 @@ int GpsInsGpsIns(int argc, char** argv) {
 
 int CameraGpsIns(int argc, char** argv) {
   Args args(argc, argv, 3,
-            {{"images", true}, {"gpsins", true}, {"camera", true}, {"board", true}, {"square-m", true}, {"max-dt-s", true}, {"out", true}});
+            {{"images", true}, {"gpsins", true}, {"camera", true}, {"board", true}, {"square-m", true}, {"max-dt-s", true}, {"out", true},
+             {"method", true}, {"attitude-sigma-deg", true}});
   if (!args.error().empty()) return UsageError(args.error());
   for (const char* k : {"images", "gpsins", "camera", "board", "square-m", "out"}) {
     if (!args.Has(k)) return UsageError(std::string("calib camera-gpsins needs --") + k);
   }
   double square = 0;
   calib::CameraGpsInsOptions o;
-  if (!args.Num("square-m", &square) || !args.Num("max-dt-s", &o.max_dt_s)) return UsageError(args.error());
+  if (!args.Num("square-m", &square) || !args.Num("max-dt-s", &o.max_dt_s) || !args.Num("attitude-sigma-deg", &o.attitude_sigma_deg)) {
+    return UsageError(args.error());
+  }
   auto board = calib::ParseBoard(args.Str("board"), square);
   if (!board.ok()) return UsageError(board.status().message());
+  o.board = *board;
+  if (args.Has("method")) o.method = args.Str("method");
+  if (const Status v = o.Validate(); !v.ok()) return UsageError(v.message());
   auto cam = ReadCameraYaml(args.Str("camera"));
   if (!cam.ok()) return Fail(cam.status());
   auto att = calib::ReadAttitudeCsv(args.Str("gpsins"));
@@ -151,9 +167,16 @@ int CameraGpsIns(int argc, char** argv) {
   }
   auto c = calib::CalibrateCameraToGpsIns(views, cam->camera, *att, o);
   if (!c.ok()) return Fail(c.status().WithContext(std::to_string(with_board) + " of " + std::to_string(views.size()) + " views show the board"));
-  const Status s = WriteRotationYaml(args.Str("out"), c->R.transpose(), &*c, "cam_from_body: maps GPS/INS (body) coordinates to camera coordinates");
+  for (const auto& n : c->notes) std::fprintf(stderr, "camera-gpsins: %s\n", n.c_str());
+  const Status s = WriteRotationYaml(args.Str("out"), c->rotation.R.transpose(), &c->rotation,
+                                     "cam_from_body: maps GPS/INS (body) coordinates to camera coordinates", &*c);
   if (!s.ok()) return Fail(s);
-  PrintResult("camera-gpsins", *c, args.Str("out"));
+  PrintResult(o.method == "pnp" ? "camera-gpsins (pnp)" : "camera-gpsins (homography)", c->rotation, args.Str("out"),
+              o.method == "pnp" ? "views" : "view pairs");
+  if (c->sigma_deg.allFinite()) {
+    std::printf("  sigma %.4f %.4f %.4f deg about the unit's x y z; median baseline / board distance %.3f\n", c->sigma_deg.x(),
+                c->sigma_deg.y(), c->sigma_deg.z(), c->translation_ratio);
+  }
   return 0;
 }
 

@@ -16,7 +16,7 @@
 namespace touchdown {
 
 int RenderCalibCommand(int argc, char** argv) {
-  Args args(argc, argv, 2, {{"out", true}, {"seed", true}, {"views", true}, {"noise", true}});
+  Args args(argc, argv, 2, {{"out", true}, {"seed", true}, {"views", true}, {"noise", true}, {"translating", false}});
   if (!args.error().empty()) return UsageError(args.error());
   if (!args.Has("out")) return UsageError("render-calib needs --out DIR");
   sim::CalibSessionOptions o;
@@ -25,10 +25,12 @@ int RenderCalibCommand(int argc, char** argv) {
     return UsageError(args.error());
   }
   o.seed = static_cast<uint64_t>(std::max(0.0, seed));
+  o.translating = args.Has("translating");
   auto t = sim::WriteCalibSession(o, args.Str("out"));
   if (!t.ok()) return Fail(t.status());
-  std::printf("wrote %s: intrinsics/ (%d views), rotation/ (%d views + gpsins.csv), gpsins_a.csv, gpsins_b.csv, truth.yaml\n",
-              args.Str("out").c_str(), o.intrinsics_views, o.rotation_views);
+  std::printf("wrote %s: intrinsics/ (%d views), rotation/ (%d views + gpsins.csv%s), gpsins_a.csv, gpsins_b.csv, truth.yaml\n",
+              args.Str("out").c_str(), o.intrinsics_views, o.rotation_views,
+              o.translating ? "; the camera translating over a flat board" : "; the rig rotating about the camera");
   return 0;
 }
 
