@@ -184,7 +184,8 @@ std::pair<double, double> Planner::AltitudeBounds(bool landing) const {
 
 WaypointCommand Planner::ApplyEnvelope(WaypointCommand c) const {
   const bool landing = phase_ == Phase::kDescent || phase_ == Phase::kFinalDescent || phase_ == Phase::kLanded;
-  const auto [lo, hi] = AltitudeBounds(landing);
+  const auto bounds = AltitudeBounds(landing);  // (not a structured binding: clang 14 cannot capture one)
+  const double lo = bounds.first, hi = bounds.second;
   auto clamp_point = [&](Eigen::Vector3d p) {
     Eigen::Vector2d d = p.head<2>() - centre_.head<2>();
     const double r = d.norm(), lim = o_.geofence_radius_m;

@@ -179,7 +179,8 @@ void ConfigNode::GetList(const std::string& key, size_t n, int* out) {
 void ConfigNode::RejectUnknownKeys() {
   if (!node_ || !node_.IsMap()) return;
   for (const auto& kv : node_) {
-    const std::string key = kv.first.as<std::string>();
+    if (!kv.first.IsScalar()) continue;  // a complex key ("? {a: 1}"): the constructor named it
+    const std::string key = kv.first.Scalar();
     if (!used_.count(key)) errors_->push_back("unknown key '" + Path(key) + "'");
   }
 }

@@ -84,6 +84,19 @@ TEST(DaemonConfig, TheFaultScheduleIsReadAndItsErrorsNamed) {
   }
 }
 
+// Found by td_config_fuzzer: YAML's explicit-key form with a key that is not a
+// scalar ("? dir: x" makes the map {dir: x} a key) threw out of LoadDaemonConfig
+// as a yaml-cpp bad conversion, unnamed.
+TEST(DaemonConfig, AKeyThatIsNotANameIsNamedNotThrown) {
+  for (const char* text : {"mode: replay\ncamera: replay:/x\nstate:\n ? dir: x\n", "? [a, b]\n: 1\nmode: replay\n",
+                           "mode: replay\npipeline: {? {depth: 1}: 2}\n"}) {
+    StatusOr<DaemonConfig> c = Status::Error("not loaded");
+    EXPECT_NO_THROW(c = LoadDaemonConfig(WriteConfig(text))) << text;
+    ASSERT_FALSE(c.ok()) << text;
+    EXPECT_NE(c.status().message().find("has a key that is not a name"), std::string::npos) << c.status().message();
+  }
+}
+
 TEST(DaemonConfig, ABadValueIsNamedWithItsKeyAndWhatWasGiven) {
   auto c = LoadDaemonConfig(WriteConfig("pipeline:\n  frame_queue: lots\n  landing: {max_slope_deg: [1, 2]}\n"));
   ASSERT_FALSE(c.ok());
