@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -278,6 +279,34 @@ TEST(CameraToGpsIns, TheReportedSigmaCoversTheErrorOverTwentySessions) {
   std::printf("worst |error| / sigma over the 20 sessions and 3 axes: %.2f\n", worst);
   std::printf("sigma covers the error (every axis within 2.5 sigma) in %d of 20 sessions\n", covered);
   EXPECT_GE(covered, 18);
+}
+
+// Bad input (issue 26): a blurred or a saturated board is not detected, and
+// such a view, or one without a GPS/INS sample, is left out by name.
+TEST(CameraToGpsIns, BlurredSaturatedAndUnmatchedViewsAreLeftOutByName) {
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(640, 480, 60);
+  const sim::BoardRenderer renderer(cam, {9, 6, 0.1});
+  const Eigen::Vector3d centre(0.4, 0.25, 0);
+  const auto out = renderer.Render(Rigid3d(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 1.5) - centre), 1.0, 3);
+  ASSERT_TRUE(DetectBoard(out.image, {9, 6, 0.1}).has_value());
+  cv::Mat blurred, saturated;
+  // OpenCV still finds (and places well) a board blurred by 12 px or with 8x gain: such views are
+  // used. Past that the board is gone and the view is left out.
+  cv::GaussianBlur(out.image, blurred, {0, 0}, 40);
+  out.image.convertTo(saturated, CV_8U, 1.0, 240);  // over-exposed: black squares clipped to 240+
+  EXPECT_FALSE(DetectBoard(blurred, {9, 6, 0.1}).has_value());
+  EXPECT_FALSE(DetectBoard(saturated, {9, 6, 0.1}).has_value());
+  Rig rig = MakeTranslatingRig(30, 0.1, 8);
+  rig.views[3].corners_px.clear();                  // the blurred view: no board
+  rig.attitudes.erase(rig.attitudes.begin() + 5);   // view 5: no GPS/INS sample
+  auto p = CalibrateCameraToGpsIns(rig.views, rig.camera, rig.attitudes, SmallBoard());
+  ASSERT_TRUE(p.ok()) << p.status().message();
+  std::string notes;
+  for (const auto& n : p->notes) notes += n + "\n";
+  EXPECT_NE(notes.find("view at 16.000 s: no board found"), std::string::npos) << notes;
+  EXPECT_NE(notes.find("view at 20.000 s: no GPS/INS sample"), std::string::npos) << notes;
+  EXPECT_EQ(p->rotation.pairs_used, 28);
+  EXPECT_LT(RotationAngleDeg(p->rotation.R.transpose(), rig.cam_from_body), 0.2);
 }
 
 TEST(CameraToGpsIns, BadOptionsAreNamed) {
