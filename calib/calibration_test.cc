@@ -355,6 +355,23 @@ TEST(Board, ParseAndValidate) {
   EXPECT_FALSE(ParseBoard("9x6", -1).ok());
 }
 
+// A rendered session's rotation/ views: each frame's time and its detected
+// corners of the 9x6 board (none where it is not found).
+std::vector<BoardView> DetectRenderedViews(const std::string& dir) {
+  std::vector<BoardView> views;
+  std::ifstream frames(dir + "/rotation/frames.csv");
+  std::string line;
+  std::getline(frames, line);
+  while (std::getline(frames, line)) {
+    const size_t a = line.find(','), b = line.find(',', a + 1);
+    BoardView v;
+    v.t_s = std::stod(line.substr(a + 1, b - a - 1));
+    if (auto c = DetectBoard(cv::imread(dir + "/rotation/" + line.substr(b + 1), cv::IMREAD_UNCHANGED), {9, 6, 0.1})) v.corners_px = *c;
+    views.push_back(v);
+  }
+  return views;
+}
+
 // The rendered session end to end: intrinsics from images, then the
 // camera-to-GPS/INS rotation from detected corners.
 TEST(CalibSession, IntrinsicsAndCameraToGpsInsFromRenderedImages) {
@@ -376,19 +393,8 @@ TEST(CalibSession, IntrinsicsAndCameraToGpsInsFromRenderedImages) {
   EXPECT_LT(in->rms_px, 0.5);
   EXPECT_NEAR(in->camera.distortion().k1, truth->camera.distortion().k1, 0.02);
   // Rotation session through detection.
-  std::vector<BoardView> views;
-  std::ifstream frames(dir + "/rotation/frames.csv");
-  std::string line;
-  std::getline(frames, line);
-  while (std::getline(frames, line)) {
-    const size_t a = line.find(','), b = line.find(',', a + 1);
-    BoardView v;
-    v.t_s = std::stod(line.substr(a + 1, b - a - 1));
-    const auto c = DetectBoard(cv::imread(dir + "/rotation/" + line.substr(b + 1), cv::IMREAD_UNCHANGED), {9, 6, 0.1});
-    ASSERT_TRUE(c.has_value()) << line;
-    v.corners_px = *c;
-    views.push_back(v);
-  }
+  const std::vector<BoardView> views = DetectRenderedViews(dir);
+  for (const BoardView& v : views) ASSERT_FALSE(v.corners_px.empty()) << "view at " << v.t_s << " s";
   auto att = ReadAttitudeCsv(dir + "/rotation/gpsins.csv");
   ASSERT_TRUE(att.ok());
   auto c = CalibrateCameraToGpsIns(views, in->camera, *att, {});
@@ -411,17 +417,7 @@ TEST(CalibSession, ATranslatingSessionThroughRenderedImages) {
   o.gpsins_attitude_sigma_deg = 0.1;
   auto truth = sim::WriteCalibSession(o, dir);
   ASSERT_TRUE(truth.ok()) << truth.status().message();
-  std::vector<BoardView> views;
-  std::ifstream frames(dir + "/rotation/frames.csv");
-  std::string line;
-  std::getline(frames, line);
-  while (std::getline(frames, line)) {
-    const size_t a = line.find(','), b = line.find(',', a + 1);
-    BoardView v;
-    v.t_s = std::stod(line.substr(a + 1, b - a - 1));
-    if (auto c = DetectBoard(cv::imread(dir + "/rotation/" + line.substr(b + 1), cv::IMREAD_UNCHANGED), {9, 6, 0.1})) v.corners_px = *c;
-    views.push_back(v);
-  }
+  const std::vector<BoardView> views = DetectRenderedViews(dir);
   auto att = ReadAttitudeCsv(dir + "/rotation/gpsins.csv");
   ASSERT_TRUE(att.ok());
   auto p = CalibrateCameraToGpsIns(views, truth->camera, *att, {});

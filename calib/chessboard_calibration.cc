@@ -202,18 +202,21 @@ struct ViewAttitude {
   }
 };
 
-// The chordal mean of rotations (the polar factor of their sum).
+// The chordal mean of rotations: the polar factor of their sum.
 Eigen::Matrix3d MeanRotation(const std::vector<Eigen::Matrix3d>& rs) {
   Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
   for (const auto& r : rs) sum += r;
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d R = svd.matrixU() * svd.matrixV().transpose();
-  if (R.determinant() < 0) {
-    Eigen::Matrix3d U = svd.matrixU();
-    U.col(2) *= -1;
-    R = U * svd.matrixV().transpose();
-  }
-  return R;
+  return PolarFactor(sum);
+}
+
+// Index pairs (a < b) of n views: all of them, or a seeded random `max` of them.
+std::vector<std::pair<size_t, size_t>> SampledPairs(size_t n, int max, std::mt19937_64& rng) {
+  std::vector<std::pair<size_t, size_t>> pairs;
+  for (size_t a = 0; a < n; ++a)
+    for (size_t b = a + 1; b < n; ++b) pairs.emplace_back(a, b);
+  std::shuffle(pairs.begin(), pairs.end(), rng);
+  if (static_cast<int>(pairs.size()) > max) pairs.resize(static_cast<size_t>(max));
+  return pairs;
 }
 
 struct JointSolve {
@@ -341,13 +344,8 @@ StatusOr<CameraGpsInsCalibration> CalibrateCameraToGpsIns(const std::vector<Boar
     std::vector<std::vector<Eigen::Vector2d>> calibrated(matched.size());
     for (size_t m = 0; m < matched.size(); ++m)
       for (const auto& p : views[view_index[matched[m].first]].corners_px) calibrated[m].push_back(camera.Unproject(p).head<2>());
-    std::vector<std::pair<size_t, size_t>> candidates;
-    for (size_t a = 0; a < matched.size(); ++a)
-      for (size_t b = a + 1; b < matched.size(); ++b) candidates.emplace_back(a, b);
-    std::shuffle(candidates.begin(), candidates.end(), rng);
-    if (static_cast<int>(candidates.size()) > o.max_view_pairs) candidates.resize(o.max_view_pairs);
     std::vector<RelativeRotationPair> pairs;
-    for (const auto& [a, b] : candidates) {
+    for (const auto& [a, b] : SampledPairs(matched.size(), o.max_view_pairs, rng)) {
       // Full-board detections share every corner, in the same order.
       const size_t common = std::min(calibrated[a].size(), calibrated[b].size());
       if (static_cast<int>(common) < o.min_common_corners || calibrated[a].size() != calibrated[b].size()) continue;
@@ -367,7 +365,6 @@ StatusOr<CameraGpsInsCalibration> CalibrateCameraToGpsIns(const std::vector<Boar
 
   // pnp: the views whose board pose fits, their attitudes and poses.
   std::vector<Eigen::Matrix3d> W, C, Ccov;
-  std::vector<double> t_of;
   std::vector<const BoardView*> used_view;
   for (size_t m = 0; m < matched.size(); ++m) {
     const BoardView& v = views[view_index[matched[m].first]];
@@ -385,20 +382,14 @@ StatusOr<CameraGpsInsCalibration> CalibrateCameraToGpsIns(const std::vector<Boar
     W.push_back(attitudes[matched[m].second].world_from_unit);
     C.push_back(pose[m]->R);
     Ccov.push_back(pose[m]->cov);
-    t_of.push_back(v.t_s);
     used_view.push_back(&v);
   }
   if (static_cast<int>(W.size()) < o.rotation.min_pairs) {
     return Status::Error("too few views with a board pose (" + std::to_string(W.size()) + " < " + std::to_string(o.rotation.min_pairs) + ")");
   }
   // Seed: the closed-form hand-eye (eq. 6.7) on relative rotations from the poses.
-  std::vector<std::pair<size_t, size_t>> candidates;
-  for (size_t a = 0; a < W.size(); ++a)
-    for (size_t b = a + 1; b < W.size(); ++b) candidates.emplace_back(a, b);
-  std::shuffle(candidates.begin(), candidates.end(), rng);
-  if (static_cast<int>(candidates.size()) > o.max_view_pairs) candidates.resize(o.max_view_pairs);
   std::vector<RelativeRotationPair> pairs;
-  for (const auto& [a, b] : candidates) pairs.push_back({W[b].transpose() * W[a], C[b] * C[a].transpose()});
+  for (const auto& [a, b] : SampledPairs(W.size(), o.max_view_pairs, rng)) pairs.push_back({W[b].transpose() * W[a], C[b] * C[a].transpose()});
   RotationCalibrationOptions seed_options = o.rotation;
   seed_options.min_pairs = std::min(seed_options.min_pairs, static_cast<int>(pairs.size()));
   auto seed = CalibrateCameraToUnit(pairs, seed_options);
@@ -414,7 +405,7 @@ StatusOr<CameraGpsInsCalibration> CalibrateCameraToGpsIns(const std::vector<Boar
       if (flipped && RotationAngleDeg(B0, W[k] * seed->R * flipped->R) < 90) {
         C[k] = flipped->R;
         Ccov[k] = flipped->cov;
-        out.notes.push_back(At(t_of[k]) + ": board corners in the other order (a symmetric board), taken reversed");
+        out.notes.push_back(At(used_view[k]->t_s) + ": board corners in the other order (a symmetric board), taken reversed");
       }
     }
   }
@@ -454,7 +445,7 @@ StatusOr<CameraGpsInsCalibration> CalibrateCameraToGpsIns(const std::vector<Boar
     if (!use[k]) {
       char b[128];
       std::snprintf(b, sizeof b, ": attitude residual %.3f deg (%.1f sigma) stands out (rejected)", js.residual_deg[k], js.mahalanobis[k]);
-      out.notes.push_back(At(t_of[k]) + b);
+      out.notes.push_back(At(used_view[k]->t_s) + b);
       ++rc.pairs_rejected;
       continue;
     }

@@ -132,6 +132,18 @@ StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scor
   return r;
 }
 
+RasterCoverage Coverage(const MapRaster& r) {
+  RasterCoverage c;
+  for (size_t k = 0; k < r.score.size(); ++k) {
+    if (!std::isfinite(r.score[k])) continue;
+    ++c.scored;
+    if (!std::isfinite(r.elevation[k])) continue;
+    ++c.known;
+    ++c.from_level[static_cast<size_t>(r.source_level[k])];
+  }
+  return c;
+}
+
 Status WriteMapGeoTiff(const std::string& path, const MapRaster& r, const LocalFrame& frame) {
   if (r.width == 0) return Status::Error(path + ": the map is empty");
   static std::once_flag once;

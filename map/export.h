@@ -7,6 +7,7 @@
 // finest level that knows the ground there (issue 28: flown high, the map
 // holds its cells in the coarser levels and a finest-level export was empty).
 
+#include <array>
 #include <optional>
 #include <string>
 
@@ -52,6 +53,15 @@ struct MapRaster {
 };
 // Errors: the raster would exceed options.max_pixels.
 StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scorer, const ExportOptions& options);
+
+// Of the pixels with a landing score (the blocks the map has seen): how
+// many have an elevation, and how many of those came from each level.
+struct RasterCoverage {
+  size_t scored = 0, known = 0;
+  std::array<size_t, kLevels> from_level{};
+  double known_fraction() const { return scored ? static_cast<double>(known) / scored : 0.0; }
+};
+RasterCoverage Coverage(const MapRaster& raster);
 
 // Bands: 1 elevation [m] (ENU up + origin height), 2 variance [m^2],
 // 3 appearance [0, 1], 4 landing score (lower is better), 5 candidate (0/1),

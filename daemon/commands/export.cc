@@ -1,6 +1,5 @@
 #include "daemon/commands/commands.h"
 
-#include <array>
 #include <cmath>
 #include <cstdio>
 
@@ -37,18 +36,10 @@ Status RunExport(const ExportCommandOptions& o) {
   if (!o.png.empty()) TD_RETURN_IF_ERROR(map::WriteMapPng(o.png, raster));
   if (!o.ply.empty()) TD_RETURN_IF_ERROR(map::WriteMapPly(o.ply, raster));
   // What it holds: the grid, how much of the seen footprint has an elevation, and from which levels.
-  size_t scored = 0, known = 0;
-  std::array<size_t, map::kLevels> from{};
-  for (size_t k = 0; k < raster.score.size(); ++k) {
-    if (!std::isfinite(raster.score[k])) continue;
-    ++scored;
-    if (!std::isfinite(raster.elevation[k])) continue;
-    ++known;
-    ++from[static_cast<size_t>(raster.source_level[k])];
-  }
+  const map::RasterCoverage cov = map::Coverage(raster);
   std::printf("%s: %d x %d at %.2f m (level %d), elevation in %.1f %% of the scored pixels (from levels 0..%d: ", o.geotiff.c_str(),
-              raster.width, raster.height, raster.cell_m, raster.level, scored ? 100.0 * known / scored : 0.0, map::kLevels - 1);
-  for (int l = 0; l < map::kLevels; ++l) std::printf("%s%.1f %%", l ? ", " : "", known ? 100.0 * from[l] / known : 0.0);
+              raster.width, raster.height, raster.cell_m, raster.level, 100.0 * cov.known_fraction(), map::kLevels - 1);
+  for (int l = 0; l < map::kLevels; ++l) std::printf("%s%.1f %%", l ? ", " : "", cov.known ? 100.0 * cov.from_level[l] / cov.known : 0.0);
   std::printf("), %zu overview%s\n", raster.overviews.size(), raster.overviews.size() == 1 ? "" : "s");
   return Status::Ok();
 }

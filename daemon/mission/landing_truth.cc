@@ -1,7 +1,6 @@
 #include "daemon/mission/landing_truth.h"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -262,19 +261,14 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
 // from_level: the share of those from each map level; elev_rmse_m over
 // the exported source cells, each once, against the truth's mean over the cell.
 void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, double origin_height_m, const Truth& truth, Json* j) {
-  size_t scored = 0, known = 0;
-  std::array<size_t, map::kLevels> from{};
+  const map::RasterCoverage cov = map::Coverage(r);
   double sq = 0;
   size_t cells = 0;
   for (int row = 0; row < r.height; ++row)
     for (int col = 0; col < r.width; ++col) {
       const size_t k = static_cast<size_t>(row) * r.width + col;
-      if (!std::isfinite(r.score[k])) continue;
-      ++scored;
-      if (!std::isfinite(r.elevation[k])) continue;
-      ++known;
+      if (!std::isfinite(r.score[k]) || !std::isfinite(r.elevation[k])) continue;
       const int l = static_cast<int>(r.source_level[k]);
-      ++from[static_cast<size_t>(l)];
       const int ratio = static_cast<int>(std::lround(mo.cell_size_m[l] / r.cell_m));
       if (col % ratio || row % ratio) continue;  // the source cell's top-left pixel stands for it
       const double x = r.x0 + (col + 0.5 * ratio) * r.cell_m, y = r.y_top - (row + 0.5 * ratio) * r.cell_m;
@@ -305,10 +299,10 @@ void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, doubl
         }
     }
   j->Key("export").BeginObject().Key("level").Value(r.level).Key("cell_m").Value(r.cell_m);
-  j->Key("elevation_known_fraction").Value(scored ? static_cast<double>(known) / scored : NAN);
+  j->Key("elevation_known_fraction").Value(cov.scored ? cov.known_fraction() : NAN);
   j->Key("elevation_known_fraction_interior").Value(interior ? static_cast<double>(interior_known) / interior : NAN);
   j->Key("from_level").BeginArray();
-  for (size_t n : from) j->Value(known ? static_cast<double>(n) / known : NAN);
+  for (size_t n : cov.from_level) j->Value(cov.known ? static_cast<double>(n) / cov.known : NAN);
   j->EndArray();
   j->Key("elev_rmse_m").Value(cells ? std::sqrt(sq / cells) : NAN).Key("cells_compared").Value(static_cast<double>(cells));
   j->EndObject();

@@ -196,8 +196,10 @@ struct SimOutcome {
   double mission_s = 0;
   int frames = 0, rejections = 0;
   // A continued map (sim.resume): where from and what it held at the start; or the snapshot quarantined instead.
-  std::string resumed_from, quarantined;
-  int resumed_blocks = 0, resumed_candidates = 0;
+  struct Resumed {
+    std::string from, quarantined;
+    int blocks = 0, candidates = 0;
+  } resumed;
   const FaultCampaign* faults = nullptr;
 };
 
@@ -214,8 +216,8 @@ void WriteSimReport(const SimMissionOptions& o, const sim::RenderJob& job, const
   j.Key("mission_s").Value(out.mission_s).Key("frames").Value(out.frames);
   run.WriteCommonReport(j);
   j.Key("operator_rejections").Value(out.rejections);
-  j.Key("resumed").BeginObject().Key("from").Value(out.resumed_from).Key("blocks").Value(out.resumed_blocks);
-  j.Key("candidates").Value(out.resumed_candidates).Key("quarantined").Value(out.quarantined).EndObject();
+  j.Key("resumed").BeginObject().Key("from").Value(out.resumed.from).Key("blocks").Value(out.resumed.blocks);
+  j.Key("candidates").Value(out.resumed.candidates).Key("quarantined").Value(out.resumed.quarantined).EndObject();
   if (out.faults && !out.faults->empty()) out.faults->WriteJson(j);
   log.WriteResources(j);
   j.EndObject();
@@ -318,10 +320,7 @@ class SimRig {
     out->truth_safe = last.landed && sw_.TruthSafeAt(out->landing.head<2>());
     out->frames = camera_.frames();
     out->rejections = op.rejections();
-    out->resumed_from = resumed_from_;
-    out->quarantined = quarantined_;
-    out->resumed_blocks = resumed_blocks_;
-    out->resumed_candidates = resumed_candidates_;
+    out->resumed = resumed_;
     *log_out = log_.get();
     TD_RETURN_IF_ERROR(pipeline_.SaveMap(o_.state_dir + "/map.tdmap"));
     return pipeline_status;
@@ -337,27 +336,21 @@ class SimRig {
     const std::string snapshot = o_.state_dir + "/map.tdmap";
     std::error_code ec;
     if (!o_.resume || !fs::exists(snapshot, ec)) return Status::Ok();
-    map::ElevationMap scratch(o_.pipeline.map);
-    auto loaded = map::LoadSnapshot(snapshot, &scratch);
-    Status s = loaded.ok() ? Status::Ok() : loaded.status();
-    if (s.ok()) {
-      const Geodetic& w = sw_.job.world.origin;
-      if (std::abs(loaded->origin.lat_deg - w.lat_deg) > 1e-9 || std::abs(loaded->origin.lon_deg - w.lon_deg) > 1e-9) {
-        return Status::Error("sim.resume: the map in " + snapshot + " is of another world (its origin differs from " + o_.world_yaml +
-                             "'s); move it away to start afresh");
-      }
-      s = pipeline_.LoadMap(snapshot);
+    // The pipeline's own load checks the snapshot's origin against this world's.
+    const Status s = pipeline_.LoadMap(snapshot);
+    if (!s.ok() && s.message().find("from another origin") != std::string::npos) {
+      return s.WithContext("sim.resume: the map is of another world; move it away to start afresh");
     }
     if (!s.ok()) {
       auto moved = QuarantineSnapshot(snapshot, o_.on_corrupt, s, "sim: the previous map cannot be loaded");
       if (!moved.ok()) return moved.status();
-      quarantined_ = *moved;
+      resumed_.quarantined = *moved;
       return Status::Ok();
     }
-    resumed_from_ = snapshot;
-    resumed_blocks_ = static_cast<int>(pipeline_.elevation_map().block_count());
-    resumed_candidates_ = static_cast<int>(candidates_.Candidates().size());
-    LOG(INFO) << "sim: continuing the map in " << snapshot << " (" << resumed_blocks_ << " blocks, " << resumed_candidates_
+    resumed_.from = snapshot;
+    resumed_.blocks = static_cast<int>(pipeline_.elevation_map().block_count());
+    resumed_.candidates = static_cast<int>(candidates_.Candidates().size());
+    LOG(INFO) << "sim: continuing the map in " << snapshot << " (" << resumed_.blocks << " blocks, " << resumed_.candidates
               << " candidates)";
     return Status::Ok();
   }
@@ -445,8 +438,7 @@ class SimRig {
   std::unique_ptr<MissionLog> log_;
   std::unique_ptr<FaultCampaign> campaign_;
   std::atomic<int> monitor_port_{0};
-  std::string resumed_from_, quarantined_;
-  int resumed_blocks_ = 0, resumed_candidates_ = 0;
+  SimOutcome::Resumed resumed_;
 };
 
 }  // namespace
