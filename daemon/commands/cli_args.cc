@@ -30,7 +30,7 @@ const char kUsage[] =
     "         [--frames-per-reference N] [--reference-stride S] [--slope-margin-sigmas K] [--error-correlation-m L]\n"
     "      Depth (or noisy truth points) into the map; candidates against truth/safe_mask.tif.\n"
     "  eval motion SEQDIR [--method gpsins|iekf|analytic|window|offline|all] [--out DIR] [--window-frames N] [--iterations I]\n"
-    "         [--max-landmarks L] [--anchor-sigma-m S] [--anchor-sigma-rad S] [--sparse] [--analytic-refine] [--rho R]\n"
+    "         [--max-landmarks L] [--anchor-sigma-m S] [--anchor-sigma-rad S] [--sparse] [--no-chain] [--analytic-refine] [--rho R]\n"
     "         [--accel-sigma A] [--angular-accel-sigma W] [--max-frames N] [--iekf-... see README]\n"
     "      Motion stamps by each method against truth; writes DIR/poses_<method>.tum and DIR/report.json.\n"
     "  eval target [--synthetic N] [--seed S] [--out DIR] [--world-views V] [--tau T] [--no-peer] [--save-images]\n"

@@ -9,7 +9,7 @@ namespace touchdown {
 
 int EvalMotionCommand(int argc, char** argv) {
   Args args(argc, argv, 3, {{"method", true}, {"out", true}, {"window-frames", true}, {"anchor-sigma-m", true},
-                            {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"max-landmarks", true},
+                            {"anchor-sigma-rad", true}, {"iterations", true}, {"sparse", false}, {"no-chain", false}, {"max-landmarks", true},
                             {"analytic-refine", false}, {"rho", true}, {"max-frames", true},
                             {"accel-sigma", true}, {"angular-accel-sigma", true}, {"gps-attitude-sigma-rad", true},
                             {"tracker-features", true}, {"derotate-min-deg", true}, {"no-templates", false}, {"anchors", false},
@@ -30,6 +30,7 @@ int EvalMotionCommand(int argc, char** argv) {
     return UsageError(args.error());
   }
   if (args.Has("sparse")) o.window.sparse_schur = true;
+  if (args.Has("no-chain")) o.window.chain.enabled = false;
   if (args.Has("no-templates")) o.tracker.anchor_templates = false;
   if (args.Has("anchors")) o.window.marginalize = false;
   if (!args.Num("pixel-sigma", &o.window.pixel_sigma)) {

@@ -48,10 +48,16 @@ struct MethodRun {
   std::vector<std::string> status;
   double total_ms = 0;
   int resets = 0;  // window: times it slid off the GPS/INS and was reset; iekf: re-initialisations after divergence
+  int chain_fitted = 0, chain_predicted = 0;  // window: the consistent chain's frames
 };
+
+constexpr size_t kSpanFrames = 40;  // an RMFPP reference's frames (pipeline.depth.frames_per_reference)
 
 struct Metrics {
   double pos_rmse = NAN, rot_rmse = NAN, alt_max = NAN, rpe_t = NAN, rpe_r = NAN;
+  // What RMFPP folds in: each frame's pose relative to a reference up to
+  // kSpanFrames back (references every kSpanFrames / 2 frames), RMS.
+  double span_rot = NAN, span_pos = NAN;
   int stamped = 0, failed = 0;
 };
 
@@ -92,6 +98,24 @@ Metrics Evaluate(const MethodRun& run, const std::vector<StampedPose>& truth, co
   if (n) {
     m.rpe_t = std::sqrt(st / n);
     m.rpe_r = std::sqrt(sr / n);
+  }
+  double sst = 0, ssr = 0;
+  int sn = 0;
+  for (size_t r = 0; r + 2 <= t.size(); r += kSpanFrames / 2) {
+    if (!run.poses[r]) continue;
+    for (size_t k = r + 1; k < std::min(t.size(), r + kSpanFrames); ++k) {
+      if (!run.poses[k]) continue;
+      const Rigid3d dg = truth[r].world_from_cam.Inverse() * truth[k].world_from_cam;
+      const Rigid3d de = run.poses[r]->Inverse() * *run.poses[k];
+      const Rigid3d err = dg.Inverse() * de;
+      sst += err.t.squaredNorm();
+      ssr += std::pow(RotationAngleDeg(Eigen::Matrix3d::Identity(), err.R), 2);
+      ++sn;
+    }
+  }
+  if (sn) {
+    m.span_pos = std::sqrt(sst / sn);
+    m.span_rot = std::sqrt(ssr / sn);
   }
   return m;
 }
@@ -173,6 +197,8 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     const auto t0 = SteadyClock::now();
     take(driver.Flush());
     run.resets = (*stamper)->resets();
+    run.chain_fitted = (*stamper)->chain_fitted();
+    run.chain_predicted = (*stamper)->chain_predicted();
     run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
     std::vector<StampedPose> tum;
     for (size_t k = 0; k < n; ++k)
@@ -203,15 +229,20 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     j.Key(runs[r].name).BeginObject();
     j.Key("pos_rmse_m").Value(m.pos_rmse).Key("rot_rmse_deg").Value(m.rot_rmse).Key("alt_max_abs_err_m").Value(m.alt_max);
     j.Key("rpe_10s_trans_m").Value(m.rpe_t).Key("rpe_10s_rot_deg").Value(m.rpe_r);
+    j.Key("span40_trans_m").Value(m.span_pos).Key("span40_rot_deg").Value(m.span_rot);
     j.Key("ms_per_frame").Value(runs[r].total_ms / static_cast<double>(n)).Key("total_s").Value(runs[r].total_ms / 1000);
     j.Key("frames_stamped").Value(m.stamped).Key("frames_failed").Value(m.failed);
     int flagged = 0;
     for (const auto& s : runs[r].status) flagged += !s.empty() && s != "ok" && s.rfind("GPS/INS only (first", 0) != 0;
     j.Key("frames_flagged").Value(flagged).Key("resets").Value(runs[r].resets);
+    if (runs[r].chain_fitted + runs[r].chain_predicted > 0) {
+      j.Key("chain_fitted").Value(runs[r].chain_fitted).Key("chain_predicted").Value(runs[r].chain_predicted);
+    }
     j.EndObject();
     LOG(INFO) << "eval motion: " << runs[r].name << ": pos rmse " << m.pos_rmse << " m, rot rmse " << m.rot_rmse
               << " deg, alt max " << m.alt_max << " m, rpe(10 s) " << m.rpe_t << " m / " << m.rpe_r << " deg, "
-              << runs[r].total_ms / static_cast<double>(n) << " ms/frame, " << m.stamped << " stamped, " << m.failed << " failed";
+              << runs[r].total_ms / static_cast<double>(n) << " ms/frame, 40-frame spans " << m.span_pos << " m / " << m.span_rot
+              << " deg, " << m.stamped << " stamped, " << m.failed << " failed";
     PlotSeries a{runs[r].name, {}, colours[r % 3]}, b{runs[r].name, {}, colours[r % 3]};
     for (size_t k = 0; k < n; ++k) {
       if (!runs[r].poses[k]) continue;

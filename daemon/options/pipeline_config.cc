@@ -18,6 +18,13 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.window.window_frames", &w.window_frames).Add("pipeline.window.max_iterations", &w.max_iterations);
   t.Add("pipeline.window.max_landmarks", &w.max_landmarks).Add("pipeline.window.gps_window_s", &w.gps_window_s);
   t.Add("pipeline.window.gps_velocity_sigma_mps", &w.gps_velocity_sigma_mps);
+  auto& ch = w.chain;
+  t.Add("pipeline.window.chain.enabled", &ch.enabled).Add("pipeline.window.chain.frames", &ch.frames);
+  t.Add("pipeline.window.chain.pairs", &ch.pairs).Add("pipeline.window.chain.pixel_sigma", &ch.pixel_sigma);
+  t.Add("pipeline.window.chain.follow_s", &ch.follow_s).Add("pipeline.window.chain.step_rotation_deg", &ch.step_rotation_deg);
+  t.Add("pipeline.window.chain.min_baseline_m", &ch.min_baseline_m).Add("pipeline.window.chain.min_tracks", &ch.min_tracks);
+  t.Add("pipeline.window.chain.max_correction_deg", &ch.max_correction_deg);
+  t.Add("pipeline.window.chain.hold_gauge", &ch.hold_gauge);
   auto& i = o->iekf;
   t.Add("pipeline.iekf.max_features", &i.max_features).Add("pipeline.iekf.iterations", &i.iterations);
   t.Add("pipeline.iekf.pixel_sigma", &i.pixel_sigma).Add("pipeline.iekf.accel_sigma", &i.accel_sigma);

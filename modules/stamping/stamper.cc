@@ -111,6 +111,8 @@ class WindowMethod final : public Stamper {
   std::vector<StampResult> AddFrame(const tracking::TrackedFrame& f) override { return window_.AddFrame(f); }
   std::vector<StampResult> Flush() override { return window_.Flush(); }
   int resets() const override { return window_.resets(); }
+  int chain_fitted() const override { return window_.chain_fitted(); }
+  int chain_predicted() const override { return window_.chain_predicted(); }
 
  private:
   double gps_window_s_;

@@ -60,6 +60,9 @@ class Stamper {
   virtual std::vector<StampResult> Flush() { return {}; }
   // Window: times it slid off the GPS/INS and was reset; iekf: re-initialisations after divergence.
   virtual int resets() const { return 0; }
+  // Window: final stamps the consistent chain fitted to the tracks, and those it predicted.
+  virtual int chain_fitted() const { return 0; }
+  virtual int chain_predicted() const { return 0; }
 };
 
 StatusOr<std::unique_ptr<Stamper>> MakeStamper(const StamperOptions& options, const PinholeCamera& camera,

@@ -91,6 +91,7 @@ Status WindowOptions::Validate() const {
   if (!(min_parallax_deg > 0 && min_parallax_deg < 45)) return Status::Error("window.min_parallax_deg must be in (0, 45)" + Got(min_parallax_deg));
   if (max_iterations < 1 || max_iterations > 100) return Status::Error("window.max_iterations must be in [1, 100]" + Got(max_iterations));
   if (max_landmarks < 10) return Status::Error("window.max_landmarks must be >= 10" + Got(max_landmarks));
+  if (chain.enabled) TD_RETURN_IF_ERROR(chain.Validate());
   return Status::Ok();
 }
 
@@ -100,7 +101,8 @@ WindowStamper::WindowStamper(const WindowOptions& options, const PinholeCamera& 
       camera_(camera),
       cam_from_body_(cam_from_body),
       gps_(frame),
-      huber_(std::make_unique<ceres::HuberLoss>(options.huber_sigmas)) {}
+      huber_(std::make_unique<ceres::HuberLoss>(options.huber_sigmas)),
+      chain_(options.chain, camera.fx(), cam_from_body) {}
 
 WindowStamper::~WindowStamper() = default;
 
@@ -461,6 +463,23 @@ StampResult WindowStamper::Result(const FrameState& f) const {
   return r;
 }
 
+StampResult WindowStamper::Final(const FrameState& f) {
+  StampResult r = Result(f);
+  if (!o_.chain.enabled || o_.batch || !r.ok) return r;
+  ConsistentChain::Input in;
+  in.index = f.index;
+  in.t = f.t;
+  in.stamp = r.world_from_cam;
+  in.obs = &f.all_obs;
+  in.has_disp = f.has_disp;
+  in.disp_from = f.disp_from;
+  in.disp = f.disp;
+  in.disp_sigma_m = o_.gps_velocity_sigma_mps * std::abs(f.t - f.disp_t) / std::sqrt(std::max(1, f.disp_samples));
+  const ConsistentChain::Output c = chain_.Add(in);
+  r.world_from_cam = c.pose;
+  return r;
+}
+
 std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& tf) {
   FrameState f;
   f.index = tf.frame_index;
@@ -468,11 +487,13 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
   gps_.DropBefore(f.t - kGpsHistoryHorizonS);  // a long flight keeps only what stamping can still use
   f.features = static_cast<int>(tf.features.size());
   for (const auto& o : tf.features) f.obs.emplace_back(o.track_id, o.xy);
+  if (o_.chain.enabled && !o_.batch) f.all_obs = f.obs;
   GpsPrior(&f);
   if (!frames_.empty() && o_.gps_velocity_sigma_mps > 0) {
     if (const auto d = gps_.DisplacementBetween(frames_.back().t, f.t)) {
       f.has_disp = true;
       f.disp_from = frames_.back().index;
+      f.disp_t = frames_.back().t;
       f.disp = d->d;
       f.disp_samples = d->samples;
     }
@@ -511,7 +532,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     // Slide: the oldest frames beyond the window get their final stamp and
     // are marginalised out, with the landmarks they saw.
     while (static_cast<int>(frames_.size()) > o_.window_frames) {
-      out.push_back(Result(frames_.front()));
+      out.push_back(Final(frames_.front()));
       if (frames_.front().estimated) Marginalize();
       frames_.pop_front();
     }
@@ -526,7 +547,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
       std::copy(g.q, g.q + 4, g.anchor_q);
       std::copy(g.p, g.p + 3, g.anchor_p);
       --free_frames;
-      out.push_back(Result(g));
+      out.push_back(Final(g));
     }
     int fixed = 0;
     for (const FrameState& g : frames_) fixed += g.fixed;
@@ -560,8 +581,9 @@ std::vector<StampResult> WindowStamper::Flush() {
     Solve();
   }
   for (FrameState& g : frames_)
-    if (!g.fixed) out.push_back(Result(g));
+    if (!g.fixed) out.push_back(Final(g));
   frames_.clear();
+  chain_.Reset();
   landmarks_.clear();
   prior_.reset();
   prior_keys_.clear();

@@ -31,6 +31,7 @@
 #include "modules/common/camera.h"
 #include "modules/common/pose.h"
 #include "modules/common/status.h"
+#include "modules/stamping/consistent_chain.h"
 #include "modules/stamping/gpsins_history.h"
 #include "modules/stamping/marginal_prior.h"
 #include "modules/tracking/feature_tracker.h"
@@ -74,6 +75,9 @@ struct WindowOptions {
   // solve once at Flush() — full bundle adjustment over the whole sequence
   // (sparse Schur), as the seed's offline SBA.
   bool batch = false;
+  // Final stamps re-stamped against the frames before them so that they
+  // agree over an RMFPP reference's span (ConsistentChain; not in batch).
+  ChainOptions chain;
   Status Validate() const;
 };
 
@@ -116,6 +120,9 @@ class WindowStamper {
   double last_solve_ms() const { return last_solve_ms_; }
   // Times the window slid away from the GPS/INS and was reset to it.
   int resets() const { return resets_; }
+  // Final stamps the chain fitted, and those it predicted (ConsistentChain).
+  int chain_fitted() const { return chain_.fitted(); }
+  int chain_predicted() const { return chain_.predicted(); }
 
  private:
   struct FrameState {
@@ -133,10 +140,12 @@ class WindowStamper {
     // trimmed later; the offline solve needs it at Flush).
     bool has_disp = false;
     uint64_t disp_from = 0;
+    double disp_t = 0;  // that frame's time
     Eigen::Vector3d disp = Eigen::Vector3d::Zero();
     int disp_samples = 0;
     double anchor_q[4] = {0, 0, 0, 1}, anchor_p[3] = {0, 0, 0};  // the final pose, once fixed
     std::vector<std::pair<uint64_t, Eigen::Vector2d>> obs;  // track id, normalised xy
+    std::vector<std::pair<uint64_t, Eigen::Vector2d>> all_obs;  // as tracked (obs loses spent landmarks)
     int features = 0;
     std::string status;
   };
@@ -158,6 +167,8 @@ class WindowStamper {
   void Solve();
   void Marginalize();
   StampResult Result(const FrameState& f) const;
+  // The final stamp: Result, through the chain when it is on.
+  StampResult Final(const FrameState& f);
   static Rigid3d Pose(const FrameState& f);
 
   WindowOptions o_;
@@ -173,6 +184,7 @@ class WindowStamper {
   std::vector<std::pair<uint64_t, int>> prior_keys_;
   double last_solve_ms_ = 0;
   int resets_ = 0;
+  ConsistentChain chain_;
 };
 
 }  // namespace touchdown::stamping

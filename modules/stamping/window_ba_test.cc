@@ -115,6 +115,7 @@ TEST(WindowStamper, MarginalisingTheFramesThatLeaveBeatsAnchoringThem) {
     Synthetic s;
     WindowOptions o;
     o.marginalize = marginalize;
+    o.chain.enabled = false;  // the window's own stamps
     double se = 0;
     int count = 0;
     for (const auto& r : FlyNoisy(s, o)) {
@@ -127,6 +128,40 @@ TEST(WindowStamper, MarginalisingTheFramesThatLeaveBeatsAnchoringThem) {
   const double marginalised = rot_rmse(true), anchored = rot_rmse(false);
   std::cout << "window: rotation rmse after start-up " << marginalised << " deg marginalised, " << anchored << " deg anchored\n";
   EXPECT_LT(marginalised, 0.8 * anchored);
+}
+
+TEST(WindowStamper, TheConsistentChainHoldsRelativePosesOverAReferenceSpan) {
+  // The same noisy flight stamped with and without the chain: each frame's
+  // pose relative to a reference up to 40 frames back, as RMFPP folds it in.
+  auto span_error = [](bool chain, double* rot_deg) {
+    Synthetic s;
+    WindowOptions o;
+    o.chain.enabled = chain;
+    const std::vector<StampResult> r = FlyNoisy(s, o, 80);
+    double se = 0, sr = 0;
+    int n = 0;
+    for (size_t a = 10; a + 20 < r.size(); a += 20) {
+      for (size_t k = a + 1; k < std::min(r.size(), a + 40); ++k) {
+        const Rigid3d de = r[a].world_from_cam.Inverse() * r[k].world_from_cam;
+        const Rigid3d dg = s.WorldFromCam(r[a].t_s).Inverse() * s.WorldFromCam(r[k].t_s);
+        const Rigid3d e = dg.Inverse() * de;
+        se += e.t.squaredNorm();
+        sr += std::pow(RotationAngleDeg(Eigen::Matrix3d::Identity(), e.R), 2);
+        ++n;
+      }
+    }
+    *rot_deg = std::sqrt(sr / n);
+    return std::sqrt(se / n);
+  };
+  double rot_chain = 0, rot_window = 0;
+  const double pos_chain = span_error(true, &rot_chain), pos_window = span_error(false, &rot_window);
+  std::cout << "window: 40-frame span error " << pos_window << " m / " << rot_window << " deg; chained " << pos_chain
+            << " m / " << rot_chain << " deg\n";
+  // The centres are the velocities' (here 0.20 -> 0.085 m); the rotation,
+  // from tracks of 0.5 px on a scene of this size, about the window's (on the
+  // rendered sequences the chain's is the better: README "consistent chain").
+  EXPECT_LT(pos_chain, 0.5 * pos_window);
+  EXPECT_LT(rot_chain, 1.25 * rot_window);
 }
 
 TEST(WindowStamper, GpsGapIsBridgedByTracksAndNoPoseIsEverNaN) {
