@@ -22,11 +22,11 @@ monitor:
   token: demo-token                # operator actions: Authorization: Bearer demo-token
   max_commands_per_s: 1
 pipeline:
-  # The simulator's exact poses: the demo isolates mapping and planning from
-  # motion-stamp error. With `window` RMFPP is still about 14x less accurate
-  # than on truth (0.30 % against 0.021 % median on seq120: issue 5) and the
-  # map confirms few sites.
-  poses: truth
+  # The daemon's own motion stamps: the sliding window and its consistent
+  # chain (README "eval motion"). `truth` maps on the simulator's exact
+  # poses instead (an eval option: it lands after ~90 s with ~100 candidates;
+  # these stamps after ~250 s, the window alone not within 1200 s).
+  poses: window
   detect_every: 5
 planner:
   leg_spacing_m: 80

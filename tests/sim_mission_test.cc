@@ -46,11 +46,9 @@ std::pair<int, std::string> Http(int port, http::verb verb, const std::string& t
   return {static_cast<int>(res.result_int()), res.body()};
 }
 
-TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor) {
-  const fs::path dir = fs::temp_directory_path() / ("td_simm_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
-  // The demo world, with a smaller camera, a slower frame rate and a coarser
-  // terrain grid (test time; the 320-pixel camera's pixels are 0.43 m).
+// The demo world, with a smaller camera, a slower frame rate and a coarser
+// terrain grid (test time; the 320-pixel camera's pixels are 0.43 m).
+SimMissionOptions TestMission(const fs::path& dir) {
   std::ifstream in(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/worlds/procedural.yaml");
   std::stringstream text;
   std::string line;
@@ -68,13 +66,7 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   o.enable_agl_m = 100;
   o.clock_rate = 8;
   o.pace_to_pipeline = true;  // as fast as the pipeline, never faster: the same mission on a loaded or sanitized build
-  o.auto_approve_s = -1;  // the operator approves through the monitor, below
-  o.monitor.port = 0;
-  o.monitor.token = "t0ken";
-  std::atomic<int> port{0};
-  o.monitor_started = [&](int p) { port = p; };
   o.max_mission_s = 900;
-  o.pipeline.poses = "truth";
   // The 320-pixel camera (test time) sees 0.43 m pixels from 120 m: rightly,
   // no block would vouch for a site (landing.min_fine_known_fraction); this
   // test is of the mission's mechanics, so the resolution rule is off here.
@@ -86,6 +78,19 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   p.spiral_points_per_turn = 10;
   p.descent_speed_mps = 2;
   p.final_descent_speed_mps = 0.5;
+  return o;
+}
+
+TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor) {
+  const fs::path dir = fs::temp_directory_path() / ("td_simm_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  SimMissionOptions o = TestMission(dir);
+  o.auto_approve_s = -1;  // the operator approves through the monitor, below
+  o.monitor.port = 0;
+  o.monitor.token = "t0ken";
+  std::atomic<int> port{0};
+  o.monitor_started = [&](int p) { port = p; };
+  o.pipeline.poses = "truth";
   // The operator: watches /api/status and, at the hold, approves with the token
   // (first without it: refused, and the vehicle keeps holding).
   std::atomic<bool> mission_over{false};
@@ -132,6 +137,28 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   EXPECT_TRUE(fs::exists(o.state_dir + "/map.tdmap"));
   std::printf("sim mission: landed at (%.1f, %.1f) after %.0f s simulated, %d frames\n", r["landing_east_m"].as<double>(),
               r["landing_north_m"].as<double>(), r["mission_s"].as<double>(), r["frames"].as<int>());
+  fs::remove_all(dir);
+}
+
+// The same mission on the daemon's own motion stamps (the window and its
+// consistent chain), approved by the config: it lands on a truth-safe site.
+TEST(SimMission, LandsOnATruthSafeSiteOnItsOwnMotionStamps) {
+  const fs::path dir = fs::temp_directory_path() / ("td_simw_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  SimMissionOptions o = TestMission(dir);
+  o.auto_approve_s = 2;
+  o.pipeline.poses = "window";
+  const Status s = RunSimMission(o);
+  ASSERT_TRUE(s.ok()) << s.message();
+  const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
+  std::string log;
+  for (const auto& l : r["planner_log"]) log += l.as<std::string>() + "\n";
+  ASSERT_TRUE(r["landed"].as<bool>()) << log;
+  EXPECT_TRUE(r["landing_site_truth_safe"].as<bool>()) << r["landing_east_m"].as<double>() << ", " << r["landing_north_m"].as<double>();
+  EXPECT_GT(r["candidates"].as<int>(), 0);
+  std::printf("sim mission on own stamps: landed at (%.1f, %.1f) after %.0f s simulated, %d frames\n",
+              r["landing_east_m"].as<double>(), r["landing_north_m"].as<double>(), r["mission_s"].as<double>(),
+              r["frames"].as<int>());
   fs::remove_all(dir);
 }
 
