@@ -62,6 +62,8 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   const Pipeline::PoseRefinementStats pr = pipeline.pose_refinement();
   j.Key("pose_refinement").BeginObject().Key("tried").Value(pr.tried).Key("refined").Value(pr.refined);
   j.Key("kept_stamp").Value(pr.tried - pr.refined).Key("mean_ms").Value(pr.mean_ms).EndObject();
+  const Pipeline::ChainStats ch = pipeline.chain();
+  j.Key("chain").BeginObject().Key("fitted").Value(ch.fitted).Key("predicted").Value(ch.predicted).EndObject();
   WriteAlignment(j, pipeline.alignment());
 }
 

@@ -248,6 +248,10 @@ struct Pipeline::Impl {
     std::map<uint64_t, Held> held;  // tracked; the stamper has not made their stamp final yet
     auto take = [&](const std::vector<stamping::StampResult>& results) -> Status {
       Status first = Status::Ok();
+      if (stamper) {
+        p.chain_fitted_ = stamper->chain_fitted();
+        p.chain_predicted_ = stamper->chain_predicted();
+      }
       for (const auto& r : results) {
         const auto it = held.find(r.frame_index);
         if (it == held.end()) continue;

@@ -164,6 +164,13 @@ class Pipeline {
     double mean_ms = 0;
   };
   PoseRefinementStats pose_refinement() const;
+  // The window's consistent chain (stamping::ConsistentChain): final stamps
+  // fitted to the tracks, and those predicted (no velocities, too few
+  // tracks, a fit too far from the stamps). Both 0 for other methods.
+  struct ChainStats {
+    int fitted = 0, predicted = 0;
+  };
+  ChainStats chain() const { return {chain_fitted_.load(), chain_predicted_.load()}; }
 
  private:
   struct Impl;
@@ -179,6 +186,7 @@ class Pipeline {
   std::atomic<int> targets_{0};
   std::atomic<int> depth_refused_{0};
   std::atomic<int> refine_tried_{0}, refine_used_{0};
+  std::atomic<int> chain_fitted_{0}, chain_predicted_{0};
   std::atomic<int64_t> refine_us_{0};
   std::atomic<uint64_t> points_{0};
   mutable std::mutex map_mutex_;
