@@ -62,4 +62,16 @@ inline Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
   return m;
 }
 
+// The rotation exp(w^) (axis-angle vector w [rad]) and its inverse, the
+// axis-angle vector of R (angle in [0, pi]).
+inline Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w) {
+  const double th = w.norm();
+  if (th < 1e-12) return Eigen::Matrix3d::Identity() + Skew(w);
+  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
+}
+inline Eigen::Vector3d LogSO3(const Eigen::Matrix3d& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
+
 }  // namespace touchdown

@@ -33,17 +33,6 @@ Sample SampleAt(const cv::Mat& img, double x, double y) {
   return {top + b * (bot - top), dx0 + b * (dx1 - dx0), bot - top};
 }
 
-Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w) {
-  const double th = w.norm();
-  if (th < 1e-12) return Eigen::Matrix3d::Identity() + Skew(w);
-  return Eigen::AngleAxisd(th, w / th).toRotationMatrix();
-}
-
-Eigen::Vector3d LogSO3(const Eigen::Matrix3d& R) {
-  const Eigen::AngleAxisd aa(R);
-  return aa.angle() * aa.axis();
-}
-
 }  // namespace
 
 Status PoseRefiner::Options::Validate() const {

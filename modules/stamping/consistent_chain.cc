@@ -10,17 +10,6 @@
 namespace touchdown::stamping {
 namespace {
 
-Eigen::Matrix3d Exp(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  if (a < 1e-15) return Eigen::Matrix3d::Identity() + Skew(w);
-  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
-}
-
-Eigen::Vector3d Log(const Eigen::Matrix3d& R) {
-  const Eigen::AngleAxisd aa(R);
-  return aa.axis() * aa.angle();
-}
-
 std::string Got(double v) {
   std::ostringstream s;
   s << " (got " << v << ")";
@@ -66,7 +55,7 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
       out.note = "no GPS/INS displacement";  // the baselines are the stamps': not fitted against
     }
     // The prior: the stamps' increment, per axis; held about the image-plane
-    // axis across the motion (camera frame; R <- R Exp(w)).
+    // axis across the motion (camera frame; R <- R ExpSO3(w)).
     const double sr = o_.step_rotation_deg * kRadPerDeg;
     Eigen::Matrix3d prior = Eigen::Matrix3d::Identity() / (sr * sr);
     if (o_.hold_gauge) {
@@ -110,13 +99,13 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
     if (!ok && out.note.empty()) out.note = "only " + std::to_string(pairs.size()) + " track pairs";
     for (int it = 0; ok && it < 5; ++it) {
       Eigen::Matrix3d H = prior;
-      const Eigen::Vector3d dr = Log(R_pred.transpose() * R);
+      const Eigen::Vector3d dr = LogSO3(R_pred.transpose() * R);
       Eigen::Vector3d g = prior * dr;
       for (const Pair& p : pairs) {
         const Eigen::Vector3d d = R * p.x;
         const double r = p.n.dot(d) * p.inv_sigma;
         const double w = std::abs(r) <= o_.huber_sigmas ? 1.0 : o_.huber_sigmas / std::abs(r);
-        // d(R Exp(w) x)/dw = -R [x]x.
+        // d(R ExpSO3(w) x)/dw = -R [x]x.
         const Eigen::RowVector3d J = -(p.n.transpose() * R * Skew(p.x)) * p.inv_sigma;
         H += w * J.transpose() * J;
         g += w * J.transpose() * r;
@@ -127,11 +116,11 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
         out.note = "fit singular";
         break;
       }
-      R = R * Exp(step);
+      R = R * ExpSO3(step);
       if (step.norm() < 1e-10) break;
     }
     if (ok) {
-      const double dr = Log(R_pred.transpose() * R).norm() / kRadPerDeg;
+      const double dr = LogSO3(R_pred.transpose() * R).norm() / kRadPerDeg;
       if (!R.allFinite()) {
         ok = false;
         out.note = "fit diverged";
@@ -151,7 +140,7 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
     }
     // The pull toward the window's stamps.
     const double a = std::clamp((in.t - prev.t) / o_.follow_s, 0.0, 1.0);
-    R = R * Exp(a * Log(R.transpose() * in.stamp.R));
+    R = R * ExpSO3(a * LogSO3(R.transpose() * in.stamp.R));
     c += a * (in.stamp.t - c);
     out.pose = Rigid3d(R, c);
   }

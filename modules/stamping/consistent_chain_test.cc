@@ -175,8 +175,12 @@ TEST(ConsistentChain, AStampJumpKeepsTheChainFinite) {
     in.disp = T.t - Flight::Truth(t - 0.2).t;
     const auto r = chain.Add(in);
     ASSERT_TRUE(r.pose.IsFinite()) << k;
-    if (k == 30) EXPECT_FALSE(r.fitted) << "a 3 deg jump is past max_correction_deg";
-    if (k > 30) EXPECT_LT(RotationAngleDeg(r.pose.R, T.R), 3.5) << k;
+    if (k == 30) {
+      EXPECT_FALSE(r.fitted) << "a 3 deg jump is past max_correction_deg";
+    }
+    if (k > 30) {
+      EXPECT_LT(RotationAngleDeg(r.pose.R, T.R), 3.5) << k;
+    }
   }
 }
 

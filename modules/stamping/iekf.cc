@@ -13,17 +13,6 @@
 namespace touchdown::stamping {
 namespace {
 
-Eigen::Matrix3d Exp(const Eigen::Vector3d& v) {
-  const double a = v.norm();
-  if (a < 1e-12) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(a, v / a).toRotationMatrix();
-}
-
-Eigen::Vector3d Log(const Eigen::Matrix3d& r) {
-  const Eigen::AngleAxisd aa(r);
-  return aa.angle() * aa.axis();
-}
-
 // Offsets of the non-feature blocks from State::base().
 // Time stamps within this of the filter time count as simultaneous (rounding of nanosecond stamps).
 constexpr double kTimeSlackS = 1e-6;
@@ -77,13 +66,13 @@ IekfStamper::State IekfStamper::Plus(const State& s, const Eigen::VectorXd& d) {
     r.features[k].q += d(3 * static_cast<int>(k) + 2);
   }
   const int b = s.base();
-  r.cur_from_ref.R = Exp(d.segment<3>(b + kOm)) * s.cur_from_ref.R;
+  r.cur_from_ref.R = ExpSO3(d.segment<3>(b + kOm)) * s.cur_from_ref.R;
   r.cur_from_ref.t += d.segment<3>(b + kT);
   r.omega += d.segment<3>(b + kW);
   r.v += d.segment<3>(b + kV);
-  r.world_from_ref_body.R = Exp(d.segment<3>(b + kOwr)) * s.world_from_ref_body.R;
+  r.world_from_ref_body.R = ExpSO3(d.segment<3>(b + kOwr)) * s.world_from_ref_body.R;
   r.world_from_ref_body.t += d.segment<3>(b + kTwr);
-  r.body_from_cam.R = Exp(d.segment<3>(b + kOrel)) * s.body_from_cam.R;
+  r.body_from_cam.R = ExpSO3(d.segment<3>(b + kOrel)) * s.body_from_cam.R;
   r.body_from_cam.t += d.segment<3>(b + kTrel);
   r.f += d(b + kF);
   return r;
@@ -96,13 +85,13 @@ Eigen::VectorXd IekfStamper::Minus(const State& a, const State& b) {
     d(3 * static_cast<int>(k) + 2) = a.features[k].q - b.features[k].q;
   }
   const int o = a.base();
-  d.segment<3>(o + kOm) = Log(a.cur_from_ref.R * b.cur_from_ref.R.transpose());
+  d.segment<3>(o + kOm) = LogSO3(a.cur_from_ref.R * b.cur_from_ref.R.transpose());
   d.segment<3>(o + kT) = a.cur_from_ref.t - b.cur_from_ref.t;
   d.segment<3>(o + kW) = a.omega - b.omega;
   d.segment<3>(o + kV) = a.v - b.v;
-  d.segment<3>(o + kOwr) = Log(a.world_from_ref_body.R * b.world_from_ref_body.R.transpose());
+  d.segment<3>(o + kOwr) = LogSO3(a.world_from_ref_body.R * b.world_from_ref_body.R.transpose());
   d.segment<3>(o + kTwr) = a.world_from_ref_body.t - b.world_from_ref_body.t;
-  d.segment<3>(o + kOrel) = Log(a.body_from_cam.R * b.body_from_cam.R.transpose());
+  d.segment<3>(o + kOrel) = LogSO3(a.body_from_cam.R * b.body_from_cam.R.transpose());
   d.segment<3>(o + kTrel) = a.body_from_cam.t - b.body_from_cam.t;
   d(o + kF) = a.f - b.f;
   return d;
@@ -174,7 +163,7 @@ Status IekfStamper::AddGpsIns(const GpsInsSample& s) {
   auto residual = [&](const State& st) {
     const Rigid3d p = BodyPose(st);
     Eigen::Matrix<double, 6, 1> r;
-    r << Log(meas.R * p.R.transpose()), meas.t - p.t;
+    r << LogSO3(meas.R * p.R.transpose()), meas.t - p.t;
     return r;
   };
   const State pred = x_;
@@ -229,7 +218,7 @@ void IekfStamper::Evolve(double dt) {
   const int n = x_.dim(), b = x_.base();
   auto f = [dt](const State& s) {
     State r = s;
-    const Eigen::Matrix3d Rw = Exp(s.omega * dt);
+    const Eigen::Matrix3d Rw = ExpSO3(s.omega * dt);
     r.cur_from_ref.R = Rw * s.cur_from_ref.R;
     r.cur_from_ref.t = Rw * s.cur_from_ref.t + s.v * dt;
     return r;
@@ -309,7 +298,7 @@ void IekfStamper::Initialise(const tracking::TrackedFrame& f) {
     const auto& e0 = gps_.entries()[gps_.entries().size() - 2];
     const double a = std::clamp((tf - e1.t) / std::max(1e-6, e1.t - e0.t), 0.0, 5.0);
     g.t = e1.world_from_body.t + a * (e1.world_from_body.t - e0.world_from_body.t);
-    g.R = Exp(a * Log(e1.world_from_body.R * e0.world_from_body.R.transpose())) * e1.world_from_body.R;
+    g.R = ExpSO3(a * LogSO3(e1.world_from_body.R * e0.world_from_body.R.transpose())) * e1.world_from_body.R;
   }
   x_ = State();
   const double depth = std::max(1.0, o_.initial_depth_m);
@@ -524,8 +513,8 @@ void IekfStamper::UpdateSubfilters(const tracking::TrackedFrame& f) {
       Eigen::Vector3d d = Eigen::Vector3d::Zero();
       d(j % 3) = eps;
       if (j < 3) {
-        a.tau_from_ref.R = Exp(d) * s.tau_from_ref.R;
-        c.tau_from_ref.R = Exp(-d) * s.tau_from_ref.R;
+        a.tau_from_ref.R = ExpSO3(d) * s.tau_from_ref.R;
+        c.tau_from_ref.R = ExpSO3(-d) * s.tau_from_ref.R;
       } else {
         a.tau_from_ref.t += d;
         c.tau_from_ref.t -= d;
