@@ -82,41 +82,37 @@ Metrics Evaluate(const MethodRun& run, const std::vector<StampedPose>& truth, co
   m.rot_rmse = std::sqrt(re / m.stamped);
   m.alt_max = alt;
   // Relative pose error over 10 s: every frame i with its frame j closest to t_i + 10 s.
-  double st = 0, sr = 0;
-  int n = 0;
+  // RMS error of the estimate's motion from frame i to frame j against the truth's.
+  struct RelativeError {
+    double st = 0, sr = 0;
+    int n = 0;
+    void Add(const Rigid3d& gi, const Rigid3d& gj, const Rigid3d& ei, const Rigid3d& ej) {
+      const Rigid3d err = (gi.Inverse() * gj).Inverse() * (ei.Inverse() * ej);
+      st += err.t.squaredNorm();
+      sr += std::pow(RotationAngleDeg(Eigen::Matrix3d::Identity(), err.R), 2);
+      ++n;
+    }
+    void Write(double* trans, double* rot) const {
+      if (!n) return;
+      *trans = std::sqrt(st / n);
+      *rot = std::sqrt(sr / n);
+    }
+  };
+  RelativeError rpe, span;
   for (size_t i = 0; i < t.size(); ++i) {
     size_t j = i;
     while (j + 1 < t.size() && t[j + 1] - t[i] <= 10.0 + 1e-6) ++j;
     if (t[j] - t[i] < 9.0 || !run.poses[i] || !run.poses[j]) continue;
-    const Rigid3d dg = truth[i].world_from_cam.Inverse() * truth[j].world_from_cam;
-    const Rigid3d de = run.poses[i]->Inverse() * *run.poses[j];
-    const Rigid3d err = dg.Inverse() * de;
-    st += err.t.squaredNorm();
-    sr += std::pow(RotationAngleDeg(Eigen::Matrix3d::Identity(), err.R), 2);
-    ++n;
+    rpe.Add(truth[i].world_from_cam, truth[j].world_from_cam, *run.poses[i], *run.poses[j]);
   }
-  if (n) {
-    m.rpe_t = std::sqrt(st / n);
-    m.rpe_r = std::sqrt(sr / n);
-  }
-  double sst = 0, ssr = 0;
-  int sn = 0;
+  rpe.Write(&m.rpe_t, &m.rpe_r);
   for (size_t r = 0; r + 2 <= t.size(); r += kSpanFrames / 2) {
     if (!run.poses[r]) continue;
     for (size_t k = r + 1; k < std::min(t.size(), r + kSpanFrames); ++k) {
-      if (!run.poses[k]) continue;
-      const Rigid3d dg = truth[r].world_from_cam.Inverse() * truth[k].world_from_cam;
-      const Rigid3d de = run.poses[r]->Inverse() * *run.poses[k];
-      const Rigid3d err = dg.Inverse() * de;
-      sst += err.t.squaredNorm();
-      ssr += std::pow(RotationAngleDeg(Eigen::Matrix3d::Identity(), err.R), 2);
-      ++sn;
+      if (run.poses[k]) span.Add(truth[r].world_from_cam, truth[k].world_from_cam, *run.poses[r], *run.poses[k]);
     }
   }
-  if (sn) {
-    m.span_pos = std::sqrt(sst / sn);
-    m.span_rot = std::sqrt(ssr / sn);
-  }
+  span.Write(&m.span_pos, &m.span_rot);
   return m;
 }
 

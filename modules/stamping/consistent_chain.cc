@@ -8,15 +8,6 @@
 #include <Eigen/Geometry>
 
 namespace touchdown::stamping {
-namespace {
-
-std::string Got(double v) {
-  std::ostringstream s;
-  s << " (got " << v << ")";
-  return s.str();
-}
-
-}  // namespace
 
 Status ChainOptions::Validate() const {
   if (frames < 2 || frames > 500) return Status::Error("window.chain.frames must be in [2, 500]" + Got(frames));
@@ -133,7 +124,6 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
     }
     if (ok) {
       out.fitted = true;
-      out.tracks = static_cast<int>(pairs.size());
       out.note.clear();
     } else {
       R = R_pred;

@@ -67,13 +67,11 @@ class ConsistentChain {
     bool has_disp = false;
     uint64_t disp_from = 0;
     Eigen::Vector3d disp = Eigen::Vector3d::Zero();
-    double disp_sigma_m = 0;
   };
   struct Output {
     Rigid3d pose;         // world_from_cam
     bool fitted = false;  // by the tracks; else predicted (start, a gap, too few tracks, a bad fit)
-    int tracks = 0;       // track pairs used in the fit
-    std::string note;     // why not fitted
+    std::string note;     // why not fitted (logged at -v 1)
   };
 
   ConsistentChain(const ChainOptions& options, double fx, const Rigid3d& cam_from_body);

@@ -99,7 +99,6 @@ Worst Fly(const ChainOptions& o, double noise_px, Worst* stamps = nullptr, bool 
       in.has_disp = true;
       in.disp_from = k - 1;
       in.disp = T.t - Flight::Truth(t - dt).t;
-      in.disp_sigma_m = 0.004;
     }
     const auto r = chain.Add(in);
     EXPECT_TRUE(r.pose.IsFinite());

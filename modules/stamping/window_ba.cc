@@ -8,6 +8,7 @@
 
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
+#include <glog/logging.h>
 
 #include "modules/common/stats.h"
 #include "modules/stamping/ba_costs.h"
@@ -474,8 +475,8 @@ StampResult WindowStamper::Final(const FrameState& f) {
   in.has_disp = f.has_disp;
   in.disp_from = f.disp_from;
   in.disp = f.disp;
-  in.disp_sigma_m = o_.gps_velocity_sigma_mps * std::abs(f.t - f.disp_t) / std::sqrt(std::max(1, f.disp_samples));
   const ConsistentChain::Output c = chain_.Add(in);
+  VLOG_IF(1, !c.fitted) << "chain: frame " << f.index << " predicted: " << c.note;
   r.world_from_cam = c.pose;
   return r;
 }
@@ -493,7 +494,6 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     if (const auto d = gps_.DisplacementBetween(frames_.back().t, f.t)) {
       f.has_disp = true;
       f.disp_from = frames_.back().index;
-      f.disp_t = frames_.back().t;
       f.disp = d->d;
       f.disp_samples = d->samples;
     }

@@ -140,7 +140,6 @@ class WindowStamper {
     // trimmed later; the offline solve needs it at Flush).
     bool has_disp = false;
     uint64_t disp_from = 0;
-    double disp_t = 0;  // that frame's time
     Eigen::Vector3d disp = Eigen::Vector3d::Zero();
     int disp_samples = 0;
     double anchor_q[4] = {0, 0, 0, 1}, anchor_p[3] = {0, 0, 0};  // the final pose, once fixed
