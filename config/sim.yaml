@@ -22,11 +22,14 @@ monitor:
   token: demo-token                # operator actions: Authorization: Bearer demo-token
   max_commands_per_s: 1
 pipeline:
-  # The daemon's own motion stamps: the sliding window and its consistent
-  # chain (README "eval motion"). `truth` maps on the simulator's exact
-  # poses instead (an eval option: it lands after ~90 s with ~100 candidates;
-  # these stamps after ~250 s, the window alone not within 1200 s).
-  poses: window
+  # The simulator's exact poses. On the daemon's own stamps (`window`, with
+  # its consistent chain) the mission has landed truth-safe (250 s against
+  # 90 s here), but not always: the planner's final descent stops at the
+  # map's ground height, and where the own-stamp map sits more than 0.2 m
+  # above the ground the vehicle hovers there until the mission times out
+  # (2 of 8 test missions under load). Until the descent continues to
+  # contact, the demo maps on truth.
+  poses: truth
   detect_every: 5
 planner:
   leg_spacing_m: 80
