@@ -14,14 +14,18 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 
 namespace {
 
 YAML::Node Load(const std::string& path, std::string* error) {
   try {
-    return YAML::LoadFile(path);
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw std::runtime_error("cannot be opened");
+    return YAML::Load(std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()));
   } catch (const std::exception& e) {
     *error = path + ": " + e.what();
     return YAML::Node();

@@ -11,6 +11,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <iterator>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -33,7 +36,9 @@ int main(int argc, char** argv) {
   }
   YAML::Node r;
   try {
-    r = YAML::LoadFile(argv[1]);
+    std::ifstream in(argv[1], std::ios::binary);
+    if (!in) throw std::runtime_error("cannot be opened");
+    r = YAML::Load(std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()));
   } catch (const std::exception& e) {
     std::fprintf(stderr, "td_soak_check: %s: %s\n", argv[1], e.what());
     return 2;

@@ -47,8 +47,10 @@ Status WriteRotationYaml(const std::string& path, const Eigen::Matrix3d& R, cons
 }
 
 StatusOr<Eigen::Matrix3d> ReadRotationYaml(const std::string& path) {
+  auto text = ReadTextFile(path);
+  if (!text.ok()) return text.status();
   try {
-    const YAML::Node n = YAML::LoadFile(path)["R"];
+    const YAML::Node n = YAML::Load(*text)["R"];
     if (!n || !n.IsSequence() || n.size() != 9) return Status::Error(path + ": R must be a list of 9 numbers");
     Eigen::Matrix3d R;
     for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = n[k].as<double>();
@@ -58,8 +60,6 @@ StatusOr<Eigen::Matrix3d> ReadRotationYaml(const std::string& path) {
     return R;
   } catch (const YAML::Exception& ex) {
     return Status::Error(path + ": " + ex.what());
-  } catch (const std::exception& ex) {  // a directory throws std::ios_base::failure on its first read
-    return Status::Error(path + ": cannot be read (" + ex.what() + ")");
   }
 }
 

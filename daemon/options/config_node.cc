@@ -5,21 +5,20 @@
 #include <set>
 #include <type_traits>
 
+#include "modules/common/files.h"
+
 namespace touchdown {
 
 StatusOr<YAML::Node> LoadYamlMap(const std::string& path) {
-  // A directory opens as a stream and throws std::ios_base::failure on the
-  // first read, not a YAML::Exception (a config fuzz found it: an empty or
-  // NUL world path resolves to the config's own folder).
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) return Status::Error(path + ": is a directory, not a YAML file");
+  // An empty or NUL world path resolves to the config's own folder (a config
+  // fuzz found it): ReadTextFile refuses directories by name.
+  auto text = ReadTextFile(path);
+  if (!text.ok()) return text.status();
   YAML::Node doc;
   try {
-    doc = YAML::LoadFile(path);
+    doc = YAML::Load(*text);
   } catch (const YAML::Exception& ex) {
     return Status::Error(path + ": " + ex.what());
-  } catch (const std::exception& ex) {
-    return Status::Error(path + ": cannot be read (" + ex.what() + ")");
   }
   if (!doc.IsMap()) return Status::Error(path + ": not a YAML map");
   return doc;

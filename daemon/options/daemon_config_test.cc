@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -202,6 +203,8 @@ TEST(DaemonConfig, BadFlightKeysAreNamed) {
   invalid("mode: flight\ncamera: aravis:x\nlink: {device: /dev/ttyS0}\n", "capture.intrinsics");
   invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: /nonexistent/cam.yaml}\nlink: {device: /dev/ttyS0}\n",
           "/nonexistent/cam.yaml");
+  // A directory as the intrinsics file (the ASan config fuzz found yaml-cpp's LoadFile leaking on it).
+  invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: /}\nlink: {device: /dev/ttyS0}\n", "/: is a directory");
   invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", pixel_format: RGB8}\nlink: {device: /dev/ttyS0}\n",
           "camera.pixel_format");
   invalid("mode: flight\ncamera: aravis:x\ncapture: {intrinsics: " + intr + ", origin: {lat_deg: 95, lon_deg: 6, height_m: 0}}\n"
@@ -239,9 +242,13 @@ TEST(ConfigFuzz, MutatedConfigsLoadOrFailWithAMessageAndNeverCrash) {
     seeds.push_back(EffectiveConfigYaml(*c));
   }
   const fs::path path = fs::temp_directory_path() / ("td_cfgfuzz_" + std::to_string(::getpid()) + ".yaml");
-  std::mt19937 rng(25);
+  // TD_CONFIG_FUZZ_SEED / TD_CONFIG_FUZZ_ITERS reproduce other runs (e.g. a leak a sanitizer found).
+  const char* seed_env = std::getenv("TD_CONFIG_FUZZ_SEED");
+  const char* iters_env = std::getenv("TD_CONFIG_FUZZ_ITERS");
+  std::mt19937 rng(seed_env ? static_cast<unsigned>(std::strtoul(seed_env, nullptr, 10)) : 25u);
+  const int iters = iters_env ? std::atoi(iters_env) : 3000;
   int loaded = 0, validated = 0, refused = 0;
-  for (int iter = 0; iter < 3000; ++iter) {
+  for (int iter = 0; iter < iters; ++iter) {
     std::string text = seeds[rng() % seeds.size()];
     const int mutations = 1 + static_cast<int>(rng() % 3);
     for (int m = 0; m < mutations && !text.empty(); ++m) {

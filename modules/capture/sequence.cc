@@ -14,6 +14,8 @@
 #include <random>
 #include <sstream>
 
+#include "modules/common/files.h"
+
 namespace touchdown {
 namespace fs = std::filesystem;
 namespace {
@@ -175,13 +177,13 @@ Status WriteCameraYaml(const std::string& path, const SequenceCamera& c) {
 }
 
 StatusOr<SequenceCamera> ReadCameraYaml(const std::string& path) {
+  auto text = ReadTextFile(path);
+  if (!text.ok()) return text.status();
   YAML::Node root;
   try {
-    root = YAML::LoadFile(path);
+    root = YAML::Load(*text);
   } catch (const YAML::Exception& ex) {
     return Status::Error(path + ": " + ex.what());
-  } catch (const std::exception& ex) {  // a directory throws std::ios_base::failure on its first read
-    return Status::Error(path + ": cannot be read (" + ex.what() + ")");
   }
   if (!root.IsMap()) return Status::Error(path + ": not a YAML map");
   int w = 0, h = 0;
@@ -356,8 +358,10 @@ StatusOr<SequenceReader> SequenceReader::Open(const std::string& dir) {
   if (!cam.ok()) return cam.status();
   r.camera_ = *cam;
   // world.yaml: only the origin is needed here.
+  auto world_text = ReadTextFile(dir + "/world.yaml");
+  if (!world_text.ok()) return world_text.status();
   try {
-    const YAML::Node world = YAML::LoadFile(dir + "/world.yaml");
+    const YAML::Node world = YAML::Load(*world_text);
     const YAML::Node o = world["origin"];
     if (!o || !o.IsMap()) return Status::Error(dir + "/world.yaml: missing origin {lat_deg, lon_deg, height_m}");
     r.origin_ = {o["lat_deg"].as<double>(), o["lon_deg"].as<double>(), o["height_m"].as<double>()};

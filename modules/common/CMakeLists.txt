@@ -4,5 +4,5 @@ touchdown_library(td_common
 target_include_directories(td_common PUBLIC ${GeographicLib_INCLUDE_DIRS})
 
 touchdown_test(td_common_test
-  SOURCES bounded_queue_test.cc camera_test.cc clock_test.cc geodesy_test.cc pose_test.cc status_image_test.cc
+  SOURCES bounded_queue_test.cc camera_test.cc clock_test.cc files_test.cc geodesy_test.cc pose_test.cc status_image_test.cc
   DEPS td_common opencv_calib3d GDAL::GDAL)
