@@ -11,6 +11,9 @@ planner:
   slow_descent_agl_m: 5        # constant-speed descent to here, then slower to the ground
   descent_speed_mps: 1.0
   final_descent_speed_mps: 0.3
+  landing_overshoot_m: 1.5     # the final descent aims this far below the map's ground, on to contact
+  contact_band_m: 1.0          # landed: the descent stalled no higher than this above the map's ground ...
+  contact_settle_s: 2.0        # ... for this long (under 5 cm lost)
   yaw_rate_rps: 0.35
   max_candidate_distance_m: 400
   reject_score_factor: 1.5     # vision rejects a site whose score worsens past this x its score when chosen

@@ -22,14 +22,7 @@ monitor:
   token: demo-token                # operator actions: Authorization: Bearer demo-token
   max_commands_per_s: 1
 pipeline:
-  # The simulator's exact poses. On the daemon's own stamps (`window`, with
-  # its consistent chain) the mission has landed truth-safe (250 s against
-  # 90 s here), but not always: the planner's final descent stops at the
-  # map's ground height, and where the own-stamp map sits more than 0.2 m
-  # above the ground the vehicle hovers there until the mission times out
-  # (2 of 8 test missions under load). Until the descent continues to
-  # contact, the demo maps on truth.
-  poses: truth
+  poses: window                    # the daemon's own stamps, as on the vehicle (truth: the simulator's exact poses)
   detect_every: 5
 planner:
   leg_spacing_m: 80

@@ -36,6 +36,8 @@ Status PlannerOptions::Validate() const {
   in(slow_descent_agl_m, 10000, "slow_descent_agl_m");
   in(descent_speed_mps, 30, "descent_speed_mps");
   in(final_descent_speed_mps, 30, "final_descent_speed_mps");
+  in(contact_band_m, 100, "contact_band_m");
+  in(contact_settle_s, 60, "contact_settle_s");
   in(yaw_rate_rps, 10, "yaw_rate_rps");
   in(max_candidate_distance_m, 50000, "max_candidate_distance_m");
   in(waypoint_reached_m, 1000, "waypoint_reached_m");
@@ -53,6 +55,9 @@ Status PlannerOptions::Validate() const {
     } else if (static_cast<int64_t>(spiral_turns) * spiral_points_per_turn > 10000) {
       e << "planner.spiral_turns x spiral_points_per_turn must be at most 10000 waypoints, got "
         << static_cast<int64_t>(spiral_turns) * spiral_points_per_turn;
+    }
+    else if (!(landing_overshoot_m >= 0 && landing_overshoot_m <= 100)) {
+      e << "planner.landing_overshoot_m must be in [0, 100], got " << landing_overshoot_m;
     }
     else if (!(reject_score_factor >= 1 && reject_score_factor <= 1000)) e << "planner.reject_score_factor must be in [1, 1000], got " << reject_score_factor;
     else if (!(state_abort_timeout_s > state_hold_timeout_s)) e << "planner.state_abort_timeout_s must exceed state_hold_timeout_s";
@@ -178,7 +183,8 @@ WaypointCommand Planner::Command(const Eigen::Vector3d& from, const std::vector<
 
 std::pair<double, double> Planner::AltitudeBounds(bool landing) const {
   double lo = (landing ? 0.0 : o_.min_agl_m) + ground_z_;
-  if (landing && site_) lo = std::min(lo, site_->ground_z_m);  // landing: down to the site's ground
+  // Landing: down to the final descent's aim, below the map's ground at the site.
+  if (landing && site_) lo = std::min(lo, site_->ground_z_m - o_.landing_overshoot_m);
   return {lo, o_.max_agl_m + ground_z_};
 }
 
@@ -288,17 +294,29 @@ std::optional<WaypointCommand> Planner::Step(double now, const std::optional<Veh
       if (!approved_) return hold_here(FlightMode::kHold);
       phase_ = Phase::kDescent;
       path_ = {Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m + o_.slow_descent_agl_m),
-               Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m)};
+               Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m - o_.landing_overshoot_m)};
       path_index_ = 0;
       return Step(now, fix, cands);
     }
     case Phase::kDescent:
     case Phase::kFinalDescent: {
-      if (phase_ == Phase::kDescent && reached(path_[0])) phase_ = Phase::kFinalDescent;
-      if (phase_ == Phase::kFinalDescent && at.z() - site_->ground_z_m <= 0.3) {
-        phase_ = Phase::kLanded;
-        hold_point_ = path_[1];
-        return hold_here(FlightMode::kLanding);
+      if (phase_ == Phase::kDescent && reached(path_[0])) {
+        phase_ = Phase::kFinalDescent;
+        contact_z_ = at.z();
+        contact_t_ = now;
+      }
+      if (phase_ == Phase::kFinalDescent) {
+        // Contact: the height stops falling (the ground, wherever it really is
+        // within the map's error), not a height the map promised.
+        if (at.z() < contact_z_ - 0.05) {
+          contact_z_ = at.z();
+          contact_t_ = now;
+        }
+        if (now - contact_t_ >= o_.contact_settle_s && at.z() <= site_->ground_z_m + o_.contact_band_m) {
+          phase_ = Phase::kLanded;
+          hold_point_ = path_[1];
+          return hold_here(FlightMode::kLanding);
+        }
       }
       const size_t i = phase_ == Phase::kDescent ? 0 : 1;
       WaypointCommand c = Command(hold_point_, path_, i, 0.0, FlightMode::kLanding);

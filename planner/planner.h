@@ -39,6 +39,15 @@ struct PlannerOptions {
   double slow_descent_agl_m = 5;       // constant-speed descent to here, then slower to the ground
   double descent_speed_mps = 1.0;
   double final_descent_speed_mps = 0.3;
+  // Touchdown. The map's ground under the site is an estimate (tenths of a
+  // metre off on the vehicle's own stamps), so the final descent aims
+  // `landing_overshoot_m` below it and goes on down to contact at the final
+  // descent speed; the flight computer stops on the ground. Landed: the
+  // descent has stalled for `contact_settle_s` (under 5 cm of height lost)
+  // no higher than `contact_band_m` above the map's ground.
+  double landing_overshoot_m = 1.5;
+  double contact_band_m = 1.0;
+  double contact_settle_s = 2.0;
   double yaw_rate_rps = 0.35;
   double max_candidate_distance_m = 400;
   double reject_score_factor = 1.5;    // vision rejects a site whose score worsens past this x its score when chosen
@@ -122,6 +131,7 @@ class Planner {
   Phase phase_ = Phase::kDisabled, before_loss_ = Phase::kDisabled;
   Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
   double ground_z_ = 0, altitude_ = 0;
+  double contact_z_ = 0, contact_t_ = 0;  // the final descent's lowest height so far, and when it was reached
   std::vector<Eigen::Vector2d> box_;
   size_t box_index_ = 0, box_reached_ = 0;
   std::vector<Eigen::Vector3d> path_;  // spiral, hover, descents

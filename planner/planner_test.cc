@@ -15,16 +15,17 @@ class FakeCandidates : public CandidateSource {
 };
 
 // Kinematic vehicle: flies toward the current waypoint at the commanded
-// horizontal and vertical speeds.
+// horizontal and vertical speeds, and stops on the ground.
 struct Vehicle {
   Eigen::Vector3d p;
+  double ground = -1e9;
   void Fly(const WaypointCommand& c, double dt) {
     Eigen::Vector3d d = c.current - p;
     const Eigen::Vector2d h = d.head<2>();
     const double hs = std::max<double>(c.v_cruise1, 0.0) * dt, vs = std::max<double>(c.v_vert, 0.2) * dt;
     if (h.norm() > hs) p.head<2>() += h.normalized() * hs;
     else p.head<2>() = c.current.head<2>();
-    p.z() += std::clamp(d.z(), -vs, vs);
+    p.z() = std::max(ground, p.z() + std::clamp(d.z(), -vs, vs));
   }
 };
 
@@ -64,7 +65,7 @@ TEST(Planner, BoxSearchExpandsOutwardWithSquareLegsAtConstantAltitude) {
 // Box search, candidate, spiral, hold, approval, descent, landing.
 TEST(Planner, FullMissionLandsOnTheCandidate) {
   Planner pl(Options());
-  Vehicle veh{{0, 0, 130}};
+  Vehicle veh{{0, 0, 130}, 12.0};
   ASSERT_TRUE(pl.Enable({0, veh.p}, 10).ok());
   FakeCandidates cands;
   const double dt = 0.1;
@@ -81,10 +82,53 @@ TEST(Planner, FullMissionLandsOnTheCandidate) {
   }
   ASSERT_EQ(pl.phase(), Phase::kLanded);
   EXPECT_LT((veh.p.head<2>() - Eigen::Vector2d(60, -40)).norm(), 1.0);
-  EXPECT_NEAR(veh.p.z(), 12.0, 0.35);
+  EXPECT_NEAR(veh.p.z(), 12.0, 1e-9);  // on the ground
   const std::vector<Phase> expected = {Phase::kBoxSearch, Phase::kSpiral, Phase::kHoldForApproval, Phase::kDescent,
                                        Phase::kFinalDescent, Phase::kLanded};
   EXPECT_EQ(seen, expected);
+}
+
+// The map's ground under the site is an estimate. Whether it reads the
+// ground high or low, the final descent goes on to contact and the planner
+// calls it landed only there; a vehicle that stops in the air is not landed.
+TEST(Planner, TheFinalDescentGoesOnToContactWhereverTheMapPutTheGround) {
+  struct Case {
+    double map_ground, true_ground;
+    bool lands;
+  };
+  for (const Case& k : {Case{12.4, 12.0, true}, Case{12.0, 12.6, true}, Case{12.0, 12.0, true},
+                        Case{12.0, 15.0, false}}) {  // the last: stopped 3 m above the map's ground
+    Planner pl(Options());
+    Vehicle veh{{60, -40, 40}, k.true_ground};
+    ASSERT_TRUE(pl.Enable({0, veh.p}, 10).ok());
+    FakeCandidates cands;
+    cands.list.push_back({7, {60, -40}, k.map_ground, 1.0});
+    const double dt = 0.1;
+    double contact_t = -1, landed_t = -1;
+    for (int k2 = 0; k2 < 6000 && pl.phase() != Phase::kLanded; ++k2) {
+      const double t = k2 * dt;
+      const auto c = pl.Step(t, VehicleFix{t, veh.p}, cands);
+      ASSERT_TRUE(c.has_value());
+      ASSERT_TRUE(pl.InEnvelope(*c));
+      if (pl.phase() == Phase::kHoldForApproval) pl.OnOperator(OperatorCommand::kApproveLanding, static_cast<uint32_t>(k2));
+      if (pl.phase() == Phase::kFinalDescent || pl.phase() == Phase::kLanded) {
+        EXPECT_EQ(c->mode, FlightMode::kLanding);
+        EXPECT_NEAR(c->current.z(), k.map_ground - Options().landing_overshoot_m, 1e-9);  // aims below the map's ground
+      }
+      veh.Fly(*c, dt);
+      if (contact_t < 0 && veh.p.z() <= k.true_ground) contact_t = t;
+      if (landed_t < 0 && pl.phase() == Phase::kLanded) landed_t = t;
+    }
+    if (k.lands) {
+      ASSERT_EQ(pl.phase(), Phase::kLanded) << k.map_ground << " " << k.true_ground;
+      EXPECT_DOUBLE_EQ(veh.p.z(), k.true_ground);
+      ASSERT_GE(contact_t, 0);
+      EXPECT_GE(landed_t - contact_t, Options().contact_settle_s - 0.15);  // only once the descent has stalled
+      EXPECT_LE(landed_t - contact_t, Options().contact_settle_s + 0.5);
+    } else {
+      EXPECT_EQ(pl.phase(), Phase::kFinalDescent) << "stopped in the air, above the contact band";
+    }
+  }
 }
 
 TEST(Planner, VisionOrOperatorRejectionMovesOnAndAbortHolds) {

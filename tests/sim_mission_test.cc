@@ -126,6 +126,7 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
   const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
   const std::string log = PlannerLog(r);
   ASSERT_TRUE(r["landed"].as<bool>()) << log;
+  EXPECT_TRUE(r["planner_landed"].as<bool>()) << log;
   EXPECT_TRUE(r["landing_site_truth_safe"].as<bool>()) << r["landing_east_m"].as<double>() << ", " << r["landing_north_m"].as<double>();
   EXPECT_EQ(r["envelope_blocked"].as<int>(), 0);
   EXPECT_GT(r["candidates"].as<int>(), 0);
@@ -147,14 +148,10 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
 }
 
 // The same mission on the daemon's own motion stamps (the window and its
-// consistent chain), approved by the config: it lands on a truth-safe site.
-// Disabled: 2 of 8 runs under load time out hovering over the site. The
-// planner's final descent ends at the map's ground height (Planner::Step,
-// kFinalDescent -> kLanded holds at site ground_z_m, and the envelope's
-// landing floor is that height); the own-stamp map can sit over 0.2 m above
-// the ground, where the flight computer never makes contact. Enable it with
-// the descent-to-contact fix.
-TEST(SimMission, DISABLED_LandsOnATruthSafeSiteOnItsOwnMotionStamps) {
+// consistent chain), approved by the config: it lands on a truth-safe site,
+// and the planner sees the contact, wherever the own-stamp map put the ground
+// (tenths of a metre high or low: the final descent aims below it).
+TEST(SimMission, LandsOnATruthSafeSiteOnItsOwnMotionStamps) {
   const fs::path dir = fs::temp_directory_path() / ("td_simw_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   SimMissionOptions o = TestMission(dir);
@@ -166,6 +163,7 @@ TEST(SimMission, DISABLED_LandsOnATruthSafeSiteOnItsOwnMotionStamps) {
   const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
   const std::string log = PlannerLog(r);
   ASSERT_TRUE(r["landed"].as<bool>()) << log;
+  EXPECT_TRUE(r["planner_landed"].as<bool>()) << log;
   EXPECT_TRUE(r["landing_site_truth_safe"].as<bool>()) << r["landing_east_m"].as<double>() << ", " << r["landing_north_m"].as<double>();
   EXPECT_GT(r["candidates"].as<int>(), 0);
   std::printf("sim mission on own stamps: landed at (%.1f, %.1f) after %.0f s simulated, %d frames\n",

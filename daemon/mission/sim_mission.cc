@@ -192,6 +192,7 @@ class MissionLog {
 struct SimOutcome {
   std::string end;  // landed, aborted, timed_out, stopped
   bool landed = false, truth_safe = false;
+  bool planner_landed = false;  // the planner recognised the contact (its descent stalled on the ground)
   Eigen::Vector3d landing = Eigen::Vector3d::Zero();  // world ENU where the vehicle ended
   double mission_s = 0;
   int frames = 0, rejections = 0;
@@ -209,7 +210,8 @@ void WriteSimReport(const SimMissionOptions& o, const sim::RenderJob& job, const
   Json j;
   j.BeginObject();
   j.Key("mode").Value(std::string("sim")).Key("end").Value(out.end);
-  j.Key("landed").Value(out.landed).Key("timed_out").Value(out.end == "timed_out");
+  j.Key("landed").Value(out.landed).Key("planner_landed").Value(out.planner_landed);
+  j.Key("timed_out").Value(out.end == "timed_out");
   j.Key("landing_east_m").Value(out.landing.x()).Key("landing_north_m").Value(out.landing.y());
   j.Key("landing_height_m").Value(out.landing.z() + job.world.origin.height_m);
   j.Key("landing_site_truth_safe").Value(out.truth_safe);
@@ -294,14 +296,21 @@ class SimRig {
                                                 o_.planner.planner.state_abort_timeout_s, o_.out_dir);
     FaultCampaign& campaign = *campaign_;
     out->faults = campaign_.get();
-    double abort_since = -1;
+    double abort_since = -1, contact_since = -1;
     out->end = run_.Loop(lo, [&](double now) -> std::optional<std::string> {
       const auto snap = fc_.snapshot();
       log_->Record(now, frames_.SimToWorld(snap.enu).head<2>());
       const planner::Phase phase = stage_.published_phase();
       op.Watch(now, phase == planner::Phase::kHoldForApproval);
       if (!campaign.empty()) campaign.Tick(t_start, now, Probe());
-      if (snap.landed) return "landed";
+      // On the ground: the mission ends once the planner has seen the contact
+      // too (it commands the landing hold from then on), or a while after.
+      if (snap.landed && contact_since < 0) contact_since = now;
+      if (snap.landed && phase == planner::Phase::kLanded) {
+        out->planner_landed = true;
+        return "landed";
+      }
+      if (contact_since >= 0 && now - contact_since > o_.planner.planner.contact_settle_s + 10) return "landed";
       // ABORT is final: the flight computer is given a few seconds to obey, then the mission ends.
       if (phase != planner::Phase::kAbort) abort_since = -1;
       if (phase == planner::Phase::kAbort && abort_since < 0) abort_since = now;

@@ -11,6 +11,8 @@ void BindPlannerStageKeys(KeyTable& t, PlannerStageOptions* o) {
   t.Add("planner.spiral_turns", &q.spiral_turns).Add("planner.spiral_points_per_turn", &q.spiral_points_per_turn);
   t.Add("planner.hover_height_m", &q.hover_height_m).Add("planner.slow_descent_agl_m", &q.slow_descent_agl_m);
   t.Add("planner.descent_speed_mps", &q.descent_speed_mps).Add("planner.final_descent_speed_mps", &q.final_descent_speed_mps);
+  t.Add("planner.landing_overshoot_m", &q.landing_overshoot_m).Add("planner.contact_band_m", &q.contact_band_m);
+  t.Add("planner.contact_settle_s", &q.contact_settle_s);
   t.Add("planner.yaw_rate_rps", &q.yaw_rate_rps).Add("planner.max_candidate_distance_m", &q.max_candidate_distance_m);
   t.Add("planner.reject_score_factor", &q.reject_score_factor).Add("planner.waypoint_reached_m", &q.waypoint_reached_m);
   t.Add("planner.state_hold_timeout_s", &q.state_hold_timeout_s).Add("planner.state_abort_timeout_s", &q.state_abort_timeout_s);
