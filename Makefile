@@ -10,7 +10,7 @@ CMAKE_ARGS ?=
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-sanitize soak chaos demo bench fuzz campaign clean
+.PHONY: all deps configure build test test-sanitize soak chaos demo bench fuzz campaign altitude-sweep clean
 
 all: build
 
@@ -48,6 +48,15 @@ campaign_dem := $(if $(wildcard $(CAMPAIGN_DEM)),--dem $(CAMPAIGN_DEM)@$(CAMPAIG
 campaign: build
 	$(BUILD_DIR)/bin/touchdown eval campaign --worlds $(CAMPAIGN_WORLDS) --seed $(CAMPAIGN_SEED) --poses $(CAMPAIGN_POSES) \
 	  --out $(CAMPAIGN_OUT) $(campaign_dem)
+
+# Accuracy against altitude (issue 29): one world flown at each altitude, RMFPP beside StereoSGBM
+# (a few minutes); ALTITUDE_POSES=window for the own stamps. CI runs a 3-altitude smoke (td_integration_test).
+ALTITUDES      ?= 50,100,200,300,500
+ALTITUDE_POSES ?= truth
+ALTITUDE_WORLD ?= config/worlds/procedural.yaml
+altitude-sweep: build
+	$(BUILD_DIR)/bin/touchdown eval altitude-sweep --world $(ALTITUDE_WORLD) --altitudes $(ALTITUDES) --poses $(ALTITUDE_POSES) \
+	  --out $(BUILD_DIR)/altitude-$(ALTITUDE_POSES)
 
 # The fault campaign (issue 25): the sim mission under scripted faults, a SIGKILL and a restart
 # that must land (scripts/chaos; about 5 minutes); the table lands in chaos-out/chaos.md.

@@ -1,5 +1,5 @@
 touchdown_test(td_integration_test
-  SOURCES sim_integration_test.cc eval_campaign_test.cc eval_depth_test.cc eval_motion_test.cc gdal_inputs_test.cc detection_map_test.cc
+  SOURCES sim_integration_test.cc eval_altitude_test.cc eval_campaign_test.cc eval_depth_test.cc eval_motion_test.cc gdal_inputs_test.cc detection_map_test.cc
           pipeline_test.cc
   DEPS td_mission td_eval td_sim td_capture td_detection td_map yaml-cpp GDAL::GDAL opencv_imgproc)
 
@@ -15,6 +15,9 @@ set_tests_properties(cli.render_dem_world_needs_dem PROPERTIES PASS_REGULAR_EXPR
 add_test(NAME cli.render_missing_dem
   COMMAND touchdown render --world ${PROJECT_SOURCE_DIR}/config/worlds/dem-example.yaml --dem /nonexistent/x.dt1 --out /tmp/td-cli-never)
 set_tests_properties(cli.render_missing_dem PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/x.dt1: cannot open")
+add_test(NAME cli.eval_altitude_bad_list
+  COMMAND touchdown eval altitude-sweep --world ${PROJECT_SOURCE_DIR}/config/worlds/procedural.yaml --altitudes 50,high)
+set_tests_properties(cli.eval_altitude_bad_list PROPERTIES PASS_REGULAR_EXPRESSION "--altitudes must be a comma-separated list of metres, got 'high'")
 add_test(NAME cli.render_unwritable_out
   COMMAND touchdown render --world ${PROJECT_SOURCE_DIR}/config/worlds/procedural.yaml --out /proc/td-cli-never/seq)
 set_tests_properties(cli.render_unwritable_out PROPERTIES PASS_REGULAR_EXPRESSION "td-cli-never")

@@ -14,6 +14,7 @@ int EvalDepthCommand(int argc, char** argv);     // eval depth
 int EvalLandingCommand(int argc, char** argv);   // eval landing
 int EvalMotionCommand(int argc, char** argv);    // eval motion
 int EvalCampaignCommand(int argc, char** argv);  // eval campaign
+int EvalAltitudeCommand(int argc, char** argv);  // eval altitude-sweep
 int EvalTargetCommand(int argc, char** argv);    // eval target
 int ExportCommand(int argc, char** argv);        // export
 int ReplayCommand(int argc, char** argv);        // replay

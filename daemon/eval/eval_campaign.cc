@@ -47,11 +47,7 @@ class Draw {
 
 constexpr double kNan = NAN;
 
-std::string Fixed(double v, int digits) {
-  char b[32];
-  std::snprintf(b, sizeof(b), "%.*f", digits, v);
-  return b;
-}
+std::string Fixed(double v, int digits) { return FormatFixed(v, digits); }
 
 }  // namespace
 

@@ -28,7 +28,7 @@ constexpr double kSigmaBinWidth = 0.25;
 
 // Per-method pooled pixel statistics.
 struct MethodStats {
-  std::vector<float> rel, abs_err, range;
+  std::vector<float> rel, abs_err, range, sigma;  // sigma: the method's own predicted sigma (RMFPP)
   std::vector<float> rel_scale_fit;  // rel after one best-fit scale per reference (median of truth / estimate)
   double sq_sum = 0;
   long estimated = 0, visible = 0, within1 = 0, within2 = 0;
@@ -79,6 +79,7 @@ void Accumulate(MethodStats* m, const cv::Mat& est, const cv::Mat* sigma, const 
       m->sq_sum += err * err;
       if (sigma) {
         const float s = sigma->at<float>(v, u);
+        m->sigma.push_back(s);
         m->within1 += std::abs(err) <= s;
         m->within2 += std::abs(err) <= 2 * s;
         const double ns = s > 0 ? std::abs(err) / s : 1e9;
@@ -112,6 +113,8 @@ void WriteMethod(Json& j, const std::string& name, const MethodStats& m, bool tr
     j.Key("median_rel_err_scale_fit").Value(Median(m.rel_scale_fit));
     j.Key("p90_rel_err").Value(Percentile(m.rel, 0.9));
     j.Key("median_abs_err_m").Value(Median(m.abs_err));
+    j.Key("median_range_m").Value(Median(m.range));
+    if (m.has_sigma) j.Key("median_sigma_m").Value(Median(m.sigma));
     j.Key("rmse_m").Value(m.rel.empty() ? NAN : std::sqrt(m.sq_sum / m.rel.size()));
     j.Key("coverage").Value(m.visible ? static_cast<double>(m.estimated) / m.visible : 0.0);
     j.Key("coverage_textured").Value(m.textured ? static_cast<double>(m.textured_estimated) / m.textured : 0.0);
@@ -300,6 +303,21 @@ Status RunEvalDepth(const EvalDepthOptions& o, const std::function<void(int, int
     summary->sigma_hist = rmfpp.sigma_hist;
     summary->median_rel_err = Median(rmfpp.rel);
     summary->median_rel_err_scale_fit = Median(rmfpp.rel_scale_fit);
+    auto method = [](const MethodStats& m) {
+      EvalDepthSummary::Method s;
+      s.estimated = m.estimated;
+      s.median_abs_err_m = Median(m.abs_err);
+      s.median_range_m = Median(m.range);
+      s.median_rel_err = Median(m.rel);
+      if (m.has_sigma) s.median_sigma_m = Median(m.sigma);
+      return s;
+    };
+    summary->rmfpp = method(rmfpp);
+    if (o.peers) {
+      summary->sgbm_fixed = method(fixed);
+      summary->sgbm_dynamic = method(dynamic);
+      summary->sgbm_fixed_baseline_m = fixed.ms_count ? fixed_baseline_sum / fixed.ms_count : NAN;
+    }
   }
 
   if (truth) {

@@ -32,6 +32,14 @@ struct EvalDepthSummary {
   double sigma_bin_width = 0.25;
   std::vector<long> sigma_hist;  // |error| / sigma per bin, the last bin: everything beyond
   double median_rel_err = NAN, median_rel_err_scale_fit = NAN;
+  // Per method (the SGBM peers only with EvalDepthOptions::peers): medians of |z - z_true|,
+  // of the truth range and of the method's own sigma (RMFPP; NaN for SGBM).
+  struct Method {
+    long estimated = 0;
+    double median_abs_err_m = NAN, median_range_m = NAN, median_sigma_m = NAN, median_rel_err = NAN;
+  };
+  Method rmfpp, sgbm_fixed, sgbm_dynamic;
+  double sgbm_fixed_baseline_m = NAN;  // the fixed pair's mean baseline
 };
 
 // Runs the evaluation, writes DIR/report.json, DIR/depth/*.tiff,

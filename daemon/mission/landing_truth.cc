@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "daemon/options/world_config.h"
+#include "modules/common/stats.h"
 #include "sim/georaster.h"
 #include "sim/safe_mask.h"
 
@@ -259,16 +260,20 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
 // score (the blocks the map has seen), the share with an elevation, and
 // the same over the interior blocks (elevation_known_fraction_interior);
 // from_level: the share of those from each map level; elev_rmse_m over
-// the exported source cells, each once, against the truth's mean over the cell.
-void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, double origin_height_m, const Truth& truth, Json* j) {
+// the exported source cells, each once, against the truth's mean over the cell;
+// sigma_median_m: per level, the median sigma of the pixels from it.
+void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, double origin_height_m, const Truth& truth, Json* j,
+                       LandingTruthSummary* summary) {
   const map::RasterCoverage cov = map::Coverage(r);
   double sq = 0;
   size_t cells = 0;
+  std::array<std::vector<double>, map::kLevels> sigmas;
   for (int row = 0; row < r.height; ++row)
     for (int col = 0; col < r.width; ++col) {
       const size_t k = static_cast<size_t>(row) * r.width + col;
       if (!std::isfinite(r.score[k]) || !std::isfinite(r.elevation[k])) continue;
       const int l = static_cast<int>(r.source_level[k]);
+      if (l >= 0 && l < map::kLevels && std::isfinite(r.variance[k])) sigmas[l].push_back(std::sqrt(std::max(0.0f, r.variance[k])));
       const int ratio = static_cast<int>(std::lround(mo.cell_size_m[l] / r.cell_m));
       if (col % ratio || row % ratio) continue;  // the source cell's top-left pixel stands for it
       const double x = r.x0 + (col + 0.5 * ratio) * r.cell_m, y = r.y_top - (row + 0.5 * ratio) * r.cell_m;
@@ -303,6 +308,16 @@ void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, doubl
   j->Key("elevation_known_fraction_interior").Value(interior ? static_cast<double>(interior_known) / interior : NAN);
   j->Key("from_level").BeginArray();
   for (size_t n : cov.from_level) j->Value(cov.known ? static_cast<double>(n) / cov.known : NAN);
+  j->EndArray();
+  j->Key("sigma_median_m").BeginArray();
+  for (int l = 0; l < map::kLevels; ++l) {
+    const double med = Median(sigmas[l], static_cast<double>(NAN));
+    j->Value(med);
+    if (summary) {
+      summary->level_share[l] = cov.known ? static_cast<double>(cov.from_level[l]) / cov.known : NAN;
+      summary->level_sigma_median_m[l] = med;
+    }
+  }
   j->EndArray();
   j->Key("elev_rmse_m").Value(cells ? std::sqrt(sq / cells) : NAN).Key("cells_compared").Value(static_cast<double>(cells));
   j->EndObject();
@@ -339,7 +354,7 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   }
   WriteRecallAndSiteErrors(m, scorer, lc, *truth, j, summary);
   WriteElevationErrors(seq, m, mo, *truth, j, summary);
-  if (exported) WriteExportErrors(*exported, mo, seq.origin().height_m, *truth, j);
+  if (exported) WriteExportErrors(*exported, mo, seq.origin().height_m, *truth, j, summary);
   return Status::Ok();
 }
 

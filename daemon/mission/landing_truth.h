@@ -3,6 +3,7 @@
 // (dem.tif, safe_mask.tif): what replay, the sim mission and eval landing
 // report when the world's truth is known.
 
+#include <array>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -30,6 +31,9 @@ struct LandingTruthSummary {
   int truth_safe_sites = 0, truth_safe_found = 0;  // recall = found / sites
   double elev_rmse_m = NAN, elev_rmse_offset_m = NAN;
   std::vector<SiteComparison> sites;
+  // With the exported raster: of its known pixels, the share from each map
+  // level, and the median sigma of those pixels' cells (NaN for a level none came from).
+  std::array<double, map::kLevels> level_share{}, level_sigma_median_m{};
 };
 // The sites as CSV (east_m,north_m,candidate,truth_safe,slope_deg,slope_sigma_deg,rms_m,obstacle_m,
 // unknown_fraction,edge_cells,truth_slope_deg,truth_rms_m,truth_obstacle_m).

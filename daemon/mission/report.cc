@@ -6,6 +6,12 @@
 
 namespace touchdown {
 
+std::string FormatFixed(double v, int digits) {
+  char b[64];
+  std::snprintf(b, sizeof(b), "%.*f", digits, v);
+  return b;
+}
+
 void Json::Separate() {
   if (after_key_) {
     after_key_ = false;

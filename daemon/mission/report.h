@@ -7,6 +7,9 @@
 
 namespace touchdown {
 
+// `v` with `digits` decimals ("%.*f"): the figures of reports' text lines and tables.
+std::string FormatFixed(double v, int digits);
+
 // Minimal streaming JSON writer (objects, arrays, numbers, strings).
 class Json {
  public:
