@@ -15,6 +15,26 @@ set_tests_properties(cli.render_dem_world_needs_dem PROPERTIES PASS_REGULAR_EXPR
 add_test(NAME cli.render_missing_dem
   COMMAND touchdown render --world ${PROJECT_SOURCE_DIR}/config/worlds/dem-example.yaml --dem /nonexistent/x.dt1 --out /tmp/td-cli-never)
 set_tests_properties(cli.render_missing_dem PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/x.dt1: cannot open")
+# Every subcommand (and sub-subcommand) answers --help and -h with its own usage and exits 0.
+foreach(cmd render contact-sheet "eval" "eval depth" "eval landing" "eval motion" "eval target" "eval campaign"
+        "eval altitude-sweep" detect replay export calib "calib intrinsics" "calib gpsins-gpsins" "calib camera-gpsins"
+        "calib compose" render-calib planner flightsim pty-bridge)
+  string(REPLACE " " "_" name "${cmd}")
+  add_test(NAME cli.help_${name}
+    COMMAND bash -c "set -o pipefail; $<TARGET_FILE:touchdown> ${cmd} --help | grep -q '^  ${cmd}' && $<TARGET_FILE:touchdown> ${cmd} -h | grep -q '^  ${cmd}'")
+endforeach()
+add_test(NAME cli.help_touchdownd
+  COMMAND bash -c "set -o pipefail; $<TARGET_FILE:touchdownd> --help | grep -q '^usage: touchdownd' && $<TARGET_FILE:touchdownd> -h | grep -q '^usage: touchdownd'")
+# --opt=value as --opt value; a flag given a value is refused; each tool names itself in its errors.
+add_test(NAME cli.option_equals_value
+  COMMAND touchdown eval altitude-sweep --world=/nonexistent/w.yaml --altitudes=50,60)
+set_tests_properties(cli.option_equals_value PROPERTIES PASS_REGULAR_EXPRESSION "^touchdown: /nonexistent/w.yaml: no such file")
+add_test(NAME cli.flag_with_value
+  COMMAND touchdown eval altitude-sweep --world w.yaml --keep-sequences=1)
+set_tests_properties(cli.flag_with_value PROPERTIES PASS_REGULAR_EXPRESSION "touchdown: --keep-sequences takes no value")
+add_test(NAME cli.touchdownd_names_itself
+  COMMAND touchdownd --config /nonexistent/td.yaml)
+set_tests_properties(cli.touchdownd_names_itself PROPERTIES PASS_REGULAR_EXPRESSION "^touchdownd: /nonexistent/td.yaml: no such file")
 add_test(NAME cli.eval_altitude_bad_list
   COMMAND touchdown eval altitude-sweep --world ${PROJECT_SOURCE_DIR}/config/worlds/procedural.yaml --altitudes 50,high)
 set_tests_properties(cli.eval_altitude_bad_list PROPERTIES PASS_REGULAR_EXPRESSION "--altitudes must be a comma-separated list of metres, got 'high'")

@@ -6,7 +6,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <iostream>
+#include <string>
 
 #include <glog/logging.h>
 
@@ -73,6 +75,45 @@ const char kUsage[] =
     "\n"
     "every command: -v N  more log detail on stderr (1: a line per frame)\n";
 
+namespace {
+const char* g_program = "touchdown";
+const char* g_usage = kUsage;
+}  // namespace
+
+void SetProgram(const char* name, const char* usage) {
+  g_program = name;
+  g_usage = usage;
+}
+
+std::string UsageFor(const std::string& command) {
+  std::string out;
+  bool in = false;
+  size_t start = 0;
+  const std::string text = g_usage;
+  while (start < text.size()) {
+    size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    const std::string line = text.substr(start, end - start);
+    start = end + 1;
+    // An entry: two spaces, then the command; its description is indented further.
+    const bool entry = line.size() > 2 && line.compare(0, 2, "  ") == 0 && line[2] != ' ';
+    if (entry) {
+      const std::string rest = line.substr(2);
+      in = rest.compare(0, command.size(), command) == 0 && (rest.size() == command.size() || rest[command.size()] == ' ');
+    } else if (line.empty() || line[0] != ' ') {
+      in = false;
+    }
+    if (in) out += line + "\n";
+  }
+  return out;
+}
+
+bool WantsHelp(int argc, char** argv, int first) {
+  for (int i = first; i < argc; ++i)
+    if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) return true;
+  return false;
+}
+
 Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec) {
     for (int i = first; i < argc; ++i) {
       std::string a = argv[i];
@@ -80,18 +121,31 @@ Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& 
         positional_.push_back(a);
         continue;
       }
-      const std::string key = a.substr(2);
+      std::string key = a.substr(2);
+      const size_t eq = key.find('=');
+      const bool inline_value = eq != std::string::npos;
+      std::string value;
+      if (inline_value) {  // --key=value
+        value = key.substr(eq + 1);
+        key.resize(eq);
+      }
       auto it = spec.find(key);
       if (it == spec.end()) {
         error_ = "unknown option --" + key;
         return;
       }
       if (it->second) {  // takes a value
-        if (i + 1 >= argc) {
-          error_ = "--" + key + " needs a value";
-          return;
+        if (!inline_value) {
+          if (i + 1 >= argc) {
+            error_ = "--" + key + " needs a value";
+            return;
+          }
+          value = argv[++i];
         }
-        values_[key] = argv[++i];
+        values_[key] = value;
+      } else if (inline_value) {
+        error_ = "--" + key + " takes no value";
+        return;
       } else {
         values_[key] = std::string(1, '1');  // (not = "1": GCC 12 -Wrestrict false positive)
       }
@@ -122,12 +176,12 @@ bool Args::Int(const std::string& k, int* out) {
 }
 
 int UsageError(const std::string& msg) {
-  std::cerr << "touchdown: " << msg << "\n\n" << kUsage;
+  std::cerr << g_program << ": " << msg << "\n\n" << g_usage;
   return 2;
 }
 
 int Fail(const Status& s) {
-  std::cerr << "touchdown: " << s.message() << "\n";
+  std::cerr << g_program << ": " << s.message() << "\n";
   return 1;
 }
 

@@ -18,7 +18,17 @@ extern const char kUsage[];
 // turns on VLOG(N) detail, e.g. -v 1 for one line per frame.
 void InitLogging(int* argc, char** argv);
 
-// Minimal "--key value" / "--flag" parser with a whitelist (true = takes a value).
+// The tool that UsageError and Fail speak for: its name (the errors' prefix)
+// and its usage text. Default: touchdown and kUsage.
+void SetProgram(const char* name, const char* usage);
+// The entries of the usage text for `command` ("render", "eval", "eval depth",
+// "calib intrinsics"): each entry whose line starts with it, with the
+// indented lines under it; empty when there is none.
+std::string UsageFor(const std::string& command);
+// argv[first..] holds --help or -h.
+bool WantsHelp(int argc, char** argv, int first);
+
+// Minimal "--key value" / "--key=value" / "--flag" parser with a whitelist (true = takes a value).
 class Args {
  public:
   Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec);

@@ -14,11 +14,20 @@
 
 int main(int argc, char** argv) {
   touchdown::InitLogging(&argc, argv);
-  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "help")) {
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
     std::cout << touchdown::kUsage;
     return argc < 2 ? 2 : 0;
   }
   const std::string cmd = argv[1];
+  // `touchdown CMD [SUB] ... --help` (or -h): that command's entries of the usage, exit 0.
+  if (touchdown::WantsHelp(argc, argv, 2)) {
+    std::string text;
+    if (argc > 2 && argv[2][0] != '-') text = touchdown::UsageFor(cmd + " " + argv[2]);
+    if (text.empty()) text = touchdown::UsageFor(cmd);
+    if (text.empty()) return touchdown::UsageError("unknown command '" + cmd + "'");
+    std::cout << "usage:\n" << text;
+    return 0;
+  }
   try {
     if (cmd == "render") return touchdown::RenderCommand(argc, argv);
     if (cmd == "contact-sheet") return touchdown::ContactSheetCommand(argc, argv);

@@ -30,7 +30,8 @@ constexpr const char* kDaemonUsage =
     "  -v N: more log detail on stderr (1: a line per frame).\n";
 
 int Main(int argc, char** argv) {
-  if (argc >= 2 && (!std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "help"))) {
+  SetProgram("touchdownd", kDaemonUsage);
+  if ((argc >= 2 && !std::strcmp(argv[1], "help")) || WantsHelp(argc, argv, 1)) {
     std::cout << kDaemonUsage;
     return 0;
   }
