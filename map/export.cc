@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <iomanip>
 #include <limits>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
@@ -261,14 +262,15 @@ Status WriteMapPly(const std::string& path, const MapRaster& r) {
   for (float e : r.elevation) n += std::isfinite(e);
   std::ofstream out(path);
   out << "ply\nformat ascii 1.0\ncomment touchdown map, ENU metres; level: the map level each vertex came from (0 = finest)\nelement vertex "
-      << n << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue"
+      << n << "\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue"
       << "\nproperty uchar level\nend_header\n";
   for (int y = 0; y < r.height; ++y)
     for (int x = 0; x < r.width; ++x) {
       const size_t k = static_cast<size_t>(y) * r.width + x;
       if (!std::isfinite(r.elevation[k])) continue;
       const int g = static_cast<int>(std::clamp(255.0f * r.appearance[k], 0.0f, 255.0f));
-      out << r.x0 + (x + 0.5) * r.cell_m << " " << r.y_top - (y + 0.5) * r.cell_m << " " << r.elevation[k] << " " << g
+      // Millimetres at any distance (the default 6 significant digits were centimetres beyond 1 km).
+      out << std::fixed << std::setprecision(3) << r.x0 + (x + 0.5) * r.cell_m << " " << r.y_top - (y + 0.5) * r.cell_m << " " << r.elevation[k] << " " << g
           << " " << g << " " << g << " " << static_cast<int>(r.source_level[k]) << "\n";
     }
   out.close();

@@ -2,7 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <string>
+
+#include <nlohmann/json.hpp>
 
 namespace touchdown {
 
@@ -39,9 +43,11 @@ Json& Json::Value(double v) {
   if (!std::isfinite(v)) {
     out_ += "null";
   } else {
-    char buf[64];
-    std::snprintf(buf, sizeof(buf), "%.9g", v);
-    out_ += buf;
+    // Whole numbers as integers (counts read back as ints); the rest as
+    // nlohmann's shortest text that reads back to the same double (a %.9g
+    // cut a longitude to 1e-6 deg, 9 cm, and counters over 1e9 lost digits).
+    if (std::abs(v) < 9007199254740992.0 && v == std::floor(v)) out_ += std::to_string(static_cast<int64_t>(v));
+    else out_ += nlohmann::json(v).dump();
   }
   return *this;
 }
