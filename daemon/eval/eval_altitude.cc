@@ -58,16 +58,11 @@ std::string WhyNotCertified(const AltitudeRow& r, const map::LandingCriteria& lc
   return "no: no site passed every term (landing/report.json: missed_by)";
 }
 
-AltitudeRow RunAltitude(const EvalAltitudeOptions& o, double alt, const std::function<void(const std::string&)>& log) {
+// One flight of the sweep: `job` is the world's render job (read once), flown at `alt`.
+AltitudeRow RunAltitude(const EvalAltitudeOptions& o, sim::RenderJob job, double alt,
+                        const std::function<void(const std::string&)>& log) {
   AltitudeRow r;
   r.altitude_m = alt;
-  auto job_or = LoadRenderJob(o.world_yaml);
-  if (!job_or.ok()) {
-    r.error = job_or.status().message();
-    return r;
-  }
-  sim::RenderJob job = std::move(*job_or);
-  if (!o.dem_path.empty()) job.world.dem_path = o.dem_path;
   sim::FlightOptions& f = job.flight;
   f.pattern = sim::FlightOptions::Pattern::kLine;
   f.altitude_agl_m = alt;
@@ -304,13 +299,15 @@ PowerLawFit FitPowerLaw(const std::vector<double>& range_m, const std::vector<do
 Status RunEvalAltitudeSweep(const EvalAltitudeOptions& o, const std::function<void(int, int)>& progress,
                             const std::function<void(const std::string&)>& log, std::vector<AltitudeRow>* rows_out) {
   TD_RETURN_IF_ERROR(o.Validate());
-  TD_RETURN_IF_ERROR(LoadRenderJob(o.world_yaml).status());  // a bad world fails before any flight
+  auto world = LoadRenderJob(o.world_yaml);  // a bad world fails before any flight
+  if (!world.ok()) return world.status();
+  if (!o.dem_path.empty()) world->world.dem_path = o.dem_path;
   TD_RETURN_IF_ERROR(CreateDirectories(o.out_dir));
   std::vector<double> alts = o.altitudes_m;
   std::sort(alts.begin(), alts.end());
   std::vector<AltitudeRow> rows;
   for (size_t i = 0; i < alts.size(); ++i) {
-    rows.push_back(RunAltitude(o, alts[i], log));
+    rows.push_back(RunAltitude(o, *world, alts[i], log));
     const AltitudeRow& r = rows.back();
     if (log) {
       if (!r.error.empty()) log(FormatFixed(r.altitude_m, 0) + " m FAILED: " + r.error);

@@ -47,7 +47,6 @@ class Draw {
 
 constexpr double kNan = NAN;
 
-std::string Fixed(double v, int digits) { return FormatFixed(v, digits); }
 
 }  // namespace
 
@@ -181,11 +180,11 @@ StatusOr<CampaignWorld> DrawCampaignWorld(uint64_t seed, int index, int attempt,
   job.world_yaml = RenderJobToYaml(job);
 
   std::ostringstream s;
-  s << cw.kind << " " << Fixed(f.altitude_agl_m, 0) << " m at " << Fixed(f.speed_mps, 1) << " m/s "
-    << Fixed(job.frame_rate_hz, 1) << " fps, N " << cw.frames_per_reference << ", noise " << Fixed(im.noise_sigma, 1)
-    << ", blur " << Fixed(im.blur_px, 1) << ", vignetting " << Fixed(im.vignetting, 2) << ", drift "
-    << Fixed(im.exposure_drift, 2) << ", ss " << im.supersample << ", " << im.texture_filter << ", gamma "
-    << Fixed(im.gamma, 2) << ", " << im.bit_depth << " bit";
+  s << cw.kind << " " << FormatFixed(f.altitude_agl_m, 0) << " m at " << FormatFixed(f.speed_mps, 1) << " m/s "
+    << FormatFixed(job.frame_rate_hz, 1) << " fps, N " << cw.frames_per_reference << ", noise " << FormatFixed(im.noise_sigma, 1)
+    << ", blur " << FormatFixed(im.blur_px, 1) << ", vignetting " << FormatFixed(im.vignetting, 2) << ", drift "
+    << FormatFixed(im.exposure_drift, 2) << ", ss " << im.supersample << ", " << im.texture_filter << ", gamma "
+    << FormatFixed(im.gamma, 2) << ", " << im.bit_depth << " bit";
   cw.summary = s.str();
   TD_RETURN_IF_ERROR(job.Validate());
   return cw;
@@ -248,7 +247,7 @@ std::string ReproduceCommand(const EvalCampaignOptions& o, int index) {
   std::ostringstream c;
   c << "touchdown eval campaign --seed " << o.seed << " --first " << index << " --worlds 1 --frames " << o.frames
     << " --poses " << o.poses;
-  for (const CampaignDem& d : o.dems) c << " --dem " << d.path << "@" << Fixed(d.lat_deg, 6) << "," << Fixed(d.lon_deg, 6);
+  for (const CampaignDem& d : o.dems) c << " --dem " << d.path << "@" << FormatFixed(d.lat_deg, 6) << "," << FormatFixed(d.lon_deg, 6);
   c << " --out " << o.out_dir << "-world" << index;
   return c.str();
 }
@@ -343,7 +342,7 @@ void WriteWorldsCsv(const std::string& path, const std::vector<WorldResult>& res
       << Ratio(static_cast<double>(r.depth.within1), static_cast<double>(r.depth.estimated)) << ","
       << Ratio(static_cast<double>(r.depth.within2), static_cast<double>(r.depth.estimated)) << ","
       << r.depth.median_rel_err << "," << r.landing.elev_rmse_m << "," << Quantile(z, 0.05, kNan) << ","
-      << Quantile(z, 0.95, kNan) << "," << Fixed(r.render_s, 1) << "," << Fixed(r.eval_s, 1) << ",\"" << r.summary << "\"\n";
+      << Quantile(z, 0.95, kNan) << "," << FormatFixed(r.render_s, 1) << "," << FormatFixed(r.eval_s, 1) << ",\"" << r.summary << "\"\n";
   }
 }
 
@@ -450,9 +449,9 @@ Status RunEvalCampaign(const EvalCampaignOptions& o, const std::function<void(in
       if (log) {
         log("world " + std::to_string(index) + " (" + r.summary + "): candidates " + std::to_string(r.landing.candidates) +
             ", false-safe " + std::to_string(r.landing.false_safe) + ", recall " +
-            Fixed(Ratio(r.landing.truth_safe_found, r.landing.truth_safe_sites), 3) + " of " +
-            std::to_string(r.landing.truth_safe_sites) + ", depth 1/2 sigma " + Fixed(w1, 2) + "/" + Fixed(w2, 2) + " (" +
-            Fixed(r.render_s + r.eval_s, 0) + " s)");
+            FormatFixed(Ratio(r.landing.truth_safe_found, r.landing.truth_safe_sites), 3) + " of " +
+            std::to_string(r.landing.truth_safe_sites) + ", depth 1/2 sigma " + FormatFixed(w1, 2) + "/" + FormatFixed(w2, 2) + " (" +
+            FormatFixed(r.render_s + r.eval_s, 0) + " s)");
       }
     }
     results.push_back(std::move(r));
