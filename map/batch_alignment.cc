@@ -30,7 +30,8 @@ Status AlignmentOptions::Validate() const {
     double v, max;
   };
   for (const Ranged& k : {Ranged{"prior_offset_sigma_m", prior_offset_sigma_m, 1000}, Ranged{"prior_tilt_sigma_deg", prior_tilt_sigma_deg, 45},
-                          Ranged{"max_offset_m", max_offset_m, 1000}, Ranged{"max_tilt_deg", max_tilt_deg, 45}, Ranged{"huber_k", huber_k, 100}}) {
+                          Ranged{"max_offset_m", max_offset_m, 1000}, Ranged{"max_tilt_deg", max_tilt_deg, 45}, Ranged{"huber_k", huber_k, 100},
+                          Ranged{"tilt_sigma_prior_deg", tilt_sigma_prior_deg, 10}}) {
     TD_RETURN_IF_ERROR(InRange(std::string("align.") + k.name, k.v, 0, k.max));
   }
   if (!(share > 0 && share <= 1)) return Status::Error("align.share must be in (0, 1]" + Got(share));
@@ -38,7 +39,7 @@ Status AlignmentOptions::Validate() const {
   return Status::Ok();
 }
 
-double Alignment::tilt_deg() const { return std::atan(correction.tail<2>().norm()) / kRadPerDeg; }
+double Alignment::tilt_deg() const { return std::atan(gradient.norm()) / kRadPerDeg; }
 
 Alignment FitAlignment(const ElevationMap& map, const PointBatch& batch, const AlignmentOptions& o) {
   Alignment a;
@@ -77,35 +78,50 @@ Alignment FitAlignment(const ElevationMap& map, const PointBatch& batch, const A
   if (a.cells < o.min_cells) return a;
 
   // Iteratively reweighted least squares with priors: normal matrix
-  // H = sum w_i J_i J_i^T + Lambda, J_i = (1, dx, dy).
+  // H = sum w_i J_i J_i^T + Lambda, J_i = (1, dx, dy), over the first `dims`
+  // unknowns (1: the offset alone; 3: offset and tilt).
   Eigen::Matrix3d prior = Eigen::Matrix3d::Zero();
   prior(0, 0) = 1.0 / (o.prior_offset_sigma_m * o.prior_offset_sigma_m);
   const double tilt_sigma = std::tan(o.prior_tilt_sigma_deg * kRadPerDeg);
   prior(1, 1) = prior(2, 2) = 1.0 / (tilt_sigma * tilt_sigma);
-  Eigen::Vector3d x = Eigen::Vector3d::Zero();
-  // The cell variances are the batches' own claims; the scatter of the
-  // normalised residuals about the fit (robust, at least 1) scales them.
-  double scale = 1;
-  Eigen::Matrix3d H = prior;
-  for (int iter = 0; iter < 6; ++iter) {
-    std::vector<double> z;
-    z.reserve(res.size());
-    for (const CellResidual& c : res) z.push_back(std::abs(c.r - (x(0) + x(1) * c.dx + x(2) * c.dy)) / std::sqrt(c.var));
-    scale = std::max(1.0, 1.4826 * Median(z));
-    H = prior;
-    Eigen::Vector3d g = Eigen::Vector3d::Zero();
-    for (size_t i = 0; i < res.size(); ++i) {
-      const CellResidual& c = res[i];
-      const double u = z[i] / scale;
-      const double w = (u <= o.huber_k ? 1.0 : o.huber_k / u) / (scale * scale * c.var);
-      const Eigen::Vector3d J(1, c.dx, c.dy);
-      H += w * J * J.transpose();
-      g += w * J * c.r;
+  struct Fit {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  };
+  auto fit = [&](int dims) {
+    Fit f;
+    Eigen::Vector3d& x = f.x;
+    // The cell variances are the batches' own claims; the scatter of the
+    // normalised residuals about the fit (robust, at least 1) scales them.
+    Eigen::MatrixXd H = prior.topLeftCorner(dims, dims);
+    for (int iter = 0; iter < 6; ++iter) {
+      std::vector<double> z;
+      z.reserve(res.size());
+      for (const CellResidual& c : res) z.push_back(std::abs(c.r - (x(0) + x(1) * c.dx + x(2) * c.dy)) / std::sqrt(c.var));
+      const double scale = std::max(1.0, 1.4826 * Median(z));
+      H = prior.topLeftCorner(dims, dims);
+      Eigen::VectorXd g = Eigen::VectorXd::Zero(dims);
+      for (size_t i = 0; i < res.size(); ++i) {
+        const CellResidual& c = res[i];
+        const double u = z[i] / scale;
+        const double w = (u <= o.huber_k ? 1.0 : o.huber_k / u) / (scale * scale * c.var);
+        const Eigen::Vector3d J3(1, c.dx, c.dy);
+        const Eigen::VectorXd J = J3.head(dims);
+        H += w * J * J.transpose();
+        g += w * J * c.r;
+      }
+      x.head(dims) = H.ldlt().solve(g);
     }
-    x = H.ldlt().solve(g);
-  }
+    f.cov.topLeftCorner(dims, dims) = H.inverse();
+    return f;
+  };
+  // The full fit always: its tilt is what refuses an implausible batch.
+  const Fit full = fit(3);
+  const Fit used = o.fit_tilt ? full : fit(1);
+  const Eigen::Vector3d& x = used.x;
   a.correction = x;
-  a.covariance = H.inverse();
+  a.covariance = used.cov;
+  a.gradient = full.x.tail<2>();
   a.residual_sigma_m = 0;
   {
     std::vector<double> r;
@@ -113,10 +129,11 @@ Alignment FitAlignment(const ElevationMap& map, const PointBatch& batch, const A
     for (const CellResidual& c : res) r.push_back(std::abs(c.r - (x(0) + x(1) * c.dx + x(2) * c.dy)));
     a.residual_sigma_m = 1.4826 * Median(r);
   }
-  if (!x.allFinite() || !a.covariance.allFinite()) {
+  if (!x.allFinite() || !a.covariance.allFinite() || !full.x.allFinite()) {
     a.outcome = Alignment::Outcome::kRefused;
     a.why = "the fit is not finite";
     a.correction.setZero();
+    a.gradient.setZero();
     return a;
   }
   if (std::abs(x(0)) > o.max_offset_m) {
@@ -159,6 +176,7 @@ void AlignmentCounters::Count(const Alignment& a) {
       sum_abs_offset_m += std::abs(a.correction(0));  // the discrepancy found (share x it was removed)
       max_abs_offset_m = std::max(max_abs_offset_m, std::abs(a.correction(0)));
       max_tilt_deg = std::max(max_tilt_deg, a.tilt_deg());
+      sum_tilt_var += a.share * a.gradient.squaredNorm() / 2;
       break;
     case Alignment::Outcome::kTooLittleOverlap:
       ++too_little_overlap;
@@ -169,6 +187,12 @@ void AlignmentCounters::Count(const Alignment& a) {
     case Alignment::Outcome::kOff:
       break;
   }
+}
+
+double AlignmentCounters::tilt_sigma_deg(const AlignmentOptions& o) const {
+  const double prior = std::tan(o.tilt_sigma_prior_deg * kRadPerDeg);
+  const double var = (prior * prior + sum_tilt_var) / (1.0 + static_cast<double>(aligned));
+  return std::atan(std::sqrt(var)) / kRadPerDeg;
 }
 
 }  // namespace touchdown::map

@@ -45,6 +45,7 @@ class BatchAlignmentTest : public ::testing::Test {
   static AlignmentOptions FullShare() {
     AlignmentOptions o;
     o.share = 1;  // the map taken as right: the corrected batch must fit it
+    o.fit_tilt = true;
     return o;
   }
 };
@@ -99,7 +100,7 @@ TEST_F(BatchAlignmentTest, TheFineReadOutsHeightMovesWithThePoint) {
   for (const TerrainPoint& p : c.points) ASSERT_EQ(p.var_z_fine, 0.0f);
 }
 
-TEST_F(BatchAlignmentTest, TheDefaultShareMeetsTheMapHalfWay) {
+TEST_F(BatchAlignmentTest, TheDefaultShareTakesThreeQuartersOfTheDiscrepancy) {
   PointBatch b = Batch(20, 10, 40, 0.4, 0, 0, 12);
   const Alignment a = FitAlignment(map_, b, AlignmentOptions{});
   ASSERT_EQ(a.outcome, Alignment::Outcome::kAligned);
@@ -107,7 +108,41 @@ TEST_F(BatchAlignmentTest, TheDefaultShareMeetsTheMapHalfWay) {
   ApplyAlignment(a, &b);
   double mean = 0;
   for (const TerrainPoint& p : b.points) mean += p.xyz.z() - Terrain(p.xyz.x(), p.xyz.y());
-  EXPECT_NEAR(mean / static_cast<double>(b.points.size()), 0.2, 0.01);  // half of it removed
+  EXPECT_NEAR(mean / static_cast<double>(b.points.size()), 0.1, 0.01);  // 3/4 of it removed
+}
+
+// By default only the offset is applied: the mean discrepancy over the
+// overlap, not a plane extrapolated beyond it. The tilt is still fitted, and
+// reported and judged.
+TEST_F(BatchAlignmentTest, ByDefaultTheOffsetOverTheOverlapIsAppliedAndTheTiltOnlyJudged) {
+  AlignmentOptions o;
+  o.share = 1;
+  const double t = std::tan(0.3 * M_PI / 180);
+  // Overlaps the map over x in [20, 40): the batch's error there averages offset + t (30 - 40) = 0.25 - 10 t.
+  PointBatch b = Batch(20, 10, 40, 0.25, t, 0, 15);
+  const Alignment a = FitAlignment(map_, b, o);
+  ASSERT_EQ(a.outcome, Alignment::Outcome::kAligned) << a.why;
+  EXPECT_NEAR(a.correction(0), 0.25 - 10 * t, 0.01);
+  EXPECT_EQ(a.correction(1), 0.0);
+  EXPECT_EQ(a.correction(2), 0.0);
+  EXPECT_NEAR(a.tilt_deg(), 0.3, 0.01);  // found all the same
+  EXPECT_EQ(a.covariance(1, 1), 0.0);    // nothing is claimed about a tilt not applied
+  const float var_before = b.points[0].var_z;
+  ApplyAlignment(a, &b);
+  // Over the overlap the batch now fits the map on average.
+  double mean = 0;
+  int n = 0;
+  for (const TerrainPoint& p : b.points)
+    if (p.xyz.x() < 40 && p.xyz.y() < 40) {
+      mean += p.xyz.z() - Terrain(p.xyz.x(), p.xyz.y());
+      ++n;
+    }
+  EXPECT_NEAR(mean / n, 0.0, 0.01);
+  EXPECT_GT(b.points[0].var_z, var_before);
+  // A strongly tilted batch is still refused, by its tilt.
+  const Alignment tilted = FitAlignment(map_, Batch(10, 10, 40, 0, std::tan(4.0 * M_PI / 180), 0, 16), o);
+  EXPECT_EQ(tilted.outcome, Alignment::Outcome::kRefused);
+  EXPECT_NE(tilted.why.find("tilt"), std::string::npos) << tilted.why;
 }
 
 TEST_F(BatchAlignmentTest, LeavesAConsistentBatchWhereItIs) {
@@ -154,6 +189,31 @@ TEST_F(BatchAlignmentTest, NonFinitePointsAreIgnoredAndNeverMakeANaN) {
   const Alignment a = FitAlignment(map_, b, o_);
   ASSERT_EQ(a.outcome, Alignment::Outcome::kAligned);
   EXPECT_TRUE(a.correction.allFinite() && a.covariance.allFinite());
+}
+
+// The batches' tilts against the map are the evidence for the references'
+// tilt error: with batches each tilted independently by sigma per axis, the
+// estimate comes back near sigma; with none, it is the prior.
+TEST_F(BatchAlignmentTest, TheTiltSigmaIsEstimatedFromTheTiltsTheBatchesAreFoundAt) {
+  AlignmentCounters c;
+  AlignmentOptions o;
+  EXPECT_NEAR(c.tilt_sigma_deg(o), o.tilt_sigma_prior_deg, 1e-9);
+  // Alignments as the fit reports them: gradient g = the batch's tilt minus
+  // the map's (an average of n earlier batches', n / (n + 1) = share), whose
+  // per-axis variance is sigma^2 (1 + 1/n) = sigma^2 / share.
+  const double sigma = std::tan(0.2 * M_PI / 180);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n(0, sigma / std::sqrt(o.share));
+  for (int i = 0; i < 2000; ++i) {
+    Alignment a;
+    a.outcome = Alignment::Outcome::kAligned;
+    a.share = o.share;
+    a.gradient = Eigen::Vector2d(n(rng), n(rng));
+    c.Count(a);
+  }
+  EXPECT_NEAR(c.tilt_sigma_deg(o), 0.2, 0.01);
+  o.tilt_sigma_prior_deg = -1;
+  EXPECT_NE(o.Validate().message().find("align.tilt_sigma_prior_deg"), std::string::npos);
 }
 
 TEST_F(BatchAlignmentTest, CountersAndBadOptionsAreNamed) {

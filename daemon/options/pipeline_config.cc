@@ -53,10 +53,12 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.align.enabled", &al.enabled).Add("pipeline.align.min_cells", &al.min_cells);
   t.Add("pipeline.align.max_offset_m", &al.max_offset_m).Add("pipeline.align.max_tilt_deg", &al.max_tilt_deg);
   t.Add("pipeline.align.prior_offset_sigma_m", &al.prior_offset_sigma_m).Add("pipeline.align.prior_tilt_sigma_deg", &al.prior_tilt_sigma_deg);
-  t.Add("pipeline.align.share", &al.share);
+  t.Add("pipeline.align.share", &al.share).Add("pipeline.align.fit_tilt", &al.fit_tilt);
+  t.Add("pipeline.align.tilt_sigma_prior_deg", &al.tilt_sigma_prior_deg);
   auto& l = o->landing;
   t.Add("pipeline.landing.max_slope_deg", &l.max_slope_deg).Add("pipeline.landing.max_rms_m", &l.max_rms_m);
   t.Add("pipeline.landing.max_obstacle_m", &l.max_obstacle_m).Add("pipeline.landing.max_unknown_fraction", &l.max_unknown_fraction);
+  t.Add("pipeline.landing.obstacle_margin_sigmas", &l.obstacle_margin_sigmas);
   t.Add("pipeline.landing.slope_margin_sigmas", &l.slope_margin_sigmas).Add("pipeline.landing.error_correlation_m", &l.error_correlation_m);
   t.Add("pipeline.landing.min_fine_known_fraction", &l.min_fine_known_fraction);
 }
