@@ -269,6 +269,7 @@ void ElevationMap::ResetBlock(Block* b) {
   }
   b->chosen_level = kLevels - 1;
   b->max_residual_m.fill(0.0f);
+  b->max_sigma_m.fill(0.0f);
   b->plane_ok = false;
 }
 
@@ -340,7 +341,7 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
   // they are precise enough to tell (fine_obstacle_sigma_m).
   const Eigen::Vector2d c = BlockCentre(b->key);
   const PlaneFit f = FitPlane(b->levels[chosen].Stats(), c);
-  std::array<float, 4> mr{};
+  std::array<float, 4> mr{}, ms{};
   b->plane_ok = f.ok;
   b->plane_a = static_cast<float>(f.a);
   b->plane_b = static_cast<float>(f.b);
@@ -360,15 +361,20 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
           if (L.cells[idx].w < w_need) continue;
           const double x = o.x() + (i + 0.5) * cs - c.x();
           const float r = static_cast<float>(L.cells[idx].z - (f.a * x + f.b * y + f.c));
+          const float sg = static_cast<float>(CellSigma(L.cells[idx]));
           int i0, i1;
           QuadSpan(i, L.n, &i0, &i1);
           for (int qj = j0; qj <= j1; ++qj)
-            for (int qi = i0; qi <= i1; ++qi) mr[2 * qj + qi] = std::max(mr[2 * qj + qi], r);
+            for (int qi = i0; qi <= i1; ++qi) {
+              mr[2 * qj + qi] = std::max(mr[2 * qj + qi], r);
+              ms[2 * qj + qi] = std::max(ms[2 * qj + qi], sg);
+            }
         }
       }
     }
   }
   b->max_residual_m = mr;
+  b->max_sigma_m = ms;
 }
 
 StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s) {

@@ -7,7 +7,9 @@
 // staleness, and incrementally maintained per-level statistics from which
 // landing quality is scored (map/landing.h).
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <list>
 #include <memory>
@@ -77,6 +79,19 @@ struct MapCell {
 };
 static_assert(sizeof(MapCell) == 16);
 
+// A cell's height sigma with the errors of one reference's points taken as
+// one error: a batch's points share its stamp, plane and frames, so their
+// errors are correlated over metres (LandingCriteria::error_correlation_m),
+// not independent, and the information 1/sigma^2 = w they fused counts each
+// batch once: sigma = sqrt(points / batches / w). For a 0.25 m cell (a point
+// or two per reference) it is about w^-1/2; a 1 m cell fuses ~16 points per
+// reference from 120 m, and its sigma is 4x the independent one.
+inline double CellSigma(const MapCell& c) {
+  if (!(c.w > 0)) return INFINITY;
+  const double per_batch = c.batches > 0 ? std::max(1.0, static_cast<double>(c.points) / c.batches) : 1.0;
+  return std::sqrt(per_batch / c.w);
+}
+
 struct Level {
   int n = 0;                   // cells per side
   std::vector<MapCell> cells;     // row-major from the south-west corner
@@ -105,6 +120,8 @@ struct Block {
   float plane_a = 0, plane_b = 0, plane_c = 0;
   bool plane_ok = false;
   std::array<float, 4> max_residual_m{};
+  std::array<float, 4> max_sigma_m{};  // the largest CellSigma of the cells that max_residual_m looked at
+
 };
 
 struct InsertStats {

@@ -36,6 +36,9 @@ Status LandingCriteria::Validate() const {
     e << "landing.min_fine_known_fraction must be in [0, 1], got " << min_fine_known_fraction;
   }
   else if (!(slope_margin_sigmas >= 0 && slope_margin_sigmas <= 10)) e << "landing.slope_margin_sigmas must be in [0, 10], got " << slope_margin_sigmas;
+  else if (!(obstacle_margin_sigmas >= 0 && obstacle_margin_sigmas <= 10)) {
+    e << "landing.obstacle_margin_sigmas must be in [0, 10], got " << obstacle_margin_sigmas;
+  }
   else if (!(error_correlation_m >= 0 && error_correlation_m <= 100)) e << "landing.error_correlation_m must be in [0, 100], got " << error_correlation_m;
   else if (!(w_slope >= 0 && w_rms >= 0 && w_unknown >= 0 && w_appearance >= 0 && w_appearance_var >= 0 && w_target >= 0 && w_obstacle >= 0)) {
     e << "landing weights must be >= 0";
@@ -78,7 +81,8 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, c
     const double inflate = known_area > 0 && st.points > 0
                                ? std::max(1.0, c.error_correlation_m * std::sqrt(st.points / (known_area * references)))
                                : 1.0;
-    return f.slope_sigma_deg * inflate;
+    // The references' tilt errors, independent of each other: averaged over the references here.
+    return std::hypot(f.slope_sigma_deg * inflate, pose_tilt_sigma_deg_ / std::sqrt(references));
   };
   PlaneFit f = FitPlane(s, centre);
   if (site_plane) *site_plane = f;
@@ -113,10 +117,12 @@ SiteQuality LandingScorer::Score(const LevelStats& s, const LevelStats* cross, c
   return q;
 }
 
-void LandingScorer::SetObstacle(double obstacle, SiteQuality* q) const {
-  q->obstacle_m = obstacle;
-  q->score += criteria_.w_obstacle * std::max(0.0, obstacle);
-  q->candidate = q->candidate && obstacle <= criteria_.max_obstacle_m;
+void LandingScorer::SetObstacle(const Obstacle& o, SiteQuality* q) const {
+  q->obstacle_m = o.height;
+  q->obstacle_sigma_m = o.sigma;
+  q->obstacle_bound_m = o.bound;
+  q->score += criteria_.w_obstacle * std::max(0.0, o.height);
+  q->candidate = q->candidate && o.bound <= criteria_.max_obstacle_m;
 }
 
 void LandingScorer::SetCandidate(const BlockKey& k, const SiteQuality& q) {
@@ -131,15 +137,16 @@ void LandingScorer::SetCandidate(const BlockKey& k, const SiteQuality& q) {
   }
 }
 
-double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) const {
-  if (!plane.ok) return 0;
+LandingScorer::Obstacle LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) const {
+  Obstacle top;
+  if (!plane.ok) return top;
+  const double ks = criteria_.obstacle_margin_sigmas;
   const MapOptions& mo = map_.options();
   const double half = SiteHalfWidth() * 0.5 * mo.block_size_m;
   const double r2 = half * half * (1 + 1e-9);
   const Eigen::Vector2d c = map_.BlockCentre(k);
   const double eps = 1e-9;
   const int r = criteria_.site_radius_blocks;
-  double top = 0;
   for (int dy = -r; dy <= r; ++dy)
     for (int dx = -r; dx <= r; ++dx) {
       const Block* b = map_.Find({k.x + dx, k.y + dy});
@@ -163,7 +170,12 @@ double LandingScorer::SiteObstacle(const BlockKey& k, const PlaneFit& plane) con
             const double x = o.x() + (i + 0.5) * cs - c.x();
             const MapCell& cell = L.cells[idx];
             if (cell.w < w_need || x * x + y * y > r2) continue;  // the disc the vehicle needs
-            top = std::max(top, cell.z - (plane.a * x + base));
+            const double h = cell.z - (plane.a * x + base), sg = CellSigma(cell);
+            if (h > top.height) {
+              top.height = h;
+              top.sigma = sg;
+            }
+            top.bound = std::max(top.bound, h + ks * sg);
           }
         }
       }
@@ -240,7 +252,8 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       const double side_m = len * 0.5 * map_.options().block_size_m;
       SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, side_m * side_m, n == site_quads, &fs);
       if (!q.candidate) {
-        SetObstacle(rmax[static_cast<size_t>(ya) * w + xa], &q);
+        const double h = rmax[static_cast<size_t>(ya) * w + xa];
+        SetObstacle({h, 0, h}, &q);
       } else {
         // A site that passes every other test is judged by its cells'
         // height above the site's own plane, as the truth is (a block's
@@ -251,7 +264,8 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
         // bound is over the limit, the site's cells decide.
         const double qs = 0.5 * map_.options().block_size_m;
         const Eigen::Vector2d org = map_.BlockOrigin({ox, oy});
-        double bound = 0;
+        // The quadrants' bound carries the margin with the quadrant's largest cell sigma.
+        double bound = 0, bound_h = 0, bound_sigma = 0;
         for (int y = ya; y < yb && fs.ok; ++y)
           for (int x = xa; x < xb; ++x) {
             const Block* b = blocks[static_cast<size_t>(y / 2) * bw + x / 2];
@@ -265,9 +279,13 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
             const double pb = b->plane_a * (qx - bc.x()) + b->plane_b * (qy - bc.y()) + b->plane_c;
             const double ps = fs.a * (qx - centre.x()) + fs.b * (qy - centre.y()) + fs.c;
             const double d = pb - ps + 0.5 * qs * (std::abs(b->plane_a - fs.a) + std::abs(b->plane_b - fs.b));
-            bound = std::max(bound, b->max_residual_m[qi] + d);
+            bound = std::max(bound, b->max_residual_m[qi] + d + criteria_.obstacle_margin_sigmas * b->max_sigma_m[qi]);
+            bound_h = std::max(bound_h, b->max_residual_m[qi] + d);
+            bound_sigma = std::max(bound_sigma, static_cast<double>(b->max_sigma_m[qi]));
           }
-        SetObstacle(bound <= criteria_.max_obstacle_m ? bound : SiteObstacle(k, fs), &q);
+        // Within the limit even so: pass on the bounds (height, the largest
+        // sigma, height + margin), each at least the cells' own.
+        SetObstacle(bound <= criteria_.max_obstacle_m ? Obstacle{bound_h, bound_sigma, bound} : SiteObstacle(k, fs), &q);
       }
       quality_[k] = q;
       SetCandidate(k, q);
@@ -290,7 +308,15 @@ void LandingScorer::Update(const InsertStats& insert) {
   Rescore(x0 - r, y0 - r, x1 + r, y1 + r);
 }
 
+void LandingScorer::SetPoseTiltSigma(double deg) {
+  if (!(deg >= 0) || !std::isfinite(deg)) return;  // never a NaN into the scores
+  pose_tilt_sigma_deg_ = deg;
+  const double was = scored_tilt_sigma_deg_;
+  if (std::abs(deg - was) > 0.2 * std::max(was, 1e-3)) UpdateAll();
+}
+
 void LandingScorer::UpdateAll() {
+  scored_tilt_sigma_deg_ = pose_tilt_sigma_deg_;
   const auto blocks = map_.Blocks();
   quality_.clear();
   queue_.clear();

@@ -45,6 +45,17 @@ struct LandingCriteria {
   double error_correlation_m = 2.4;  // calibrated on seq120: normalised site-slope errors p5/p95 -1.59 / +1.75
   double max_rms_m = 0.1;             // plane-fit error
   double max_obstacle_m = 0.3;        // highest cell above its block's plane
+  // A candidate's obstacle test: every cell of the site's disc must be within
+  // max_obstacle_m above the site's plane by this many of its sigmas
+  // (CellSigma), the slope's rule. Off by default, measured (truth poses):
+  // the site's highest cell is already the largest of ~1600 noisy cells
+  // (+0.14 m over the truth's on seq120), and a margin on top of it costs
+  // recall 0.78 -> 0.64 at 0.5 sigma, 0.37 at 1, 0 at 2, while the
+  // false-safe sites it is meant for are rocks the read-out smooths (a
+  // half-ellipsoid of radius a seen through a kernel of variance s^2 per
+  // axis reads h (1 - s^2 / a^2): 0.7-0.8 h from 115 m), a resolution bias
+  // that the cells' sigma does not describe.
+  double obstacle_margin_sigmas = 0.0;
   double max_unknown_fraction = 0.2;  // unknown or low-evidence cells
   // A block vouches for a site only with at least this fraction of its
   // finest-level (0.25 m) cells known; otherwise its cells count as unknown. Coarser cells average a 0.3 m rock away, and points
@@ -71,6 +82,11 @@ struct SiteQuality {
   double target_quality = 1;  // mean detection quality (lower = more confident); 1 without detections
   double target_count = 0;
   double obstacle_m = 0, elevation_m = 0;
+  // The obstacle test's figures for a site that passes the others: the
+  // sigma of the highest cell (obstacle_m's), and the highest cell plus
+  // obstacle_margin_sigmas x its sigma over the disc, which the test judges.
+  // 0 and obstacle_m where the site failed before the obstacle test.
+  double obstacle_sigma_m = 0, obstacle_bound_m = 0;
   double edge_cells = 0;  // cells of the site square holding height-discontinuity points (any: not a candidate)
   double score = 0;
   bool complete = false;  // every block of the site exists
@@ -86,6 +102,14 @@ class LandingScorer {
   void Update(const InsertStats& insert);
   // Rescores everything (after loading a snapshot).
   void UpdateAll();
+  // The per-axis sigma of one reference's tilt error, common to all its
+  // points (the stamps' absolute attitude: map::AlignmentCounters::
+  // tilt_sigma_deg). A site's slope sigma adds it in quadrature, divided by
+  // the square root of the references its cells average. Rescores
+  // everything when it moved by more than a fifth since the last full
+  // scoring (sites certified on a smaller sigma must not stay certified).
+  void SetPoseTiltSigma(double deg);
+  double pose_tilt_sigma_deg() const { return pose_tilt_sigma_deg_; }
 
   const SiteQuality* Quality(const BlockKey& k) const;
   struct Candidate {
@@ -109,10 +133,13 @@ class LandingScorer {
   // `site_area_m2`: the square's area (the cross's is 3/4 of it).
   SiteQuality Score(const LevelStats& s, const LevelStats* cross, const Eigen::Vector2d& centre, double site_area_m2,
                     bool complete, PlaneFit* site_plane = nullptr) const;
-  void SetObstacle(double obstacle, SiteQuality* q) const;
+  struct Obstacle {
+    double height = 0, sigma = 0, bound = 0;  // the highest cell, its sigma; the highest cell + k sigma
+  };
+  void SetObstacle(const Obstacle& obstacle, SiteQuality* q) const;
   int SiteHalfWidth() const;  // in half-block quadrants
   // The highest known cell inside the site's inscribed disc (the vehicle's) above `plane` (the site's own).
-  double SiteObstacle(const BlockKey& k, const PlaneFit& plane) const;
+  Obstacle SiteObstacle(const BlockKey& k, const PlaneFit& plane) const;
   void SetCandidate(const BlockKey& k, const SiteQuality& q);
 
   // A block's chosen-level quadrant statistics as the site sees them (only
@@ -125,6 +152,7 @@ class LandingScorer {
   std::unordered_map<BlockKey, SiteQuality, BlockKeyHash> quality_;
   std::set<std::pair<double, int64_t>> queue_;  // (score, packed key)
   std::unordered_map<BlockKey, double, BlockKeyHash> queued_score_;
+  double pose_tilt_sigma_deg_ = 0, scored_tilt_sigma_deg_ = 0;
 };
 
 }  // namespace touchdown::map

@@ -97,6 +97,7 @@ TEST(Landing, SlopeMarginGrowsWithNoiseAndCorrelation) {
     LandingCriteria c;
     c.slope_margin_sigmas = margin;
     c.error_correlation_m = correlation_m;
+    c.obstacle_margin_sigmas = 0;  // the slope's margin alone (0.1 m points cannot vouch for 0.3 m rocks at 3 sigma)
     LandingScorer scorer(map, c);
     scorer.UpdateAll();
     return *scorer.Quality(map.KeyOf(10, 10));
@@ -253,6 +254,71 @@ TEST(Landing, NoisyFineCellsDoNotRaiseObstacles) {
   EXPECT_GT(strict.obstacle_m, 0.4);
 }
 
+// Issue 22: a site just under the obstacle limit with a large sigma is
+// refused. A 0.24 m rock (1 m across) 2 m from the site's centre on flat
+// ground: on 1 cm points it passes (0.24 m + 3 x ~1 cm); on 3 cm points the
+// margin takes the rock's cells past 0.3 m; without the margin both pass.
+TEST(Landing, ASiteJustUnderTheObstacleLimitWithALargeSigmaIsRefused) {
+  auto run = [](double sigma, double margin) {
+    ElevationMap map({});
+    auto st = map.Insert(SurfacePoints(0, 0, 40, 30, 0.125, sigma, [](double x, double y) {
+                           return std::hypot(x - 24.5, y - 12.5) < 0.5 ? 10.24 : 10.0;
+                         }), 0);
+    EXPECT_TRUE(st.ok());
+    LandingCriteria c;
+    c.obstacle_margin_sigmas = margin;
+    LandingScorer scorer(map, c);
+    scorer.Update(*st);
+    return *scorer.Quality(map.KeyOf(22, 12));
+  };
+  const SiteQuality precise = run(0.01, 3), noisy = run(0.03, 3), no_margin = run(0.03, 0);
+  EXPECT_TRUE(precise.candidate) << precise.obstacle_m << " + 3 x " << precise.obstacle_sigma_m << " = " << precise.obstacle_bound_m;
+  EXPECT_NEAR(precise.obstacle_m, 0.24, 0.03);
+  EXPECT_FALSE(noisy.candidate) << noisy.obstacle_m << " + 3 x " << noisy.obstacle_sigma_m << " = " << noisy.obstacle_bound_m;
+  EXPECT_GT(noisy.obstacle_bound_m, 0.3);
+  EXPECT_NEAR(noisy.obstacle_m, 0.24, 0.1);
+  // Each 0.25 m cell fuses 4 points of the one reference: its sigma is the points' own, not half of it.
+  EXPECT_NEAR(noisy.obstacle_sigma_m, 0.03, 0.01);
+  EXPECT_TRUE(no_margin.candidate) << no_margin.obstacle_m;
+  EXPECT_EQ(no_margin.obstacle_bound_m, no_margin.obstacle_m);
+}
+
+// The stamps' tilt error is common to a reference's points: the slope sigma
+// adds it, and sites already certified on a smaller one are rescored.
+TEST(Landing, ThePoseTiltSigmaWidensTheSlopeMarginOfSitesAlreadyScored) {
+  const double k = std::tan(3.3 * M_PI / 180);
+  ElevationMap map({});
+  auto st = map.Insert(SurfacePoints(0, 0, 20, 20, 0.125, 0.005, [&](double x, double) { return 5 + k * x; }, 3), 0);
+  ASSERT_TRUE(st.ok());
+  LandingScorer scorer(map, {});
+  scorer.Update(*st);
+  const SiteQuality before = *scorer.Quality(map.KeyOf(10, 10));
+  EXPECT_TRUE(before.candidate) << before.slope_deg << " + 3 x " << before.slope_sigma_deg;
+  EXPECT_EQ(scorer.candidate_count(), scorer.Candidates().size());
+  const size_t candidates = scorer.candidate_count();
+  scorer.SetPoseTiltSigma(0.25);  // one reference: 3.3 + 3 x 0.25 > 4
+  const SiteQuality after = *scorer.Quality(map.KeyOf(10, 10));
+  EXPECT_FALSE(after.candidate) << after.slope_deg << " + 3 x " << after.slope_sigma_deg;
+  EXPECT_NEAR(after.slope_sigma_deg, std::hypot(before.slope_sigma_deg, 0.25), 1e-6);
+  EXPECT_LT(scorer.candidate_count(), candidates);
+  scorer.SetPoseTiltSigma(NAN);  // ignored, never a NaN in the scores
+  EXPECT_DOUBLE_EQ(scorer.pose_tilt_sigma_deg(), 0.25);
+  EXPECT_TRUE(std::isfinite(scorer.Quality(map.KeyOf(10, 10))->slope_sigma_deg));
+}
+
+// A cell's sigma counts each reference once: its points share the stamp.
+TEST(Landing, CellSigmaCountsEachReferenceOnce) {
+  MapCell one;
+  one.w = static_cast<float>(16 / (0.04 * 0.04));  // 16 points of 4 cm
+  one.points = 16;
+  one.batches = 1;
+  EXPECT_NEAR(CellSigma(one), 0.04, 1e-6);
+  MapCell sixteen = one;
+  sixteen.batches = 16;  // one point from each of 16 references: independent
+  EXPECT_NEAR(CellSigma(sixteen), 0.01, 1e-6);
+  EXPECT_TRUE(std::isinf(CellSigma(MapCell{})));
+}
+
 TEST(Landing, TheSiteIsTheTenMetreSquareCentredOnTheBlock) {
   // Flat ground with a step up beyond x = edge. The block [20, 25) has its
   // centre at 22.5 and its site reaches x = 27.5: a candidate when the step
@@ -334,6 +400,9 @@ TEST(Landing, CriteriaValidation) {
   c = {};
   c.error_correlation_m = NAN;
   EXPECT_NE(c.Validate().message().find("landing.error_correlation_m"), std::string::npos);
+  c = {};
+  c.obstacle_margin_sigmas = 11;
+  EXPECT_NE(c.Validate().message().find("landing.obstacle_margin_sigmas"), std::string::npos);
   c = {};
   c.min_fine_known_fraction = 1.5;
   EXPECT_NE(c.Validate().message().find("landing.min_fine_known_fraction"), std::string::npos);

@@ -31,7 +31,7 @@ const char kUsage[] =
     "         [--poses truth|FILE.tum] [--sgbm-baseline-m B] [--max-references R] [--threads T] [--no-peers]\n"
     "      RMFPP depth against OpenCV StereoSGBM (fixed and dynamic baseline); writes DIR/report.json.\n"
     "  eval landing SEQDIR [--out DIR] [--poses truth|FILE.tum] [--points depth|truth]\n"
-    "         [--frames-per-reference N] [--reference-stride S] [--slope-margin-sigmas K] [--error-correlation-m L]\n"
+    "         [--frames-per-reference N] [--reference-stride S] [--slope-margin-sigmas K] [--obstacle-margin-sigmas K] [--error-correlation-m L]\n"
     "      Depth (or noisy truth points) into the map; candidates against truth/safe_mask.tif.\n"
     "  eval motion SEQDIR [--method gpsins|iekf|analytic|window|offline|all] [--out DIR] [--window-frames N] [--iterations I]\n"
     "         [--max-landmarks L] [--anchor-sigma-m S] [--anchor-sigma-rad S] [--sparse] [--no-chain] [--analytic-refine] [--rho R]\n"

@@ -24,7 +24,7 @@ namespace touchdown {
 int EvalLandingCommand(int argc, char** argv) {
   Args args(argc, argv, 3,
             {{"out", true}, {"poses", true}, {"points", true}, {"frames-per-reference", true}, {"reference-stride", true},
-             {"slope-margin-sigmas", true}, {"error-correlation-m", true}});
+             {"slope-margin-sigmas", true}, {"obstacle-margin-sigmas", true}, {"error-correlation-m", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval landing needs exactly one SEQDIR");
   EvalLandingOptions o;
@@ -34,6 +34,7 @@ int EvalLandingCommand(int argc, char** argv) {
   if (args.Has("points")) o.points = args.Str("points");
   if (!args.Int("frames-per-reference", &o.frames_per_reference) || !args.Int("reference-stride", &o.reference_stride) ||
       !args.Num("slope-margin-sigmas", &o.landing.slope_margin_sigmas) ||
+      !args.Num("obstacle-margin-sigmas", &o.landing.obstacle_margin_sigmas) ||
       !args.Num("error-correlation-m", &o.landing.error_correlation_m)) {
     return UsageError(args.error());
   }

@@ -212,7 +212,7 @@ struct Pool {
   long estimated = 0, within1 = 0, within2 = 0;
   std::vector<double> hist;
   double bin_width = 0.25;
-  std::vector<double> slope_sigmas, slope_err, rms_err, obstacle_err, obstacle_err_candidates;
+  std::vector<double> slope_sigmas, slope_err, rms_err, obstacle_err, obstacle_err_candidates, obstacle_sigmas_candidates;
   void Add(const WorldResult& r) {
     candidates += r.landing.candidates;
     false_safe += r.landing.false_safe;
@@ -231,6 +231,9 @@ struct Pool {
       rms_err.push_back(c.map.rms_m - c.truth_rms_m);
       obstacle_err.push_back(c.map.obstacle_m - c.truth_obstacle_m);
       if (c.candidate) obstacle_err_candidates.push_back(c.map.obstacle_m - c.truth_obstacle_m);
+      if (c.candidate && c.map.obstacle_sigma_m > 0) {
+        obstacle_sigmas_candidates.push_back((c.map.obstacle_m - c.truth_obstacle_m) / c.map.obstacle_sigma_m);
+      }
     }
   }
 };
@@ -239,6 +242,7 @@ void WriteQuantiles(Json& j, const char* key, std::vector<double> v) {
   j.Key(key).BeginObject().Key("n").Value(static_cast<double>(v.size()));
   j.Key("p5").Value(Quantile(v, 0.05, kNan)).Key("p50").Value(Quantile(v, 0.5, kNan));
   j.Key("p95").Value(Quantile(v, 0.95, kNan));
+  j.Key("min").Value(v.empty() ? kNan : *std::min_element(v.begin(), v.end()));
   j.EndObject();
 }
 
@@ -480,6 +484,7 @@ Status RunEvalCampaign(const EvalCampaignOptions& o, const std::function<void(in
   WriteQuantiles(j, "site_rms_err_m", pool.rms_err);
   WriteQuantiles(j, "site_obstacle_err_m", pool.obstacle_err);
   WriteQuantiles(j, "candidate_obstacle_err_m", pool.obstacle_err_candidates);
+  WriteQuantiles(j, "candidate_obstacle_err_sigmas", pool.obstacle_sigmas_candidates);  // issue 22: never under -2
   j.Key("failures").BeginArray();
   for (const WorldResult& r : results) {
     if (r.error.empty()) continue;

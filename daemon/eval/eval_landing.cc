@@ -50,6 +50,8 @@ Status RunEvalLanding(const EvalLandingOptions& o, const std::function<void(int,
   auto insert = [&](PointBatch b, double t) -> Status {
     const map::Alignment al = map::FitAlignment(m, b, o.align);
     alignment.Count(al);
+    alignment.tilt_sigma_used_deg = alignment.tilt_sigma_deg(o.align);
+    scorer.SetPoseTiltSigma(alignment.tilt_sigma_used_deg);  // the slope sigma's pose term, as the pipeline's
     if (al.outcome == map::Alignment::Outcome::kRefused) return Status::Ok();
     map::ApplyAlignment(al, &b);
     for (const TerrainPoint& p : b.points)

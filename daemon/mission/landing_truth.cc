@@ -160,7 +160,7 @@ void WriteErrorSummary(const char* key, std::vector<double> e, Json* j) {
     sum2 += x * x;
   }
   const double n = static_cast<double>(e.size()), mean = n > 0 ? sum / n : NAN;
-  j->Key(key).BeginObject().Key("sites").Value(n).Key("mean").Value(mean);
+  j->Key(key).BeginObject().Key("sites").Value(n).Key("mean").Value(mean).Key("min").Value(n > 0 ? e.front() : NAN);
   j->Key("sd").Value(n > 1 ? std::sqrt(std::max(0.0, sum2 / n - mean * mean)) : NAN);
   j->Key("p5").Value(n > 0 ? e[static_cast<size_t>(0.05 * (n - 1))] : NAN);
   j->Key("p95").Value(n > 0 ? e[static_cast<size_t>(0.95 * (n - 1))] : NAN).EndObject();
@@ -173,7 +173,7 @@ void WriteErrorSummary(const char* key, std::vector<double> e, Json* j) {
 // judgement can be trusted near a threshold.
 void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScorer& scorer, const map::LandingCriteria& lc,
                               const Truth& truth, Json* j, LandingTruthSummary* summary) {
-  std::vector<double> slope_err, slope_err_sigmas, obstacle_err;
+  std::vector<double> slope_err, slope_err_sigmas, obstacle_err, obstacle_err_sigmas;
   int safe_sites = 0, safe_found = 0;
   int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0, miss_edge = 0;
   for (const map::Block* b : m.Blocks()) {
@@ -188,6 +188,8 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
       slope_err.push_back(q->slope_deg - t->slope_deg);
       if (q->slope_sigma_deg > 0) slope_err_sigmas.push_back((q->slope_deg - t->slope_deg) / q->slope_sigma_deg);
       obstacle_err.push_back(q->obstacle_m - t->max_residual_m);
+      // At candidates: how far below the truth the obstacle height read, in its sigmas (issue 22: never under -2).
+      if (q->candidate && q->obstacle_sigma_m > 0) obstacle_err_sigmas.push_back((q->obstacle_m - t->max_residual_m) / q->obstacle_sigma_m);
     }
     if (!truth.Safe(t)) continue;
     ++safe_sites;
@@ -195,7 +197,7 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
     if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
       miss_slope += q->slope_deg + lc.slope_margin_sigmas * q->slope_sigma_deg > lc.max_slope_deg;
       miss_rms += q->rms_m > lc.max_rms_m;
-      miss_obstacle += q->obstacle_m > lc.max_obstacle_m;
+      miss_obstacle += q->obstacle_bound_m > lc.max_obstacle_m;
       miss_unknown += q->unknown_fraction > lc.max_unknown_fraction;
       miss_edge += q->edge_cells > 0;
     }
@@ -211,6 +213,7 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
   WriteErrorSummary("site_slope_err_deg", std::move(slope_err), j);            // map's site slope minus the truth disc's
   WriteErrorSummary("site_slope_err_sigmas", std::move(slope_err_sigmas), j);  // the same over the map's slope sigma
   WriteErrorSummary("site_obstacle_err_m", std::move(obstacle_err), j);        // map's obstacle height minus the truth disc's
+  WriteErrorSummary("candidate_obstacle_err_sigmas", std::move(obstacle_err_sigmas), j);  // the same over its sigma, at candidates
 }
 
 // elev_rmse_m (against the truth's mean over each cell), elev_rmse_centre_m
@@ -329,12 +332,13 @@ Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteCo
   std::ofstream f(path);
   if (!f) return Status::Error("cannot write " + path);
   f << "east_m,north_m,candidate,truth_safe,slope_deg,slope_sigma_deg,rms_m,obstacle_m,unknown_fraction,edge_cells,"
-       "truth_slope_deg,truth_rms_m,truth_obstacle_m\n";
+       "truth_slope_deg,truth_rms_m,truth_obstacle_m,obstacle_sigma_m,obstacle_bound_m\n";
   f.precision(9);
   for (const SiteComparison& c : sites) {
     f << c.east_m << "," << c.north_m << "," << c.candidate << "," << c.truth_safe << "," << c.map.slope_deg << ","
       << c.map.slope_sigma_deg << "," << c.map.rms_m << "," << c.map.obstacle_m << "," << c.map.unknown_fraction << ","
-      << c.map.edge_cells << "," << c.truth_slope_deg << "," << c.truth_rms_m << "," << c.truth_obstacle_m << "\n";
+      << c.map.edge_cells << "," << c.truth_slope_deg << "," << c.truth_rms_m << "," << c.truth_obstacle_m << ","
+      << c.map.obstacle_sigma_m << "," << c.map.obstacle_bound_m << "\n";
   }
   f.close();
   return f ? Status::Ok() : Status::Error("error writing " + path);

@@ -44,7 +44,8 @@ void WriteAlignment(Json& j, const map::AlignmentCounters& a) {
   j.Key("alignment").BeginObject().Key("aligned").Value(static_cast<double>(a.aligned));
   j.Key("too_little_overlap").Value(static_cast<double>(a.too_little_overlap)).Key("refused").Value(static_cast<double>(a.refused));
   j.Key("mean_abs_offset_m").Value(a.aligned ? a.sum_abs_offset_m / static_cast<double>(a.aligned) : 0.0);
-  j.Key("max_abs_offset_m").Value(a.max_abs_offset_m).Key("max_tilt_deg").Value(a.max_tilt_deg).EndObject();
+  j.Key("max_abs_offset_m").Value(a.max_abs_offset_m).Key("max_tilt_deg").Value(a.max_tilt_deg);
+  j.Key("tilt_sigma_deg").Value(a.tilt_sigma_used_deg).EndObject();
 }
 
 void WriteStageStats(Json& j, const Pipeline& pipeline) {

@@ -390,6 +390,9 @@ struct Pipeline::Impl {
         {
           std::lock_guard rl(p.results_mutex_);
           p.alignment_.Count(al);
+          // The references' tilt error as the batches were found against the map: the slope sigma's pose term.
+          p.alignment_.tilt_sigma_used_deg = p.alignment_.tilt_sigma_deg(o.align);
+          p.scorer_->SetPoseTiltSigma(p.alignment_.tilt_sigma_used_deg);
         }
         if (al.outcome == map::Alignment::Outcome::kRefused) {
           LOG(WARNING) << "map: batch of reference " << b.reference_sequence << " refused: " << al.why;
@@ -397,7 +400,8 @@ struct Pipeline::Impl {
         }
         map::ApplyAlignment(al, &b);
         VLOG(1) << "map: batch of reference " << b.reference_sequence << " aligned over " << al.cells << " cells by "
-                << al.correction(0) << " m, " << al.tilt_deg() << " deg";
+                << al.correction(0) << " m, tilt " << al.tilt_deg() << " deg (gradient east " << al.gradient.x() << ", north "
+                << al.gradient.y() << (o.align.fit_tilt ? ", applied)" : ", judged only)");
         if (const auto z = MeanHeight(b)) ground_z.store(*z);
         auto st = p.map_->Insert(b, now);
         if (!st.ok()) return st.status();
