@@ -52,6 +52,8 @@ find_package(GDAL REQUIRED)
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# CLI11 (libcli11-dev): header-only, the command-line parser (daemon/commands/cli_args.cc only).
+find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Boost 1.74 REQUIRED)  # header-only: Asio (serial link)
 find_package(glog REQUIRED)

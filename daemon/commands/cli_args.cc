@@ -9,8 +9,10 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <set>
 #include <string>
 
+#include <CLI/CLI.hpp>
 #include <glog/logging.h>
 
 namespace touchdown {
@@ -121,42 +123,66 @@ bool WantsHelp(int argc, char** argv, int first) {
   return false;
 }
 
+// The parsing is CLI11's (Debian libcli11-dev, header-only, this file only):
+// each whitelisted key becomes an option (--key VALUE, --key=VALUE; the last
+// of several wins) or a flag, everything else that is not an option is
+// positional (a value starting with '-' and a digit is a value, e.g.
+// --candidate -12,5,3). CLI11's own --help is off: WantsHelp answers it with
+// the usage text before any command parses. Its errors are said in this
+// tool's words ("unknown option --x", "--x needs a value", "--x takes no
+// value"), which UsageError prefixes with the tool's name.
 Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec) {
-    for (int i = first; i < argc; ++i) {
-      std::string a = argv[i];
-      if (a.rfind("--", 0) != 0) {
-        positional_.push_back(a);
-        continue;
-      }
-      std::string key = a.substr(2);
-      const size_t eq = key.find('=');
-      const bool inline_value = eq != std::string::npos;
-      std::string value;
-      if (inline_value) {  // --key=value
-        value = key.substr(eq + 1);
-        key.resize(eq);
-      }
-      auto it = spec.find(key);
-      if (it == spec.end()) {
-        error_ = "unknown option --" + key;
-        return;
-      }
-      if (it->second) {  // takes a value
-        if (!inline_value) {
-          if (i + 1 >= argc) {
-            error_ = "--" + key + " needs a value";
-            return;
-          }
-          value = argv[++i];
-        }
-        values_[key] = value;
-      } else if (inline_value) {
-        error_ = "--" + key + " takes no value";
-        return;
-      } else {
-        values_[key] = std::string(1, '1');  // (not = "1": GCC 12 -Wrestrict false positive)
-      }
+  std::vector<std::string> args;
+  std::set<std::string> empty;  // --key= : an empty value, which the command judges (CLI11 would call it missing)
+  for (int i = std::min(first, argc); i < argc; ++i) {
+    const std::string a = argv[i];
+    const size_t eq = a.rfind("--", 0) == 0 ? a.find('=') : std::string::npos;
+    const auto it = eq == std::string::npos ? spec.end() : spec.find(a.substr(2, eq - 2));
+    if (it != spec.end() && !it->second) {
+      // A flag given a value: CLI11 would read --flag=false as false; refused, as a value it ignores would be.
+      error_ = "--" + it->first + " takes no value";
+      return;
     }
+    if (it != spec.end() && eq + 1 == a.size()) {
+      empty.insert(it->first);
+      continue;
+    }
+    args.push_back(a);
+  }
+  CLI::App app;
+  app.set_help_flag();  // answered before parsing (WantsHelp)
+  app.allow_extras(true);  // unknown options are named below, in order
+  std::map<std::string, std::string> text;
+  std::map<std::string, CLI::Option*> options;
+  for (const auto& [key, takes_value] : spec) {
+    options[key] = takes_value ? app.add_option("--" + key, text[key])->multi_option_policy(CLI::MultiOptionPolicy::TakeLast)
+                               : app.add_flag("--" + key);
+  }
+  app.add_option("positional", positional_);
+  std::reverse(args.begin(), args.end());  // CLI11 takes them last first
+  try {
+    app.parse(args);
+  } catch (const CLI::ArgumentMismatch& e) {
+    // A value-taking option at the end, or followed by another option.
+    for (const auto& [key, o] : options)
+      if (spec.at(key) && std::string(e.what()).find("--" + key) != std::string::npos) {
+        error_ = "--" + key + " needs a value";
+        return;
+      }
+    error_ = e.what();
+    return;
+  } catch (const CLI::ParseError& e) {
+    error_ = e.what();
+    return;
+  }
+  for (const std::string& extra : app.remaining()) {
+    if (extra.empty() || extra[0] != '-' || extra == "-") continue;
+    error_ = "unknown option " + extra.substr(0, extra.find('='));
+    return;
+  }
+  for (const auto& [key, o] : options)
+    if (o->count() > 0) values_[key] = spec.at(key) ? text[key] : std::string(1, '1');
+  for (const std::string& key : empty) values_.try_emplace(key);
 }
 
 bool ParseTriple(const std::string& s, double v[3]) {

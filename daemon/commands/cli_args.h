@@ -28,7 +28,8 @@ std::string UsageFor(const std::string& command);
 // argv[first..] holds --help or -h.
 bool WantsHelp(int argc, char** argv, int first);
 
-// Minimal "--key value" / "--key=value" / "--flag" parser with a whitelist (true = takes a value).
+// "--key value" / "--key=value" / "--flag" with a whitelist (true = takes a
+// value), parsed by CLI11; the rest is positional. error() names the problem.
 class Args {
  public:
   Args(int argc, char** argv, int first, const std::map<std::string, bool>& spec);
