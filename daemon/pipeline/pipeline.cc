@@ -387,13 +387,14 @@ struct Pipeline::Impl {
       for (PointBatch& b : batches) {
         std::lock_guard lock(p.map_mutex_);
         const map::Alignment al = map::FitAlignment(*p.map_, b, o.align);
+        double tilt_sigma_deg = 0;
         {
           std::lock_guard rl(p.results_mutex_);
           p.alignment_.Count(al);
           // The references' tilt error as the batches were found against the map: the slope sigma's pose term.
-          p.alignment_.tilt_sigma_used_deg = p.alignment_.tilt_sigma_deg(o.align);
-          p.scorer_->SetPoseTiltSigma(p.alignment_.tilt_sigma_used_deg);
+          tilt_sigma_deg = p.alignment_.tilt_sigma_used_deg = p.alignment_.tilt_sigma_deg(o.align);
         }
+        p.scorer_->SetPoseTiltSigma(tilt_sigma_deg);  // may rescore the map: under the map's lock only
         if (al.outcome == map::Alignment::Outcome::kRefused) {
           LOG(WARNING) << "map: batch of reference " << b.reference_sequence << " refused: " << al.why;
           continue;
