@@ -4,12 +4,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
 #include <set>
+#include <sstream>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -163,9 +163,10 @@ Args::Args(int argc, char** argv, int first, const std::map<std::string, bool>& 
   try {
     app.parse(args);
   } catch (const CLI::ArgumentMismatch& e) {
-    // A value-taking option at the end, or followed by another option.
+    // A value-taking option at the end. CLI11 says "--key: 1 required TEXT
+    // missing"; the colon keeps --frames from matching --frames-per-reference.
     for (const auto& [key, o] : options)
-      if (spec.at(key) && std::string(e.what()).find("--" + key) != std::string::npos) {
+      if (spec.at(key) && std::string(e.what()).find("--" + key + ":") != std::string::npos) {
         error_ = "--" + key + " needs a value";
         return;
       }

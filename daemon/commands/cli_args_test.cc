@@ -46,6 +46,10 @@ TEST(Args, BadLinesAreNamed) {
   EXPECT_EQ(Line({"t", "c", "--bogus", "1"}).Parse(kSpec).error(), "unknown option --bogus");
   EXPECT_EQ(Line({"t", "c", "--bogus=1"}).Parse(kSpec).error(), "unknown option --bogus");
   EXPECT_EQ(Line({"t", "c", "--out"}).Parse(kSpec).error(), "--out needs a value");
+  // Keys that share a prefix are told apart.
+  const std::map<std::string, bool> prefixed = {{"frames", true}, {"frames-per-reference", true}};
+  EXPECT_EQ(Line({"t", "c", "--frames", "3", "--frames-per-reference"}).Parse(prefixed).error(), "--frames-per-reference needs a value");
+  EXPECT_EQ(Line({"t", "c", "--frames-per-reference", "3", "--frames"}).Parse(prefixed).error(), "--frames needs a value");
   // The word after an option that takes a value is its value, whatever it looks like (as getopt does).
   EXPECT_EQ(Line({"t", "c", "--out", "--overwrite"}).Parse(kSpec).Str("out"), "--overwrite");
   EXPECT_EQ(Line({"t", "c", "--overwrite=0"}).Parse(kSpec).error(), "--overwrite takes no value");
