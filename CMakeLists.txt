@@ -55,6 +55,7 @@ find_package(yaml-cpp REQUIRED)
 # CLI11 (libcli11-dev): header-only, the command-line parser (daemon/commands/cli_args.cc only).
 find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)  # SHA-256 for MAVLink 2 signing
 find_package(Boost 1.74 REQUIRED)  # header-only: Asio (serial link)
 find_package(glog REQUIRED)
 find_package(Ceres REQUIRED)  # motion stamping (sliding-window bundle adjustment)

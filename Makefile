@@ -26,6 +26,7 @@ build: configure
 	cmake --build $(BUILD_DIR) -j$(JOBS)
 
 test: build
+	@scripts/mavlink-peer $(BUILD_DIR)
 	cd $(BUILD_DIR) && ctest --output-on-failure -j$(JOBS)
 
 # The daemon's tests under ThreadSanitizer and AddressSanitizer+UBSan (build-san-*).
@@ -92,9 +93,11 @@ FUZZ_DIR     ?= build-fuzz
 FUZZ_SECONDS ?= 60
 fuzz: deps
 	cmake -S . -B $(FUZZ_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DTOUCHDOWN_FUZZ=ON > /dev/null
-	cmake --build $(FUZZ_DIR) -j$(JOBS) --target td_link_decoder_fuzzer td_snapshot_fuzzer td_sequence_fuzzer td_config_fuzzer
+	cmake --build $(FUZZ_DIR) -j$(JOBS) --target td_link_decoder_fuzzer td_mavlink_decoder_fuzzer td_snapshot_fuzzer td_sequence_fuzzer td_config_fuzzer
 	mkdir -p $(FUZZ_DIR)/corpus $(FUZZ_DIR)/corpus-snapshot $(FUZZ_DIR)/corpus-sequence $(FUZZ_DIR)/corpus-config
 	$(FUZZ_DIR)/bin/td_link_decoder_fuzzer -max_total_time=$(FUZZ_SECONDS) -dict=modules/link/decoder_fuzzer.dict -print_final_stats=1 $(FUZZ_DIR)/corpus
+	@mkdir -p $(FUZZ_DIR)/corpus-mavlink
+	$(FUZZ_DIR)/bin/td_mavlink_decoder_fuzzer -max_total_time=$(FUZZ_SECONDS) -dict=modules/link/mavlink/decoder_fuzzer.dict -print_final_stats=1 $(FUZZ_DIR)/corpus-mavlink modules/link/mavlink/fuzz_corpus
 	$(FUZZ_DIR)/bin/td_snapshot_fuzzer -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=1024 -print_final_stats=1 $(FUZZ_DIR)/corpus-snapshot map/fuzz_corpus
 	$(FUZZ_DIR)/bin/td_sequence_fuzzer -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=1024 -print_final_stats=1 $(FUZZ_DIR)/corpus-sequence modules/capture/fuzz_corpus
 	$(FUZZ_DIR)/bin/td_config_fuzzer -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -print_final_stats=1 $(FUZZ_DIR)/corpus-config config
