@@ -35,4 +35,5 @@ planner:
   descent_speed_mps: 1.5
   final_descent_speed_mps: 0.5
 link:
+  protocol: touchdown              # mavlink: the same mission through MAVLink 2 to a simulated PX4 (config/sim-mavlink.yaml)
   device: ""                       # the sim's pty (created in state.dir)

@@ -1,7 +1,7 @@
 touchdown_library(td_sim
   SOURCES calib_scene.cc flight_sim.cc georaster.cc geotiff.cc gpsins.cc grid.cc noise.cc raycaster.cc render_sequence.cc renderer.cc target_paste.cc
           safe_mask.cc trajectory.cc world.cc
-  DEPS td_common td_capture td_link opencv_core
+  DEPS td_common td_capture td_link td_mavlink opencv_core
   PRIVATE_DEPS GDAL::GDAL)
 
 touchdown_test(td_sim_test

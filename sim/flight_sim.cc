@@ -218,7 +218,7 @@ FlightComputerSim::~FlightComputerSim() { Stop(); }
 
 Status FlightComputerSim::Start() {
   TD_RETURN_IF_ERROR(o_.Validate());
-  TD_RETURN_IF_ERROR(serial_options_.Validate());
+  TD_RETURN_IF_ERROR(o_.protocol == link::Protocol::kMavlink ? o_.mavlink.Validate() : serial_options_.Validate());
   if (running_) return Status::Ok();
   model_ = std::make_unique<FlightModel>(o_.model, Eigen::Vector3d::Zero(), o_.start_yaw_deg * M_PI / 180,
                                          o_.ground_height_m - o_.start.height_m);
@@ -277,8 +277,16 @@ link::StateMsg FlightComputerSim::MakeState(double t) {
 }
 
 void FlightComputerSim::Loop() {
-  link::SerialLink link(serial_options_);
-  (void)link.port().Open();  // a missing device is retried by Poll
+  std::unique_ptr<link::VehicleLink> wire;
+  if (o_.protocol == link::Protocol::kMavlink) {
+    link::mavlink::AutopilotSimOptions a = o_.autopilot;
+    a.geoid_separation_m = o_.mavlink.geoid_separation_m;
+    wire = std::make_unique<link::mavlink::AutopilotSim>(o_.mavlink, a, clock_);
+  } else {
+    wire = std::make_unique<link::SerialLink>(serial_options_);
+  }
+  link::VehicleLink& link = *wire;
+  (void)link.Open();  // a missing device is retried by Poll
   double t_prev = clock_->Now().seconds();
   double next_state = t_prev, next_heartbeat = t_prev, last_waypoint = -std::numeric_limits<double>::infinity();
   bool link_lost = true;
@@ -311,7 +319,7 @@ void FlightComputerSim::Loop() {
       next_state = std::max(next_state + 1 / o_.state_rate_hz, now - 1 / o_.state_rate_hz);
     }
     if (now >= next_heartbeat) {
-      (void)link.Send(link::HeartbeatMsg{now, 1, 0});
+      if (heartbeat_output_) (void)link.Send(link::HeartbeatMsg{now, 1, 0});
       next_heartbeat = std::max(next_heartbeat + 1 / o_.heartbeat_rate_hz, now);
     }
     std::deque<link::OperatorCommand> relays;
@@ -333,6 +341,7 @@ void FlightComputerSim::Loop() {
     snapshot_.waypoints = waypoints;
     snapshot_.waypoints_rejected = rejected;
     snapshot_.states_sent = states;
+    if (const auto* ap = dynamic_cast<const link::mavlink::AutopilotSim*>(&link)) snapshot_.autopilot_mode = ap->custom_mode();
   }
 }
 

@@ -32,6 +32,7 @@
 #include "modules/common/clock.h"
 #include "modules/common/geodesy.h"
 #include "modules/common/status.h"
+#include "modules/link/mavlink/vehicle.h"
 #include "modules/link/protocol.h"
 #include "modules/link/serial_port.h"
 
@@ -100,6 +101,11 @@ struct FlightSimOptions {
   // STATE noise (the flight computer's blended GPS/INS solution): white, per axis.
   double position_sigma_m = 0.3, velocity_sigma_mps = 0.05, attitude_sigma_rad = 0.002;
   uint64_t seed = 1;
+  // The wire: the seed's protocol on the serial device, or MAVLink 2 as a
+  // PX4 (or ArduPilot) in offboard would speak it (issue 24) on mavlink.url.
+  link::Protocol protocol = link::Protocol::kTouchdown;
+  link::mavlink::MavlinkOptions mavlink;
+  link::mavlink::AutopilotSimOptions autopilot;
   Status Validate() const;
 };
 
@@ -113,6 +119,7 @@ class FlightComputerSim {
     link::FlightMode mode = link::FlightMode::kHold;  // of the last accepted WAYPOINT
     bool landed = false, link_lost = true;
     uint64_t waypoints = 0, waypoints_rejected = 0, states_sent = 0;
+    uint32_t autopilot_mode = 0;  // MAVLink: the custom mode its HEARTBEAT reports (PX4 or ArduPilot numbering)
   };
 
   FlightComputerSim(const FlightSimOptions& options, const link::SerialOptions& serial, Clock* clock);
@@ -128,6 +135,8 @@ class FlightComputerSim {
   // Fault injection: stop / resume STATE output; offset the position STATE
   // reports (a GPS jump; zero: none).
   void SetStateOutput(bool on) { state_output_ = on; }
+  // Stop / resume HEARTBEAT output (with SetStateOutput(false): a silent flight computer).
+  void SetHeartbeatOutput(bool on) { heartbeat_output_ = on; }
   void SetStateOffset(const Eigen::Vector3d& offset_enu_m);
 
   Snapshot snapshot() const;
@@ -146,7 +155,7 @@ class FlightComputerSim {
   std::unique_ptr<FlightModel> model_;
   std::mt19937_64 rng_;
   std::thread thread_;
-  std::atomic<bool> running_{false}, state_output_{true};
+  std::atomic<bool> running_{false}, state_output_{true}, heartbeat_output_{true};
   mutable std::mutex mutex_;  // guards snapshot_, relays_, state_offset_
   Snapshot snapshot_;
   Eigen::Vector3d state_offset_ = Eigen::Vector3d::Zero();

@@ -248,14 +248,14 @@ TEST_F(ClosedLoop, SerialDeviceVanishingMidFlightHoldsThenResumesTheSearch) {
   ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kBoxSearch && fc.snapshot().waypoints > 10; }, 10.0));
   bridge->Stop();  // cable unplugged
   ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kStateLossHold; }, 5.0));
-  EXPECT_FALSE(stage.link().port().is_open());
+  EXPECT_FALSE(stage.link().is_open());
   // The flight computer, with no waypoints, hovers on its own.
   ASSERT_TRUE(RunUntil(stage, [&] { return fc.snapshot().link_lost; }, 5.0));
   ASSERT_TRUE(bridge->Start().ok());  // plugged back in
   const uint64_t before = fc.snapshot().waypoints;
   ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kBoxSearch && fc.snapshot().waypoints > before + 5; }, 10.0));
   EXPECT_EQ(fc.snapshot().mode, link::FlightMode::kBoxSearch);
-  EXPECT_GE(stage.link().port().counters().opens, 2u);
+  EXPECT_GE(stage.link().opens(), 2u);
   fc.Stop();
 }
 
@@ -295,6 +295,98 @@ TEST_F(ClosedLoop, NanAndJumpingStateAreRejectedAndAConfirmedJumpIsAccepted) {
   EXPECT_EQ(stage.counters().states, 2u);
   // Out beyond the geofence now: the planner aborts.
   ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kAbort; }, 2.0));
+}
+
+// ---- The same loop over MAVLink 2 (issue 24): the stage's VehicleAdapter and
+// a simulated PX4 in offboard on the pty pair.
+
+struct MavlinkLoop : ClosedLoop {
+  void SetUp() override {
+    ClosedLoop::SetUp();
+    fso.protocol = link::Protocol::kMavlink;
+    fso.mavlink.url = "serial://" + dir + "/fc:115200";
+    fso.mavlink.reopen_interval_s = 0.02;
+    pso.protocol = link::Protocol::kMavlink;
+    pso.mavlink.url = "serial://" + dir + "/vision:115200";
+    pso.mavlink.reopen_interval_s = 0.02;
+  }
+};
+
+TEST_F(MavlinkLoop, MissionLandsOnTheCandidateThroughOffboardSetpointsAndNavLand) {
+  WallClock clock({}, kRate);
+  sim::FlightComputerSim fc(fso, FcSerial(), &clock);
+  ASSERT_TRUE(fc.Start().ok());
+  const Eigen::Vector3d site(45, 25, fso.ground_height_m - fso.start.height_m);
+  SiteCandidate source([&](const LocalFrame& world) { return world.ToEnu(fc.frame().ToGeodetic(site)); }, 4, 7);
+  PlannerStage stage(pso, &clock, &source);
+  source.Watch(&stage);
+  std::vector<std::string> log;
+  stage.SetLogger([&](const std::string& s) { log.push_back(s); });
+  ASSERT_TRUE(stage.Open().ok());
+  std::vector<Phase> phases;
+  bool approved = false;
+  double offboard_at = -1;
+  const double t0 = clock.Now().seconds();
+  const bool landed = RunUntil(stage, [&] {
+    if (phases.empty() || phases.back() != stage.phase()) phases.push_back(stage.phase());
+    const auto snap = fc.snapshot();
+    if (offboard_at < 0 && snap.autopilot_mode == link::mavlink::kPx4Offboard) offboard_at = clock.Now().seconds() - t0;
+    if (stage.phase() == Phase::kHoldForApproval && !approved) {
+      (void)stage.InjectOperator(link::OperatorCommand::kApproveLanding);  // the monitor's approval: MAVLink has no OPERATOR
+      approved = true;
+    }
+    return snap.landed && stage.phase() == Phase::kLanded;
+  }, 90.0);
+  const auto snap = fc.snapshot();
+  fc.Stop();
+  std::string joined;
+  for (const auto& l : log) joined += l + "\n";
+  ASSERT_TRUE(landed) << "phase " << planner::PhaseName(stage.phase()) << " at t " << snap.t_s << "\n" << joined;
+  std::vector<Phase> seen;
+  for (Phase p : phases) if (p != Phase::kDisabled) seen.push_back(p);
+  const std::vector<Phase> want = {Phase::kBoxSearch, Phase::kSpiral, Phase::kHoldForApproval, Phase::kDescent,
+                                   Phase::kFinalDescent, Phase::kLanded};
+  EXPECT_EQ(seen, want) << joined;
+  EXPECT_LT((snap.enu.head<2>() - site.head<2>()).norm(), 1.0) << snap.enu.transpose();
+  EXPECT_EQ(snap.autopilot_mode, link::mavlink::kPx4Land);
+  const auto* m = stage.mavlink();
+  ASSERT_NE(m, nullptr);
+  EXPECT_GE(offboard_at, 1.0);  // setpoints streamed a second first, as PX4 wants
+  EXPECT_LT(offboard_at, 3.0);
+  EXPECT_EQ(m->mavlink_counters().bad_crc, 0u);
+  EXPECT_EQ(m->counters().commands_refused, 0u);
+  EXPECT_GE(m->counters().commands_acked, 2u);  // OFFBOARD, NAV_LAND
+  EXPECT_FALSE(m->status().pilot_override);
+  std::cout << "MAVLink closed loop: offboard " << offboard_at << " s after start, landed "
+            << (snap.enu.head<2>() - site.head<2>()).norm() << " m from the candidate after " << snap.t_s << " s; "
+            << m->counters().setpoints_sent << " setpoints, " << m->counters().states_out << " states, "
+            << m->counters().landing_targets_sent << " LANDING_TARGETs\n";
+}
+
+TEST_F(MavlinkLoop, SilentAutopilotHoldsAtHalfASecondAndAbortsAtFifteen) {
+  pso.planner.state_hold_timeout_s = 0.5;  // the defaults
+  pso.planner.state_abort_timeout_s = 15;
+  WallClock clock({}, kRate);
+  sim::FlightComputerSim fc(fso, FcSerial(), &clock);
+  ASSERT_TRUE(fc.Start().ok());
+  PlannerStage stage(pso, &clock, nullptr);
+  ASSERT_TRUE(stage.Open().ok());
+  ASSERT_TRUE(RunUntil(stage, [&] { return fc.snapshot().autopilot_mode == link::mavlink::kPx4Offboard; }, 10.0));
+  fc.SetStateOutput(false);
+  fc.SetHeartbeatOutput(false);
+  const double t_silent = clock.Now().seconds();
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kStateLossHold; }, 5.0));
+  const double hold_s = clock.Now().seconds() - t_silent;
+  ASSERT_TRUE(RunUntil(stage, [&] { return stage.phase() == Phase::kAbort; }, 5.0));
+  const double abort_s = clock.Now().seconds() - t_silent;
+  // The abort reaches the autopilot as its own hold (AUTO.LOITER).
+  ASSERT_TRUE(RunUntil(stage, [&] { return fc.snapshot().autopilot_mode == link::mavlink::kPx4Hold; }, 2.0));
+  const double loiter_s = clock.Now().seconds() - t_silent;
+  fc.Stop();
+  EXPECT_NEAR(hold_s, 0.5, 0.25);
+  EXPECT_NEAR(abort_s, 15, 0.5);
+  std::cout << "MAVLink autopilot silent: HOLD after " << hold_s << " s, ABORT after " << abort_s
+            << " s, autopilot in AUTO.LOITER after " << loiter_s << " s (clock seconds)\n";
 }
 
 }  // namespace

@@ -16,10 +16,10 @@ namespace touchdown {
 
 int FlightSimCommand(int argc, char** argv) {
   Args args(argc, argv, 2,
-            {{"serial", true}, {"baud", true}, {"lat", true}, {"lon", true}, {"height", true}, {"ground-height", true},
+            {{"serial", true}, {"baud", true}, {"protocol", true}, {"mavlink", true}, {"autopilot", true}, {"lat", true}, {"lon", true}, {"height", true}, {"ground-height", true},
              {"yaw-deg", true}, {"seed", true}, {"position-sigma", true}, {"auto-approve", true}, {"exit-on-landed", false}});
   if (!args.error().empty()) return UsageError(args.error());
-  if (!args.Has("serial")) return UsageError("flightsim needs --serial DEVICE");
+  if (!args.Has("serial") && !args.Has("mavlink")) return UsageError("flightsim needs --serial DEVICE or --mavlink URL");
   sim::FlightSimOptions o;
   link::SerialOptions serial;
   serial.device = args.Str("serial");
@@ -33,7 +33,26 @@ int FlightSimCommand(int argc, char** argv) {
   if (!ok) return UsageError(args.error());
   serial.baud = baud > 0 ? static_cast<unsigned>(baud) : 0;
   o.seed = static_cast<uint64_t>(seed);
-  if (const Status s = serial.Validate(); !s.ok()) return Fail(s);
+  // The wire: the seed's protocol, or MAVLink as a PX4 (ArduPilot) in offboard speaks it.
+  const std::string protocol = args.Has("protocol") ? args.Str("protocol") : args.Has("mavlink") ? "mavlink" : "touchdown";
+  if (protocol != "touchdown" && protocol != "mavlink") return UsageError("--protocol must be touchdown or mavlink, got '" + protocol + "'");
+  if (protocol == "mavlink") {
+    o.protocol = link::Protocol::kMavlink;
+    // The autopilot end of a MAVLink link: udpout to the companion's udpin, or the serial device.
+    o.mavlink.url = args.Has("mavlink") ? args.Str("mavlink") : "serial://" + serial.device + ":" + std::to_string(serial.baud);
+    const std::string ap = args.Has("autopilot") ? args.Str("autopilot") : "px4";
+    if (ap != "px4" && ap != "ardupilot") return UsageError("--autopilot must be px4 or ardupilot, got '" + ap + "'");
+    o.mavlink.autopilot = o.autopilot.autopilot = ap == "px4" ? link::mavlink::Autopilot::kPx4 : link::mavlink::Autopilot::kArduPilot;
+    if (const Status s = o.mavlink.Validate(); !s.ok()) return Fail(s);
+    if (auto_approve >= 0) {
+      return UsageError("--auto-approve relays an OPERATOR packet, which MAVLink does not carry: approve at the companion "
+                        "(its monitor, or planner --auto-approve S)");
+    }
+  } else if (args.Has("mavlink") || args.Has("autopilot")) {
+    return UsageError("--mavlink and --autopilot need --protocol mavlink");
+  } else if (const Status s = serial.Validate(); !s.ok()) {
+    return Fail(s);
+  }
 
   StopSignals signals("flightsim");
   WallClock clock;
@@ -41,7 +60,7 @@ int FlightSimCommand(int argc, char** argv) {
   if (const Status s = fc.Start(); !s.ok()) return Fail(s);
   std::ostringstream os;
   os.precision(9);
-  os << "flight computer on " << serial.device << ": start lat " << o.start.lat_deg << " lon " << o.start.lon_deg
+  os << "flight computer on " << (o.protocol == link::Protocol::kMavlink ? o.mavlink.url + " (MAVLink)" : serial.device) << ": start lat " << o.start.lat_deg << " lon " << o.start.lon_deg
      << " height " << o.start.height_m << " m, ground " << o.ground_height_m << " m";
   LogLine(clock, "flightsim", os.str());
   double hold_since = -1, landed_at = -1, next_report = 0;

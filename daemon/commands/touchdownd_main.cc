@@ -1,5 +1,5 @@
 // touchdownd: the onboard daemon (DESIGN §1, §12; issue 8).
-//   touchdownd --config FILE [--camera replay:SEQDIR|sim|aravis:ID|dc1394:GUID] [--serial DEVICE]
+//   touchdownd --config FILE [--camera replay:SEQDIR|sim|aravis:ID|dc1394:GUID] [--serial DEVICE | --mavlink URL]
 //              [--record DIR] [--state-dir DIR] [--monitor-port P] [--check-config]
 // The whole config is validated before anything starts; SIGINT/SIGTERM end
 // the run cleanly (the map is saved) with exit status 0.
@@ -23,8 +23,11 @@ namespace touchdown {
 namespace {
 
 constexpr const char* kDaemonUsage =
-    "usage: touchdownd --config FILE [--camera replay:SEQDIR|sim|aravis:ID|dc1394:GUID] [--serial DEVICE]\n"
-    "                  [--record DIR] [--state-dir DIR] [--monitor-port P] [--check-config]\n"
+    "usage: touchdownd --config FILE [--camera replay:SEQDIR|sim|aravis:ID|dc1394:GUID]\n"
+    "                  [--serial DEVICE | --mavlink URL] [--record DIR] [--state-dir DIR] [--monitor-port P]\n"
+    "                  [--check-config]\n"
+    "  --mavlink URL: the vehicle link is MAVLink 2 (link.protocol mavlink) on udpin://HOST:PORT,\n"
+    "                 udpout://HOST:PORT or serial:///dev/DEV:BAUD.\n"
     "  Modes (config key `mode`): replay (a sequence directory through the pipeline), sim, flight.\n"
     "  SIGINT/SIGTERM: the map is saved to STATE/map.tdmap and the daemon exits 0.\n"
     "  -v N: more log detail on stderr (1: a line per frame).\n";
@@ -37,7 +40,7 @@ int Main(int argc, char** argv) {
   }
   Args args(argc, argv, 1,
             {{"config", true}, {"camera", true}, {"serial", true}, {"record", true}, {"state-dir", true},
-             {"monitor-port", true}, {"check-config", false}});
+             {"monitor-port", true}, {"mavlink", true}, {"check-config", false}});
   if (!args.error().empty()) return UsageError(args.error());
   if (!args.positional().empty()) return UsageError("touchdownd takes no positional arguments");
   if (!args.Has("config")) return UsageError("touchdownd needs --config FILE");
@@ -45,7 +48,15 @@ int Main(int argc, char** argv) {
   if (!cfg_or.ok()) return Fail(cfg_or.status());
   DaemonConfig c = *cfg_or;
   if (args.Has("camera")) c.camera = args.Str("camera");
-  if (args.Has("serial")) c.serial = c.planner.serial.device = args.Str("serial");
+  if (args.Has("serial") && args.Has("mavlink")) return UsageError("touchdownd takes --serial or --mavlink, not both");
+  if (args.Has("serial")) {
+    c.serial = c.planner.serial.device = args.Str("serial");
+    c.planner.protocol = link::Protocol::kTouchdown;
+  }
+  if (args.Has("mavlink")) {  // overrides link.protocol and link.mavlink.url
+    c.planner.mavlink.url = args.Str("mavlink");
+    c.planner.protocol = link::Protocol::kMavlink;
+  }
   if (args.Has("record")) c.record_dir = args.Str("record");
   if (args.Has("state-dir")) c.state_dir = args.Str("state-dir");
   if (!args.Int("monitor-port", &c.monitor.port)) return UsageError(args.error());

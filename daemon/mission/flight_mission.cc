@@ -163,7 +163,10 @@ class FlightRig {
   // Until the world frame is known the camera runs (reconnecting if need be)
   // and its frames are dropped. False: stopped or out of time first.
   bool WaitForOrigin(std::optional<Geodetic>* origin) {
-    if (!*origin) LOG(INFO) << "flight: waiting for the first valid STATE on " << o_.planner.serial.device << " (the world origin)";
+    if (!*origin) {
+      LOG(INFO) << "flight: waiting for the first valid STATE on "
+                << (o_.planner.protocol == link::Protocol::kMavlink ? o_.planner.mavlink.url : o_.planner.serial.device) << " (the world origin)";
+    }
     while (!*origin && !StopRequested() && !OutOfTime()) {
       (void)camera_->Grab();
       *origin = feed_.first();

@@ -88,13 +88,16 @@ StatusOr<sim::Grid<uint8_t>> WriteTruth(const sim::RenderJob& job, const sim::Wo
 // sim.auto_reject_s into its hold so the search goes on (the soak).
 class SimOperator {
  public:
-  SimOperator(const SimMissionOptions& o, sim::FlightComputerSim& fc) : o_(o), fc_(fc) {}
+  // `relay` is how the operator's command reaches the planner: over the seed
+  // link (the flight computer relays the ground station's OPERATOR), or the
+  // monitor's action when the link is MAVLink, which has no OPERATOR.
+  SimOperator(const SimMissionOptions& o, std::function<void(link::OperatorCommand)> relay) : o_(o), relay_(std::move(relay)) {}
   void Watch(double now, bool holding) {
     if (!holding) rejected_this_hold_ = false;
     if (o_.auto_reject_s >= 0 && holding && !rejected_this_hold_) {
       if (hold_since_ < 0) hold_since_ = now;
       if (now - hold_since_ >= o_.auto_reject_s) {
-        fc_.RelayOperator(link::OperatorCommand::kRejectSite);
+        relay_(link::OperatorCommand::kRejectSite);
         ++rejections_;
         rejected_this_hold_ = true;
         hold_since_ = -1;
@@ -103,7 +106,7 @@ class SimOperator {
     if (o_.auto_approve_s >= 0 && !approved_ && holding) {
       if (hold_since_ < 0) hold_since_ = now;
       if (now - hold_since_ >= o_.auto_approve_s) {
-        fc_.RelayOperator(link::OperatorCommand::kApproveLanding);
+        relay_(link::OperatorCommand::kApproveLanding);
         LOG(INFO) << "sim: operator approval relayed (sim.auto_approve_s)";
         approved_ = true;
       }
@@ -113,7 +116,7 @@ class SimOperator {
 
  private:
   const SimMissionOptions& o_;
-  sim::FlightComputerSim& fc_;
+  std::function<void(link::OperatorCommand)> relay_;
   double hold_since_ = -1;
   bool approved_ = false, rejected_this_hold_ = false;
   int rejections_ = 0;
@@ -250,7 +253,7 @@ class SimRig {
   SimRig(const SimMissionOptions& o, const SimWorld& sw, const StartPoint& at)
       : o_(o), sw_(sw), sim_frame_(at.start), frames_{sw.world->frame(), sim_frame_},
         bridge_(o.state_dir + "/sim-fc", o.state_dir + "/sim-vision"), clock_(Timestamp::FromSeconds(1000), o.clock_rate),
-        fc_(FlightModel(sw, at.start, at.ground.height_m, frames_), FcSerial(bridge_), &clock_),
+        fc_(FcOptions(o, FlightModel(sw, at.start, at.ground.height_m, frames_), bridge_), FcSerial(bridge_), &clock_),
         pipeline_(o.pipeline, sw.job.camera, sim::JobCamFromBody(sw.job), sw.job.world.origin), candidates_(pipeline_),
         stage_(StageOptions(o, sw, at, bridge_), &clock_, &candidates_), run_("sim", stage_),
         camera_(sw.job, *sw.world, fc_, &clock_, frames_, done_) {}
@@ -285,7 +288,10 @@ class SimRig {
   // save the map. Returns the run's status; *out and *log what happened.
   Status Fly(SimOutcome* out, MissionLog** log_out) {
     const double t_start = clock_.Now().seconds();
-    SimOperator op(o_, fc_);
+    SimOperator op(o_, [this](link::OperatorCommand c) {
+      if (o_.planner.protocol == link::Protocol::kMavlink) (void)stage_.InjectOperator(c);
+      else fc_.RelayOperator(c);
+    });
     log_ = std::make_unique<MissionLog>(t_start, o_.resource_sample_s);
     MissionRunner::LoopOptions lo;
     lo.snapshot_path = o_.state_dir + "/map.tdmap";
@@ -422,10 +428,25 @@ class SimRig {
     s.reopen_interval_s = 0.05;
     return s;
   }
+  // link.protocol mavlink: the flight computer is a PX4 (ArduPilot) in offboard on the pty's other end.
+  static sim::FlightSimOptions FcOptions(const SimMissionOptions& o, sim::FlightSimOptions fso, const link::PtyBridge& bridge) {
+    if (o.planner.protocol == link::Protocol::kMavlink) {
+      fso.protocol = link::Protocol::kMavlink;
+      fso.mavlink = o.planner.mavlink;
+      fso.mavlink.url = "serial://" + bridge.path_a() + ":115200";
+      fso.mavlink.reopen_interval_s = 0.05;
+      fso.autopilot.autopilot = o.planner.mavlink.autopilot;
+    }
+    return fso;
+  }
   static PlannerStageOptions StageOptions(const SimMissionOptions& o, const SimWorld& sw, const StartPoint& at,
                                           const link::PtyBridge& bridge) {
     PlannerStageOptions pso = o.planner;
     pso.serial.device = bridge.path_b();
+    if (pso.protocol == link::Protocol::kMavlink) {
+      pso.mavlink.url = "serial://" + bridge.path_b() + ":115200";  // the sim's pty, whatever the config named
+      pso.mavlink.reopen_interval_s = 0.05;
+    }
     pso.origin = sw.job.world.origin;
     pso.enable_ground_height_m = at.ground.height_m;
     return pso;

@@ -41,6 +41,7 @@ Status DaemonConfig::Validate() const {
   if (mode != "replay") {
     PlannerStageOptions p = planner;
     if (mode == "sim" && p.serial.device.empty()) p.serial.device = "(the sim's pty)";
+    if (mode == "sim" && p.mavlink.url.empty()) p.mavlink.url = "serial:///the-sims-pty";  // the sim sets it
     TD_RETURN_IF_ERROR(p.Validate().WithContext("planner/link"));
   }
   return Status::Ok();

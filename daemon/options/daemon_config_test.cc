@@ -42,7 +42,7 @@ TEST(DaemonConfig, ShippedReplayFileHoldsTheDefaultsAndValidates) {
 // One key table drives reading and the printed effective config: what
 // --check-config prints loads back to the same config, for every shipped file.
 TEST(DaemonConfig, TheEffectiveConfigRoundTripsThroughItsOwnTable) {
-  for (const char* name : {"replay.yaml", "sim.yaml", "flight.yaml", "chaos.yaml", "soak.yaml"}) {
+  for (const char* name : {"replay.yaml", "sim.yaml", "sim-mavlink.yaml", "flight.yaml", "chaos.yaml", "soak.yaml"}) {
     auto c = LoadDaemonConfig(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/" + name);
     ASSERT_TRUE(c.ok()) << name << ": " << c.status().message();
     c->monitor.token.clear();  // printed masked

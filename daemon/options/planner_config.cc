@@ -44,6 +44,37 @@ void BindPlannerStageKeys(KeyTable& t, PlannerStageOptions* o) {
       [o](YAML::Emitter& e) { e << o->serial.baud; });
   t.Add("link.reopen_interval_s", &o->serial.reopen_interval_s).Add("link.write_timeout_s", &o->serial.write_timeout_s);
   t.Add("link.heartbeat_hz", &o->heartbeat_hz);
+  t.AddCustom(
+      "link.protocol",
+      [o](ConfigNode& n, const std::string& key) {
+        std::string p = link::ProtocolName(o->protocol);
+        n.Get(key, &p);
+        if (p == "touchdown") o->protocol = link::Protocol::kTouchdown;
+        else if (p == "mavlink") o->protocol = link::Protocol::kMavlink;
+        else n.AddError(key, "must be touchdown or mavlink, got '" + p + "'");
+      },
+      [o](YAML::Emitter& e) { e << link::ProtocolName(o->protocol); });
+  link::mavlink::MavlinkOptions& m = o->mavlink;
+  t.Add("link.mavlink.url", &m.url);
+  t.AddCustom(
+      "link.mavlink.autopilot",
+      [&m](ConfigNode& n, const std::string& key) {
+        std::string a = m.autopilot == link::mavlink::Autopilot::kPx4 ? "px4" : "ardupilot";
+        n.Get(key, &a);
+        if (a == "px4") m.autopilot = link::mavlink::Autopilot::kPx4;
+        else if (a == "ardupilot") m.autopilot = link::mavlink::Autopilot::kArduPilot;
+        else n.AddError(key, "must be px4 or ardupilot, got '" + a + "'");
+      },
+      [&m](YAML::Emitter& e) { e << (m.autopilot == link::mavlink::Autopilot::kPx4 ? "px4" : "ardupilot"); });
+  t.Add("link.mavlink.system_id", &m.system_id).Add("link.mavlink.component_id", &m.component_id);
+  t.Add("link.mavlink.target_system", &m.target_system).Add("link.mavlink.target_component", &m.target_component);
+  t.Add("link.mavlink.setpoint_hz", &m.setpoint_hz).Add("link.mavlink.heartbeat_timeout_s", &m.heartbeat_timeout_s);
+  t.Add("link.mavlink.request_mode", &m.request_mode).Add("link.mavlink.geoid_separation_m", &m.geoid_separation_m);
+  t.AddCustom(
+      "link.mavlink.signing_key", [&m](ConfigNode& n, const std::string& key) { n.Get(key, &m.signing_key); },
+      [&m](YAML::Emitter& e) { e << (m.signing_key.empty() ? "" : "(set, not shown)"); });
+  t.Add("link.mavlink.accept_unsigned", &m.accept_unsigned).Add("link.mavlink.signing_link_id", &m.signing_link_id);
+  t.Add("link.mavlink.reopen_interval_s", &m.reopen_interval_s);
 }
 
 StatusOr<PlannerStageOptions> LoadPlannerStageConfig(const std::string& path) {

@@ -1,7 +1,7 @@
 # The threaded vision pipeline, its frame sources, and the planner stage.
 # May include: modules/, map/, planner/, sim/ (the sim camera). Never
 # daemon/mission, eval, options.
-touchdown_library(td_planner_stage SOURCES planner_stage.cc DEPS td_planner td_link td_common)
+touchdown_library(td_planner_stage SOURCES planner_stage.cc DEPS td_planner td_link td_mavlink td_common)
 touchdown_library(td_pipeline
   SOURCES pipeline.cc sequence_source.cc
   DEPS td_detection td_stamping td_tracking td_depth td_map td_capture td_common)

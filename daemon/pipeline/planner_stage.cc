@@ -14,7 +14,8 @@ struct NoCandidates final : planner::CandidateSource {
 
 Status PlannerStageOptions::Validate() const {
   TD_RETURN_IF_ERROR(planner.Validate());
-  TD_RETURN_IF_ERROR(serial.Validate());
+  TD_RETURN_IF_ERROR(mavlink.Validate(/*need_url=*/protocol == link::Protocol::kMavlink));
+  if (protocol == link::Protocol::kTouchdown) TD_RETURN_IF_ERROR(serial.Validate());
   if (!(step_hz > 0 && step_hz <= 100)) return Status::Error("planner.step_hz must be in (0, 100]" + Got(step_hz));
   if (!(heartbeat_hz > 0 && heartbeat_hz <= 10)) return Status::Error("link.heartbeat_hz must be in (0, 10]" + Got(heartbeat_hz));
   if (!(max_plausible_speed_mps > planner.max_speed_mps && max_plausible_speed_mps <= 1000)) {
@@ -28,12 +29,17 @@ Status PlannerStageOptions::Validate() const {
 }
 
 PlannerStage::PlannerStage(const PlannerStageOptions& options, Clock* clock, const planner::CandidateSource* candidates)
-    : o_(options), clock_(clock), candidates_(candidates), link_(options.serial), planner_(options.planner) {}
+    : o_(options),
+      clock_(clock),
+      candidates_(candidates),
+      link_(link::MakeVehicleLink(options.protocol, options.serial, options.mavlink, clock)),
+      planner_(options.planner) {}
 
 Status PlannerStage::Open() {
   TD_RETURN_IF_ERROR(o_.Validate());
-  const Status s = link_.port().Open();
-  if (!s.ok()) Log(s.message() + " (retrying every " + std::to_string(o_.serial.reopen_interval_s) + " s)");
+  const Status s = link_->Open();
+  const double retry_s = o_.protocol == link::Protocol::kMavlink ? o_.mavlink.reopen_interval_s : o_.serial.reopen_interval_s;
+  if (!s.ok()) Log(s.message() + " (retrying every " + std::to_string(retry_s) + " s)");
   return Status::Ok();
 }
 
@@ -118,10 +124,10 @@ PlannerStage::Health PlannerStage::health() const {
 }
 
 void PlannerStage::RunOnce(double poll_s) {
-  for (const link::Message& m : link_.Poll(poll_s)) Handle(m, clock_->Now().seconds());
+  for (const link::Message& m : link_->Poll(poll_s)) Handle(m, clock_->Now().seconds());
   {
     std::lock_guard lock(health_mutex_);
-    health_ = {counters_, link_.decoder_counters()};
+    health_ = {counters_, link_->decoder_counters()};
   }
   std::vector<std::pair<link::OperatorCommand, std::promise<planner::Planner::OperatorOutcome>>> injected;
   {
@@ -138,7 +144,7 @@ void PlannerStage::RunOnce(double poll_s) {
   }
   const double now = clock_->Now().seconds();
   if (now >= next_heartbeat_) {
-    (void)link_.Send(link::HeartbeatMsg{now, 0, 0});
+    (void)link_->Send(link::HeartbeatMsg{now, 0, 0});
     next_heartbeat_ = now + 1 / o_.heartbeat_hz;
   }
   if (!frame_ || now < next_step_) return;
@@ -169,7 +175,7 @@ void PlannerStage::RunOnce(double poll_s) {
     return;
   }
   const link::WaypointMsg w = link::ToWaypointMsg(*cmd, *frame_, now);
-  if (link_.Send(w).ok()) ++counters_.waypoints_sent;
+  if (link_->Send(w).ok()) ++counters_.waypoints_sent;
   else ++counters_.send_failures;
 }
 

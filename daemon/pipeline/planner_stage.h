@@ -18,6 +18,7 @@
 
 #include "modules/common/clock.h"
 #include "modules/common/geodesy.h"
+#include "modules/link/mavlink/vehicle.h"
 #include "modules/link/serial_port.h"
 #include "planner/planner.h"
 
@@ -25,7 +26,10 @@ namespace touchdown {
 
 struct PlannerStageOptions {
   planner::PlannerOptions planner;
+  // The vehicle link: the seed's protocol on `serial`, or MAVLink 2 on `mavlink.url` (issue 24).
+  link::Protocol protocol = link::Protocol::kTouchdown;
   link::SerialOptions serial;
+  link::mavlink::MavlinkOptions mavlink;
   double step_hz = 10;
   double heartbeat_hz = 1;
   // A STATE implying a faster move than this since the last accepted one is
@@ -70,7 +74,9 @@ class PlannerStage {
   bool enabled() const { return frame_ != nullptr; }
   const LocalFrame* frame() const { return frame_.get(); }  // null until enabled
   const Counters& counters() const { return counters_; }
-  const link::SerialLink& link() const { return link_; }
+  const link::VehicleLink& link() const { return *link_; }
+  // The MAVLink adapter when link.protocol is mavlink (null otherwise).
+  const link::mavlink::VehicleAdapter* mavlink() const { return dynamic_cast<const link::mavlink::VehicleAdapter*>(link_.get()); }
   // The STATE and link-decoder counters as of the last RunOnce, safe to read
   // from another thread while Run() runs (the sim mission's fault campaign).
   struct Health {
@@ -91,7 +97,7 @@ class PlannerStage {
   PlannerStageOptions o_;
   Clock* clock_;
   const planner::CandidateSource* candidates_;
-  link::SerialLink link_;
+  std::unique_ptr<link::VehicleLink> link_;
   planner::Planner planner_;
   std::unique_ptr<LocalFrame> frame_;
   std::optional<planner::VehicleFix> fix_;

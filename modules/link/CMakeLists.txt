@@ -13,8 +13,8 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND TOUCHDOWN_FUZZ)
 endif()
 
 # MAVLink 2 (issue 24): the codec, and the vehicle adapter on top of it.
-touchdown_library(td_mavlink SOURCES mavlink/mavlink.cc PRIVATE_DEPS OpenSSL::Crypto)
-touchdown_test(td_mavlink_test SOURCES mavlink/mavlink_test.cc DEPS td_mavlink)
+touchdown_library(td_mavlink SOURCES mavlink/mavlink.cc mavlink/connection.cc mavlink/vehicle.cc DEPS td_link PRIVATE_DEPS OpenSSL::Crypto)
+touchdown_test(td_mavlink_test SOURCES mavlink/mavlink_test.cc mavlink/vehicle_test.cc DEPS td_mavlink PROPERTIES RESOURCE_LOCK mavlink_udp)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND TOUCHDOWN_FUZZ)
   add_executable(td_mavlink_decoder_fuzzer mavlink/decoder_fuzzer.cc mavlink/mavlink.cc)
   target_include_directories(td_mavlink_decoder_fuzzer PRIVATE ${PROJECT_SOURCE_DIR})

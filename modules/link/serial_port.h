@@ -12,6 +12,7 @@
 
 #include "modules/common/status.h"
 #include "modules/link/protocol.h"
+#include "modules/link/vehicle_link.h"
 
 namespace touchdown::link {
 
@@ -63,16 +64,19 @@ class SerialPort {
 
 // A serial port with the protocol on top: decoded messages in, encoded frames
 // out. A reopen drops any partial frame buffered from before.
-class SerialLink {
+class SerialLink final : public VehicleLink {
  public:
   explicit SerialLink(SerialOptions options) : port_(std::move(options)) {}
+  Status Open() override { return port_.Open(); }
   // Reads for up to `timeout_s` and returns every valid message that arrived.
-  std::vector<Message> Poll(double timeout_s);
-  Status Send(const Message& m) { return port_.Write(Encode(m)); }
+  std::vector<Message> Poll(double timeout_s) override;
+  Status Send(const Message& m) override { return port_.Write(Encode(m)); }
+  Decoder::Counters decoder_counters() const override { return decoder_.counters(); }
+  bool is_open() const override { return port_.is_open(); }
+  uint64_t opens() const override { return port_.counters().opens; }
 
   SerialPort& port() { return port_; }
   const SerialPort& port() const { return port_; }
-  const Decoder::Counters& decoder_counters() const { return decoder_.counters(); }
 
  private:
   SerialPort port_;

@@ -1,0 +1,32 @@
+#pragma once
+// The vehicle link as the planner stage and the flight-computer simulator
+// see it: messages in the seed protocol's terms (DESIGN §10: STATE,
+// HEARTBEAT, OPERATOR in; WAYPOINT, HEARTBEAT out), whatever the wire
+// speaks. Two implementations: SerialLink (the seed's RS-232 protocol) and
+// mavlink::VehicleAdapter (MAVLink 2 to a PX4 or ArduPilot autopilot, issue
+// 24), chosen by `link.protocol`. One thread uses a link.
+
+#include <cstdint>
+#include <vector>
+
+#include "modules/common/status.h"
+#include "modules/link/protocol.h"
+
+namespace touchdown::link {
+
+class VehicleLink {
+ public:
+  virtual ~VehicleLink() = default;
+  // Opens the transport now; a missing device or port is retried by Poll.
+  virtual Status Open() = 0;
+  // Reads for up to `timeout_s`; every valid message that arrived.
+  virtual std::vector<Message> Poll(double timeout_s) = 0;
+  virtual Status Send(const Message& m) = 0;
+  // The wire decoder's counters in the seed protocol's classes (a MAVLink
+  // adapter maps its own onto them: signature refusals count as bad_value).
+  virtual Decoder::Counters decoder_counters() const = 0;
+  virtual bool is_open() const = 0;
+  virtual uint64_t opens() const = 0;  // successful opens so far (reconnects = opens - 1)
+};
+
+}  // namespace touchdown::link
