@@ -4,7 +4,11 @@
 # daemon's VehicleAdapter streams position setpoints to it, engages OFFBOARD,
 # lands with MAV_CMD_NAV_LAND. The operator's approval is the monitor's action
 # (sim.auto_approve_s injects it there): MAVLink carries no OPERATOR. This file
-# differs from config/sim.yaml in link.protocol and link.mavlink only.
+# differs from config/sim.yaml in link.protocol, link.mavlink and
+# pipeline.poses: truth. The daemon's own stamps (poses: window) do not yet
+# map this flight well enough to certify a site: the offboard flight (a
+# setpoint carrot along each leg, PX4's yaw) breaks them down where the seed
+# flight computer's does not (README, issue 21). Set poses: window to see it.
 mode: sim
 camera: sim
 sim:
@@ -24,7 +28,7 @@ monitor:
   token: demo-token                # operator actions: Authorization: Bearer demo-token
   max_commands_per_s: 1
 pipeline:
-  poses: window                    # the daemon's own stamps, as on the vehicle (truth: the simulator's exact poses)
+  poses: truth                     # the simulator's exact poses (window: the daemon's own stamps, see above)
   detect_every: 5
 planner:
   leg_spacing_m: 80

@@ -74,6 +74,25 @@ void MissionRunner::WriteCommonReport(Json& j) const {
   const auto& pc = stage_.counters();
   j.Key("waypoints_sent").Value(static_cast<double>(pc.waypoints_sent));
   j.Key("envelope_blocked").Value(static_cast<double>(pc.envelope_blocked));
+  // The vehicle link's health (after the planner thread has stopped): the wire decoder, and the MAVLink adapter's view.
+  const auto d = stage_.link().decoder_counters();
+  auto n = [](uint64_t v) { return static_cast<double>(v); };
+  j.Key("vehicle_link").BeginObject().Key("protocol").Value(std::string(stage_.mavlink() ? "mavlink" : "touchdown"));
+  j.Key("frames_ok").Value(n(d.frames_ok)).Key("garbage_bytes").Value(n(d.garbage_bytes)).Key("bad_crc").Value(n(d.bad_crc));
+  j.Key("bad_length").Value(n(d.bad_length)).Key("bad_checksum").Value(n(d.bad_checksum)).Key("bad_value").Value(n(d.bad_value));
+  j.Key("reopens").Value(n(stage_.link().opens() > 0 ? stage_.link().opens() - 1 : 0));
+  if (const auto* m = stage_.mavlink()) {
+    const auto& a = m->counters();
+    const auto& mc = m->mavlink_counters();
+    j.Key("heartbeats_in").Value(n(a.heartbeats_in)).Key("states_out").Value(n(a.states_out)).Key("states_gated").Value(n(a.states_gated));
+    j.Key("setpoints_sent").Value(n(a.setpoints_sent)).Key("mode_requests").Value(n(a.mode_requests));
+    j.Key("commands_sent").Value(n(a.commands_sent)).Key("commands_acked").Value(n(a.commands_acked));
+    j.Key("commands_refused").Value(n(a.commands_refused)).Key("commands_unanswered").Value(n(a.commands_unanswered));
+    j.Key("landing_targets_sent").Value(n(a.landing_targets_sent)).Key("frames_lost").Value(n(mc.frames_lost));
+    j.Key("bad_signature").Value(n(mc.bad_signature)).Key("unsigned_refused").Value(n(mc.unsigned_refused));
+    j.Key("pilot_override").Value(m->status().pilot_override).Key("max_setpoint_gap_s").Value(a.max_setpoint_gap_s);
+  }
+  j.EndObject();
   if (pipeline_) WriteStageStats(j, *pipeline_);
   j.Key("planner_log").BeginArray();
   {

@@ -25,7 +25,12 @@
 namespace touchdown {
 
 std::vector<planner::Candidate> MapCandidates::Candidates() const {
-  std::lock_guard lock(p_.map_mutex());
+  std::unique_lock lock(p_.map_mutex(), std::try_to_lock);
+  if (!lock.owns_lock()) {
+    ++deferred_;
+    std::lock_guard last(last_mutex_);
+    return last_;
+  }
   std::vector<planner::Candidate> out;
   for (const auto& c : p_.scorer().Candidates()) {
     const map::SiteQuality* q = p_.scorer().Quality(c.key);
@@ -37,6 +42,8 @@ std::vector<planner::Candidate> MapCandidates::Candidates() const {
     pc.score = c.score;
     out.push_back(pc);
   }
+  std::lock_guard last(last_mutex_);
+  last_ = out;
   return out;
 }
 

@@ -3,7 +3,9 @@
 // the planner's candidate source, the monitor's view of a running pipeline
 // and planner, the stage statistics as JSON, and the end-of-run outputs.
 
+#include <atomic>
 #include <functional>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -21,13 +23,21 @@ namespace touchdown {
 
 // The map's landing candidates for the planner (same world frame), best
 // first; all of them, so a site that drops out counts as rejected by vision.
+// The planner's thread never waits for the map: while the mapping thread
+// holds it (a batch insert, a rescore of every site), the last list read
+// stands in. The vehicle link is serviced on the planner's thread, and an
+// autopilot drops out of offboard after ~1 s without setpoints.
 class MapCandidates final : public planner::CandidateSource {
  public:
   explicit MapCandidates(const Pipeline& p) : p_(p) {}
   std::vector<planner::Candidate> Candidates() const override;
+  uint64_t reads_deferred() const { return deferred_.load(); }
 
  private:
   const Pipeline& p_;
+  mutable std::mutex last_mutex_;  // callers on several threads (the planner, the mission loop's hooks)
+  mutable std::vector<planner::Candidate> last_;
+  mutable std::atomic<uint64_t> deferred_{0};
 };
 
 // "stages": {name: {items, ms, drops, errors, max_ms, max_queue}, ...} as a key of an open object.

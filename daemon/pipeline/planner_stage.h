@@ -88,7 +88,10 @@ class PlannerStage {
   // a rejected jump), right after it arrived; set before Run().
   void SetStateObserver(std::function<void(const link::StateMsg&)> f) { state_observer_ = std::move(f); }
   // Every phase change and notable event, as a log line.
-  void SetLogger(std::function<void(const std::string&)> log) { log_ = std::move(log); }
+  void SetLogger(std::function<void(const std::string&)> log) {
+    log_ = std::move(log);
+    link_->SetLogger(log_);
+  }
 
  private:
   void Handle(const link::Message& m, double now);

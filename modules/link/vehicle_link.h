@@ -7,6 +7,8 @@
 // 24), chosen by `link.protocol`. One thread uses a link.
 
 #include <cstdint>
+#include <functional>
+#include <string>
 #include <vector>
 
 #include "modules/common/status.h"
@@ -27,6 +29,9 @@ class VehicleLink {
   virtual Decoder::Counters decoder_counters() const = 0;
   virtual bool is_open() const = 0;
   virtual uint64_t opens() const = 0;  // successful opens so far (reconnects = opens - 1)
+  // Notable link events (the autopilot heard, a mode engaged or left, a
+  // command refused) as log lines, on the polling thread.
+  virtual void SetLogger(std::function<void(const std::string&)> log) { (void)log; }
 };
 
 }  // namespace touchdown::link

@@ -26,6 +26,51 @@ Attitude FromQuaternion(const AttitudeQuaternion& q) {
   return a;
 }
 
+}  // namespace
+
+constexpr double kCornerPassM = 1.5;  // as the seed's flight computer (sim/flight_sim.h corner_pass_m)
+
+// The vehicle at the origin (ENU), the track a -> b -> c.
+Carrot TrackCarrot(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, double v1, double v2) {
+  Carrot k;
+  const double lookahead = std::max(4.0, 1.5 * std::max(v1, v2));
+  // No track (PastWP on CurrentWP): the track starts at the vehicle.
+  const Eigen::Vector3d from = (b - a).head<2>().norm() > 1e-6 ? a : Eigen::Vector3d(0, 0, b.z());
+  const Eigen::Vector3d ab = b - from;
+  const double len1 = ab.head<2>().norm();
+  Eigen::Vector3d proj = b;
+  if (len1 > 1e-6) {
+    const double t = std::clamp(-from.head<2>().dot(ab.head<2>()) / (len1 * len1), 0.0, 1.0);
+    proj = from + t * ab;
+  }
+  const double remaining = (b - proj).head<2>().norm();
+  if (remaining > lookahead) {
+    const Eigen::Vector3d u = (b - proj) / remaining;  // horizontal unit, with the leg's climb
+    k.position = proj + lookahead * u;
+    k.velocity = v1 * Eigen::Vector3d(u.x(), u.y(), 0).normalized();
+    return k;
+  }
+  const Eigen::Vector3d bc = c - b;
+  const double len2 = bc.head<2>().norm();
+  if (remaining > kCornerPassM || len2 < 0.5) {
+    // Closing on CurrentWP: the setpoint on it, the feed-forward tapering to
+    // zero, so the vehicle slows and passes it within the planner's reach
+    // (as the seed's flight computer slows before a vertex).
+    k.position = b;
+    if (remaining > 1e-6) {
+      const Eigen::Vector2d u = (b - proj).head<2>() / remaining;
+      k.velocity = v1 * remaining / lookahead * Eigen::Vector3d(u.x(), u.y(), 0);
+    }
+    return k;
+  }
+  const double along = std::min(lookahead - remaining, len2);
+  k.position = b + along / len2 * bc;
+  k.velocity = v2 * Eigen::Vector3d(bc.x(), bc.y(), 0) / len2;
+  return k;
+}
+
+namespace {
+
 Status Range(const char* key, double v, double lo, double hi) {
   if (v >= lo && v <= hi) return Status::Ok();
   std::ostringstream os;
@@ -130,6 +175,10 @@ std::vector<link::Message> VehicleAdapter::Poll(double timeout_s) {
   const double now = clock_->Now().seconds();
   while (auto p = decoder_.Next()) Handle(*p, now, &out);
   status_.heartbeat_age_s = now - last_heartbeat_;
+  if (status_.heard && !heartbeat_lost_logged_ && status_.heartbeat_age_s > o_.heartbeat_timeout_s) {
+    heartbeat_lost_logged_ = true;
+    Log("no autopilot heartbeat for " + std::to_string(o_.heartbeat_timeout_s) + " s: its state is not taken");
+  }
   Tick(now);
   return out;
 }
@@ -141,6 +190,9 @@ void VehicleAdapter::Handle(const Packet& p, double now, std::vector<link::Messa
     if (pending_ && ack->command == pending_->cmd.command) {
       if (ack->result == kMavResultInProgress) return;
       ++(ack->result == kMavResultAccepted ? counters_.commands_acked : counters_.commands_refused);
+      if (ack->result != kMavResultAccepted) {
+        Log("command " + std::to_string(ack->command) + " refused by the autopilot (MAV_RESULT " + std::to_string(ack->result) + ")");
+      }
       pending_.reset();
     }
     return;
@@ -155,6 +207,16 @@ void VehicleAdapter::Handle(const Packet& p, double now, std::vector<link::Messa
         if constexpr (std::is_same_v<T, Heartbeat>) {
           if (m.type == kMavTypeGcs || m.type == kMavTypeOnboardController || m.autopilot == kMavAutopilotInvalid) return;
           ++counters_.heartbeats_in;
+          if (!status_.heard) {
+            std::ostringstream os;
+            os << "heard the autopilot (system " << int{p.system_id} << ", component " << int{p.component_id} << ", "
+               << (m.autopilot == kMavAutopilotPx4 ? "PX4" : m.autopilot == kMavAutopilotArdupilotmega ? "ArduPilot" : "autopilot type " + std::to_string(m.autopilot))
+               << ", vehicle type " << int{m.type} << ")";
+            Log(os.str());
+          } else if (heartbeat_lost_logged_) {
+            Log("the autopilot's heartbeat is back");
+          }
+          heartbeat_lost_logged_ = false;
           last_heartbeat_ = now;
           const bool was = status_.in_companion_mode;
           status_.heard = true;
@@ -165,9 +227,17 @@ void VehicleAdapter::Handle(const Packet& p, double now, std::vector<link::Messa
           status_.armed = (m.base_mode & kModeFlagSafetyArmed) != 0;
           status_.in_companion_mode = InCompanionMode(m.custom_mode);
           if (status_.in_companion_mode) engaged_once_ = true;
+          if (!was && status_.in_companion_mode) Log(o_.autopilot == Autopilot::kPx4 ? "the autopilot is in OFFBOARD" : "the autopilot is in GUIDED");
           // Out of our mode, not at our asking: the pilot (or a failsafe) took over. Never ask again.
-          if (was && !status_.in_companion_mode && commanded_ != FlightMode::kAbort && commanded_ != FlightMode::kLanding)
+          if (was && !status_.in_companion_mode && commanded_ != FlightMode::kAbort && commanded_ != FlightMode::kLanding &&
+              !status_.pilot_override) {
             status_.pilot_override = true;
+            std::ostringstream os;
+            os << "the autopilot left " << (o_.autopilot == Autopilot::kPx4 ? "OFFBOARD" : "GUIDED") << " for custom mode 0x"
+               << std::hex << m.custom_mode << std::dec << " (the pilot or a failsafe; longest setpoint gap so far "
+               << counters_.max_setpoint_gap_s << " s): not asking for it again";
+            Log(os.str());
+          }
           out->push_back(HeartbeatMsg{now, 1, static_cast<uint8_t>(m.system_status >= kMavStateCritical ? 1 : 0)});
         } else if constexpr (std::is_same_v<T, Attitude>) {
           attitude_ = m;
@@ -279,6 +349,7 @@ void VehicleAdapter::Tick(double now) {
   if (pending_ && now >= pending_->next_s) {
     if (pending_->tries >= 5) {
       ++counters_.commands_unanswered;
+      Log("command " + std::to_string(pending_->cmd.command) + " unanswered after 5 tries");
       pending_.reset();
     } else {
       ++pending_->tries;
@@ -317,16 +388,31 @@ void VehicleAdapter::Tick(double now) {
   sp.type_mask = kIgnoreAccelYaw;
   sp.target_system = static_cast<uint8_t>(o_.target_system);
   sp.target_component = static_cast<uint8_t>(o_.target_component);
-  if (state_geo_ && waypoint_->mode != FlightMode::kHold) {  // feed-forward: Vcruise1 along the way to CurrentWP
-    const Eigen::Vector3d d = LocalFrame(*state_geo_).ToEnu(target);
-    const double h = d.head<2>().norm();
-    if (h > 1.0) {
-      sp.vx = static_cast<float>(waypoint_->v_cruise1 * d.y() / h);  // north
-      sp.vy = static_cast<float>(waypoint_->v_cruise1 * d.x() / h);  // east
+  if (state_geo_ && waypoint_->mode != FlightMode::kHold) {
+    // The seed's three-point waypoint flown as offboard position control: a
+    // carrot a lookahead ahead of the vehicle's projection on the track
+    // PastWP -> CurrentWP, rounding CurrentWP onto the way to NextWP, with the
+    // leg's cruise speed along the track as the velocity feed-forward. (A
+    // setpoint at CurrentWP alone would stop the vehicle at every vertex.)
+    const LocalFrame here(*state_geo_);
+    const Eigen::Vector3d a = here.ToEnu(ToGeodetic(waypoint_->past)), b = here.ToEnu(target),
+                          c = here.ToEnu(ToGeodetic(waypoint_->next));
+    const Carrot k = TrackCarrot(a, b, c, waypoint_->v_cruise1, waypoint_->v_cruise2);
+    const Geodetic g = here.ToGeodetic(k.position);
+    sp.lat_int = static_cast<int32_t>(std::lround(g.lat_deg * 1e7));
+    sp.lon_int = static_cast<int32_t>(std::lround(g.lon_deg * 1e7));
+    sp.alt = static_cast<float>(g.height_m - o_.geoid_separation_m);
+    sp.vx = static_cast<float>(k.velocity.y());  // north
+    sp.vy = static_cast<float>(k.velocity.x());  // east
+    if (k.velocity.head<2>().norm() > 0.5) {  // face along the track (the seed's heading), at the autopilot's yaw rate
+      sp.yaw = static_cast<float>(std::atan2(k.velocity.x(), k.velocity.y()));
+      sp.type_mask = static_cast<uint16_t>(sp.type_mask & ~0x400);
     }
   }
   Write(sp, now);
   ++counters_.setpoints_sent;
+  if (std::isfinite(last_setpoint_) && now - stream_since_ > 0) counters_.max_setpoint_gap_s = std::max(counters_.max_setpoint_gap_s, now - last_setpoint_);
+  last_setpoint_ = now;
   // Offboard needs a setpoint stream first: ask once it has run a second.
   if (o_.request_mode && !status_.in_companion_mode && !status_.pilot_override && status_.heard &&
       now - stream_since_ >= 1.0 && now >= next_mode_request_ && !pending_) {
@@ -360,6 +446,7 @@ WaypointMsg AutopilotSim::At(const Geodetic& g, FlightMode mode, float speed_mps
   w.past = w.current = w.next = ToGeoPoint(g);
   w.v_cruise1 = w.v_cruise2 = speed_mps;
   w.v_vert = vertical_mps;
+  w.yaw_rate = static_cast<float>(sim_.max_yaw_rate_rps);
   w.mode = mode;
   return w;
 }

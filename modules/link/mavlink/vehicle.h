@@ -79,6 +79,17 @@ constexpr uint32_t kPx4Offboard = Px4Mode(6), kPx4Hold = Px4Mode(4, 3), kPx4Land
 // ArduCopter's mode numbers.
 constexpr uint32_t kApGuided = 4, kApLoiter = 5, kApLand = 9;
 
+// Where a position setpoint goes on the seed's track PastWP a -> CurrentWP
+// b -> NextWP c (local ENU, the vehicle at the origin): a lookahead of
+// max(4 m, 1.5 s of cruise) past the vehicle's projection on a -> b at the
+// leg's speed; within the lookahead of b the setpoint is b and the speed
+// tapers (the vehicle slows for the vertex); within 1.5 m of b it moves onto
+// b -> c at NextWP's speed (if the planner has not moved on already).
+struct Carrot {
+  Eigen::Vector3d position = Eigen::Vector3d::Zero(), velocity = Eigen::Vector3d::Zero();
+};
+Carrot TrackCarrot(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, double v1, double v2);
+
 struct VehicleStatus {
   bool heard = false;               // a HEARTBEAT from the target
   double heartbeat_age_s = INFINITY;
@@ -95,8 +106,10 @@ class VehicleAdapter final : public VehicleLink {
     uint64_t heartbeats_in = 0, states_out = 0, states_gated = 0, positions_in = 0, attitudes_in = 0;
     uint64_t setpoints_sent = 0, mode_requests = 0, commands_sent = 0, commands_acked = 0, commands_refused = 0;
     uint64_t commands_unanswered = 0, landing_targets_sent = 0, send_failures = 0, foreign_frames = 0;
+    double max_setpoint_gap_s = 0;  // the longest wait between two streamed setpoints (an autopilot leaves offboard at ~1 s)
   };
   VehicleAdapter(MavlinkOptions options, Clock* clock);
+  void SetLogger(std::function<void(const std::string&)> log) override { log_ = std::move(log); }
   ~VehicleAdapter() override;  // leaves OFFBOARD/GUIDED for HOLD if it had engaged it
 
   Status Open() override;
@@ -142,6 +155,12 @@ class VehicleAdapter final : public VehicleLink {
   VehicleStatus status_;
   Counters counters_;
   std::vector<uint8_t> scratch_;
+  double last_setpoint_ = -INFINITY;
+  bool heartbeat_lost_logged_ = false;
+  std::function<void(const std::string&)> log_;
+  void Log(const std::string& s) const {
+    if (log_) log_("MAVLink: " + s);
+  }
 };
 
 struct AutopilotSimOptions {
@@ -149,6 +168,7 @@ struct AutopilotSimOptions {
   double offboard_loss_s = 1.0;     // PX4 COM_OF_LOSS_T: no setpoint this long in OFFBOARD -> HOLD
   double land_speed_mps = 0.7;      // PX4 MPC_LAND_SPEED
   double default_speed_mps = 5.0;   // a position setpoint without a velocity feed-forward
+  double max_yaw_rate_rps = 0.35;   // PX4 MPC_YAWRAUTO_MAX, set to 20 deg/s for mapping (README): the heading turns no faster
   double geoid_separation_m = 0;
 };
 

@@ -39,6 +39,35 @@ TEST(MavlinkUrl, ParsesAndRefuses) {
   EXPECT_NE(o.Validate().message().find("signing_key"), std::string::npos);
 }
 
+TEST(TrackCarrot, LeadsAlongTheLegAndRoundsTheVertex) {
+  const Eigen::Vector3d a(-50, 0, 0), b(50, 0, 0), c(50, 80, 0);
+  // On the leg (vehicle 2 m off it): the carrot 12 m (1.5 s at 8 m/s) past the projection, at cruise along the leg.
+  Carrot k = TrackCarrot(a - Eigen::Vector3d(0, 2, 0), b - Eigen::Vector3d(0, 2, 0), c, 8, 4);
+  EXPECT_NEAR(k.position.x(), 12, 1e-9);
+  EXPECT_NEAR(k.position.y(), -2, 1e-9);
+  EXPECT_NEAR(k.velocity.x(), 8, 1e-9);
+  EXPECT_NEAR(k.velocity.y(), 0, 1e-9);
+  // 6 m before the vertex: the setpoint on it, slowing (half the lookahead left: half the speed).
+  k = TrackCarrot(a - Eigen::Vector3d(44, 0, 0), b - Eigen::Vector3d(44, 0, 0), c - Eigen::Vector3d(44, 0, 0), 8, 4);
+  EXPECT_NEAR(k.position.x(), 6, 1e-9);
+  EXPECT_NEAR(k.position.y(), 0, 1e-9);
+  EXPECT_NEAR(k.velocity.x(), 4, 1e-9);
+  // 1 m before it: onto the next leg by the rest of the lookahead, at its speed.
+  k = TrackCarrot(a - Eigen::Vector3d(49, 0, 0), b - Eigen::Vector3d(49, 0, 0), c - Eigen::Vector3d(49, 0, 0), 8, 4);
+  EXPECT_NEAR(k.position.x(), 1, 1e-9);
+  EXPECT_NEAR(k.position.y(), 11, 1e-9);
+  EXPECT_NEAR(k.velocity.y(), 4, 1e-9);
+  // No next leg: arrive at CurrentWP, slowing to a stop there (3 m of the 12 m lookahead left: a quarter of the speed).
+  k = TrackCarrot(Eigen::Vector3d(-3, 0, 0), Eigen::Vector3d(3, 0, -1), Eigen::Vector3d(3, 0, -1), 8, 8);
+  EXPECT_NEAR(k.position.x(), 3, 1e-9);
+  EXPECT_NEAR(k.velocity.x(), 2, 1e-9);
+  k = TrackCarrot(Eigen::Vector3d(-3, 0, 0), Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0, 0, 0), 8, 8);
+  EXPECT_EQ(k.velocity.norm(), 0);  // on it
+  // The leg's climb is kept: halfway along a 100 m leg rising 10 m, the carrot is 1.2 m higher than the projection.
+  k = TrackCarrot(Eigen::Vector3d(-50, 0, -5), Eigen::Vector3d(50, 0, 5), Eigen::Vector3d(50, 0, 5), 8, 8);
+  EXPECT_NEAR(k.position.z(), 1.2, 0.01);
+}
+
 // A companion (udpin) and a simulated PX4 (udpout) on loopback, pumped by hand.
 class AdapterPair : public ::testing::Test {
  protected:
@@ -159,7 +188,10 @@ TEST_F(AdapterPair, StreamsSetpointsThenEngagesOffboardAndFliesThem) {
   const auto flown = Received<WaypointMsg>(to_vehicle_);
   ASSERT_FALSE(flown.empty());
   EXPECT_EQ(flown.back().mode, FlightMode::kHold);  // fly to the setpoint and hold there
-  EXPECT_NEAR(flown.back().current.lat_rad, Waypoint(FlightMode::kBoxSearch, 100).current.lat_rad, 1e-9);
+  // The carrot: 1.5 s of cruise (9 m) north of the vehicle, on the way to the waypoint 100 m north.
+  const double north_m = (flown.back().current.lat_rad - State().lat_rad) * 180 / M_PI * 111320.0;
+  EXPECT_NEAR(north_m, 9.0, 0.2);
+  EXPECT_NEAR(flown.back().current.lon_rad, State().lon_rad, 1e-8);
   EXPECT_NEAR(flown.back().v_cruise1, 6.0, 0.05);  // the feed-forward speed
   EXPECT_EQ(Received<StateMsg>(from_vehicle_).back().status & 0x1, 0x1);  // engaged
   // Setpoints at >= 5 Hz.
