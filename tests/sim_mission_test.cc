@@ -151,6 +151,36 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughEveryPhaseApprovedThroughTheMonitor
 // consistent chain), approved by the config: it lands on a truth-safe site,
 // and the planner sees the contact, wherever the own-stamp map put the ground
 // (tenths of a metre high or low: the final descent aims below it).
+// The same mission through MAVLink 2 (issue 24): a simulated PX4 in offboard
+// on the pty, the approval the monitor's action (sim.auto_approve_s).
+TEST(SimMission, LandsOnATruthSafeSiteThroughMavlink) {
+  const fs::path dir = fs::temp_directory_path() / ("td_simm_mav_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  SimMissionOptions o = TestMission(dir);
+  o.pipeline.poses = "truth";
+  o.auto_approve_s = 2;
+  o.monitor.port = 0;  // any free port: ctest runs tests side by side
+  o.planner.protocol = link::Protocol::kMavlink;
+  const Status s = RunSimMission(o);
+  ASSERT_TRUE(s.ok()) << s.message();
+  const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
+  const std::string log = PlannerLog(r);
+  ASSERT_TRUE(r["landed"].as<bool>()) << log;
+  EXPECT_TRUE(r["planner_landed"].as<bool>()) << log;
+  EXPECT_TRUE(r["landing_site_truth_safe"].as<bool>()) << r["landing_east_m"].as<double>() << ", " << r["landing_north_m"].as<double>();
+  const YAML::Node v = r["vehicle_link"];
+  EXPECT_EQ(v["protocol"].as<std::string>(), "mavlink");
+  EXPECT_EQ(v["bad_crc"].as<int>(), 0);
+  EXPECT_GE(v["commands_acked"].as<int>(), 2) << log;  // OFFBOARD, NAV_LAND
+  EXPECT_EQ(v["commands_refused"].as<int>(), 0);
+  EXPECT_FALSE(v["pilot_override"].as<bool>()) << log;
+  EXPECT_GT(v["landing_targets_sent"].as<int>(), 0);
+  EXPECT_NE(log.find("MAVLink: the autopilot is in OFFBOARD"), std::string::npos) << log;
+  std::cout << "sim mission over MAVLink: landed after " << r["mission_s"].as<double>() << " s, "
+            << v["setpoints_sent"].as<int>() << " setpoints, longest setpoint gap " << v["max_setpoint_gap_s"].as<double>() << " s\n";
+  fs::remove_all(dir);
+}
+
 TEST(SimMission, LandsOnATruthSafeSiteOnItsOwnMotionStamps) {
   const fs::path dir = fs::temp_directory_path() / ("td_simw_" + std::to_string(::getpid()));
   fs::create_directories(dir);
