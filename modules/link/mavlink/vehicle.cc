@@ -296,12 +296,11 @@ void VehicleAdapter::Command(uint16_t command, std::array<float, 7> params, doub
   c.target_component = static_cast<uint8_t>(o_.target_component);
   if (pending_ && pending_->cmd.command != command) ++counters_.commands_unanswered;  // superseded
   pending_ = Pending{c, now + 1.0, 1};
-  Write(c, now);
+  Write(c);
   ++counters_.commands_sent;
 }
 
-void VehicleAdapter::Write(const mavlink::Message& m, double now) {
-  (void)now;
+void VehicleAdapter::Write(const mavlink::Message& m) {
   if (!transport_->Write(encoder_.Encode(m, UnixNow())).ok()) ++counters_.send_failures;
 }
 
@@ -355,7 +354,7 @@ void VehicleAdapter::Tick(double now) {
       ++pending_->tries;
       pending_->cmd.confirmation = static_cast<uint8_t>(pending_->tries - 1);
       pending_->next_s = now + 1.0;
-      Write(pending_->cmd, now);
+      Write(pending_->cmd);
       ++counters_.commands_sent;
     }
   }
@@ -375,7 +374,7 @@ void VehicleAdapter::Tick(double now) {
     lt.z = static_cast<float>(status_.local_ned->z() - d.z());
     lt.distance = static_cast<float>(d.norm());
     lt.position_valid = 1;
-    Write(lt, now);
+    Write(lt);
     ++counters_.landing_targets_sent;
     return;
   }
@@ -409,7 +408,7 @@ void VehicleAdapter::Tick(double now) {
       sp.type_mask = static_cast<uint16_t>(sp.type_mask & ~0x400);
     }
   }
-  Write(sp, now);
+  Write(sp);
   ++counters_.setpoints_sent;
   if (std::isfinite(last_setpoint_) && now - stream_since_ > 0) counters_.max_setpoint_gap_s = std::max(counters_.max_setpoint_gap_s, now - last_setpoint_);
   last_setpoint_ = now;
@@ -451,11 +450,6 @@ WaypointMsg AutopilotSim::At(const Geodetic& g, FlightMode mode, float speed_mps
   return w;
 }
 
-void AutopilotSim::SetMode(uint32_t mode, double now) {
-  (void)now;
-  mode_ = mode;
-}
-
 void AutopilotSim::Ack(uint16_t command, uint8_t result, const Packet& to) {
   CommandAck a;
   a.command = command;
@@ -477,7 +471,7 @@ std::vector<link::Message> AutopilotSim::Poll(double timeout_s) {
   if (offboard && now - last_setpoint_ > sim_.offboard_loss_s && state_) {
     // PX4's offboard loss failsafe: hold where it is.
     ++counters_.offboard_losses;
-    SetMode(px4 ? kPx4Hold : kApLoiter, now);
+    mode_ = px4 ? kPx4Hold : kApLoiter;
     auto_target_ = At(ToGeodetic(GeoPoint{state_->lat_rad, state_->lon_rad, state_->height_m}), FlightMode::kHold, 0, 1);
   }
   // An autonomous mode flies its own target: the flight model hears it at 5 Hz.
@@ -519,7 +513,7 @@ void AutopilotSim::Handle(const Packet& p, double now, std::vector<link::Message
         Ack(c->command, kMavResultTemporarilyRejected, p);
         return;
       }
-      SetMode(m, now);
+      mode_ = m;
       if (!to_offboard && here()) auto_target_ = At(*here(), FlightMode::kHold, 0, 1);
       if (to_offboard) auto_target_.reset();
       Ack(c->command, kMavResultAccepted, p);
@@ -535,7 +529,7 @@ void AutopilotSim::Handle(const Packet& p, double now, std::vector<link::Message
         g.lon_deg = c->param6;
       }
       g.height_m -= 1e4;  // down until the land detector says ground, wherever it is
-      SetMode(px4 ? kPx4Land : kApLand, now);
+      mode_ = px4 ? kPx4Land : kApLand;
       auto_target_ = At(g, FlightMode::kLanding, static_cast<float>(sim_.default_speed_mps), static_cast<float>(sim_.land_speed_mps));
       out->push_back(*auto_target_);
       Ack(c->command, kMavResultAccepted, p);
@@ -545,7 +539,7 @@ void AutopilotSim::Handle(const Packet& p, double now, std::vector<link::Message
         Ack(c->command, kMavResultTemporarilyRejected, p);
         return;
       }
-      SetMode(px4 ? kPx4Hold : kApLoiter, now);
+      mode_ = px4 ? kPx4Hold : kApLoiter;
       auto_target_ = At(*h, FlightMode::kHold, 0, 1);
       Ack(c->command, kMavResultAccepted, p);
     } else {

@@ -127,7 +127,7 @@ class VehicleAdapter final : public VehicleLink {
  private:
   void Handle(const Packet& p, double now, std::vector<link::Message>* out);
   void Tick(double now);
-  void Write(const mavlink::Message& m, double now);
+  void Write(const mavlink::Message& m);
   void Command(uint16_t command, std::array<float, 7> params, double now);
   bool InCompanionMode(uint32_t custom_mode) const;
 
@@ -198,7 +198,6 @@ class AutopilotSim final : public VehicleLink {
   void Handle(const Packet& p, double now, std::vector<link::Message>* out);
   void Ack(uint16_t command, uint8_t result, const Packet& to);
   WaypointMsg At(const Geodetic& g, FlightMode mode, float speed_mps, float vertical_mps) const;
-  void SetMode(uint32_t mode, double now);
 
   MavlinkOptions o_;
   AutopilotSimOptions sim_;

@@ -27,7 +27,9 @@ TEST(MavlinkUrl, ParsesAndRefuses) {
                           "udpin://example.com:14540", "udpout://0.0.0.0:14540", "serial://ttyS1", "serial:///dev/ttyS1:123"}) {
     auto r = ParseConnectionUrl(bad);
     EXPECT_FALSE(r.ok()) << bad;
-    if (!r.ok()) EXPECT_NE(r.status().message().find("link.mavlink.url"), std::string::npos) << r.status().message();
+    if (!r.ok()) {
+      EXPECT_NE(r.status().message().find("link.mavlink.url"), std::string::npos) << r.status().message();
+    }
   }
   MavlinkOptions o;
   o.url = "udpin://127.0.0.1:14540";
