@@ -428,12 +428,15 @@ class SimRig {
     s.reopen_interval_s = 0.05;
     return s;
   }
+  // A pty's serial URL. The state dir may be relative (config/sim-mavlink.yaml's
+  // touchdown-state); a serial URL's device must be absolute.
+  static std::string PtyUrl(const std::string& path) { return "serial://" + fs::absolute(path).lexically_normal().string() + ":115200"; }
   // link.protocol mavlink: the flight computer is a PX4 (ArduPilot) in offboard on the pty's other end.
   static sim::FlightSimOptions FcOptions(const SimMissionOptions& o, sim::FlightSimOptions fso, const link::PtyBridge& bridge) {
     if (o.planner.protocol == link::Protocol::kMavlink) {
       fso.protocol = link::Protocol::kMavlink;
       fso.mavlink = o.planner.mavlink;
-      fso.mavlink.url = "serial://" + bridge.path_a() + ":115200";
+      fso.mavlink.url = PtyUrl(bridge.path_a());
       fso.mavlink.reopen_interval_s = 0.05;
       fso.autopilot.autopilot = o.planner.mavlink.autopilot;
     }
@@ -444,7 +447,7 @@ class SimRig {
     PlannerStageOptions pso = o.planner;
     pso.serial.device = bridge.path_b();
     if (pso.protocol == link::Protocol::kMavlink) {
-      pso.mavlink.url = "serial://" + bridge.path_b() + ":115200";  // the sim's pty, whatever the config named
+      pso.mavlink.url = PtyUrl(bridge.path_b());  // the sim's pty, whatever the config named
       pso.mavlink.reopen_interval_s = 0.05;
     }
     pso.origin = sw.job.world.origin;
