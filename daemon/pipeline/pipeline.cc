@@ -429,11 +429,17 @@ struct Pipeline::Impl {
         VLOG(1) << "depth: frame " << f.sequence << (rf.refined ? " refined" : " kept its stamp (" + rf.fallback + ")")
                 << ", correction " << rf.rotation_deg << " deg, " << rf.translation_m << " m, " << r->refine_ms << " ms";
       }
-      if (r->refused > 0) {
+      if (r->frame_refused) {
         const int n = ++p.depth_refused_;
         if (n == 1 || n % 100 == 0) {
           LOG(WARNING) << "depth: frame " << f.sequence << " refused by " << r->refused << " reference(s): " << r->refused_why
                        << "; " << n << " so far";
+        }
+      } else if (r->retired_on_refusal > 0) {
+        const int n = (p.depth_retired_on_refusal_ += r->retired_on_refusal);
+        if (n == r->retired_on_refusal || n / 100 != (n - r->retired_on_refusal) / 100) {
+          LOG(INFO) << "depth: frame " << f.sequence << " retired " << r->retired_on_refusal
+                    << " reference(s) that refused it (" << r->refused_why << ") while another took it; " << n << " so far";
         }
       }
       return insert(std::move(r->batches), f.timestamp.seconds());

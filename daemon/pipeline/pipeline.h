@@ -157,6 +157,9 @@ class Pipeline {
   std::map<std::string, int> frames_skipped() const;
   // Frames an RMFPP reference refused (PlanarParallax::Options::max_gain_ratio, max_sigma_ratio).
   int depth_frames_refused() const { return depth_refused_.load(); }
+  // References retired because they refused a frame another reference took
+  // (depth::DepthMapper::FrameResult::retired_on_refusal).
+  int depth_references_retired_on_refusal() const { return depth_retired_on_refusal_.load(); }
   // Photometric pose refinement (pipeline.depth.refine): frames a reference
   // tried to refine, those whose refined pose was used (the rest kept the
   // stamp), and the refinement's mean cost per tried frame.
@@ -195,6 +198,7 @@ class Pipeline {
   std::atomic<int64_t> taken_frames_{0};   // popped from it by the motion stage
   std::atomic<int> targets_{0};
   std::atomic<int> depth_refused_{0};
+  std::atomic<int> depth_retired_on_refusal_{0};
   std::atomic<int> refine_tried_{0}, refine_used_{0};
   std::atomic<int> chain_fitted_{0}, chain_predicted_{0};
   std::atomic<int64_t> refine_us_{0};

@@ -56,24 +56,36 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
     result.world_from_cam = r->world_from_cam;
   }
   const Rigid3d& pose = result.world_from_cam;
-  // Existing references take the frame first; retire on count or overlap.
-  // Oldest first: once a reference with history refuses the frame, the
-  // younger ones never see it.
-  for (size_t k = 0; k < active_.size();) {
-    if (result.refused > 0) break;
+  // Existing references take the frame first, oldest first; then retire on
+  // count, overlap, or a refusal a sibling did not share (FrameResult).
+  std::vector<char> refused_by(active_.size(), 0), retire(active_.size(), 0);
+  int took = 0;
+  for (size_t k = 0; k < active_.size(); ++k) {
     auto stats = active_[k].parallax->AddFrame(frame.image, pose);
     if (!stats.ok()) return stats.status();
-    if (!stats->refused.empty() && result.refused++ == 0) result.refused_why = stats->refused;
+    if (!stats->refused.empty()) {
+      refused_by[k] = 1;
+      if (result.refused++ == 0) result.refused_why = stats->refused;
+    }
+    took += stats->used ? 1 : 0;
     const bool full = active_[k].parallax->frames() >= options_.max_frames_per_reference;
     const bool left = stats->valid_fraction < options_.min_overlap;
-    if (full || left) {
-      result.batches.push_back(Retire(active_[k]));
-      active_.erase(active_.begin() + k);
-    } else {
-      ++k;
+    retire[k] = full || left;
+  }
+  result.frame_refused = result.refused > 0 && took == 0;
+  for (size_t k = 0; k < active_.size(); ++k) {
+    if (refused_by[k] && took > 0 && !retire[k]) {
+      retire[k] = 1;
+      ++result.retired_on_refusal;
     }
   }
-  if (result.refused > 0) {  // as if it never came: it neither counts towards the stride nor starts a reference
+  std::vector<Active> kept;
+  for (size_t k = 0; k < active_.size(); ++k) {
+    if (retire[k]) result.batches.push_back(Retire(active_[k]));
+    else kept.push_back(std::move(active_[k]));
+  }
+  active_ = std::move(kept);
+  if (result.frame_refused) {  // as if it never came: it neither counts towards the stride nor starts a reference
     result.active_references = static_cast<int>(active_.size());
     return result;
   }

@@ -39,9 +39,17 @@ class DepthMapper {
     int active_references = 0;
     bool started_reference = false;
     // Active references that refused the frame (PlanarParallax::FrameStats::refused),
-    // and the first one's reason. A refused frame starts no reference either.
+    // and the first one's reason. `frame_refused`: every reference that
+    // judged the frame refused it (a black or garbage frame, a stamp far
+    // off); it is as if it never came, and starts no reference either.
+    // Otherwise the references that refused a frame a sibling took have
+    // lost registration to the present (their stamps drifted from this
+    // one's, or the scene changed): they retire with what they hold
+    // (`retired_on_refusal` of them, in `batches`).
     int refused = 0;
     std::string refused_why;
+    bool frame_refused = false;
+    int retired_on_refusal = 0;
     // The frame's pose as folded in: refined against the most settled
     // active reference (PlanarParallax::RefinePose) when one can, else the
     // stamp. refine_ran: a reference tried, and `refine` says how it went.

@@ -12,13 +12,21 @@
 namespace touchdown::depth {
 namespace {
 
-// Reference hand-over along a long line flight: consecutive references
-// overlap, so the emitted points cover the ground track without gaps.
-TEST(DepthMapper, StaggeredReferencesLeaveNoCoverageGap) {
+// A 500 m world without obstacles, for line flights over it.
+StatusOr<std::unique_ptr<sim::World>> LineFlightWorld() {
   sim::WorldOptions wo;
   wo.size_east_m = wo.size_north_m = 500;
   wo.obstacles = {0, 0, 0, 0, 15};
-  auto world = sim::World::Build(wo);
+  return sim::World::Build(wo);
+}
+
+// A nadir camera at `c`, heading north.
+Rigid3d NadirPose(const Eigen::Vector3d& c) { return Rigid3d(EnuFromNed(), c) * sim::CamFromBodyTilted(0).Inverse(); }
+
+// Reference hand-over along a long line flight: consecutive references
+// overlap, so the emitted points cover the ground track without gaps.
+TEST(DepthMapper, StaggeredReferencesLeaveNoCoverageGap) {
+  const auto world = LineFlightWorld();
   ASSERT_TRUE(world.ok()) << world.status().message();
   const PinholeCamera cam = PinholeCamera::FromHorizontalFov(320, 240, 60);
   sim::ImageOptions io;
@@ -33,7 +41,7 @@ TEST(DepthMapper, StaggeredReferencesLeaveNoCoverageGap) {
   const int frames = 90;
   for (int k = 0; k < frames; ++k) {
     const Eigen::Vector3d c(0, -120 + 1.6 * k, z0);
-    const Rigid3d pose = Rigid3d(EnuFromNed(), c) * sim::CamFromBodyTilted(0).Inverse();
+    const Rigid3d pose = NadirPose(c);
     Frame f;
     f.sequence = k;
     f.timestamp = Timestamp::FromSeconds(0.2 * k);
@@ -65,6 +73,55 @@ TEST(DepthMapper, StaggeredReferencesLeaveNoCoverageGap) {
   }
   std::printf("%zu batches, %zu points, %d empty 5 m track bins\n", batches.size(), total, empty);
   EXPECT_EQ(empty, 0);
+}
+
+// The exposure drifts down 6 % a frame (a cloud over the sun): the oldest
+// reference's gain against the frame passes max_gain_ratio first. It retires
+// with what it holds while its younger siblings take the frame; before, the
+// frame was refused for all of them, and so was every later one until the old
+// reference filled up. A black frame is refused by every reference: as if it
+// never came, nothing retired for it.
+TEST(DepthMapper, AReferenceThatRefusesAFrameItsSiblingsTakeRetires) {
+  const auto world = LineFlightWorld();
+  ASSERT_TRUE(world.ok()) << world.status().message();
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(320, 240, 60);
+  const sim::Renderer renderer(**world, cam, sim::ImageOptions{});
+  DepthMapper::Options o;
+  o.max_frames_per_reference = 40;
+  o.reference_stride = 8;
+  DepthMapper mapper(cam.K(), 320, 240, o);
+  const double z0 = (*world)->HeightAt(0, -60) + 100;
+  int retired = 0, refused_frames = 0, batches = 0;
+  std::string why;
+  for (int k = 0; k < 40; ++k) {
+    const Eigen::Vector3d c(0, -60 + 1.6 * k, z0);
+    const Rigid3d pose = NadirPose(c);
+    Frame f;
+    f.sequence = k;
+    f.timestamp = Timestamp::FromSeconds(0.2 * k);
+    renderer.Render(pose, 0, k).image.convertTo(f.image, -1, k == 30 ? 0.0 : std::pow(0.94, k));
+    auto r = mapper.AddFrame(f, pose, {}, k == 0 ? std::optional<double>(z0 - 100) : std::nullopt);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    batches += static_cast<int>(r->batches.size());
+    if (k == 30) {
+      EXPECT_TRUE(r->frame_refused) << "the black frame";
+      EXPECT_EQ(r->retired_on_refusal, 0);
+      EXPECT_EQ(r->refused, r->active_references);
+      EXPECT_FALSE(r->started_reference);
+      continue;
+    }
+    refused_frames += r->frame_refused;
+    retired += r->retired_on_refusal;
+    if (r->retired_on_refusal > 0 && why.empty()) why = r->refused_why;
+    // Some reference always took the frame.
+    EXPECT_GE(r->active_references, 1) << k;
+  }
+  std::printf("%d references retired on refusal (%s), %d frames refused, %d batches\n", retired, why.c_str(), refused_frames,
+              batches);
+  EXPECT_GE(retired, 2);
+  EXPECT_NE(why.find("photometric gain"), std::string::npos) << why;
+  EXPECT_EQ(refused_frames, 0);
+  EXPECT_GE(batches, retired);
 }
 
 TEST(DepthMapper, NeedsAPlaneSourceAndValidInput) {
