@@ -165,7 +165,7 @@ Status MapOptions::Validate() const {
   else if (min_points_per_block < 1) e << "map.min_points_per_block must be >= 1, got " << min_points_per_block;
   else if (!(gate_sigmas > 0)) e << "map.gate_sigmas must be > 0, got " << gate_sigmas;
   else if (!(min_evidence_sigma_m > 0)) e << "map.min_evidence_sigma_m must be > 0, got " << min_evidence_sigma_m;
-  else if (!(fine_obstacle_sigma_m > 0)) e << "map.fine_obstacle_sigma_m must be > 0, got " << fine_obstacle_sigma_m;
+  else if (!(obstacle_cell_sigma_m > 0)) e << "map.obstacle_cell_sigma_m must be > 0, got " << obstacle_cell_sigma_m;
   else if (!(known_fraction_for_level > 0 && known_fraction_for_level <= 1)) e << "map.known_fraction_for_level must be in (0, 1], got " << known_fraction_for_level;
   else if (!(max_abs_coordinate_m > 0)) e << "map.max_abs_coordinate_m must be > 0";
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
@@ -173,8 +173,7 @@ Status MapOptions::Validate() const {
 
 ElevationMap::ElevationMap(const MapOptions& o)
     : options_(o),
-      w_min_(static_cast<float>(1.0 / (o.min_evidence_sigma_m * o.min_evidence_sigma_m))),
-      w_fine_obstacle_(std::max(w_min_, static_cast<float>(1.0 / (o.fine_obstacle_sigma_m * o.fine_obstacle_sigma_m)))) {}
+      w_min_(static_cast<float>(1.0 / (o.min_evidence_sigma_m * o.min_evidence_sigma_m))) {}
 
 BlockKey ElevationMap::KeyOf(double x, double y) const {
   return {static_cast<int32_t>(std::floor(x / options_.block_size_m)), static_cast<int32_t>(std::floor(y / options_.block_size_m))};
@@ -262,6 +261,7 @@ void ElevationMap::ResetBlock(Block* b) {
     L.targets.assign(n2, 0);
     L.touched.assign((n2 + 63) / 64, 0);
     L.target_quality.assign(n2, 0.0f);
+    L.kernel_w = L.kernel_w_var = 0;
     for (LevelStats& q : L.quad) {
       q = LevelStats();
       q.total = 0.25 * static_cast<double>(n2);
@@ -269,8 +269,6 @@ void ElevationMap::ResetBlock(Block* b) {
   }
   b->chosen_level = kLevels - 1;
   b->max_residual_m.fill(0.0f);
-  b->max_sigma_m.fill(0.0f);
-  b->plane_ok = false;
 }
 
 void ElevationMap::Link(Block* b) {
@@ -337,44 +335,34 @@ void ElevationMap::UpdateChosenLevel(Block* b) {
   b->chosen_level = chosen;
   // Obstacle height per quadrant: the highest known cell above the block's
   // own plane, over every level (small rocks survive in the finest cells;
-  // coarser cells average them away), the finer levels' cells only where
-  // they are precise enough to tell (fine_obstacle_sigma_m).
+  // coarser cells average them away), each cell only where it is precise
+  // enough to tell (obstacle_cell_sigma_m).
   const Eigen::Vector2d c = BlockCentre(b->key);
   const PlaneFit f = FitPlane(b->levels[chosen].Stats(), c);
-  std::array<float, 4> mr{}, ms{};
-  b->plane_ok = f.ok;
-  b->plane_a = static_cast<float>(f.a);
-  b->plane_b = static_cast<float>(f.b);
-  b->plane_c = static_cast<float>(f.c);
+  std::array<float, 4> mr{};
   if (f.ok) {
     const Eigen::Vector2d o = BlockOrigin(b->key);
     for (int l = 0; l < kLevels; ++l) {
       const Level& L = b->levels[l];
       const double cs = options_.cell_size_m[l];
-      const float w_need = obstacle_weight(l);
       for (int j = 0; j < L.n; ++j) {
         int j0, j1;
         QuadSpan(j, L.n, &j0, &j1);
         const double y = o.y() + (j + 0.5) * cs - c.y();
         for (int i = 0; i < L.n; ++i) {
           const int idx = j * L.n + i;
-          if (L.cells[idx].w < w_need) continue;
+          if (!ObstacleGrade(L.cells[idx])) continue;
           const double x = o.x() + (i + 0.5) * cs - c.x();
           const float r = static_cast<float>(L.cells[idx].z - (f.a * x + f.b * y + f.c));
-          const float sg = static_cast<float>(CellSigma(L.cells[idx]));
           int i0, i1;
           QuadSpan(i, L.n, &i0, &i1);
           for (int qj = j0; qj <= j1; ++qj)
-            for (int qi = i0; qi <= i1; ++qi) {
-              mr[2 * qj + qi] = std::max(mr[2 * qj + qi], r);
-              ms[2 * qj + qi] = std::max(ms[2 * qj + qi], sg);
-            }
+            for (int qi = i0; qi <= i1; ++qi) mr[2 * qj + qi] = std::max(mr[2 * qj + qi], r);
         }
       }
     }
   }
   b->max_residual_m = mr;
-  b->max_sigma_m = ms;
 }
 
 StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s) {
@@ -501,6 +489,11 @@ StatusOr<InsertStats> ElevationMap::Insert(const PointBatch& batch, double now_s
       const TerrainPoint& pl = use_fine ? pf : p;
       const float wl = use_fine ? 1.0f / p.var_z_fine : wp;
       Level& L = b->levels[l];
+      const double kernel = use_fine ? p.kernel_fine_m : p.kernel_m;
+      if (std::isfinite(kernel) && kernel >= 0) {
+        L.kernel_w += wl;
+        L.kernel_w_var += wl * kernel * kernel;
+      }
       const double cs = options_.cell_size_m[l];
       const int i = std::clamp(static_cast<int>((p.xyz.x() - o.x()) * inv_cs[l]), 0, L.n - 1);
       const int j = std::clamp(static_cast<int>((p.xyz.y() - o.y()) * inv_cs[l]), 0, L.n - 1);

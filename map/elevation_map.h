@@ -34,11 +34,17 @@ struct MapOptions {
   double gate_sigmas = 5.0;                              // Mahalanobis gate between batches: a larger conflict resets the cell
   double min_evidence_sigma_m = 0.5;                     // cells with sigma_z above this count as unknown
   double known_fraction_for_level = 0.8;                 // a block uses its finest level with this known fraction
-  // Cells of every level but the coarsest count towards the obstacle height
-  // only with sigma_z at most this: a noisier fine cell cannot tell a 0.3 m
-  // rock from noise, and its coarser parent, which averages more points,
-  // stands in for it. Every known cell of the coarsest level counts.
-  double fine_obstacle_sigma_m = 0.1;
+  // Cells of every level count towards the obstacle height only with their
+  // sigma (CellSigma) at most this: a cell reads a limit-height (0.3 m)
+  // obstacle at 3 of its sigmas only when its sigma is a third of it, and a
+  // noisier cell tells a rock from noise no better than it certifies that
+  // none is there. Its coarser parent, which averages more points, stands
+  // in for it; where no level is this precise, the ground is unseen for the
+  // obstacle test (LandingCriteria::max_unknown_fraction). Issue 22's
+  // campaign (truth poses): the highest cell of 1 000 of 1 193 candidate
+  // sites was a coarse cell of sigma 0.06-0.5 m (median 0.135) reading
+  // 0.22-0.27 m over ground whose truth was 0.02-0.07 m.
+  double obstacle_cell_sigma_m = 0.1;
   double max_abs_coordinate_m = 1e6;                     // points beyond are rejected (insane)
   Status Validate() const;
 };
@@ -104,6 +110,18 @@ struct Level {
   // each side (a quarter to each of four at the centre).
   std::array<LevelStats, 4> quad;
   LevelStats Stats() const;  // the whole block: the sum of the quadrants
+  // The resolution of what this level fused: the information-weighted sum
+  // of its points' read-out kernel variances (TerrainPoint::kernel_m^2) and
+  // of the weights. Weighted as the heights are, so a closer look's precise
+  // points set it as they set the cells. kernel_w 0: unknown (a snapshot
+  // from before version 4).
+  double kernel_w = 0, kernel_w_var = 0;
+  // The horizontal sigma [m] of the kernel this level's heights were read
+  // through, its cells' own box included; NaN when unknown.
+  double KernelSigma(double cell_size_m) const {
+    if (!(kernel_w > 0)) return NAN;
+    return std::sqrt(kernel_w_var / kernel_w + cell_size_m * cell_size_m / 12);
+  }
 };
 
 struct Block {
@@ -114,13 +132,9 @@ struct Block {
   uint64_t last_access = 0;
   std::list<BlockKey>::iterator lru;
   int chosen_level = kLevels - 1;
-  // The block's own best-fit plane (chosen level) about its centre,
-  // z = a (x - cx) + b (y - cy) + c, and per quadrant the highest known
-  // cell above it (every level; see MapOptions::fine_obstacle_sigma_m).
-  float plane_a = 0, plane_b = 0, plane_c = 0;
-  bool plane_ok = false;
+  // Per quadrant, the highest known cell above the block's own best-fit
+  // plane (chosen level; every level's cells, see MapOptions::obstacle_cell_sigma_m).
   std::array<float, 4> max_residual_m{};
-  std::array<float, 4> max_sigma_m{};  // the largest CellSigma of the cells that max_residual_m looked at
 
 };
 
@@ -160,8 +174,8 @@ class ElevationMap {
   const MapOptions& options() const { return options_; }
   // Cells with less information (1 / sigma^2, from min_evidence_sigma_m) count as unknown.
   float min_known_weight() const { return w_min_; }
-  // The weight a cell of level `level` needs to count towards the obstacle height.
-  float obstacle_weight(int level) const { return level < kLevels - 1 ? w_fine_obstacle_ : w_min_; }
+  // Whether a cell counts towards the obstacle height (MapOptions::obstacle_cell_sigma_m).
+  bool ObstacleGrade(const MapCell& c) const { return c.w >= w_min_ && CellSigma(c) <= options_.obstacle_cell_sigma_m; }
 
   // Fuses one batch (world xyz, vertical variance, appearance). `now_s`
   // drives staleness. Bad points are skipped and counted; an empty batch is fine.
@@ -217,7 +231,6 @@ class ElevationMap {
   uint64_t clock_ = 0;
   uint64_t stats_batch_start_ = 0;  // blocks accessed at or after this belong to the current batch
   float w_min_;
-  float w_fine_obstacle_;
 };
 
 }  // namespace touchdown::map

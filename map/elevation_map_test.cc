@@ -307,8 +307,8 @@ TEST(MapOptions, Validation) {
   o.gate_sigmas = 0;
   EXPECT_NE(o.Validate().message().find("map.gate_sigmas"), std::string::npos);
   o = {};
-  o.fine_obstacle_sigma_m = -0.1;
-  EXPECT_NE(o.Validate().message().find("map.fine_obstacle_sigma_m"), std::string::npos);
+  o.obstacle_cell_sigma_m = -0.1;
+  EXPECT_NE(o.Validate().message().find("map.obstacle_cell_sigma_m"), std::string::npos);
 }
 
 }  // namespace

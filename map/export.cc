@@ -464,6 +464,11 @@ std::string CandidatesJson(const ElevationMap& m, const LandingScorer& scorer, c
     j["plane_rms_m"] = q->rms_m;
     j["unknown_fraction"] = q->unknown_fraction;
     j["obstacle_m"] = q->obstacle_m;
+    // Resolution (SiteQuality::resolved): whether the cells would show a narrowest obstacle here.
+    j["resolved"] = q->resolved;
+    j["obstacle_resolved_m"] = q->obstacle_resolved_m;
+    j["obstacle_kernel_m"] = q->obstacle_kernel_m;
+    j["obstacle_unresolved_fraction"] = q->obstacle_unresolved_fraction;
     j["appearance_mean"] = q->appearance_mean;
     j["edge_cells"] = q->edge_cells;
     j["appearance_var"] = q->appearance_var;

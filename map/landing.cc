@@ -1,6 +1,7 @@
 #include "map/landing.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <deque>
 #include <sstream>
@@ -39,11 +40,31 @@ Status LandingCriteria::Validate() const {
   else if (!(obstacle_margin_sigmas >= 0 && obstacle_margin_sigmas <= 10)) {
     e << "landing.obstacle_margin_sigmas must be in [0, 10], got " << obstacle_margin_sigmas;
   }
+  else if (!(obstacle_min_radius_m >= 0 && obstacle_min_radius_m <= 100)) {
+    e << "landing.obstacle_min_radius_m must be in [0, 100] (0: off), got " << obstacle_min_radius_m;
+  }
   else if (!(error_correlation_m >= 0 && error_correlation_m <= 100)) e << "landing.error_correlation_m must be in [0, 100], got " << error_correlation_m;
   else if (!(w_slope >= 0 && w_rms >= 0 && w_unknown >= 0 && w_appearance >= 0 && w_appearance_var >= 0 && w_target >= 0 && w_obstacle >= 0)) {
     e << "landing weights must be >= 0";
   }
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
+}
+
+double ObstacleReadFraction(double kernel_m, double radius_m) {
+  if (!(kernel_m >= 0) || !(radius_m > 0)) return 0;
+  const double q = kernel_m / radius_m;
+  if (q < 1e-3) return 1;
+  // Midpoint rule in u = r^2 (the Gaussian's weight r dr / q^2 = du / 2 q^2)
+  // on 256 steps over u in [0, min(1, 40 q^2)] (the weight beyond is under
+  // e^-20): within 1e-4 of the integral.
+  constexpr int kSteps = 256;
+  const double top = std::min(1.0, 40 * q * q), du = top / kSteps;
+  double sum = 0;
+  for (int k = 0; k < kSteps; ++k) {
+    const double u = (k + 0.5) * du;
+    sum += std::sqrt(1 - u) * std::exp(-u / (2 * q * q));
+  }
+  return sum * du / (2 * q * q);
 }
 
 LandingScorer::LandingScorer(const ElevationMap& map, const LandingCriteria& criteria) : map_(map), criteria_(criteria) {}
@@ -122,7 +143,13 @@ void LandingScorer::SetObstacle(const Obstacle& o, SiteQuality* q) const {
   q->obstacle_sigma_m = o.sigma;
   q->obstacle_bound_m = o.bound;
   q->score += criteria_.w_obstacle * std::max(0.0, o.height);
-  q->candidate = q->candidate && o.bound <= criteria_.max_obstacle_m;
+  q->obstacle_unseen_fraction = o.unseen_fraction;
+  q->obstacle_resolved_m = o.resolved_bound;
+  q->obstacle_kernel_m = o.kernel;
+  q->candidate = q->candidate && o.bound <= criteria_.max_obstacle_m && o.unseen_fraction <= criteria_.max_unknown_fraction;
+  q->obstacle_unresolved_fraction = o.unresolved_fraction;
+  q->resolved = q->candidate && o.resolved_bound <= criteria_.max_obstacle_m &&
+                o.unresolved_fraction <= criteria_.max_unknown_fraction;
 }
 
 void LandingScorer::SetCandidate(const BlockKey& k, const SiteQuality& q) {
@@ -147,39 +174,75 @@ LandingScorer::Obstacle LandingScorer::SiteObstacle(const BlockKey& k, const Pla
   const Eigen::Vector2d c = map_.BlockCentre(k);
   const double eps = 1e-9;
   const int r = criteria_.site_radius_blocks;
+  const double cs0 = mo.cell_size_m[0];
+  // Every finest-level cell centre of the disc is judged by the finest
+  // level whose cell there is precise enough (ElevationMap::ObstacleGrade:
+  // small rocks survive in the finest cells, coarser cells average them
+  // away, and stand in only where the finer are noise); where none is, the
+  // ground is unseen.
+  // A cell resolves its position when a narrowest obstacle reads at least
+  // half its height through the cell's kernel: below that, a limit-height
+  // obstacle reads within about the noise of the cells that count at all
+  // (obstacle_cell_sigma_m), so the cell shows neither it nor its absence.
+  // Such positions count, with the unseen, towards max_unknown_fraction of
+  // the resolved test (the seed's allowance for ground the map has not
+  // judged); a position that resolves must be within the limit.
+  constexpr double kMinResolvingFraction = 0.5;
+  double disc_cells = 0, seen_cells = 0, resolved_cells = 0;
+  const int n0 = static_cast<int>(std::lround(mo.block_size_m / cs0));  // finest cells a block side
   for (int dy = -r; dy <= r; ++dy)
     for (int dx = -r; dx <= r; ++dx) {
-      const Block* b = map_.Find({k.x + dx, k.y + dy});
-      if (!b) continue;
-      const Eigen::Vector2d o = map_.BlockOrigin(b->key);
-      for (int l = 0; l < kLevels; ++l) {  // small rocks survive in the finest cells
-        const Level& L = b->levels[l];
-        const double cs = mo.cell_size_m[l];
-        const float w_need = map_.obstacle_weight(l);
-        // Cells whose centres lie in the site square (its closed edges: a
-        // cell centred on one is in).
-        const int i0 = std::max(0, static_cast<int>(std::ceil((c.x() - half - o.x()) / cs - 0.5 - eps)));
-        const int i1 = std::min(L.n - 1, static_cast<int>(std::floor((c.x() + half - o.x()) / cs - 0.5 + eps)));
-        const int j0 = std::max(0, static_cast<int>(std::ceil((c.y() - half - o.y()) / cs - 0.5 - eps)));
-        const int j1 = std::min(L.n - 1, static_cast<int>(std::floor((c.y() + half - o.y()) / cs - 0.5 + eps)));
-        for (int j = j0; j <= j1; ++j) {
-          const double y = o.y() + (j + 0.5) * cs - c.y();
-          const double base = plane.b * y + plane.c;
-          for (int i = i0; i <= i1; ++i) {
-            const int idx = j * L.n + i;
-            const double x = o.x() + (i + 0.5) * cs - c.x();
-            const MapCell& cell = L.cells[idx];
-            if (cell.w < w_need || x * x + y * y > r2) continue;  // the disc the vehicle needs
-            const double h = cell.z - (plane.a * x + base), sg = CellSigma(cell);
+      const BlockKey bk{k.x + dx, k.y + dy};
+      const Block* b = map_.Find(bk);
+      const Eigen::Vector2d o = map_.BlockOrigin(bk);
+      // Each level's kernel here and the fraction of a narrowest obstacle's height it reads (0: unknown).
+      std::array<double, kLevels> kernel{}, read{};
+      for (int l = 0; b && l < kLevels; ++l) {
+        kernel[l] = b->levels[l].KernelSigma(mo.cell_size_m[l]);
+        // Off (radius 0): every obstacle-grade cell reads an obstacle's full height.
+        read[l] = criteria_.obstacle_min_radius_m <= 0 ? 1.0
+                  : std::isfinite(kernel[l])         ? ObstacleReadFraction(kernel[l], criteria_.obstacle_min_radius_m)
+                                                     : 0.0;
+      }
+      const int i0 = std::max(0, static_cast<int>(std::ceil((c.x() - half - o.x()) / cs0 - 0.5 - eps)));
+      const int i1 = std::min(n0 - 1, static_cast<int>(std::floor((c.x() + half - o.x()) / cs0 - 0.5 + eps)));
+      const int j0 = std::max(0, static_cast<int>(std::ceil((c.y() - half - o.y()) / cs0 - 0.5 - eps)));
+      const int j1 = std::min(n0 - 1, static_cast<int>(std::floor((c.y() + half - o.y()) / cs0 - 0.5 + eps)));
+      for (int j = j0; j <= j1; ++j) {
+        const double y0 = o.y() + (j + 0.5) * cs0 - c.y();
+        for (int i = i0; i <= i1; ++i) {
+          const double x0 = o.x() + (i + 0.5) * cs0 - c.x();
+          if (x0 * x0 + y0 * y0 > r2) continue;  // the disc the vehicle needs
+          disc_cells += 1;
+          if (!b) continue;
+          for (int l = 0; l < kLevels; ++l) {
+            const Level& L = b->levels[l];
+            const double cs = mo.cell_size_m[l];
+            const int ratio = static_cast<int>(std::lround(cs / cs0)), ci = i / ratio, cj = j / ratio;
+            const MapCell& cell = L.cells[cj * L.n + ci];
+            if (!map_.ObstacleGrade(cell)) continue;
+            seen_cells += 1;
+            // Heights at the deciding cell's own centre, above the site's plane.
+            const double x = o.x() + (ci + 0.5) * cs - c.x(), y = o.y() + (cj + 0.5) * cs - c.y();
+            const double h = cell.z - (plane.a * x + plane.b * y + plane.c), sg = CellSigma(cell);
             if (h > top.height) {
               top.height = h;
               top.sigma = sg;
             }
             top.bound = std::max(top.bound, h + ks * sg);
+            // What a narrowest obstacle reading this high could be (unknown kernels resolve nothing).
+            if (read[l] >= kMinResolvingFraction) {
+              resolved_cells += 1;
+              top.resolved_bound = std::max(top.resolved_bound, std::max(0.0, h + ks * sg) / read[l]);
+            }
+            top.kernel = std::max(top.kernel, std::isfinite(kernel[l]) ? kernel[l] : INFINITY);
+            break;
           }
         }
       }
     }
+  top.unseen_fraction = disc_cells > 0 ? 1.0 - seen_cells / disc_cells : 1.0;
+  top.unresolved_fraction = disc_cells > 0 ? 1.0 - resolved_cells / disc_cells : 1.0;
   return top;
 }
 
@@ -253,39 +316,13 @@ void LandingScorer::Rescore(int kx0, int ky0, int kx1, int ky1) {
       SiteQuality q = Score(square, c > 0 ? &cross : nullptr, centre, side_m * side_m, n == site_quads, &fs);
       if (!q.candidate) {
         const double h = rmax[static_cast<size_t>(ya) * w + xa];
-        SetObstacle({h, 0, h}, &q);
+        SetObstacle({h, 0, h, 0, h, 0, 1}, &q);
       } else {
-        // A site that passes every other test is judged by its cells'
-        // height above the site's own plane, as the truth is (a block's
-        // plane fits a step that splits the block, and hides it). First a
-        // bound from the quadrants: the highest cell above its block's
-        // plane plus the most that plane rises above the site's over the
-        // quadrant (both planes are linear), (2hw)^2 quadrants; where the
-        // bound is over the limit, the site's cells decide.
-        const double qs = 0.5 * map_.options().block_size_m;
-        const Eigen::Vector2d org = map_.BlockOrigin({ox, oy});
-        // The quadrants' bound carries the margin with the quadrant's largest cell sigma.
-        double bound = 0, bound_h = 0, bound_sigma = 0;
-        for (int y = ya; y < yb && fs.ok; ++y)
-          for (int x = xa; x < xb; ++x) {
-            const Block* b = blocks[static_cast<size_t>(y / 2) * bw + x / 2];
-            if (!b->plane_ok) {
-              bound = 1e9;  // no plane to bound with: look at the cells
-              continue;
-            }
-            const int qi = 2 * (y % 2) + x % 2;
-            const Eigen::Vector2d bc = map_.BlockCentre(b->key);
-            const double qx = org.x() + (x + 0.5) * qs, qy = org.y() + (y + 0.5) * qs;  // quadrant centre
-            const double pb = b->plane_a * (qx - bc.x()) + b->plane_b * (qy - bc.y()) + b->plane_c;
-            const double ps = fs.a * (qx - centre.x()) + fs.b * (qy - centre.y()) + fs.c;
-            const double d = pb - ps + 0.5 * qs * (std::abs(b->plane_a - fs.a) + std::abs(b->plane_b - fs.b));
-            bound = std::max(bound, b->max_residual_m[qi] + d + criteria_.obstacle_margin_sigmas * b->max_sigma_m[qi]);
-            bound_h = std::max(bound_h, b->max_residual_m[qi] + d);
-            bound_sigma = std::max(bound_sigma, static_cast<double>(b->max_sigma_m[qi]));
-          }
-        // Within the limit even so: pass on the bounds (height, the largest
-        // sigma, height + margin), each at least the cells' own.
-        SetObstacle(bound <= criteria_.max_obstacle_m ? Obstacle{bound_h, bound_sigma, bound} : SiteObstacle(k, fs), &q);
+        // A site that passes every other test is judged by its disc's cells:
+        // their height above the site's own plane, as the truth is (a
+        // block's plane fits a step that splits the block, and hides it),
+        // and how much of the disc they see precisely enough to judge.
+        SetObstacle(SiteObstacle(k, fs), &q);
       }
       quality_[k] = q;
       SetCandidate(k, q);

@@ -56,6 +56,19 @@ struct LandingCriteria {
   // axis reads h (1 - s^2 / a^2): 0.7-0.8 h from 115 m), a resolution bias
   // that the cells' sigma does not describe.
   double obstacle_margin_sigmas = 0.0;
+  // Resolution. The narrowest obstacle of the limit's height the test must
+  // find, as the radius of its footprint: a half-ellipsoid of radius a read
+  // through a kernel of sigma s (TerrainPoint::kernel_m) peaks at
+  // ObstacleReadFraction(s, a) of its height, so a candidate is `resolved`
+  // only when every deciding cell, divided by that fraction, is within
+  // max_obstacle_m. 0.36 m: a 0.3 m rock 0.72 m across (the simulator's
+  // narrowest rocks are 1.2x as wide as high). Measured over issue 22's
+  // campaign: rocks of radius 2-3 pixels read 0.47-0.97 of their height,
+  // from 3.5 pixels up 0.9-1.1; all its false-safe sites were 0.3-0.54 m
+  // rocks of radius 0.4-0.6 m read at 0.16-0.29 m from 85-126 m. Narrower
+  // obstacles (posts, stakes) are beyond any setting here: fly lower.
+  // 0 turns the rule off: every candidate counts as resolved.
+  double obstacle_min_radius_m = 0.36;
   double max_unknown_fraction = 0.2;  // unknown or low-evidence cells
   // A block vouches for a site only with at least this fraction of its
   // finest-level (0.25 m) cells known; otherwise its cells count as unknown. Coarser cells average a 0.3 m rock away, and points
@@ -87,11 +100,35 @@ struct SiteQuality {
   // obstacle_margin_sigmas x its sigma over the disc, which the test judges.
   // 0 and obstacle_m where the site failed before the obstacle test.
   double obstacle_sigma_m = 0, obstacle_bound_m = 0;
+  // The share of the disc no level sees precisely enough for the obstacle
+  // test (MapOptions::obstacle_cell_sigma_m); a candidate keeps it within
+  // max_unknown_fraction. 0 where the site failed before the obstacle test.
+  double obstacle_unseen_fraction = 0;
+  // Resolution (LandingCriteria::obstacle_min_radius_m): the deciding cells'
+  // heights (+ margin) each over the fraction a narrowest obstacle reads at
+  // through that cell's kernel, their largest; and the largest kernel sigma.
+  // The bound over the positions whose deciding cell resolves (a narrowest
+  // obstacle reads at least half its height through its kernel), the
+  // kernel over all (infinite where unknown); the rest of the disc, with
+  // the unseen, is obstacle_unresolved_fraction. A
+  // candidate is `resolved` when the bound is within max_obstacle_m and that
+  // fraction within max_unknown_fraction: the map resolves the obstacles it
+  // must find. An unresolved candidate is a place to look closer at (the
+  // planner's spiral), not to land on.
+  double obstacle_resolved_m = 0, obstacle_kernel_m = 0, obstacle_unresolved_fraction = 0;
+  bool resolved = false;
   double edge_cells = 0;  // cells of the site square holding height-discontinuity points (any: not a candidate)
   double score = 0;
   bool complete = false;  // every block of the site exists
   bool candidate = false;
 };
+
+// The peak of a half-ellipsoid of footprint radius `radius_m` (height 1)
+// seen through an isotropic Gaussian kernel of sigma `kernel_m`: the
+// fraction of its height the map reads at its centre,
+// integral_0^1 sqrt(1 - r^2) (r / q^2) exp(-r^2 / 2 q^2) dr with q = s / a
+// (1 - q^2 for small q; 0.68 at q = 0.5, 0.39 at 0.8).
+double ObstacleReadFraction(double kernel_m, double radius_m);
 
 class LandingScorer {
  public:
@@ -135,6 +172,9 @@ class LandingScorer {
                     bool complete, PlaneFit* site_plane = nullptr) const;
   struct Obstacle {
     double height = 0, sigma = 0, bound = 0;  // the highest cell, its sigma; the highest cell + k sigma
+    double unseen_fraction = 0;  // of the disc, where no level is precise enough (ElevationMap::ObstacleGrade)
+    double resolved_bound = 0, kernel = 0;  // SiteQuality::obstacle_resolved_m, obstacle_kernel_m
+    double unresolved_fraction = 0;         // SiteQuality::obstacle_unresolved_fraction
   };
   void SetObstacle(const Obstacle& obstacle, SiteQuality* q) const;
   int SiteHalfWidth() const;  // in half-block quadrants

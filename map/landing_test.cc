@@ -231,9 +231,9 @@ TEST(Landing, NoisyFineCellsDoNotRaiseObstacles) {
   // Precise ground, one fine cell per point, except one cell measured by a
   // single 0.15 m point reading 0.45 m high: too noisy to tell a rock, it
   // counts only through its 0.5 m parent (where the good points outweigh it).
-  auto run = [](double fine_obstacle_sigma_m) {
+  auto run = [](double obstacle_cell_sigma_m) {
     MapOptions mo;
-    mo.fine_obstacle_sigma_m = fine_obstacle_sigma_m;
+    mo.obstacle_cell_sigma_m = obstacle_cell_sigma_m;
     ElevationMap map(mo);
     PointBatch b = SurfacePoints(0, 0, 40, 30, 0.25, 0.01, [](double, double) { return 10.0; });
     for (TerrainPoint& p : b.points)
@@ -427,6 +427,86 @@ TEST(PlaneFit, TerrainRmsTakesOutTheMeasurementNoise) {
   const PlaneFit g = FitPlane(c->levels[0].Stats(), wavy.BlockCentre(c->key));
   EXPECT_NEAR(g.terrain_rms_m, g.rms_m, 0.01);
   EXPECT_GT(g.terrain_rms_m, 0.05);
+}
+
+
+// The read-out of a narrow obstacle through a kernel (issue 22): the exact
+// peak fraction, 1 - q^2 for small q = s / a, and 0 for nonsense.
+TEST(Landing, ObstacleReadFractionIsTheSmoothedHalfEllipsoidsPeak) {
+  EXPECT_DOUBLE_EQ(ObstacleReadFraction(0, 0.36), 1.0);
+  EXPECT_NEAR(ObstacleReadFraction(0.036, 0.36), 1 - 0.01, 2e-3);
+  EXPECT_NEAR(ObstacleReadFraction(0.18, 0.36), 0.68, 0.01);
+  EXPECT_NEAR(ObstacleReadFraction(0.288, 0.36), 0.39, 0.01);
+  double last = 1;
+  for (double s = 0.02; s < 1; s += 0.02) {
+    const double f = ObstacleReadFraction(s, 0.36);
+    EXPECT_LT(f, last) << s;
+    EXPECT_GT(f, 0) << s;
+    last = f;
+  }
+  EXPECT_EQ(ObstacleReadFraction(-1, 0.36), 0);
+  EXPECT_EQ(ObstacleReadFraction(0.1, 0), 0);
+  EXPECT_EQ(ObstacleReadFraction(NAN, 0.36), 0);
+}
+
+// A site whose highest cell reads 0.2 m passes the obstacle limit (0.3 m),
+// but through a 0.3 m kernel a 0.3 m rock 0.72 m across reads 0.11 m: the
+// map cannot tell it is not there, and the candidate is not resolved.
+// Through a 0.1 m kernel (a closer look) the same reading is resolved; a
+// closer look's precise points, fused over the coarse ones, carry their
+// kernel into the level as they carry their heights.
+TEST(Landing, ACandidateIsResolvedOnlyWhereItsKernelWouldShowANarrowRock) {
+  auto bump = [](double x, double y) {  // a smooth 0.2 m bump 2 m from the site centre (22.5, 12.5)
+    const double r2 = (x - 24.5) * (x - 24.5) + (y - 12.5) * (y - 12.5);
+    return 10.0 + 0.2 * std::exp(-r2 / (2 * 0.4 * 0.4));
+  };
+  auto batch = [&](double sigma, float kernel, uint64_t seed) {
+    PointBatch b = SurfacePoints(0, 0, 40, 30, 0.125, sigma, bump, seed);
+    for (TerrainPoint& p : b.points) p.kernel_m = kernel;
+    return b;
+  };
+  auto score = [](const ElevationMap& map) {
+    LandingScorer scorer(map, {});
+    scorer.UpdateAll();
+    return *scorer.Quality(map.KeyOf(22, 12));
+  };
+  ElevationMap coarse({});
+  ASSERT_TRUE(coarse.Insert(batch(0.01, 0.3f, 1), 0).ok());
+  const SiteQuality q = score(coarse);
+  ASSERT_TRUE(q.candidate) << "obstacle " << q.obstacle_m;
+  EXPECT_NEAR(q.obstacle_m, 0.2, 0.03);
+  EXPECT_FALSE(q.resolved) << "resolved bound " << q.obstacle_resolved_m;
+  EXPECT_GT(q.obstacle_unresolved_fraction, 0.99);  // such a rock reads 37 % of its height: no cell resolves
+  EXPECT_NEAR(q.obstacle_kernel_m, std::sqrt(0.09 + 0.0625 / 12), 1e-3);
+
+  ElevationMap fine({});
+  ASSERT_TRUE(fine.Insert(batch(0.01, 0.1f, 1), 0).ok());
+  EXPECT_TRUE(score(fine).resolved) << "resolved bound " << score(fine).obstacle_resolved_m;
+  EXPECT_NEAR(score(fine).obstacle_resolved_m, 0.2 / ObstacleReadFraction(std::sqrt(0.01 + 0.0625 / 12), 0.36), 0.03);
+  // Through a 0.2 m kernel the cells resolve (a narrowest rock reads 58 % of its height), and 0.2 m reads
+  // as a rock of up to 0.34 m: not resolved, though a candidate.
+  ElevationMap mid({});
+  ASSERT_TRUE(mid.Insert(batch(0.01, 0.2f, 1), 0).ok());
+  const SiteQuality m = score(mid);
+  EXPECT_TRUE(m.candidate);
+  EXPECT_FALSE(m.resolved) << "resolved bound " << m.obstacle_resolved_m;
+  EXPECT_GT(m.obstacle_resolved_m, 0.3);
+  EXPECT_LT(m.obstacle_unresolved_fraction, 0.01);
+
+  // The coarse look, then a closer one 10x more precise: the level's kernel follows the precise points.
+  ASSERT_TRUE(coarse.Insert(batch(0.001, 0.05f, 2), 1).ok());
+  const SiteQuality closer = score(coarse);
+  EXPECT_TRUE(closer.resolved) << "kernel " << closer.obstacle_kernel_m << ", bound " << closer.obstacle_resolved_m;
+  EXPECT_LT(closer.obstacle_kernel_m, 0.1);
+
+  // A map with no kernel known (a snapshot from before version 4) resolves nothing.
+  ElevationMap unknown({});
+  ASSERT_TRUE(unknown.Insert(batch(0.01, 0.1f, 1), 0).ok());
+  for (const Block* b : unknown.Blocks())
+    for (const Level& L : b->levels) const_cast<Level&>(L).kernel_w = 0;
+  const SiteQuality u = score(unknown);
+  EXPECT_TRUE(u.candidate);
+  EXPECT_FALSE(u.resolved);
 }
 
 }  // namespace

@@ -103,6 +103,8 @@ Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geod
       w.PutField(L.cells, &MapCell::points);
       w.PutField(L.cells, &MapCell::edges);
       w.PutField(L.cells, &MapCell::batches);
+      w.Put(L.kernel_w);
+      w.Put(L.kernel_w_var);
     }
   }
   w.Put(Fnv1a(w.buf.data(), w.buf.size()));
@@ -153,8 +155,8 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
   for (char& c : magic) r.Get(&c);
   uint32_t version = 0;
   r.Get(&version);
-  if (version != kSnapshotVersion && version != 2) {
-    return Status::Error(path + ": snapshot version " + std::to_string(version) + ", this build reads versions 2 and " +
+  if (version < 2 || version > kSnapshotVersion) {
+    return Status::Error(path + ": snapshot version " + std::to_string(version) + ", this build reads versions 2 to " +
                          std::to_string(kSnapshotVersion));
   }
   if (Fnv1a(data.data(), data.size() - sizeof(uint64_t)) != stored) return Status::Error(path + ": snapshot checksum mismatch (corrupt or truncated)");
@@ -221,8 +223,12 @@ StatusOr<LoadedSnapshot> LoadSnapshot(const std::string& path, ElevationMap* map
       if (!r.GetField(&L.cells, &MapCell::z) || !r.GetField(&L.cells, &MapCell::w) || !r.GetField(&L.cells, &MapCell::a) ||
           !r.GetArray(&L.targets, n2) || !r.GetArray(&L.target_quality, n2) ||
           !r.GetField(&L.cells, &MapCell::points) || !r.GetField(&L.cells, &MapCell::edges) ||
-          (version >= 3 && !r.GetField(&L.cells, &MapCell::batches))) {
+          (version >= 3 && !r.GetField(&L.cells, &MapCell::batches)) ||
+          (version >= 4 && (!r.Get(&L.kernel_w) || !r.Get(&L.kernel_w_var)))) {
         return Status::Error(path + ": snapshot is truncated");
+      }
+      if (!(L.kernel_w >= 0 && L.kernel_w_var >= 0 && std::isfinite(L.kernel_w) && std::isfinite(L.kernel_w_var))) {
+        return Status::Error(path + ": snapshot has an invalid level kernel");
       }
       if (version == 2) {  // no batch counts: one per observed cell (the cautious reading)
         for (MapCell& c : L.cells) c.batches = c.points > 0 ? 1 : 0;

@@ -12,7 +12,11 @@
 
 namespace touchdown::map {
 
-constexpr uint32_t kSnapshotVersion = 3;  // 2: per-cell point and edge counts; 3: per-cell batch counts (2 still loads)
+// 2: per-cell point and edge counts; 3: per-cell batch counts; 4: per-level
+// read-out kernel sums (Level::kernel_w). 2 and 3 still load, their
+// kernels unknown (nothing they hold is certified as resolved until new
+// points arrive).
+constexpr uint32_t kSnapshotVersion = 4;
 
 Status SaveSnapshot(const std::string& path, const ElevationMap& map, const Geodetic& origin);
 

@@ -66,35 +66,40 @@ TEST(Snapshot, RoundTripIsBitIdentical) {
   fs::remove(b);
 }
 
+// The same map as an older version wrote it: version 3 without the
+// levels' kernel sums, version 2 also without the per-cell batch plane.
+std::string AsOlderVersion(const std::string& v4, size_t blocks, int version) {
+  const size_t header = 8 + 4 + 3 * 8 + 8 + kLevels * 8 + 8;
+  std::string out = v4.substr(0, header);
+  out[8] = static_cast<char>(version);
+  size_t pos = header;
+  for (size_t blk = 0; blk < blocks; ++blk) {
+    out += v4.substr(pos, 16);
+    pos += 16;
+    for (int l = 0; l < kLevels; ++l) {
+      int32_t n;
+      std::memcpy(&n, v4.data() + pos, 4);
+      const size_t n2 = static_cast<size_t>(n) * n, planes = n2 * (4 + 4 + 4 + 1 + 4 + 2 + 1);
+      out += v4.substr(pos, 4 + planes + (version >= 3 ? n2 : 0));
+      pos += 4 + planes + n2 + 2 * sizeof(double);
+    }
+  }
+  EXPECT_EQ(pos, v4.size() - 8);
+  uint64_t h = 1469598103934665603ull;  // FNV-1a, as the snapshot's checksum
+  for (const char c : out) h = (h ^ static_cast<uint8_t>(c)) * 1099511628211ull;
+  out.append(reinterpret_cast<const char*>(&h), 8);
+  return out;
+}
+
 // A version-2 snapshot (no per-cell batch counts) still loads, reading one
-// batch per observed cell.
+// batch per observed cell; its kernels are unknown.
 TEST(Snapshot, VersionTwoLoadsWithOneBatchPerObservedCell) {
   ElevationMap map({});
   ASSERT_TRUE(map.Insert(Surface(0, 0, 20, 20, 0.2, 0.03, 0.02, 1), 5).ok());
   ASSERT_TRUE(map.Insert(Surface(0, 0, 20, 20, 0.2, 0.03, 0.02, 2), 6).ok());
-  const std::string path = Tmp("v3.tdmap");
+  const std::string path = Tmp("v2.tdmap");
   ASSERT_TRUE(SaveSnapshot(path, map, kOrigin).ok());
-  const std::string v3 = Bytes(path);
-  // The same file as version 2 wrote it: each level without its batch plane.
-  const size_t header = 8 + 4 + 3 * 8 + 8 + kLevels * 8 + 8;
-  std::string v2 = v3.substr(0, header);
-  v2[8] = 2;
-  size_t pos = header;
-  for (size_t blk = 0; blk < map.block_count(); ++blk) {
-    v2 += v3.substr(pos, 16);
-    pos += 16;
-    for (int l = 0; l < kLevels; ++l) {
-      int32_t n;
-      std::memcpy(&n, v3.data() + pos, 4);
-      const size_t n2 = static_cast<size_t>(n) * n, planes = n2 * (4 + 4 + 4 + 1 + 4 + 2 + 1);
-      v2 += v3.substr(pos, 4 + planes);
-      pos += 4 + planes + n2;
-    }
-  }
-  ASSERT_EQ(pos, v3.size() - 8);
-  uint64_t h = 1469598103934665603ull;  // FNV-1a, as the snapshot's checksum
-  for (const char c : v2) h = (h ^ static_cast<uint8_t>(c)) * 1099511628211ull;
-  v2.append(reinterpret_cast<const char*>(&h), 8);
+  const std::string v2 = AsOlderVersion(Bytes(path), map.block_count(), 2);
   std::ofstream(path, std::ios::binary | std::ios::trunc) << v2;
   ElevationMap loaded({});
   auto info = LoadSnapshot(path, &loaded, &kOrigin);
@@ -107,6 +112,38 @@ TEST(Snapshot, VersionTwoLoadsWithOneBatchPerObservedCell) {
   EXPECT_EQ(back->levels[0].cells[0].batches, 1);
   EXPECT_EQ(back->levels[0].cells[0].z, orig->levels[0].cells[0].z);
   EXPECT_EQ(back->levels[0].Stats().batches, back->levels[0].Stats().known);
+  EXPECT_TRUE(std::isnan(back->levels[0].KernelSigma(0.25)));
+  fs::remove(path);
+}
+
+// Version 4 keeps each level's read-out kernel; version 3 still loads with it unknown.
+TEST(Snapshot, LevelKernelsRoundTripAndVersionThreeLoadsWithoutThem) {
+  ElevationMap map({});
+  PointBatch b = Surface(0, 0, 20, 20, 0.2, 0.03, 0.02, 1);
+  for (TerrainPoint& p : b.points) p.kernel_m = p.kernel_fine_m = 0.2f;
+  ASSERT_TRUE(map.Insert(b, 5).ok());
+  const Block* orig = map.Find(map.KeyOf(10, 10));
+  ASSERT_NE(orig, nullptr);
+  EXPECT_NEAR(orig->levels[0].KernelSigma(0.25), std::sqrt(0.04 + 0.0625 / 12), 1e-6);
+  const std::string path = Tmp("v4.tdmap");
+  ASSERT_TRUE(SaveSnapshot(path, map, kOrigin).ok());
+  const std::string v4 = Bytes(path);
+  ElevationMap loaded({});
+  ASSERT_TRUE(LoadSnapshot(path, &loaded, &kOrigin).ok());
+  const Block* back = loaded.Find(map.KeyOf(10, 10));
+  ASSERT_NE(back, nullptr);
+  for (int l = 0; l < kLevels; ++l) {
+    EXPECT_EQ(back->levels[l].kernel_w, orig->levels[l].kernel_w);
+    EXPECT_EQ(back->levels[l].kernel_w_var, orig->levels[l].kernel_w_var);
+  }
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << AsOlderVersion(v4, map.block_count(), 3);
+  ElevationMap old({});
+  auto info = LoadSnapshot(path, &old, &kOrigin);
+  ASSERT_TRUE(info.ok()) << info.status().message();
+  const Block* v3 = old.Find(map.KeyOf(10, 10));
+  ASSERT_NE(v3, nullptr);
+  EXPECT_EQ(v3->levels[0].cells[0].batches, orig->levels[0].cells[0].batches);
+  EXPECT_TRUE(std::isnan(v3->levels[0].KernelSigma(0.25)));
   fs::remove(path);
 }
 

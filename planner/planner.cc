@@ -32,6 +32,7 @@ Status PlannerOptions::Validate() const {
   in(cruise_speed_mps, 100, "cruise_speed_mps");
   in(spiral_speed_mps, 100, "spiral_speed_mps");
   in(spiral_radius_m, 5000, "spiral_radius_m");
+  in(resolve_timeout_s, 3600, "resolve_timeout_s");
   in(hover_height_m, 10000, "hover_height_m");
   in(slow_descent_agl_m, 10000, "slow_descent_agl_m");
   in(descent_speed_mps, 30, "descent_speed_mps");
@@ -147,6 +148,7 @@ bool Planner::PickCandidate(const CandidateSource& candidates, const Eigen::Vect
 
 void Planner::EnterSpiral(const Candidate& c, const Eigen::Vector3d& from) {
   site_ = c;
+  site_resolved_ = c.resolved;
   site_score_at_choice_ = c.score;
   approved_ = false;
   path_.clear();
@@ -262,6 +264,12 @@ std::optional<WaypointCommand> Planner::Step(double now, const std::optional<Veh
     const auto list = cands.Candidates();
     const auto it = std::find_if(list.begin(), list.end(), [&](const Candidate& c) { return c.id == site_->id; });
     if (it == list.end() || it->score > o_.reject_score_factor * std::max(site_score_at_choice_, 1e-9)) RejectSite();
+    else {
+      site_resolved_ = site_->resolved = it->resolved;
+      site_->obstacle_resolved_m = it->obstacle_resolved_m;
+      site_->obstacle_kernel_m = it->obstacle_kernel_m;
+      site_->obstacle_unresolved_fraction = it->obstacle_unresolved_fraction;
+    }
   }
   switch (phase_) {
     case Phase::kBoxSearch: {
@@ -286,12 +294,18 @@ std::optional<WaypointCommand> Planner::Step(double now, const std::optional<Veh
       if (path_index_ + 1 == path_.size() && reached(path_.back())) {
         phase_ = Phase::kHoldForApproval;
         hold_point_ = path_.back();
+        hold_since_s_ = now;
         return hold_here(FlightMode::kHold);
       }
       return ApplyEnvelope(Command(at, path_, path_index_, o_.spiral_speed_mps, FlightMode::kSpiralSearch));
     }
     case Phase::kHoldForApproval: {
-      if (!approved_) return hold_here(FlightMode::kHold);
+      const bool unresolved = o_.require_resolved && !site_resolved_;
+      if (unresolved && now - hold_since_s_ > o_.resolve_timeout_s) {
+        RejectSite();  // the closer look did not resolve it: the next candidate
+        return Step(now, fix, cands);
+      }
+      if (!approved_ || unresolved) return hold_here(FlightMode::kHold);
       phase_ = Phase::kDescent;
       path_ = {Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m + o_.slow_descent_agl_m),
                Eigen::Vector3d(site_->en.x(), site_->en.y(), site_->ground_z_m - o_.landing_overshoot_m)};

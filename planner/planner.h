@@ -51,6 +51,15 @@ struct PlannerOptions {
   double yaw_rate_rps = 0.35;
   double max_candidate_distance_m = 400;
   double reject_score_factor = 1.5;    // vision rejects a site whose score worsens past this x its score when chosen
+  // At the hover, a site the map has not resolved (Candidate::resolved: its
+  // cells too coarse to find the obstacles the landing test must) is held
+  // over this long for the spiral's last references to reach the map, then
+  // rejected. Approval never starts a descent onto an unresolved site.
+  // require_resolved false: approval alone starts the descent, resolved or
+  // not (a simulation whose own stamps cannot resolve sites yet; the log
+  // says so at every such descent). Never on a vehicle.
+  bool require_resolved = true;
+  double resolve_timeout_s = 30;
   double waypoint_reached_m = 4;
   double state_hold_timeout_s = 0.5;   // no STATE for this long: HOLD
   double state_abort_timeout_s = 15;   // ... for this long: ABORT
@@ -69,6 +78,13 @@ struct Candidate {
   Eigen::Vector2d en = Eigen::Vector2d::Zero();  // [m] world east, north
   double ground_z_m = 0;
   double score = 0;  // lower is better
+  // The map resolves the obstacles its landing test must find here
+  // (map::SiteQuality::resolved). An unresolved candidate is a place to
+  // look at closer (the spiral down to the hover), never to descend onto.
+  bool resolved = true;
+  // For the log: the map's resolved obstacle bound and kernel there
+  // (map::SiteQuality::obstacle_resolved_m, obstacle_kernel_m).
+  double obstacle_resolved_m = 0, obstacle_kernel_m = 0, obstacle_unresolved_fraction = 0;
 };
 
 // The map's candidate queue, best first (map::LandingScorer through an adapter).
@@ -110,6 +126,8 @@ class Planner {
 
   Phase phase() const { return phase_; }
   std::optional<Candidate> site() const { return site_; }
+  // The chosen site as the map last judged it: resolved (Candidate::resolved).
+  bool site_resolved() const { return site_resolved_; }
   const std::vector<Eigen::Vector2d>& box_vertices() const { return box_; }
   // Box-search vertices reached since Enable (keeps counting when the pattern starts over).
   size_t box_vertices_reached() const { return box_reached_; }
@@ -132,6 +150,8 @@ class Planner {
   Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
   double ground_z_ = 0, altitude_ = 0;
   double contact_z_ = 0, contact_t_ = 0;  // the final descent's lowest height so far, and when it was reached
+  bool site_resolved_ = false;
+  double hold_since_s_ = 0;  // when the hover over the site began
   std::vector<Eigen::Vector2d> box_;
   size_t box_index_ = 0, box_reached_ = 0;
   std::vector<Eigen::Vector3d> path_;  // spiral, hover, descents

@@ -88,6 +88,57 @@ TEST(Planner, FullMissionLandsOnTheCandidate) {
   EXPECT_EQ(seen, expected);
 }
 
+// A candidate the map has not resolved is approached and held over, never
+// descended onto: approval waits for it to resolve (the spiral's closer
+// look), and a site that does not within resolve_timeout_s is rejected for
+// the next one. With require_resolved off (simulation only), approval alone
+// starts the descent.
+TEST(Planner, AnUnresolvedSiteIsHeldOverUntilResolvedOrRejected) {
+  for (const auto& [resolves, require] : {std::pair{true, true}, {false, true}, {false, false}}) {
+    SCOPED_TRACE(std::to_string(resolves) + " " + std::to_string(require));
+    PlannerOptions o = Options();
+    o.resolve_timeout_s = 20;
+    o.require_resolved = require;
+    Planner pl(o);
+    Vehicle veh{{0, 0, 130}, 12.0};
+    ASSERT_TRUE(pl.Enable({0, veh.p}, 10).ok());
+    FakeCandidates cands;
+    Candidate a{7, {60, -40}, 12.0, 1.0};
+    a.resolved = false;
+    cands.list = {a, {8, {-50, 30}, 12.0, 1.2}};
+    const double dt = 0.1;
+    double hold_start = -1, descent_at = -1;
+    for (int k = 0; k < 30000 && pl.phase() != Phase::kLanded; ++k) {
+      const double t = k * dt;
+      const auto c = pl.Step(t, VehicleFix{t, veh.p}, cands);
+      ASSERT_TRUE(c.has_value());
+      ASSERT_TRUE(pl.InEnvelope(*c));
+      if (pl.phase() == Phase::kHoldForApproval) {
+        if (hold_start < 0) hold_start = t;
+        pl.OnOperator(OperatorCommand::kApproveLanding, static_cast<uint32_t>(k));  // approved at once: it must not matter
+        if (pl.site()->id == 7 && require) {
+          EXPECT_FALSE(pl.site_resolved());
+          // The closer look resolves it 5 s into the hover.
+          if (resolves && t > hold_start + 5) cands.list[0].resolved = true;
+        }
+      }
+      if (pl.phase() == Phase::kDescent && descent_at < 0) {
+        descent_at = t;
+        EXPECT_EQ(pl.site_resolved(), require || resolves);
+      }
+      veh.Fly(*c, dt);
+    }
+    ASSERT_EQ(pl.phase(), Phase::kLanded);
+    const Eigen::Vector2d landed_on = resolves || !require ? Eigen::Vector2d(60, -40) : Eigen::Vector2d(-50, 30);
+    // (The descent starts wherever the hover was reached, within waypoint_reached_m.)
+    EXPECT_LT((veh.p.head<2>() - landed_on).norm(), o.waypoint_reached_m);
+    if (resolves) {
+      EXPECT_GT(descent_at, hold_start + 5);
+      EXPECT_LT(descent_at, hold_start + 6);
+    }
+  }
+}
+
 // The map's ground under the site is an estimate. Whether it reads the
 // ground high or low, the final descent goes on to contact and the planner
 // calls it landed only there; a vehicle that stops in the air is not landed.

@@ -24,8 +24,8 @@ state: {dir: $d/state}
 output: {dir: $d/mission}
 monitor: {port: $port, token: browser-token, max_commands_per_s: 1}
 # 320 pixels from 100 m are 0.36 m: no block could vouch for a site (landing.min_fine_known_fraction);
-# this check is of the monitor, so the resolution rule is off.
-pipeline: {poses: truth, landing: {min_fine_known_fraction: 0}}
+# this check is of the monitor, so the resolution rules are off (the narrowest-obstacle one too).
+pipeline: {poses: truth, landing: {min_fine_known_fraction: 0, obstacle_min_radius_m: 0}}
 planner: {leg_spacing_m: 60, spiral_radius_m: 30, spiral_turns: 1, spiral_points_per_turn: 10, descent_speed_mps: 2, final_descent_speed_mps: 0.5}
 link: {device: ""}
 YAML

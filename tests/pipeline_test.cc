@@ -91,7 +91,8 @@ TEST_F(PipelineTest, ReplayWithTruthPosesReproducesEvalLanding) {
   const YAML::Node c = YAML::LoadFile(Out("replay_truth") + "/candidates.json");
   ASSERT_GT(c.size(), 0u);
   for (const char* k : {"east_m", "north_m", "lat_deg", "lon_deg", "elevation_m", "score", "slope_deg", "plane_rms_m",
-                        "unknown_fraction", "obstacle_m", "target_quality"}) {
+                        "unknown_fraction", "obstacle_m", "target_quality", "resolved", "obstacle_resolved_m",
+                        "obstacle_kernel_m", "obstacle_unresolved_fraction"}) {
     EXPECT_TRUE(c[0][k].IsDefined()) << k;
   }
 }

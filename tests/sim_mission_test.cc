@@ -76,8 +76,11 @@ SimMissionOptions TestMission(const fs::path& dir) {
   o.max_mission_s = 900;
   // The 320-pixel camera (test time) sees 0.43 m pixels from 120 m: rightly,
   // no block would vouch for a site (landing.min_fine_known_fraction); this
-  // test is of the mission's mechanics, so the resolution rule is off here.
+  // test is of the mission's mechanics, so the resolution rules are off here
+  // (its 0.5 m terrain grid renders none of the narrow rocks
+  // landing.obstacle_min_radius_m is for, nor could its pixels resolve them).
   o.pipeline.landing.min_fine_known_fraction = 0;
+  o.pipeline.landing.obstacle_min_radius_m = 0;
   auto& p = o.planner.planner;
   p.leg_spacing_m = 60;
   p.spiral_radius_m = 30;
@@ -161,6 +164,9 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughMavlink) {
   o.auto_approve_s = 2;
   o.monitor.port = 0;  // any free port: ctest runs tests side by side
   o.planner.protocol = link::Protocol::kMavlink;
+  // A relative state dir, as config/sim-mavlink.yaml's: the ptys' serial URLs must still be absolute.
+  o.state_dir = fs::relative(dir / "state").string();
+  ASSERT_TRUE(fs::path(o.state_dir).is_relative());
   const Status s = RunSimMission(o);
   ASSERT_TRUE(s.ok()) << s.message();
   const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");

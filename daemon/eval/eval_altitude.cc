@@ -41,7 +41,12 @@ std::string AltDir(double alt) { return "alt_" + FormatFixed(alt, 0) + "m"; }
 
 // Why a flight certified nothing, from what its map and its sites show.
 std::string WhyNotCertified(const AltitudeRow& r, const map::LandingCriteria& lc, double finest_cell_m) {
-  if (r.candidates > 0) return "yes";
+  if (r.resolved > 0) return "yes";
+  if (r.candidates > 0) {
+    return "for a closer look only: through the map's " + FormatFixed(r.kernel_m, 2) + " m kernel a " +
+           FormatFixed(lc.max_obstacle_m, 2) + " m obstacle " + FormatFixed(2 * lc.obstacle_min_radius_m, 2) + " m across reads " +
+           FormatFixed(100 * r.narrowest_read_fraction, 0) + " % of its height (landing.obstacle_min_radius_m)";
+  }
   if (r.pixel_footprint_m > finest_cell_m) {
     return "no: " + FormatFixed(r.pixel_footprint_m, 2) + " m pixels do not reach the " + FormatFixed(finest_cell_m, 2) +
            " m cells, which must vouch for a site (landing.min_fine_known_fraction)";
@@ -177,6 +182,14 @@ AltitudeRow RunAltitude(const EvalAltitudeOptions& o, sim::RenderJob job, double
   r.fine_share = landing.level_share[0];
   r.fine_sigma_m = landing.level_sigma_median_m[0];
   r.smallest_obstacle_m = 3 * r.fine_sigma_m;
+  r.resolved = landing.resolved_candidates;
+  r.resolved_false_safe = landing.resolved_false_safe;
+  r.resolved_recall = landing.truth_safe_sites ? static_cast<double>(landing.truth_safe_resolved) / landing.truth_safe_sites : kNan;
+  std::vector<double> kernels;
+  for (const SiteComparison& c : landing.sites)
+    if (c.candidate && std::isfinite(c.map.obstacle_kernel_m)) kernels.push_back(c.map.obstacle_kernel_m);
+  r.kernel_m = Median(kernels, kNan);
+  r.narrowest_read_fraction = map::ObstacleReadFraction(r.kernel_m, l.landing.obstacle_min_radius_m);
   r.certifies = WhyNotCertified(r, l.landing, l.map.cell_size_m[0]);
   return r;
 }
@@ -188,7 +201,7 @@ void WriteCsv(const std::string& path, const std::vector<AltitudeRow>& rows) {
   f << "altitude_m,pixel_footprint_m,frames,frames_per_reference,baseline_m,sgbm_fixed_disparity_px,range_m,rmfpp_abs_err_m,rmfpp_sigma_m,"
        "rmfpp_rel_err,sigma_ratio,sgbm_fixed_range_m,sgbm_fixed_abs_err_m,sgbm_dynamic_range_m,sgbm_dynamic_abs_err_m,"
        "elev_rmse_m,site_slope_sigma_deg,judged_sites,candidates,false_safe,truth_safe_sites,recall,fine_share,fine_sigma_m,"
-       "smallest_obstacle_m,certifies,error\n";
+       "smallest_obstacle_m,resolved,resolved_false_safe,resolved_recall,kernel_m,narrowest_read_fraction,certifies,error\n";
   f.precision(6);
   for (const AltitudeRow& r : rows) {
     auto q = [](std::string s) {
@@ -200,7 +213,8 @@ void WriteCsv(const std::string& path, const std::vector<AltitudeRow>& rows) {
       << "," << r.sigma_ratio << "," << r.sgbm_fixed_range_m << "," << r.sgbm_fixed_abs_err_m << ","
       << r.sgbm_dynamic_range_m << "," << r.sgbm_dynamic_abs_err_m << "," << r.elev_rmse_m << ","
       << r.site_slope_sigma_deg << "," << r.judged_sites << "," << r.candidates << "," << r.false_safe << "," << r.truth_safe_sites << ","
-      << r.recall << "," << r.fine_share << "," << r.fine_sigma_m << "," << r.smallest_obstacle_m << ","
+      << r.recall << "," << r.fine_share << "," << r.fine_sigma_m << "," << r.smallest_obstacle_m << "," << r.resolved << ","
+      << r.resolved_false_safe << "," << r.resolved_recall << "," << r.kernel_m << "," << r.narrowest_read_fraction << ","
       << q(r.certifies) << "," << q(r.error) << "\n";
   }
 }
@@ -211,11 +225,11 @@ std::string MarkdownTable(const EvalAltitudeOptions& o, const std::vector<Altitu
   std::ostringstream m;
   m << "| AGL | pixel | reference: frames, baseline | range | RMFPP median abs error | RMFPP sigma (measured / claimed) | "
        "SGBM pair (baseline, disparity) | SGBM, whole baseline | map elev. RMSE | site slope sigma | "
-       "candidates (false-safe), recall | smallest obstacle (3 sigma, 0.25 m cells) | certifies |\n";
-  m << "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+       "candidates (false-safe), recall | resolved (false-safe), recall | smallest obstacle (3 sigma, 0.25 m cells) | certifies |\n";
+  m << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const AltitudeRow& r : rows) {
     if (!r.error.empty()) {
-      m << "| " << Num(r.altitude_m, 0) << " m | failed: " << r.error << " |||||||||||\n";
+      m << "| " << Num(r.altitude_m, 0) << " m | failed: " << r.error << " ||||||||||||\n";
       continue;
     }
     m << "| " << Num(r.altitude_m, 0) << " m | " << Num(r.pixel_footprint_m, 2) << " m | " << r.frames_per_reference << ", "
@@ -223,7 +237,8 @@ std::string MarkdownTable(const EvalAltitudeOptions& o, const std::vector<Altitu
       << Num(r.sigma_ratio, 2) << " | " << Num(r.sgbm_fixed_abs_err_m, 2) << " m (" << Num(r.sgbm_fixed_baseline_m, 1) << " m, "
       << Num(r.sgbm_fixed_disparity_px, 1) << " px) | " << Num(100 * r.sgbm_dynamic_abs_err_m, 1)
       << " cm | " << Num(r.elev_rmse_m, 3) << " m | " << Num(r.site_slope_sigma_deg, 2) << " deg | " << r.candidates << " ("
-      << r.false_safe << "), " << Num(r.recall, 2) << " | "
+      << r.false_safe << "), " << Num(r.recall, 2) << " | " << r.resolved << " (" << r.resolved_false_safe << "), "
+      << Num(r.resolved_recall, 2) << " | "
       << (r.fine_share >= 0.05 ? Num(r.smallest_obstacle_m, 2) + " m" : std::string("not seen at 0.25 m")) << " | "
       << r.certifies << " |\n";
   }
@@ -369,7 +384,10 @@ Status RunEvalAltitudeSweep(const EvalAltitudeOptions& o, const std::function<vo
     j.Key("judged_sites").Value(r.judged_sites).Key("candidates").Value(r.candidates).Key("false_safe").Value(r.false_safe);
     j.Key("truth_safe_sites").Value(r.truth_safe_sites).Key("recall").Value(r.recall);
     j.Key("fine_share").Value(r.fine_share).Key("fine_sigma_m").Value(r.fine_sigma_m);
-    j.Key("smallest_obstacle_m").Value(r.smallest_obstacle_m).Key("certifies").Value(r.certifies).EndObject();
+    j.Key("smallest_obstacle_m").Value(r.smallest_obstacle_m);
+    j.Key("resolved").Value(r.resolved).Key("resolved_false_safe").Value(r.resolved_false_safe);
+    j.Key("resolved_recall").Value(r.resolved_recall).Key("kernel_m").Value(r.kernel_m);
+    j.Key("narrowest_read_fraction").Value(r.narrowest_read_fraction).Key("certifies").Value(r.certifies).EndObject();
   }
   j.EndArray();
   j.Key("altitudes_failed").Value(failed);

@@ -62,6 +62,12 @@ struct AltitudeRow {
   int candidates = 0, false_safe = 0, truth_safe_sites = 0;
   double fine_share = 0, fine_sigma_m = 0;  // the map's 0.25 m level: share of known pixels from it, median sigma
   double smallest_obstacle_m = 0;           // 3 x fine_sigma_m: a cell that high above its plane is told from noise
+  // Resolution (map::SiteQuality::resolved): the candidates certified for
+  // landing and their false-safe and recall; the candidates' median kernel
+  // sigma and the fraction of a narrowest obstacle's height it reads
+  // (map::ObstacleReadFraction at landing.obstacle_min_radius_m).
+  int resolved = 0, resolved_false_safe = 0;
+  double resolved_recall = 0, kernel_m = 0, narrowest_read_fraction = 0;
   std::string certifies;                    // "yes", or why not
   std::string error;                        // non-empty: this altitude failed (the sweep goes on)
 };

@@ -209,6 +209,7 @@ double SlopeErrSigmas(const SiteComparison& c) {
 
 struct Pool {
   int candidates = 0, false_safe = 0, safe_sites = 0, safe_found = 0;
+  int resolved = 0, resolved_false_safe = 0, safe_resolved = 0;
   long estimated = 0, within1 = 0, within2 = 0;
   std::vector<double> hist;
   double bin_width = 0.25;
@@ -218,6 +219,9 @@ struct Pool {
     false_safe += r.landing.false_safe;
     safe_sites += r.landing.truth_safe_sites;
     safe_found += r.landing.truth_safe_found;
+    resolved += r.landing.resolved_candidates;
+    resolved_false_safe += r.landing.resolved_false_safe;
+    safe_resolved += r.landing.truth_safe_resolved;
     estimated += r.depth.estimated;
     within1 += r.depth.within1;
     within2 += r.depth.within2;
@@ -333,7 +337,8 @@ WorldResult RunWorld(const EvalCampaignOptions& o, int index, const std::functio
 void WriteWorldsCsv(const std::string& path, const std::vector<WorldResult>& results) {
   std::ofstream f(path);
   f << "index,kind,redraws,error,candidates,false_safe,truth_safe_sites,recall,within_1sigma,within_2sigma,"
-       "median_rel_err,elev_rmse_m,slope_err_sigmas_p5,slope_err_sigmas_p95,render_s,eval_s,world\n";
+       "median_rel_err,elev_rmse_m,slope_err_sigmas_p5,slope_err_sigmas_p95,render_s,eval_s,resolved_candidates,"
+       "resolved_false_safe,resolved_recall,world\n";
   for (const WorldResult& r : results) {
     std::vector<double> z;
     for (const SiteComparison& c : r.landing.sites)
@@ -347,7 +352,9 @@ void WriteWorldsCsv(const std::string& path, const std::vector<WorldResult>& res
       << Ratio(static_cast<double>(r.depth.within1), static_cast<double>(r.depth.estimated)) << ","
       << Ratio(static_cast<double>(r.depth.within2), static_cast<double>(r.depth.estimated)) << ","
       << r.depth.median_rel_err << "," << r.landing.elev_rmse_m << "," << Quantile(z, 0.05, kNan) << ","
-      << Quantile(z, 0.95, kNan) << "," << FormatFixed(r.render_s, 1) << "," << FormatFixed(r.eval_s, 1) << ",\"" << r.summary << "\"\n";
+      << Quantile(z, 0.95, kNan) << "," << FormatFixed(r.render_s, 1) << "," << FormatFixed(r.eval_s, 1) << ","
+      << r.landing.resolved_candidates << "," << r.landing.resolved_false_safe << ","
+      << Ratio(r.landing.truth_safe_resolved, r.landing.truth_safe_sites) << ",\"" << r.summary << "\"\n";
   }
 }
 
@@ -455,7 +462,8 @@ Status RunEvalCampaign(const EvalCampaignOptions& o, const std::function<void(in
         log("world " + std::to_string(index) + " (" + r.summary + "): candidates " + std::to_string(r.landing.candidates) +
             ", false-safe " + std::to_string(r.landing.false_safe) + ", recall " +
             FormatFixed(Ratio(r.landing.truth_safe_found, r.landing.truth_safe_sites), 3) + " of " +
-            std::to_string(r.landing.truth_safe_sites) + ", depth 1/2 sigma " + FormatFixed(w1, 2) + "/" + FormatFixed(w2, 2) + " (" +
+            std::to_string(r.landing.truth_safe_sites) + ", resolved " + std::to_string(r.landing.resolved_candidates) +
+            " (false-safe " + std::to_string(r.landing.resolved_false_safe) + "), depth 1/2 sigma " + FormatFixed(w1, 2) + "/" + FormatFixed(w2, 2) + " (" +
             FormatFixed(r.render_s + r.eval_s, 0) + " s)");
       }
     }
@@ -473,6 +481,9 @@ Status RunEvalCampaign(const EvalCampaignOptions& o, const std::function<void(in
   j.Key("candidates").Value(pool.candidates).Key("false_safe").Value(pool.false_safe);
   j.Key("truth_safe_sites").Value(pool.safe_sites);
   j.Key("recall").Value(Ratio(pool.safe_found, pool.safe_sites));
+  // The candidates the map certifies for landing, its obstacles resolved (map::SiteQuality::resolved).
+  j.Key("resolved").BeginObject().Key("candidates").Value(pool.resolved).Key("false_safe").Value(pool.resolved_false_safe);
+  j.Key("recall").Value(Ratio(pool.safe_resolved, pool.safe_sites)).EndObject();
   j.Key("depth_pixels").Value(static_cast<double>(pool.estimated));
   j.Key("within_1sigma").Value(Ratio(static_cast<double>(pool.within1), static_cast<double>(pool.estimated)));
   j.Key("within_2sigma").Value(Ratio(static_cast<double>(pool.within2), static_cast<double>(pool.estimated)));

@@ -1,6 +1,7 @@
 #include "daemon/mission/landing_truth.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -119,8 +120,10 @@ class Truth {
 };
 
 // false_safe, false_safe_mask_any, false_safe_sites: candidates whose truth
-// disc is unsafe, each with the map's terms beside the truth's.
-int WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer, const Truth& truth, Json* j) {
+// disc is unsafe, each with the map's terms beside the truth's (and whether
+// it was resolved). *resolved_false_safe: those of them the map resolved.
+int WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer, const Truth& truth, Json* j,
+                   int* resolved_false_safe, int* resolved_candidates) {
   struct FalseSafe {
     Eigen::Vector2d xy;
     map::SiteQuality q;
@@ -132,7 +135,12 @@ int WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer,
     const Eigen::Vector2d xy = m.BlockCentre(c.key);
     mask_any += truth.MaskAnyUnsafe(xy);
     const std::optional<sim::SiteStats> t = truth.Site(xy);
-    if (!truth.Safe(t)) sites.push_back({xy, *scorer.Quality(c.key), t});
+    const map::SiteQuality& q = *scorer.Quality(c.key);
+    *resolved_candidates += q.resolved;
+    if (!truth.Safe(t)) {
+      sites.push_back({xy, q, t});
+      *resolved_false_safe += q.resolved;
+    }
   }
   j->Key("false_safe").Value(static_cast<int>(sites.size()));
   j->Key("false_safe_mask_any").Value(mask_any);
@@ -141,6 +149,8 @@ int WriteFalseSafe(const map::ElevationMap& m, const map::LandingScorer& scorer,
     j->BeginObject().Key("east_m").Value(f.xy.x()).Key("north_m").Value(f.xy.y());
     j->Key("slope_deg").Value(f.q.slope_deg).Key("slope_sigma_deg").Value(f.q.slope_sigma_deg);
     j->Key("plane_rms_m").Value(f.q.rms_m).Key("obstacle_m").Value(f.q.obstacle_m);
+    j->Key("resolved").Value(f.q.resolved).Key("obstacle_resolved_m").Value(f.q.obstacle_resolved_m);
+    j->Key("obstacle_kernel_m").Value(f.q.obstacle_kernel_m);
     if (f.truth) {
       j->Key("truth_slope_deg").Value(f.truth->slope_deg).Key("truth_plane_rms_m").Value(f.truth->rms_m);
       j->Key("truth_obstacle_m").Value(f.truth->max_residual_m);
@@ -174,7 +184,7 @@ void WriteErrorSummary(const char* key, std::vector<double> e, Json* j) {
 void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScorer& scorer, const map::LandingCriteria& lc,
                               const Truth& truth, Json* j, LandingTruthSummary* summary) {
   std::vector<double> slope_err, slope_err_sigmas, obstacle_err, obstacle_err_sigmas;
-  int safe_sites = 0, safe_found = 0;
+  int safe_sites = 0, safe_found = 0, safe_resolved = 0;
   int miss_slope = 0, miss_rms = 0, miss_obstacle = 0, miss_unknown = 0, miss_edge = 0;
   for (const map::Block* b : m.Blocks()) {
     const map::SiteQuality* q = scorer.Quality(b->key);
@@ -194,6 +204,7 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
     if (!truth.Safe(t)) continue;
     ++safe_sites;
     safe_found += q->candidate;
+    safe_resolved += q->resolved;
     if (!q->candidate) {  // why a truth-safe site was missed (a site can fail several)
       miss_slope += q->slope_deg + lc.slope_margin_sigmas * q->slope_sigma_deg > lc.max_slope_deg;
       miss_rms += q->rms_m > lc.max_rms_m;
@@ -205,15 +216,67 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
   if (summary) {
     summary->truth_safe_sites = safe_sites;
     summary->truth_safe_found = safe_found;
+    summary->truth_safe_resolved = safe_resolved;
   }
   j->Key("truth_safe_sites").Value(safe_sites);
   j->Key("recall").Value(safe_sites ? static_cast<double>(safe_found) / safe_sites : NAN);
+  j->Key("resolved_recall").Value(safe_sites ? static_cast<double>(safe_resolved) / safe_sites : NAN);
   j->Key("missed_by").BeginObject().Key("slope").Value(miss_slope).Key("rms").Value(miss_rms);
   j->Key("obstacle").Value(miss_obstacle).Key("unknown").Value(miss_unknown).Key("edge").Value(miss_edge).EndObject();
   WriteErrorSummary("site_slope_err_deg", std::move(slope_err), j);            // map's site slope minus the truth disc's
   WriteErrorSummary("site_slope_err_sigmas", std::move(slope_err_sigmas), j);  // the same over the map's slope sigma
   WriteErrorSummary("site_obstacle_err_m", std::move(obstacle_err), j);        // map's obstacle height minus the truth disc's
   WriteErrorSummary("candidate_obstacle_err_sigmas", std::move(obstacle_err_sigmas), j);  // the same over its sigma, at candidates
+}
+
+// "cell_err_sigmas": how well the finest level's cell sigma (map::CellSigma)
+// describes its error against the truth's mean over the cell, the figure
+// obstacle heights are read from: pooled (cells, within 1 / 2 sigma, rms of
+// error / sigma, rms error) and by the references fused into the cell.
+void WriteCellCalibration(const SequenceReader& seq, const map::ElevationMap& m, const map::MapOptions& mo, const Truth& truth,
+                          Json* j) {
+  struct Bin {
+    double n = 0, in1 = 0, in2 = 0, z2 = 0, e2 = 0;
+    void Add(double e, double sg) {
+      const double z = e / sg;
+      n += 1;
+      in1 += std::abs(z) <= 1;
+      in2 += std::abs(z) <= 2;
+      z2 += z * z;
+      e2 += e * e;
+    }
+    void Write(Json* j) const {
+      j->Key("cells").Value(n).Key("within_1sigma").Value(n > 0 ? in1 / n : NAN).Key("within_2sigma").Value(n > 0 ? in2 / n : NAN);
+      j->Key("rms_err_sigmas").Value(n > 0 ? std::sqrt(z2 / n) : NAN).Key("rms_err_m").Value(n > 0 ? std::sqrt(e2 / n) : NAN);
+    }
+  };
+  constexpr int kBatchBins = 6;  // 1, 2, 3, 4, 5, 6 or more references
+  Bin all;
+  std::array<Bin, kBatchBins> by_batches;
+  const float w_min = m.min_known_weight();
+  const double cs = mo.cell_size_m[0];
+  for (const map::Block* b : m.Blocks()) {
+    const map::Level& L = b->levels[0];
+    const Eigen::Vector2d org = m.BlockOrigin(b->key);
+    for (int i = 0; i < L.n * L.n; ++i) {
+      const map::MapCell& c = L.cells[i];
+      if (c.w < w_min || c.batches == 0) continue;
+      const auto h = truth.AreaMean(org.x() + (i % L.n + 0.5) * cs, org.y() + (i / L.n + 0.5) * cs, cs);
+      if (!h) continue;
+      const double e = c.z + seq.origin().height_m - *h, sg = map::CellSigma(c);
+      all.Add(e, sg);
+      by_batches[std::min<int>(c.batches, kBatchBins) - 1].Add(e, sg);
+    }
+  }
+  j->Key("cell_err_sigmas").BeginObject();
+  all.Write(j);
+  j->Key("by_references").BeginArray();
+  for (int k = 0; k < kBatchBins; ++k) {
+    j->BeginObject().Key("references").Value(k + 1);
+    by_batches[k].Write(j);
+    j->EndObject();
+  }
+  j->EndArray().EndObject();
 }
 
 // elev_rmse_m (against the truth's mean over each cell), elev_rmse_centre_m
@@ -256,6 +319,7 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
   }
   j->Key("elev_median_abs_m").Value(n > 0 ? abs_err[abs_err.size() / 2] : NAN);
   j->Key("known_cells_compared").Value(n);
+  WriteCellCalibration(seq, m, mo, truth, j);
 }
 
 // "export": the exported raster (issue 28) against the truth. level and
@@ -332,13 +396,15 @@ Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteCo
   std::ofstream f(path);
   if (!f) return Status::Error("cannot write " + path);
   f << "east_m,north_m,candidate,truth_safe,slope_deg,slope_sigma_deg,rms_m,obstacle_m,unknown_fraction,edge_cells,"
-       "truth_slope_deg,truth_rms_m,truth_obstacle_m,obstacle_sigma_m,obstacle_bound_m\n";
+       "truth_slope_deg,truth_rms_m,truth_obstacle_m,obstacle_sigma_m,obstacle_bound_m,resolved,obstacle_resolved_m,"
+       "obstacle_kernel_m\n";
   f.precision(9);
   for (const SiteComparison& c : sites) {
     f << c.east_m << "," << c.north_m << "," << c.candidate << "," << c.truth_safe << "," << c.map.slope_deg << ","
       << c.map.slope_sigma_deg << "," << c.map.rms_m << "," << c.map.obstacle_m << "," << c.map.unknown_fraction << ","
       << c.map.edge_cells << "," << c.truth_slope_deg << "," << c.truth_rms_m << "," << c.truth_obstacle_m << ","
-      << c.map.obstacle_sigma_m << "," << c.map.obstacle_bound_m << "\n";
+      << c.map.obstacle_sigma_m << "," << c.map.obstacle_bound_m << "," << c.map.resolved << "," << c.map.obstacle_resolved_m
+      << "," << c.map.obstacle_kernel_m << "\n";
   }
   f.close();
   return f ? Status::Ok() : Status::Error("error writing " + path);
@@ -351,10 +417,14 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   if (!truth.ok()) return truth.status();
   truth->Cover(m);
   if (summary) *summary = {};
-  const int false_safe = WriteFalseSafe(m, scorer, *truth, j);
+  int resolved_false_safe = 0, resolved_candidates = 0;
+  const int false_safe = WriteFalseSafe(m, scorer, *truth, j, &resolved_false_safe, &resolved_candidates);
+  j->Key("resolved_candidates").Value(resolved_candidates).Key("resolved_false_safe").Value(resolved_false_safe);
   if (summary) {
     summary->candidates = static_cast<int>(scorer.candidate_count());
     summary->false_safe = false_safe;
+    summary->resolved_candidates = resolved_candidates;
+    summary->resolved_false_safe = resolved_false_safe;
   }
   WriteRecallAndSiteErrors(m, scorer, lc, *truth, j, summary);
   WriteElevationErrors(seq, m, mo, *truth, j, summary);

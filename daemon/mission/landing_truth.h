@@ -29,6 +29,9 @@ struct SiteComparison {
 struct LandingTruthSummary {
   int candidates = 0, false_safe = 0;
   int truth_safe_sites = 0, truth_safe_found = 0;  // recall = found / sites
+  // The same for the resolved candidates (map::SiteQuality::resolved): the
+  // sites the map certifies for landing, not only for a closer look.
+  int resolved_candidates = 0, resolved_false_safe = 0, truth_safe_resolved = 0;
   double elev_rmse_m = NAN, elev_rmse_offset_m = NAN;
   std::vector<SiteComparison> sites;
   // With the exported raster: of its known pixels, the share from each map
@@ -36,10 +39,12 @@ struct LandingTruthSummary {
   std::array<double, map::kLevels> level_share{}, level_sigma_median_m{};
 };
 // The sites as CSV (east_m,north_m,candidate,truth_safe,slope_deg,slope_sigma_deg,rms_m,obstacle_m,
-// unknown_fraction,edge_cells,truth_slope_deg,truth_rms_m,truth_obstacle_m).
+// unknown_fraction,edge_cells,truth_slope_deg,truth_rms_m,truth_obstacle_m,obstacle_sigma_m,
+// obstacle_bound_m,resolved,obstacle_resolved_m,obstacle_kernel_m).
 Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteComparison>& sites);
 
 // As keys of *j: false_safe, false_safe_mask_any, false_safe_sites,
+// resolved {candidates, false_safe, recall},
 // truth_safe_sites, recall, missed_by, site_slope_err_deg,
 // site_slope_err_sigmas, site_obstacle_err_m, elev_rmse_m,
 // elev_rmse_centre_m, elev_offset_m, elev_rmse_offset_m, elev_median_abs_m,

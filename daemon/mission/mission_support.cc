@@ -40,6 +40,10 @@ std::vector<planner::Candidate> MapCandidates::Candidates() const {
     pc.en = p_.elevation_map().BlockCentre(c.key);
     pc.ground_z_m = q->elevation_m;
     pc.score = c.score;
+    pc.resolved = q->resolved;
+    pc.obstacle_resolved_m = q->obstacle_resolved_m;
+    pc.obstacle_kernel_m = q->obstacle_kernel_m;
+    pc.obstacle_unresolved_fraction = q->obstacle_unresolved_fraction;
     out.push_back(pc);
   }
   std::lock_guard last(last_mutex_);
@@ -69,6 +73,7 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   for (const auto& [cause, n] : pipeline.frames_skipped()) j.Key(cause).Value(n);
   j.EndObject();
   j.Key("depth_frames_refused").Value(pipeline.depth_frames_refused());
+  j.Key("depth_references_retired_on_refusal").Value(pipeline.depth_references_retired_on_refusal());
   const Pipeline::PoseRefinementStats pr = pipeline.pose_refinement();
   j.Key("pose_refinement").BeginObject().Key("tried").Value(pr.tried).Key("refined").Value(pr.refined);
   j.Key("kept_stamp").Value(pr.tried - pr.refined).Key("mean_ms").Value(pr.mean_ms).EndObject();

@@ -39,6 +39,7 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.depth.max_rel_sigma", &d.filter.max_rel_sigma).Add("pipeline.depth.initial_search_px", &d.parallax.initial_search_px);
   t.Add("pipeline.depth.residual_variance_factor", &d.parallax.residual_variance_factor);
   t.Add("pipeline.depth.fine_window_radius", &d.parallax.fine_window_radius);
+  t.Add("pipeline.depth.psf_sigma_px", &d.parallax.psf_sigma_px);
   auto& rf = d.parallax.refine;
   t.Add("pipeline.depth.refine.enabled", &rf.enabled).Add("pipeline.depth.refine.levels", &rf.levels);
   t.Add("pipeline.depth.refine.points", &rf.points).Add("pipeline.depth.refine.max_iterations", &rf.max_iterations);
@@ -59,6 +60,7 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.landing.max_slope_deg", &l.max_slope_deg).Add("pipeline.landing.max_rms_m", &l.max_rms_m);
   t.Add("pipeline.landing.max_obstacle_m", &l.max_obstacle_m).Add("pipeline.landing.max_unknown_fraction", &l.max_unknown_fraction);
   t.Add("pipeline.landing.obstacle_margin_sigmas", &l.obstacle_margin_sigmas);
+  t.Add("pipeline.landing.obstacle_min_radius_m", &l.obstacle_min_radius_m);
   t.Add("pipeline.landing.slope_margin_sigmas", &l.slope_margin_sigmas).Add("pipeline.landing.error_correlation_m", &l.error_correlation_m);
   t.Add("pipeline.landing.min_fine_known_fraction", &l.min_fine_known_fraction);
 }

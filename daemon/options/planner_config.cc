@@ -15,6 +15,7 @@ void BindPlannerStageKeys(KeyTable& t, PlannerStageOptions* o) {
   t.Add("planner.contact_settle_s", &q.contact_settle_s);
   t.Add("planner.yaw_rate_rps", &q.yaw_rate_rps).Add("planner.max_candidate_distance_m", &q.max_candidate_distance_m);
   t.Add("planner.reject_score_factor", &q.reject_score_factor).Add("planner.waypoint_reached_m", &q.waypoint_reached_m);
+  t.Add("planner.require_resolved", &q.require_resolved).Add("planner.resolve_timeout_s", &q.resolve_timeout_s);
   t.Add("planner.state_hold_timeout_s", &q.state_hold_timeout_s).Add("planner.state_abort_timeout_s", &q.state_abort_timeout_s);
   t.Add("planner.geofence_radius_m", &q.geofence_radius_m).Add("planner.min_agl_m", &q.min_agl_m);
   t.Add("planner.max_agl_m", &q.max_agl_m).Add("planner.max_speed_mps", &q.max_speed_mps);

@@ -152,6 +152,17 @@ void PlannerStage::RunOnce(double poll_s) {
   static const NoCandidates kNone;
   const auto cmd = planner_.Step(now, fix_, candidates_ ? *candidates_ : kNone);
   if (planner_.phase() != last_phase_) {
+    if (last_phase_ == planner::Phase::kHoldForApproval && last_candidate_ && !last_candidate_->resolved) {
+      std::ostringstream os;
+      os << "site " << last_candidate_->id
+         << (planner_.phase() == planner::Phase::kDescent ? " NOT RESOLVED, descending (planner.require_resolved false): "
+                                                          : " not resolved at the hover: ")
+         << "a narrowest obstacle could stand "
+         << last_candidate_->obstacle_resolved_m << " m high where its cells resolve, "
+         << 100 * last_candidate_->obstacle_unresolved_fraction << " % of the disc not resolved (kernels up to "
+         << last_candidate_->obstacle_kernel_m << " m)";
+      Log(os.str());
+    }
     std::string extra;
     if (const auto site = planner_.site(); site && (planner_.phase() == planner::Phase::kSpiral)) {
       std::ostringstream os;
@@ -168,6 +179,7 @@ void PlannerStage::RunOnce(double poll_s) {
     Log(os.str());
   }
   if (const auto site = planner_.site()) last_site_ = site->id;
+  last_candidate_ = planner_.site();
   published_phase_.store(planner_.phase());
   if (!cmd) return;
   if (!planner_.InEnvelope(*cmd)) {  // belt and braces: the planner clamps already

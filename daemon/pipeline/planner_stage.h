@@ -108,6 +108,7 @@ class PlannerStage {
   int jump_run_ = 0;
   planner::Phase last_phase_ = planner::Phase::kDisabled;
   std::optional<uint64_t> last_site_;
+  std::optional<planner::Candidate> last_candidate_;  // the planner's site as the map last judged it (the log)
   std::atomic<planner::Phase> published_phase_{planner::Phase::kDisabled};
   std::mutex inject_mutex_;
   std::vector<std::pair<link::OperatorCommand, std::promise<planner::Planner::OperatorOutcome>>> injected_;

@@ -30,6 +30,13 @@ struct TerrainPoint {
   // 0: none; the finest level takes xyz.z).
   float z_fine = 0;
   float var_z_fine = 0;
+  // [m] The horizontal sigma of the kernel each height was read through:
+  // the depth window, the pixel and the optics' blur on the ground
+  // (PlanarParallax::Options::psf_sigma_px). A rock narrower than a few of
+  // it reads low (LandingCriteria::obstacle_min_radius_m). 0 = a point
+  // sample (truth points, a lidar return).
+  float kernel_m = 0;
+  float kernel_fine_m = 0;
 };
 
 struct PointBatch {

@@ -408,6 +408,7 @@ Status PlanarParallax::Options::Validate() const {
   if (window_radius < 0 || window_radius > 7) e << "depth.window_radius must be in [0, 7], got " << window_radius;
   else if (!(huber_k > 0)) e << "depth.huber_k must be > 0, got " << huber_k;
   else if (!(gross_outlier_k > huber_k)) e << "depth.gross_outlier_k must be > huber_k, got " << gross_outlier_k;
+  else if (!(psf_sigma_px >= 0 && psf_sigma_px <= 20)) e << "depth.psf_sigma_px must be in [0, 20], got " << psf_sigma_px;
   else if (!(noise_sigma >= 0 && noise_sigma < 100)) e << "depth.noise_sigma must be in [0, 100), got " << noise_sigma;
   else if (!(prior_information >= 0)) e << "depth.prior_information must be >= 0, got " << prior_information;
   else if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1)) e << "depth.min_valid_fraction must be in [0, 1], got " << min_valid_fraction;
@@ -1222,6 +1223,14 @@ PointBatch PlanarParallax::Points(const FilterOptions& f) const {
       // The pixel on level ground: range / f, stretched by the ray's slant.
       const Eigen::Vector3d ray = R * x;
       p.footprint_m = static_cast<float>(pd[u] * x.norm() / f_pix / std::max(std::abs(ray.z()) / ray.norm(), 0.05));
+      // The read-out kernels: a box of the window's pixels (variance
+      // (2r+1)^2 / 12 px^2), the pixel's own box (1/12) and the blur.
+      auto kernel = [&](int radius) {
+        const double w = 2.0 * radius + 1;
+        return static_cast<float>(p.footprint_m * std::sqrt((w * w + 1) / 12 + options_.psf_sigma_px * options_.psf_sigma_px));
+      };
+      p.kernel_m = kernel(options_.window_radius);
+      if (p.var_z_fine > 0) p.kernel_fine_m = kernel(options_.fine_window_radius);
       p.appearance = static_cast<float>(std::clamp(pi[u] / full_scale_, 0.0, 1.0));
       batch.points.push_back(p);
     }

@@ -43,6 +43,13 @@ class PlanarParallax {
     // the map's finest level fuses it (TerrainPoint::z_fine), its coarser
     // levels the window estimate. -1 = off.
     int fine_window_radius = 1;
+    // The camera's blur as a Gaussian sigma in pixels (optics, focus and
+    // motion during the exposure): with the read-out window and the pixel
+    // it makes each point's resolution kernel (TerrainPoint::kernel_m),
+    // which the landing test uses to refuse certifying what the map cannot
+    // resolve. 1 px is typical of a machine-vision lens near the Nyquist
+    // limit; measure it (slanted-edge MTF) and set it for your camera.
+    double psf_sigma_px = 1.0;
     // Image gradient in J = grad I . dw/dgamma: the new frame's at w, the
     // reference's mapped through the local warp Jacobian, or their mean (ESM).
     enum class Gradient { kFrame, kReference, kEsm };
