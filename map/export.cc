@@ -135,14 +135,28 @@ StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scor
   return r;
 }
 
-RasterCoverage Coverage(const MapRaster& r) {
+RasterCoverage Coverage(const MapRaster& r, double enclosure_m) {
   RasterCoverage c;
+  if (r.width <= 0 || r.height <= 0) return c;
+  cv::Mat known(r.height, r.width, CV_8U, cv::Scalar(0));
   for (size_t k = 0; k < r.score.size(); ++k) {
     if (!std::isfinite(r.score[k])) continue;
     ++c.scored;
     if (!std::isfinite(r.elevation[k])) continue;
     ++c.known;
     ++c.from_level[static_cast<size_t>(r.source_level[k])];
+    known.data[k] = 1;
+  }
+  // Closing = dilate then erode; outside the raster counts as unknown, so
+  // the closing never grows past the known ground's outline.
+  const int d = std::max(1, 2 * static_cast<int>(std::lround(0.5 * enclosure_m / r.cell_m)) + 1);
+  cv::Mat closed;
+  cv::morphologyEx(known, closed, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {d, d}), {-1, -1}, 1,
+                   cv::BORDER_CONSTANT, cv::Scalar(0));
+  for (size_t k = 0; k < r.score.size(); ++k) {
+    if (!(closed.data[k] || known.data[k]) || !std::isfinite(r.score[k])) continue;
+    ++c.enclosed;
+    c.enclosed_known += known.data[k];
   }
   return c;
 }

@@ -56,12 +56,22 @@ StatusOr<MapRaster> Rasterise(const ElevationMap& map, const LandingScorer& scor
 
 // Of the pixels with a landing score (the blocks the map has seen): how
 // many have an elevation, and how many of those came from each level.
+// A block is scored whole, but the camera's footprint and the depth's
+// parallax gates (the ground at a flight's ends seen from short baselines)
+// cut the blocks at the swath's edge: their unseen part is rightly unknown,
+// and caps known_fraction well below 1 (0.89 over a 60-frame, 150 m wide
+// swath from 120 m, where no unknown pixel held any point at any level). `enclosed` counts the scored pixels
+// inside the known ground, its closing by a disc of `enclosure_m` (holes
+// and notches narrower than that: speckle), and `enclosed_known` those of
+// them with an elevation; the footprint's outline does not count against it.
 struct RasterCoverage {
   size_t scored = 0, known = 0;
+  size_t enclosed = 0, enclosed_known = 0;
   std::array<size_t, kLevels> from_level{};
   double known_fraction() const { return scored ? static_cast<double>(known) / scored : 0.0; }
+  double enclosed_known_fraction() const { return enclosed ? static_cast<double>(enclosed_known) / enclosed : 0.0; }
 };
-RasterCoverage Coverage(const MapRaster& raster);
+RasterCoverage Coverage(const MapRaster& raster, double enclosure_m = 5.0);
 
 // Bands: 1 elevation [m] above the WGS84 ellipsoid (from the local ENU through
 // the frame: ENU up + origin height falls d^2 / 2R short, 1.96 m at 5 km), 2 variance [m^2],

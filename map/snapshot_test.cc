@@ -526,6 +526,34 @@ TEST(Export, AMapWithCellsOnlyInTheCoarsestLevelExportsAFullElevationBandFromIt)
   EXPECT_NE(Rasterise(map, scorer, l9).status().message().find("--level"), std::string::npos);
 }
 
+// Coverage's enclosed share counts a hole inside the known ground against the
+// export, and not the part of a scored block the footprint never reached.
+TEST(Export, CoverageCountsHolesInsideTheKnownGroundButNotTheFootprintsOutline) {
+  MapRaster r;
+  r.width = r.height = 40;  // 10 x 10 m at 0.25 m: two blocks a side, all scored
+  r.cell_m = 0.25;
+  const size_t n = 40 * 40;
+  r.score.assign(n, 1.0f);
+  r.elevation.assign(n, 5.0f);
+  r.source_level.assign(n, 0.0f);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int v = 0; v < 40; ++v)
+    for (int u = 32; u < 40; ++u) r.elevation[static_cast<size_t>(v) * 40 + u] = nan;  // 2 m the camera never saw
+  for (int v = 20; v < 22; ++v)
+    for (int u = 10; u < 12; ++u) r.elevation[static_cast<size_t>(v) * 40 + u] = nan;  // a 0.5 m hole in the ground it saw
+  const RasterCoverage c = Coverage(r);
+  EXPECT_EQ(c.scored, n);
+  EXPECT_EQ(c.known, n - 40 * 8 - 4);
+  EXPECT_EQ(c.from_level[0], c.known);
+  EXPECT_NEAR(c.known_fraction(), 0.798, 1e-3);
+  EXPECT_EQ(c.enclosed, c.known + 4) << "the hole is enclosed, the unseen strip is not";
+  EXPECT_EQ(c.enclosed_known, c.known);
+  // Nothing known: nothing enclosed either.
+  std::fill(r.elevation.begin(), r.elevation.end(), nan);
+  EXPECT_EQ(Coverage(r).enclosed, 0u);
+  EXPECT_EQ(Coverage(MapRaster{}).scored, 0u);
+}
+
 TEST(Export, AMixedMapTakesTheFinestKnownLevelPerPixelAndItsOverviewsAreTheCoarseLevels) {
   ElevationMap map({});
   ASSERT_TRUE(map.Insert(SurfaceAt(0, 0, 20, 20, 0.1, 0.1, 0.05), 0).ok());   // fine: every level

@@ -47,7 +47,8 @@ Status RunExport(const ExportCommandOptions& o) {
   std::printf("%s: %d x %d at %.2f m (level %d), elevation in %.1f %% of the scored pixels (from levels 0..%d: ", o.geotiff.c_str(),
               raster.width, raster.height, raster.cell_m, raster.level, 100.0 * cov.known_fraction(), map::kLevels - 1);
   for (int l = 0; l < map::kLevels; ++l) std::printf("%s%.1f %%", l ? ", " : "", cov.known ? 100.0 * cov.from_level[l] / cov.known : 0.0);
-  std::printf("), %zu overview%s\n", raster.overviews.size(), raster.overviews.size() == 1 ? "" : "s");
+  std::printf("), %.1f %% of the ground it encloses, %zu overview%s\n", 100.0 * cov.enclosed_known_fraction(), raster.overviews.size(),
+              raster.overviews.size() == 1 ? "" : "s");
   return Status::Ok();
 }
 

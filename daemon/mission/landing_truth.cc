@@ -325,7 +325,9 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
 // "export": the exported raster (issue 28) against the truth. level and
 // cell_m of its grid; elevation_known_fraction: of the pixels with a landing
 // score (the blocks the map has seen), the share with an elevation, and
-// the same over the interior blocks (elevation_known_fraction_interior);
+// the same over the interior blocks (elevation_known_fraction_interior) and
+// over the ground the known pixels enclose (elevation_known_fraction_enclosed:
+// map::RasterCoverage::enclosed, the speckle measure);
 // from_level: the share of those from each map level; elev_rmse_m over
 // the exported source cells, each once, against the truth's mean over the cell;
 // sigma_median_m: per level, the median sigma of the pixels from it.
@@ -373,6 +375,7 @@ void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, doubl
   j->Key("export").BeginObject().Key("level").Value(r.level).Key("cell_m").Value(r.cell_m);
   j->Key("elevation_known_fraction").Value(cov.scored ? cov.known_fraction() : NAN);
   j->Key("elevation_known_fraction_interior").Value(interior ? static_cast<double>(interior_known) / interior : NAN);
+  j->Key("elevation_known_fraction_enclosed").Value(cov.enclosed ? cov.enclosed_known_fraction() : NAN);
   j->Key("from_level").BeginArray();
   for (size_t n : cov.from_level) j->Value(cov.known ? static_cast<double>(n) / cov.known : NAN);
   j->EndArray();
