@@ -74,6 +74,7 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   j.EndObject();
   j.Key("depth_frames_refused").Value(pipeline.depth_frames_refused());
   j.Key("depth_references_retired_on_refusal").Value(pipeline.depth_references_retired_on_refusal());
+  j.Key("depth_restarts_on_refusal").Value(pipeline.depth_restarts_on_refusal());
   const Pipeline::PoseRefinementStats pr = pipeline.pose_refinement();
   j.Key("pose_refinement").BeginObject().Key("tried").Value(pr.tried).Key("refined").Value(pr.refined);
   j.Key("kept_stamp").Value(pr.tried - pr.refined).Key("mean_ms").Value(pr.mean_ms).EndObject();

@@ -36,6 +36,7 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   auto& d = o->depth;
   t.Add("pipeline.depth.frames_per_reference", &d.max_frames_per_reference).Add("pipeline.depth.reference_stride", &d.reference_stride);
   t.Add("pipeline.depth.min_overlap", &d.min_overlap).Add("pipeline.depth.max_active", &d.max_active);
+  t.Add("pipeline.depth.max_refused_streak", &d.max_refused_streak);
   t.Add("pipeline.depth.max_rel_sigma", &d.filter.max_rel_sigma).Add("pipeline.depth.initial_search_px", &d.parallax.initial_search_px);
   t.Add("pipeline.depth.residual_variance_factor", &d.parallax.residual_variance_factor);
   t.Add("pipeline.depth.fine_window_radius", &d.parallax.fine_window_radius);

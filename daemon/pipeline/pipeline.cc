@@ -429,6 +429,12 @@ struct Pipeline::Impl {
         VLOG(1) << "depth: frame " << f.sequence << (rf.refined ? " refined" : " kept its stamp (" + rf.fallback + ")")
                 << ", correction " << rf.rotation_deg << " deg, " << rf.translation_m << " m, " << r->refine_ms << " ms";
       }
+      if (r->restarted_on_refusal) {
+        const int n = ++p.depth_restarts_on_refusal_;
+        LOG(WARNING) << "depth: every reference refused " << o.depth.max_refused_streak << " frames in a row, up to frame "
+                     << f.sequence << " (" << r->refused_why << "): retired " << r->retired_on_refusal
+                     << " reference(s), this frame starts afresh; " << n << " restart(s) so far";
+      }
       if (r->frame_refused) {
         const int n = ++p.depth_refused_;
         if (n == 1 || n % 100 == 0) {

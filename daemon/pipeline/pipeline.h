@@ -160,6 +160,9 @@ class Pipeline {
   // References retired because they refused a frame another reference took
   // (depth::DepthMapper::FrameResult::retired_on_refusal).
   int depth_references_retired_on_refusal() const { return depth_retired_on_refusal_.load(); }
+  // Streaks of frames every reference refused that retired them all
+  // (depth::DepthMapper::Options::max_refused_streak).
+  int depth_restarts_on_refusal() const { return depth_restarts_on_refusal_.load(); }
   // Photometric pose refinement (pipeline.depth.refine): frames a reference
   // tried to refine, those whose refined pose was used (the rest kept the
   // stamp), and the refinement's mean cost per tried frame.
@@ -199,6 +202,7 @@ class Pipeline {
   std::atomic<int> targets_{0};
   std::atomic<int> depth_refused_{0};
   std::atomic<int> depth_retired_on_refusal_{0};
+  std::atomic<int> depth_restarts_on_refusal_{0};
   std::atomic<int> refine_tried_{0}, refine_used_{0};
   std::atomic<int> chain_fitted_{0}, chain_predicted_{0};
   std::atomic<int64_t> refine_us_{0};

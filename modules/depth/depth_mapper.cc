@@ -15,6 +15,7 @@ Status DepthMapper::Options::Validate() const {
   else if (reference_stride < 1 || reference_stride > max_frames_per_reference) e << "depth.reference_stride must be in [1, max_frames_per_reference], got " << reference_stride;
   else if (!(min_overlap >= 0 && min_overlap < 1)) e << "depth.min_overlap must be in [0, 1), got " << min_overlap;
   else if (max_active < 1 || max_active > 16) e << "depth.max_active must be in [1, 16], got " << max_active;
+  else if (max_refused_streak < 0 || max_refused_streak > 1000) e << "depth.max_refused_streak must be in [0, 1000] (0 = never), got " << max_refused_streak;
   return e.str().empty() ? Status::Ok() : Status::Error(e.str());
 }
 
@@ -85,7 +86,15 @@ StatusOr<DepthMapper::FrameResult> DepthMapper::AddFrame(const Frame& frame, con
     else kept.push_back(std::move(active_[k]));
   }
   active_ = std::move(kept);
-  if (result.frame_refused) {  // as if it never came: it neither counts towards the stride nor starts a reference
+  refused_streak_ = result.frame_refused ? refused_streak_ + 1 : 0;
+  if (result.frame_refused && options_.max_refused_streak > 0 && refused_streak_ >= options_.max_refused_streak) {
+    // Lost registration (Options::max_refused_streak): all retire, this frame starts afresh.
+    for (Active& a : active_) result.batches.push_back(Retire(a));
+    result.retired_on_refusal += static_cast<int>(active_.size());
+    active_.clear();
+    result.restarted_on_refusal = true;
+    refused_streak_ = 0;
+  } else if (result.frame_refused) {  // as if it never came: it neither counts towards the stride nor starts a reference
     result.active_references = static_cast<int>(active_.size());
     return result;
   }

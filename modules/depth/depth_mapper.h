@@ -2,8 +2,9 @@
 // Reference management for RMFPP (DESIGN §5): staggered references (a new one
 // every `reference_stride` frames, so at least two are active and coverage
 // has no gaps), each retired after `max_frames_per_reference` frames or when
-// its footprint overlap with the current frame falls below `min_overlap`;
-// a retired reference emits its filtered points as one batch.
+// its footprint overlap with the current frame falls below `min_overlap`,
+// or when it refuses a frame a sibling takes, or after a streak of frames
+// all of them refused; a retired reference emits its filtered points as one batch.
 
 #include <memory>
 #include <optional>
@@ -31,6 +32,14 @@ class DepthMapper {
     int reference_stride = 20;          // start a reference every this many frames (<= max/2 keeps >= 2 active)
     double min_overlap = 0.3;           // retire when less of the reference warps into the frame
     int max_active = 4;                 // memory bound on simultaneous references
+    // Frames every active reference refused in a row before they all retire
+    // and the next frame starts afresh: the references have lost
+    // registration to the present (the stamps stepped or drifted while the
+    // vehicle hovered or turned, and a reference that never counts a refused
+    // frame never fills or leaves). Without this a hover on drifted stamps
+    // was refused frame after frame, forever. A burst of bad frames costs
+    // its own length plus this many good ones. 0 = never.
+    int max_refused_streak = 3;
     Status Validate() const;
   };
 
@@ -50,6 +59,10 @@ class DepthMapper {
     std::string refused_why;
     bool frame_refused = false;
     int retired_on_refusal = 0;
+    // The frame completed a streak of Options::max_refused_streak refused
+    // frames: every reference retired (in `batches`, counted in
+    // retired_on_refusal) and this frame started a new one.
+    bool restarted_on_refusal = false;
     // The frame's pose as folded in: refined against the most settled
     // active reference (PlanarParallax::RefinePose) when one can, else the
     // stamp. refine_ran: a reference tried, and `refine` says how it went.
@@ -84,6 +97,7 @@ class DepthMapper {
   Options options_;
   std::vector<Active> active_;
   int frames_since_start_ = 0;
+  int refused_streak_ = 0;  // consecutive frames every active reference refused
   std::optional<double> last_ground_z_;
 };
 

@@ -124,6 +124,70 @@ TEST(DepthMapper, AReferenceThatRefusesAFrameItsSiblingsTakeRetires) {
   EXPECT_GE(batches, retired);
 }
 
+// The stamps step by 12 m (a GPS jump the stamper followed) and stay there:
+// every reference refuses every frame from then on. After
+// max_refused_streak of them they all retire and the next reference,
+// started on the stepped stamps, takes the rest. Without the streak rule
+// the references never fill or leave, and nothing after the step is mapped.
+TEST(DepthMapper, AStreakOfFramesEveryReferenceRefusesStartsAfresh) {
+  const auto world = LineFlightWorld();
+  ASSERT_TRUE(world.ok()) << world.status().message();
+  const PinholeCamera cam = PinholeCamera::FromHorizontalFov(320, 240, 60);
+  const sim::Renderer renderer(**world, cam, sim::ImageOptions{});
+  const double z0 = (*world)->HeightAt(0, -60) + 100;
+  for (const int streak : {3, 0}) {
+    DepthMapper::Options o;
+    o.max_frames_per_reference = 40;
+    o.reference_stride = 8;
+    o.max_refused_streak = streak;
+    DepthMapper mapper(cam.K(), 320, 240, o);
+    int refused = 0, restarts = 0, taken_after = 0, points_after = 0;
+    for (int k = 0; k < 36; ++k) {
+      const Eigen::Vector3d c(0, -60 + 1.6 * k, z0);
+      Frame f;
+      f.sequence = k;
+      f.timestamp = Timestamp::FromSeconds(0.2 * k);
+      f.image = renderer.Render(NadirPose(c), 0, k).image;
+      const Eigen::Vector3d stamp = k < 16 ? c : c + Eigen::Vector3d(12, 0, 0);
+      auto r = mapper.AddFrame(f, NadirPose(stamp), {}, k == 0 ? std::optional<double>(z0 - 100) : std::nullopt);
+      ASSERT_TRUE(r.ok()) << r.status().message();
+      refused += r->frame_refused;
+      restarts += r->restarted_on_refusal;
+      if (k < 16) {
+        EXPECT_FALSE(r->frame_refused) << k;
+      } else if (streak > 0 && k < 16 + streak) {
+        EXPECT_TRUE(r->frame_refused) << k;
+        EXPECT_EQ(r->restarted_on_refusal, k == 16 + streak - 1) << k;
+        if (r->restarted_on_refusal) {
+          EXPECT_TRUE(r->started_reference);
+          EXPECT_EQ(r->active_references, 1);
+          EXPECT_EQ(r->retired_on_refusal, 2) << "both references of the old stamps";
+          EXPECT_EQ(r->batches.size(), 2u);
+          EXPECT_FALSE(r->refused_why.empty());
+        }
+      } else if (k >= 16 + std::max(streak, 1)) {
+        taken_after += !r->frame_refused;
+      }
+      for (const auto& b : r->batches)
+        if (b.reference_sequence >= 16) points_after += static_cast<int>(b.points.size());
+    }
+    for (const auto& b : mapper.Flush())
+      if (b.reference_sequence >= 16) points_after += static_cast<int>(b.points.size());
+    std::printf("streak %d: %d frames refused, %d restarts, %d frames taken after, %d points from references after the step\n",
+                streak, refused, restarts, taken_after, points_after);
+    if (streak > 0) {
+      EXPECT_EQ(refused, streak);
+      EXPECT_EQ(restarts, 1);
+      EXPECT_EQ(taken_after, 36 - 16 - streak);
+      EXPECT_GT(points_after, 20000);
+    } else {
+      EXPECT_EQ(refused, 36 - 16) << "without the rule the old references refuse everything after the step";
+      EXPECT_EQ(restarts, 0);
+      EXPECT_EQ(points_after, 0);
+    }
+  }
+}
+
 TEST(DepthMapper, NeedsAPlaneSourceAndValidInput) {
   const PinholeCamera cam = PinholeCamera::FromHorizontalFov(64, 48, 60);
   DepthMapper mapper(cam.K(), 64, 48, {});
@@ -138,6 +202,9 @@ TEST(DepthMapper, NeedsAPlaneSourceAndValidInput) {
   DepthMapper::Options bad;
   bad.reference_stride = 0;
   EXPECT_NE(bad.Validate().message().find("depth.reference_stride"), std::string::npos);
+  DepthMapper::Options negative;
+  negative.max_refused_streak = -1;
+  EXPECT_NE(negative.Validate().message().find("depth.max_refused_streak"), std::string::npos);
 }
 
 }  // namespace
