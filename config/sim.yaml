@@ -33,9 +33,10 @@ planner:
   spiral_points_per_turn: 12
   hover_height_m: 25
   # The demo's own stamps do not yet resolve a site from the hover (issue 21:
-  # a quarter of the low frames refused by the depth stage), so approval
-  # alone starts the descent here and the log names the unresolved site.
-  # A vehicle keeps the default, true (config/flight.yaml).
+  # the batches from the low, slow frames are tilted 2-5 deg against the map
+  # and the batch alignment refuses them), so approval alone starts the
+  # descent here and the log names the unresolved site. A vehicle keeps the
+  # default, true (config/flight.yaml).
   require_resolved: false
   descent_speed_mps: 1.5
   final_descent_speed_mps: 0.5
