@@ -18,7 +18,7 @@ int EvalMotionCommand(int argc, char** argv) {
                             {"iekf-angular-accel-sigma", true}, {"iekf-mount-sigma-rad", true}, {"iekf-seed-promotion", false},
                             {"iekf-reference-walk-m", true}, {"iekf-reference-walk-rad", true}, {"gps-position-sigma-m", true},
                             {"follow-s", true}, {"estimate-time-offset", false}, {"time-offset-sigma-s", true},
-                            {"gps-bias-sigma-m", true}, {"gps-bias-tau-s", true}});
+                            {"gps-bias-sigma-m", true}, {"gps-bias-tau-s", true}, {"no-imu", false}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
   EvalMotionOptions o;
@@ -33,6 +33,7 @@ int EvalMotionCommand(int argc, char** argv) {
   }
   if (args.Has("sparse")) o.window.sparse_schur = true;
   if (args.Has("no-chain")) o.window.chain.enabled = false;
+  if (args.Has("no-imu")) o.window.imu.enabled = false;
   if (args.Has("no-templates")) o.tracker.anchor_templates = false;
   if (args.Has("anchors")) o.window.marginalize = false;
   if (!args.Num("pixel-sigma", &o.window.pixel_sigma)) {

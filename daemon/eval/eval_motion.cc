@@ -51,6 +51,8 @@ struct MethodRun {
   int resets = 0;  // window: times it slid off the GPS/INS and was reset; iekf: re-initialisations after divergence
   int chain_fitted = 0, chain_predicted = 0;  // window: the consistent chain's frames
   std::optional<stamping::TimeOffsetEstimate> time_offset;  // window, when estimated
+  int chain_followed = 0;                                   // window with an IMU: along the IMU-tied increments
+  std::optional<stamping::WindowStamper::ImuCounters> imu;  // window, when the sequence has an IMU
 };
 
 constexpr size_t kSpanFrames = 40;  // an RMFPP reference's frames (pipeline.depth.frames_per_reference)
@@ -163,6 +165,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     if (!stamper.ok()) return stamper.status();
     stamping::StampingDriver driver(**stamper, seq.mean_frame_interval_s(n));
     for (const auto& s : gps) driver.AddGpsIns(s);
+    for (const auto& s : seq.imu()) driver.AddImu(s);  // the sequence's imu.csv, when it has one
     // Online KLT tracks; the offline method's one full bundle adjustment takes SIFT tracks.
     tracking::FeatureTracker tracker(o.tracker, cam);
     tracking::SiftTracker sift(tracking::SiftOptions{}, cam);
@@ -198,6 +201,8 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     run.chain_fitted = (*stamper)->chain_fitted();
     run.chain_predicted = (*stamper)->chain_predicted();
     run.time_offset = (*stamper)->time_offset();
+    run.chain_followed = (*stamper)->chain_followed();
+    if (const auto c = (*stamper)->imu_counters(); c && c->accepted + c->rejected > 0) run.imu = c;
     run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
     std::vector<StampedPose> tum;
     for (size_t k = 0; k < n; ++k)
@@ -245,6 +250,12 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     j.Key("frames_flagged").Value(flagged).Key("resets").Value(runs[r].resets);
     if (runs[r].chain_fitted + runs[r].chain_predicted > 0) {
       j.Key("chain_fitted").Value(runs[r].chain_fitted).Key("chain_predicted").Value(runs[r].chain_predicted);
+      j.Key("chain_followed_imu").Value(runs[r].chain_followed);
+    }
+    if (const auto& c = runs[r].imu) {
+      j.Key("imu").BeginObject().Key("samples").Value(static_cast<double>(c->accepted)).Key("rejected").Value(static_cast<double>(c->rejected));
+      j.Key("pairs_linked").Value(static_cast<double>(c->linked)).Key("pairs_gap").Value(static_cast<double>(c->gaps)).Key("pairs_disagreed").Value(static_cast<double>(c->disagreed));
+      j.Key("pairs_probation").Value(static_cast<double>(c->probation)).EndObject();
     }
     if (const auto& to = runs[r].time_offset) {
       j.Key("time_offset_s").Value(to->offset_s).Key("time_offset_sigma_s").Value(to->sigma_s);

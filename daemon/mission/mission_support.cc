@@ -79,7 +79,13 @@ void WriteStageStats(Json& j, const Pipeline& pipeline) {
   j.Key("pose_refinement").BeginObject().Key("tried").Value(pr.tried).Key("refined").Value(pr.refined);
   j.Key("kept_stamp").Value(pr.tried - pr.refined).Key("mean_ms").Value(pr.mean_ms).EndObject();
   const Pipeline::ChainStats ch = pipeline.chain();
-  j.Key("chain").BeginObject().Key("fitted").Value(ch.fitted).Key("predicted").Value(ch.predicted).EndObject();
+  j.Key("chain").BeginObject().Key("fitted").Value(ch.fitted).Key("predicted").Value(ch.predicted);
+  j.Key("followed_imu").Value(ch.followed).EndObject();
+  if (const Pipeline::ImuStats imu = pipeline.imu(); imu.used || imu.rejected > 0) {
+    j.Key("imu").BeginObject().Key("samples").Value(static_cast<double>(imu.accepted)).Key("rejected").Value(static_cast<double>(imu.rejected));
+    j.Key("pairs_linked").Value(static_cast<double>(imu.linked)).Key("pairs_gap").Value(static_cast<double>(imu.gaps)).Key("pairs_disagreed").Value(static_cast<double>(imu.disagreed));
+    j.Key("pairs_probation").Value(static_cast<double>(imu.probation)).EndObject();
+  }
   if (const Pipeline::TimeOffsetStats to = pipeline.time_offset(); to.estimated) {
     j.Key("time_offset").BeginObject().Key("offset_s").Value(to.offset_s).Key("sigma_s").Value(to.sigma_s);
     j.Key("held_at_prior").Value(to.held_at_prior).EndObject();

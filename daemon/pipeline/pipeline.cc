@@ -41,9 +41,10 @@ using MapItem = std::variant<std::shared_ptr<const Stamped>, TargetHit>;
 // capture thread, read in order by the stamping thread.
 class GpsRepository {
  public:
-  void Append(const std::vector<GpsInsSample>& s) {
+  void Append(const std::vector<GpsInsSample>& s, const std::vector<ImuSample>& imu) {
     std::lock_guard lock(mutex_);
     samples_.insert(samples_.end(), s.begin(), s.end());
+    imu_.insert(imu_.end(), imu.begin(), imu.end());
   }
   // The samples appended since the last call (one consumer: the stamping thread).
   std::vector<GpsInsSample> Take() {
@@ -52,10 +53,17 @@ class GpsRepository {
     out.swap(samples_);
     return out;
   }
+  std::vector<ImuSample> TakeImu() {
+    std::lock_guard lock(mutex_);
+    std::vector<ImuSample> out;
+    out.swap(imu_);
+    return out;
+  }
 
  private:
   mutable std::mutex mutex_;
   std::vector<GpsInsSample> samples_;
+  std::vector<ImuSample> imu_;
 };
 
 }  // namespace
@@ -157,7 +165,7 @@ struct Pipeline::Impl {
           end = true;
           return Status::Ok();
         }
-        gps.Append((*item)->gps);  // a skipped frame's GPS/INS still counts
+        gps.Append((*item)->gps, (*item)->imu);  // a skipped frame's GPS/INS and IMU still count
         const SourceItem& it = **item;
         std::string cause, why;
         if (!it.unreadable.empty()) {
@@ -251,7 +259,12 @@ struct Pipeline::Impl {
       Status first = Status::Ok();
       if (stamper) {
         p.chain_fitted_ = stamper->chain_fitted();
+        p.chain_followed_ = stamper->chain_followed();
         p.chain_predicted_ = stamper->chain_predicted();
+        if (const auto c = stamper->imu_counters(); c && c->accepted + c->rejected > 0) {
+          std::lock_guard lock(p.stats_mutex_);
+          p.imu_stats_ = {c->accepted > 0, c->accepted, c->rejected, c->linked, c->gaps, c->disagreed, c->probation};
+        }
         if (const auto to = stamper->time_offset()) {
           p.time_offset_s_ = to->offset_s;
           p.time_offset_sigma_s_ = to->sigma_s;
@@ -318,6 +331,7 @@ struct Pipeline::Impl {
       if (!driver) return true;
       const bool done = source_done.load();  // read first: every sample is in the repository once it is set
       for (const auto& s : gps.Take()) driver->AddGpsIns(s);
+      for (const auto& s : gps.TakeImu()) driver->AddImu(s);
       return done || driver->Ready(head.frame.timestamp.seconds());
     };
     while (auto item = frames.Pop()) {
@@ -341,6 +355,7 @@ struct Pipeline::Impl {
     }
     if (driver) {
       for (const auto& s : gps.Take()) driver->AddGpsIns(s);  // the source has ended: all of it
+      for (const auto& s : gps.TakeImu()) driver->AddImu(s);
     }
     while (!pending.empty()) {
       const auto next = pending.front();

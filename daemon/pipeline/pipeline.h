@@ -45,8 +45,8 @@
 
 namespace touchdown {
 
-// One frame from a source with the GPS/INS samples that arrived since the
-// previous one (in time order) and, from a simulator or a recorded
+// One frame from a source with the GPS/INS (and IMU) samples that arrived
+// since the previous one (in time order) and, from a simulator or a recorded
 // sequence with truth, the true camera pose.
 struct SourceItem {
   Frame frame;
@@ -55,6 +55,8 @@ struct SourceItem {
   // The pipeline skips it, counts it, and still takes its GPS/INS.
   std::string unreadable;
   std::vector<GpsInsSample> gps;
+  // IMU samples that arrived since the previous item (time order; empty without an IMU).
+  std::vector<ImuSample> imu;
   std::optional<Rigid3d> truth_world_from_cam;
 };
 
@@ -177,14 +179,24 @@ class Pipeline {
   // tracks, a fit too far from the stamps). Both 0 for other methods.
   struct ChainStats {
     int fitted = 0, predicted = 0;
+    int followed = 0;  // along the IMU-tied increments
   };
-  ChainStats chain() const { return {chain_fitted_.load(), chain_predicted_.load()}; }
+  ChainStats chain() const { return {chain_fitted_.load(), chain_predicted_.load(), chain_followed_.load()}; }
   // The window's camera-to-GPS/INS time offset (pipeline.window.estimate_time_offset).
   struct TimeOffsetStats {
     bool estimated = false;  // false: not estimated (the other fields are unset)
     double offset_s = NAN, sigma_s = NAN;
     bool held_at_prior = false;
   };
+  // The IMU (stamping::WindowStamper::ImuCounters), when the source gives one to the window.
+  struct ImuStats {
+    bool used = false;  // false: no IMU samples reached the window (the rest are 0)
+    uint64_t accepted = 0, rejected = 0, linked = 0, gaps = 0, disagreed = 0, probation = 0;
+  };
+  ImuStats imu() const {
+    std::lock_guard lock(stats_mutex_);
+    return imu_stats_;
+  }
   TimeOffsetStats time_offset() const {
     const int state = time_offset_state_.load();
     return {state > 0, time_offset_s_.load(), time_offset_sigma_s_.load(), state == 2};
@@ -215,8 +227,9 @@ class Pipeline {
   std::atomic<int> depth_retired_on_refusal_{0};
   std::atomic<int> depth_restarts_on_refusal_{0};
   std::atomic<int> refine_tried_{0}, refine_used_{0};
-  std::atomic<int> chain_fitted_{0}, chain_predicted_{0};
+  std::atomic<int> chain_fitted_{0}, chain_predicted_{0}, chain_followed_{0};
   std::atomic<int> time_offset_state_{0};  // 0 not estimated, 1 estimated, 2 held at its prior
+  ImuStats imu_stats_;                     // under stats_mutex_
   std::atomic<double> time_offset_s_{NAN}, time_offset_sigma_s_{NAN};
   std::atomic<int64_t> refine_us_{0};
   std::atomic<uint64_t> points_{0};

@@ -4,8 +4,9 @@
 
 namespace touchdown {
 
-SequenceSource::SequenceSource(const SequenceReader& seq) : seq_(seq), gps_(seq.gpsins()) {
+SequenceSource::SequenceSource(const SequenceReader& seq) : seq_(seq), gps_(seq.gpsins()), imu_(seq.imu()) {
   std::stable_sort(gps_.begin(), gps_.end(), [](const GpsInsSample& a, const GpsInsSample& b) { return a.timestamp < b.timestamp; });
+  std::stable_sort(imu_.begin(), imu_.end(), [](const ImuSample& a, const ImuSample& b) { return a.timestamp < b.timestamp; });
 }
 
 StatusOr<std::optional<SourceItem>> SequenceSource::Next() {
@@ -23,6 +24,9 @@ StatusOr<std::optional<SourceItem>> SequenceSource::Next() {
   const bool last = next_frame_ == seq_.frames().size();
   for (; next_gps_ < gps_.size() && (last || gps_[next_gps_].timestamp <= item.frame.timestamp); ++next_gps_) {
     item.gps.push_back(gps_[next_gps_]);
+  }
+  for (; next_imu_ < imu_.size() && (last || imu_[next_imu_].timestamp <= item.frame.timestamp); ++next_imu_) {
+    item.imu.push_back(imu_[next_imu_]);
   }
   if (seq_.has_truth() && k < seq_.truth_poses().size()) item.truth_world_from_cam = seq_.truth_poses()[k].world_from_cam;
   return std::optional<SourceItem>(std::move(item));

@@ -10,8 +10,8 @@
 
 namespace touchdown {
 
-// A sequence directory as a frame source: frame k with the GPS/INS samples
-// stamped up to its time (the rest after the last frame), and its truth pose.
+// A sequence directory as a frame source: frame k with the GPS/INS (and IMU)
+// samples stamped up to its time (the rest after the last frame), and its truth pose.
 class SequenceSource final : public FrameSource {
  public:
   explicit SequenceSource(const SequenceReader& seq);
@@ -22,7 +22,8 @@ class SequenceSource final : public FrameSource {
  private:
   const SequenceReader& seq_;
   std::vector<GpsInsSample> gps_;  // in time order
-  size_t next_frame_ = 0, next_gps_ = 0;
+  std::vector<ImuSample> imu_;     // the sequence's imu.csv, in time order (empty without one)
+  size_t next_frame_ = 0, next_gps_ = 0, next_imu_ = 0;
 };
 
 }  // namespace touchdown

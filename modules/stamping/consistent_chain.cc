@@ -32,6 +32,17 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
   out.pose = in.stamp;
   if (frames_.empty()) {
     out.note = "first frame";
+  } else if (in.has_increment && in.increment_from == frames_.back().index && in.increment.R.allFinite() && in.increment.t.allFinite()) {
+    // The IMU ties consecutive frames far tighter than the tracks' fit can:
+    // the chain follows the increment, pulled toward the stamps as below.
+    const Frame& prev = frames_.back();
+    Eigen::Matrix3d R = prev.pose.R * in.increment.R;
+    Eigen::Vector3d c = prev.pose.t + prev.pose.R * in.increment.t;
+    const double a = std::clamp((in.t - prev.t) / o_.follow_s, 0.0, 1.0);
+    R = R * ExpSO3(a * LogSO3(R.transpose() * in.stamp.R));
+    c += a * (in.stamp.t - c);
+    out.pose = Rigid3d(R, c);
+    out.followed = true;
   } else {
     const Frame& prev = frames_.back();
     // The prediction: the stamps' relative rotation, the velocities' displacement.
@@ -134,7 +145,7 @@ ConsistentChain::Output ConsistentChain::Add(const Input& in) {
     c += a * (in.stamp.t - c);
     out.pose = Rigid3d(R, c);
   }
-  out.fitted ? ++fitted_ : ++predicted_;
+  out.followed ? ++followed_ : out.fitted ? ++fitted_ : ++predicted_;
 
   Frame f;
   f.index = in.index;

@@ -67,10 +67,17 @@ class ConsistentChain {
     bool has_disp = false;
     uint64_t disp_from = 0;
     Eigen::Vector3d disp = Eigen::Vector3d::Zero();
+    // With an IMU: the frame's pose relative to the previous frame
+    // (prev_cam_from_cam) from one solve that held both, the two tied by the
+    // preintegrated IMU. The chain then follows it, not the tracks' fit.
+    bool has_increment = false;
+    uint64_t increment_from = 0;
+    Rigid3d increment;
   };
   struct Output {
     Rigid3d pose;         // world_from_cam
     bool fitted = false;  // by the tracks; else predicted (start, a gap, too few tracks, a bad fit)
+    bool followed = false;  // along the IMU-tied increment
     std::string note;     // why not fitted (logged at -v 1)
   };
 
@@ -80,6 +87,7 @@ class ConsistentChain {
   void Reset();
   int fitted() const { return fitted_; }
   int predicted() const { return predicted_; }
+  int followed() const { return followed_; }  // frames that followed the IMU-tied increment
 
  private:
   struct Frame {
@@ -93,7 +101,7 @@ class ConsistentChain {
   double fx_;
   Rigid3d cam_from_body_;
   std::deque<Frame> frames_;
-  int fitted_ = 0, predicted_ = 0;
+  int fitted_ = 0, predicted_ = 0, followed_ = 0;
 };
 
 }  // namespace touchdown::stamping

@@ -98,7 +98,18 @@ Status ImuPreintegration::IntegrateBetween(const std::vector<ImuSample>& samples
       return Status::Error("IMU preintegration: the samples end at " + std::to_string(samples[k].timestamp.seconds()) + " s, before " +
                            std::to_string(t1) + " s");
     }
-    Integrate(samples[k].gyro_radps, samples[k].accel_mps2, until - t);
+    // The samples are the signal at their instants: over [t, until] it is
+    // their linear interpolation's value at the midpoint (exact for a
+    // signal linear in time; holding sample k forward instead lags the
+    // motion by half a sample interval, 2.5 ms at 200 Hz, which a time
+    // offset estimate would take for clock offset). Past the last sample: held.
+    Eigen::Vector3d w = samples[k].gyro_radps, a = samples[k].accel_mps2;
+    if (next < INFINITY) {
+      const double u = (0.5 * (t + until) - samples[k].timestamp.seconds()) / (next - samples[k].timestamp.seconds());
+      w += u * (samples[k + 1].gyro_radps - w);
+      a += u * (samples[k + 1].accel_mps2 - a);
+    }
+    Integrate(w, a, until - t);
     t = until;
   }
   return Status::Ok();

@@ -33,8 +33,8 @@ class ImuPreintegration {
 
   // Integrates one sample held over dt (zero-order hold, as Forster eq. 24).
   void Integrate(const Eigen::Vector3d& gyro, const Eigen::Vector3d& accel, double dt);
-  // The samples between t0 and t1: each held until the next (the last until t1,
-  // the first from t0). Samples must be in time order; an empty span or a gap
+  // The samples between t0 and t1, linearly interpolated between sample
+  // instants (midpoint rule; held past the last one, until t1). Samples must be in time order; an empty span or a gap
   // over max_gap_s is an error naming it (the caller then falls back).
   Status IntegrateBetween(const std::vector<ImuSample>& samples, double t0, double t1, double max_gap_s = 0.05);
 
@@ -49,6 +49,14 @@ class ImuPreintegration {
   Eigen::Vector3d dp(const Eigen::Vector3d& gyro_bias, const Eigen::Vector3d& accel_bias) const;
   // Covariance of (dR tangent, dv, dp), 9 x 9.
   const Eigen::Matrix<double, 9, 9>& covariance() const { return cov_; }
+  // The linearisation biases and the bias Jacobians (for a solver's own residual).
+  const Eigen::Vector3d& gyro_bias() const { return bg_; }
+  const Eigen::Vector3d& accel_bias() const { return ba_; }
+  const Eigen::Matrix3d& dR_dbg() const { return dR_dbg_; }
+  const Eigen::Matrix3d& dv_dbg() const { return dv_dbg_; }
+  const Eigen::Matrix3d& dv_dba() const { return dv_dba_; }
+  const Eigen::Matrix3d& dp_dbg() const { return dp_dbg_; }
+  const Eigen::Matrix3d& dp_dba() const { return dp_dba_; }
 
   // Residual (rotation tangent, velocity, position) of two body states
   // (world_from_body R, velocity v, position p, all world ENU) against the

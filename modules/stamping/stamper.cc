@@ -101,6 +101,8 @@ class WindowMethod final : public Stamper {
   WindowMethod(const WindowOptions& o, const PinholeCamera& camera, const Rigid3d& cam_from_body, const LocalFrame& frame)
       : gps_window_s_(o.gps_window_s), window_(o, camera, cam_from_body, frame) {}
   Status AddGpsIns(const GpsInsSample& s) override { return window_.AddGpsIns(s); }
+  Status AddImu(const ImuSample& s) override { return window_.AddImu(s); }
+  std::optional<WindowStamper::ImuCounters> imu_counters() const override { return window_.imu_counters(); }
   // The frame's GPS/INS prior takes samples within gps_window_s of it.
   double lookahead_s(double) const override { return gps_window_s_; }
   tracking::FeatureTracker::Predictor Predict(double t) override {
@@ -113,6 +115,7 @@ class WindowMethod final : public Stamper {
   int resets() const override { return window_.resets(); }
   int chain_fitted() const override { return window_.chain_fitted(); }
   int chain_predicted() const override { return window_.chain_predicted(); }
+  int chain_followed() const override { return window_.chain_followed(); }
   std::optional<TimeOffsetEstimate> time_offset() const override { return window_.time_offset(); }
 
  private:
@@ -147,6 +150,8 @@ void StampingDriver::AddGpsIns(const GpsInsSample& s) {
   latest_ = std::max(latest_, s.timestamp.seconds());
 }
 
+void StampingDriver::AddImu(const ImuSample& s) { imu_pending_.push_back(s); }
+
 bool StampingDriver::Ready(double t) const {
   return latest_ >= t + stamper_.lookahead_s(frame_dt_);
 }
@@ -164,6 +169,14 @@ void StampingDriver::FeedUntil(double until) {
   if (next_ > 1024 && 2 * next_ > pending_.size()) {
     pending_.erase(pending_.begin(), pending_.begin() + static_cast<std::ptrdiff_t>(next_));
     next_ = 0;
+  }
+  // The IMU up to the same time (the stamper validates and counts bad samples).
+  while (imu_next_ < imu_pending_.size() && !(imu_pending_[imu_next_].timestamp.seconds() > until)) {
+    (void)stamper_.AddImu(imu_pending_[imu_next_++]);
+  }
+  if (imu_next_ > 4096 && 2 * imu_next_ > imu_pending_.size()) {
+    imu_pending_.erase(imu_pending_.begin(), imu_pending_.begin() + static_cast<std::ptrdiff_t>(imu_next_));
+    imu_next_ = 0;
   }
 }
 

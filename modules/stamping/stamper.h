@@ -45,6 +45,10 @@ class Stamper {
  public:
   virtual ~Stamper() = default;
   virtual Status AddGpsIns(const GpsInsSample& s) = 0;
+  // IMU samples (the GPS/INS clock); methods that do not fuse an IMU ignore them.
+  virtual Status AddImu(const ImuSample& /*s*/) { return Status::Ok(); }
+  // Window with an IMU: its counters (nullopt when the method takes no IMU).
+  virtual std::optional<WindowStamper::ImuCounters> imu_counters() const { return std::nullopt; }
   // How far past a frame's time the GPS/INS must reach before the frame is
   // stamped (the method's fixed delay), given the running frame interval.
   virtual double lookahead_s(double frame_dt_s) const = 0;
@@ -63,6 +67,7 @@ class Stamper {
   // Window: final stamps the consistent chain fitted to the tracks, and those it predicted.
   virtual int chain_fitted() const { return 0; }
   virtual int chain_predicted() const { return 0; }
+  virtual int chain_followed() const { return 0; }  // along the IMU-tied increments
   // Window with estimate_time_offset: the camera-to-GPS/INS time offset's estimate.
   virtual std::optional<TimeOffsetEstimate> time_offset() const { return std::nullopt; }
 };
@@ -78,6 +83,8 @@ class StampingDriver {
   explicit StampingDriver(Stamper& stamper, double frame_interval_s = 0);
   // Buffers a sample (samples in time order; the stamper rejects and counts the rest).
   void AddGpsIns(const GpsInsSample& s);
+  // Buffers an IMU sample, fed with the GPS/INS up to each frame's lookahead.
+  void AddImu(const ImuSample& s);
   // Whether the buffered GPS/INS reaches far enough past t to stamp the frame at t.
   bool Ready(double t) const;
   // Starts the frame at t: feeds the GPS/INS its stamp may use and returns the
@@ -95,6 +102,8 @@ class StampingDriver {
   Stamper& stamper_;
   std::vector<GpsInsSample> pending_;  // buffered, not yet fed
   size_t next_ = 0;                    // first pending sample not fed
+  std::vector<ImuSample> imu_pending_;
+  size_t imu_next_ = 0;
   double fed_last_ = -INFINITY;        // time of the last sample fed
   double latest_ = -INFINITY;
   double frame_dt_ = 0.4, last_frame_t_ = NAN;

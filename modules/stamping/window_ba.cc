@@ -17,6 +17,11 @@
 namespace touchdown::stamping {
 namespace {
 
+// Agreeing IMU pairs that must follow a disagreement before the IMU is used again.
+constexpr int kImuProbationPairs = 5;
+// Frames back the IMU's rotation is also checked over (2 s at 2.5 frames/s).
+constexpr size_t kImuCheckFrames = 5;
+
 // An anchor held at its final pose.
 struct PosePrior {
   Eigen::Quaterniond q0_inv;
@@ -149,6 +154,111 @@ struct OffsetPrior {
   }
 };
 
+// The preintegrated IMU between two frames (Forster et al. 2017, eq. 45),
+// on the camera states (the body pose is R_wc R_cb, p + R_wc t_cb), the
+// velocities and frame a's biases, whitened by the preintegration's
+// covariance; the bias change from the linearisation point enters to first
+// order (eq. 44). With the time offset td a state, the span [ta - td, tb - td]
+// moves with it from the one integrated (td0), to first order in
+// D = td - td0 (the span D earlier): dR' = Exp(w_a D) dR Exp(-w_b D), dv' = dv + D ddv,
+// dp' = dp + D ddp (w, f the bias-corrected gyro and accelerometer at the
+// span's ends; ddv = f_a - dR f_b + w_a x dv, ddp = f_a dt - dv + w_a x dp).
+struct ImuFactor {
+  Eigen::Quaterniond dR_inv, q_cb;
+  Eigen::Vector3d dv, dp, bg0, ba0, t_cb;
+  Eigen::Matrix3d JRg, Jvg, Jva, Jpg, Jpa;
+  double dt;
+  Eigen::Matrix<double, 9, 9> sqrt_info;
+  double td0 = 0;
+  Eigen::Vector3d wa = Eigen::Vector3d::Zero(), wb = Eigen::Vector3d::Zero();
+  Eigen::Vector3d ddv = Eigen::Vector3d::Zero(), ddp = Eigen::Vector3d::Zero();
+
+  template <typename T>
+  static Eigen::Quaternion<T> SmallExp(const Vec3<T>& w) {  // to second order
+    const Vec3<T> h = w * T(0.5);
+    return Eigen::Quaternion<T>(T(1) - T(0.5) * h.squaredNorm(), h.x(), h.y(), h.z());
+  }
+  template <typename T>
+  bool Evaluate(const T* qa, const T* pa, const T* va, const T* bga, const T* baa, const T* qb, const T* pb, const T* vb, const T* td,
+                T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> Qa(qa), Qb(qb);
+    const Eigen::Quaternion<T> Ra = Qa * q_cb.cast<T>(), Rb = Qb * q_cb.cast<T>();
+    const Vec3<T> pa_b = Vec3<T>(pa[0], pa[1], pa[2]) + Qa * t_cb.cast<T>();
+    const Vec3<T> pb_b = Vec3<T>(pb[0], pb[1], pb[2]) + Qb * t_cb.cast<T>();
+    const Vec3<T> Va(va[0], va[1], va[2]), Vb(vb[0], vb[1], vb[2]);
+    const Vec3<T> dbg = Vec3<T>(bga[0], bga[1], bga[2]) - bg0.cast<T>();
+    const Vec3<T> dba = Vec3<T>(baa[0], baa[1], baa[2]) - ba0.cast<T>();
+    const T D = td ? td[0] - T(td0) : T(0);
+    // (Exp(w_a D) dR Exp(-w_b D) Exp(JRg dbg))^-1 Ra^-1 Rb.
+    const Eigen::Quaternion<T> corr = SmallExp<T>(JRg.cast<T>() * dbg);
+    const Eigen::Quaternion<T> e = corr.conjugate() * SmallExp<T>(wb.cast<T>() * D) * dR_inv.cast<T>() *
+                                   SmallExp<T>(wa.cast<T>() * (-D)) * Ra.conjugate() * Rb;
+    const T s = e.w() < T(0) ? T(-2) : T(2);
+    Eigen::Matrix<T, 9, 1> res;
+    res[0] = s * e.x();
+    res[1] = s * e.y();
+    res[2] = s * e.z();
+    const Vec3<T> g(T(0), T(0), T(-kGravity));
+    const Eigen::Quaternion<T> Ra_inv = Ra.conjugate();
+    res.template segment<3>(3) =
+        Ra_inv * (Vb - Va - g * T(dt)) - (dv.cast<T>() + ddv.cast<T>() * D + Jvg.cast<T>() * dbg + Jva.cast<T>() * dba);
+    res.template tail<3>() = Ra_inv * (pb_b - pa_b - Va * T(dt) - g * T(0.5 * dt * dt)) -
+                             (dp.cast<T>() + ddp.cast<T>() * D + Jpg.cast<T>() * dbg + Jpa.cast<T>() * dba);
+    Eigen::Map<Eigen::Matrix<T, 9, 1>> out(r);
+    out = sqrt_info.cast<T>() * res;
+    return true;
+  }
+  template <typename T>
+  bool operator()(const T* qa, const T* pa, const T* va, const T* bga, const T* baa, const T* qb, const T* pb, const T* vb, T* r) const {
+    return Evaluate<T>(qa, pa, va, bga, baa, qb, pb, vb, nullptr, r);
+  }
+};
+struct TimedImuFactor {
+  ImuFactor f;
+  template <typename T>
+  bool operator()(const T* qa, const T* pa, const T* va, const T* bga, const T* baa, const T* qb, const T* pb, const T* vb, const T* td,
+                  T* r) const {
+    return f.Evaluate<T>(qa, pa, va, bga, baa, qb, pb, vb, td, r);
+  }
+};
+
+// The IMU biases' random walk between consecutive frames (gyro, accelerometer).
+struct ImuBiasWalk {
+  double inv_g, inv_a;
+  template <typename T>
+  bool operator()(const T* bga, const T* baa, const T* bgb, const T* bab, T* r) const {
+    for (int i = 0; i < 3; ++i) {
+      r[i] = (bgb[i] - bga[i]) * T(inv_g);
+      r[3 + i] = (bab[i] - baa[i]) * T(inv_a);
+    }
+    return true;
+  }
+};
+
+// The turn-on biases' prior (zero mean), on the oldest frame until a marginal prior carries it.
+struct ImuBiasPrior {
+  double inv_g, inv_a;
+  template <typename T>
+  bool operator()(const T* bg, const T* ba, T* r) const {
+    for (int i = 0; i < 3; ++i) {
+      r[i] = bg[i] * T(inv_g);
+      r[3 + i] = ba[i] * T(inv_a);
+    }
+    return true;
+  }
+};
+
+// The GPS/INS velocity on a frame's velocity state.
+struct VelocityPrior {
+  Eigen::Vector3d meas;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* v, T* r) const {
+    for (int i = 0; i < 3; ++i) r[i] = (v[i] - T(meas[i])) * T(inv_sigma);
+    return true;
+  }
+};
+
 // White acceleration / angular acceleration over three consecutive frames.
 struct SmoothMotion {
   double dt1, dt2, inv_pos, inv_rot;
@@ -172,6 +282,19 @@ struct SmoothMotion {
 };
 
 }  // namespace
+
+Status WindowImuOptions::Validate() const {
+  TD_RETURN_IF_ERROR(noise.Validate());
+  for (const auto& [name, v] : {std::pair<const char*, double>{"gyro_bias_walk", gyro_bias_walk}, {"accel_bias_walk", accel_bias_walk},
+                                 {"gyro_bias_sigma", gyro_bias_sigma}, {"accel_bias_sigma", accel_bias_sigma}}) {
+    if (!(v > 0 && v <= 10)) return Status::Error(std::string("window.imu.") + name + " must be in (0, 10]" + Got(v));
+  }
+  if (!(max_gap_s > 0 && max_gap_s <= 1)) return Status::Error("window.imu.max_gap_s must be in (0, 1]" + Got(max_gap_s));
+  if (!(max_disagreement_sigmas >= 1 && max_disagreement_sigmas <= 1000)) {
+    return Status::Error("window.imu.max_disagreement_sigmas must be in [1, 1000]" + Got(max_disagreement_sigmas));
+  }
+  return Status::Ok();
+}
 
 Status WindowOptions::Validate() const {
   if (window_frames < 3 || window_frames > 200) return Status::Error("window.window_frames must be in [3, 200]" + Got(window_frames));
@@ -207,6 +330,7 @@ Status WindowOptions::Validate() const {
     return Status::Error("window.time_offset_sigma_s must be in (0, 1]" + Got(time_offset_sigma_s));
   }
   if (chain.enabled) TD_RETURN_IF_ERROR(chain.Validate());
+  if (imu.enabled) TD_RETURN_IF_ERROR(imu.Validate());
   return Status::Ok();
 }
 
@@ -236,6 +360,112 @@ std::optional<TimeOffsetEstimate> WindowStamper::time_offset() const {
 std::optional<Eigen::Vector3d> WindowStamper::gps_bias() const {
   if (!estimating_bias() || frames_.empty()) return std::nullopt;
   return Eigen::Vector3d(frames_.back().bias[0], frames_.back().bias[1], frames_.back().bias[2]);
+}
+
+std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> WindowStamper::imu_bias() const {
+  if (!using_imu_) return std::nullopt;
+  return std::make_pair(last_bg_, last_ba_);
+}
+
+Status WindowStamper::AddImu(const ImuSample& s) {
+  const double t = s.timestamp.seconds();
+  auto reject = [&](const std::string& why) {
+    ++imu_counters_.rejected;
+    return Status::Error("IMU sample at " + std::to_string(t) + " s rejected: " + why);
+  };
+  if (!std::isfinite(t) || !s.gyro_radps.allFinite() || !s.accel_mps2.allFinite()) return reject("a field is not finite");
+  if (!imu_samples_.empty() && !(t > imu_samples_.back().timestamp.seconds())) {
+    return reject("not after the previous sample (" + std::to_string(imu_samples_.back().timestamp.seconds()) + " s)");
+  }
+  // Beyond any unit's full scale (2000 deg/s, 20 g): a corrupt sample.
+  if (s.gyro_radps.norm() > 35) return reject("angular rate " + std::to_string(s.gyro_radps.norm()) + " rad/s is beyond 35 rad/s");
+  if (s.accel_mps2.norm() > 200) return reject("specific force " + std::to_string(s.accel_mps2.norm()) + " m/s^2 is beyond 200 m/s^2");
+  if (!o_.imu.enabled) return Status::Ok();
+  imu_samples_.push_back(s);
+  ++imu_counters_.accepted;
+  if (!using_imu_) {
+    // The window carries the IMU states from now on: the frames already in
+    // it start at their GPS/INS velocity and zero biases.
+    using_imu_ = true;
+    for (FrameState& f : frames_) Eigen::Map<Eigen::Vector3d>(f.v) = f.gps_v;
+  }
+  // Bounded like the GPS/INS history (amortised: erased in halves).
+  if (imu_samples_.size() > 8192) {
+    const auto keep = std::lower_bound(imu_samples_.begin(), imu_samples_.end(), t - kGpsHistoryHorizonS,
+                                       [](const ImuSample& a, double x) { return a.timestamp.seconds() < x; });
+    if (keep - imu_samples_.begin() > static_cast<std::ptrdiff_t>(imu_samples_.size() / 2)) imu_samples_.erase(imu_samples_.begin(), keep);
+  }
+  return Status::Ok();
+}
+
+void WindowStamper::LinkImu(const FrameState& a, FrameState* b, double long_t0) {
+  b->imu.reset();
+  const double td = o_.estimate_time_offset ? offset_[0] : 0;
+  const double t0 = a.t - td, t1 = b->t - td;
+  // The samples over [t0, t1], with the last one at or before t0.
+  const auto by_time = [](const ImuSample& x, double y) { return x.timestamp.seconds() < y; };
+  auto lo = std::lower_bound(imu_samples_.begin(), imu_samples_.end(), t0, by_time);
+  if (lo != imu_samples_.begin() && (lo == imu_samples_.end() || lo->timestamp.seconds() > t0)) --lo;
+  const auto hi = std::lower_bound(lo, imu_samples_.end(), t1, by_time);
+  const std::vector<ImuSample> span(lo, hi);
+  const Eigen::Vector3d bg(a.bg[0], a.bg[1], a.bg[2]), ba(a.ba[0], a.ba[1], a.ba[2]);
+  auto pre = std::make_shared<ImuPreintegration>(o_.imu.noise, bg, ba);
+  const Status st = pre->IntegrateBetween(span, t0, t1, o_.imu.max_gap_s);
+  if (!st.ok()) {
+    b->imu_note = "IMU gap (GPS/INS only): " + st.message();
+    return;
+  }
+  // Checked against the GPS/INS: its attitude change between the span's
+  // ends (the samples interpolated there: a frame's prior is their mean over
+  // +-gps_window_s, which lags a quick roll into a turn by a degree) and its
+  // velocity change.
+  const auto gps_a = gps_.WorldFromBodyAt(t0), gps_b = gps_.WorldFromBodyAt(t1);
+  if (a.has_gps && b->has_gps && gps_a && gps_b) {
+    const Eigen::Matrix3d dR_gps = gps_a->R.transpose() * gps_b->R;
+    const double rot = LogSO3(pre->dR(bg).transpose() * dR_gps).norm();
+    const double rot_max = o_.imu.max_disagreement_sigmas * std::sqrt(2.0) * o_.gps_attitude_sigma_rad + 0.1 * M_PI / 180;
+    const Eigen::Vector3d dv_imu = a.gps_q * pre->dv(bg, ba) + Eigen::Vector3d(0, 0, -kGravity) * pre->dt();
+    const double vel = (dv_imu - (b->gps_v - a.gps_v)).norm();
+    const double vel_max = o_.imu.max_disagreement_sigmas * std::sqrt(2.0) * o_.gps_velocity_sigma_mps + 0.2;
+    if (rot > rot_max || vel > vel_max) {
+      b->imu_note = "IMU disagrees with GPS/INS (GPS/INS only): rotation " + std::to_string(rot * 180 / M_PI) + " deg, velocity " +
+                    std::to_string(vel) + " m/s over " + std::to_string(pre->dt()) + " s";
+      b->imu_disagreed = true;
+      return;
+    }
+  }
+  // And over a longer span (from long_t0, a few frames back): a clock that
+  // slipped agrees now and then over one frame interval, but the rotation it
+  // gets wrong grows with the span while the GPS/INS noise does not.
+  if (std::isfinite(long_t0) && long_t0 < a.t) {
+    const double l0 = long_t0 - td;
+    auto llo = std::lower_bound(imu_samples_.begin(), imu_samples_.end(), l0, by_time);
+    if (llo != imu_samples_.begin() && (llo == imu_samples_.end() || llo->timestamp.seconds() > l0)) --llo;
+    ImuPreintegration whole(o_.imu.noise, bg, ba);
+    const auto gps_l = gps_.WorldFromBodyAt(l0);
+    if (gps_l && gps_b && whole.IntegrateBetween(std::vector<ImuSample>(llo, hi), l0, t1, o_.imu.max_gap_s).ok()) {
+      const double rot = LogSO3(whole.dR(bg).transpose() * gps_l->R.transpose() * gps_b->R).norm();
+      const double rot_max = o_.imu.max_disagreement_sigmas * std::sqrt(2.0) * o_.gps_attitude_sigma_rad + 0.1 * M_PI / 180 +
+                             o_.imu.gyro_bias_sigma * whole.dt();
+      if (rot > rot_max) {
+        b->imu_note = "IMU disagrees with GPS/INS (GPS/INS only): rotation " + std::to_string(rot * 180 / M_PI) + " deg over " +
+                      std::to_string(whole.dt()) + " s";
+        b->imu_disagreed = true;
+        return;
+      }
+    }
+  }
+  // The bias-corrected rate and specific force at the span's ends (how it moves with the time offset).
+  const ImuSample& first = span.front();
+  const ImuSample& last = span.back();
+  b->imu_wa = first.gyro_radps - bg;
+  b->imu_fa = first.accel_mps2 - ba;
+  b->imu_wb = last.gyro_radps - bg;
+  b->imu_fb = last.accel_mps2 - ba;
+  b->imu = std::move(pre);
+  b->imu_from = a.index;
+  b->imu_offset = td;
+  b->imu_note.clear();
 }
 
 std::optional<Rigid3d> WindowStamper::Latest() const {
@@ -476,8 +706,54 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
           false, {a->q, a->p, b->q, b->p});
     }
   }
+  // The IMU: preintegrated motion between linked frames, the velocities'
+  // GPS/INS prior, the biases' random walk, and their turn-on prior on the
+  // oldest frame until a marginal prior carries what came before.
+  auto imu_linked = [](const FrameState* a, const FrameState* b) { return b->imu && b->imu_from == a->index; };
+  if (using_imu_ && !active.empty()) {
+    const WindowImuOptions& io = o_.imu;
+    if (!prior_) {
+      add(new ceres::AutoDiffCostFunction<ImuBiasPrior, 6, 3, 3>(new ImuBiasPrior{1 / io.gyro_bias_sigma, 1 / io.accel_bias_sigma}),
+          false, {active.front()->bg, active.front()->ba});
+    }
+    const double v_sigma = o_.gps_velocity_sigma_mps > 0 ? o_.gps_velocity_sigma_mps : 0.5;
+    for (FrameState* f : active) {
+      if (!f->has_gps || f->gps_outlier) continue;
+      add(new ceres::AutoDiffCostFunction<VelocityPrior, 3, 3>(new VelocityPrior{f->gps_v, 1 / v_sigma}), false, {f->v});
+    }
+    for (size_t i = 1; i < active.size(); ++i) {
+      FrameState *a = active[i - 1], *b = active[i];
+      const double dt = std::max(b->t - a->t, 1e-3);
+      add(new ceres::AutoDiffCostFunction<ImuBiasWalk, 6, 3, 3, 3, 3>(
+              new ImuBiasWalk{1 / (io.gyro_bias_walk * std::sqrt(dt)), 1 / (io.accel_bias_walk * std::sqrt(dt))}),
+          false, {a->bg, a->ba, b->bg, b->ba});
+      if (!imu_linked(a, b) || (a->fixed && b->fixed)) continue;
+      const ImuPreintegration& m = *b->imu;
+      // Whitening: r' = U r with U^T U the information (upper Cholesky), a
+      // floor on the covariance's diagonal for a near-zero span.
+      Eigen::Matrix<double, 9, 9> cov = m.covariance();
+      cov.diagonal().array() += 1e-14;
+      const Eigen::Matrix<double, 9, 9> info = cov.inverse();
+      const Eigen::Matrix<double, 9, 9> U = info.llt().matrixU();
+      ImuFactor f{Eigen::Quaterniond(m.dR()).conjugate(), q_cb, m.dv(), m.dp(), m.gyro_bias(), m.accel_bias(), t_cb, m.dR_dbg(),
+                  m.dv_dbg(), m.dv_dba(), m.dp_dbg(), m.dp_dba(), m.dt(), U};
+      if (o_.estimate_time_offset) {
+        f.td0 = b->imu_offset;
+        f.wa = b->imu_wa;
+        f.wb = b->imu_wb;
+        f.ddv = b->imu_fa - m.dR() * b->imu_fb + b->imu_wa.cross(m.dv());
+        f.ddp = b->imu_fa * m.dt() - m.dv() + b->imu_wa.cross(m.dp());
+        add(new ceres::AutoDiffCostFunction<TimedImuFactor, 9, 4, 3, 3, 3, 3, 4, 3, 3, 1>(new TimedImuFactor{f}), false,
+            {a->q, a->p, a->v, a->bg, a->ba, b->q, b->p, b->v, offset_});
+      } else {
+        add(new ceres::AutoDiffCostFunction<ImuFactor, 9, 4, 3, 3, 3, 3, 4, 3, 3>(new ImuFactor(f)), false,
+            {a->q, a->p, a->v, a->bg, a->ba, b->q, b->p, b->v});
+      }
+    }
+  }
   for (size_t i = 2; i < active.size(); ++i) {
     FrameState *a = active[i - 2], *b = active[i - 1], *c = active[i];
+    if (imu_linked(a, b) && imu_linked(b, c)) continue;  // the IMU holds the motion
     const double dt1 = std::max(b->t - a->t, 1e-3), dt2 = std::max(c->t - b->t, 1e-3);
     add(new ceres::AutoDiffCostFunction<SmoothMotion, 6, 4, 3, 4, 3, 4, 3>(
             new SmoothMotion{dt1, dt2, 1 / o_.accel_sigma, 1 / o_.angular_accel_sigma}),
@@ -495,7 +771,8 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
       for (FrameState* g : active)
         if (g->index == index) f = g;
       if (!f) return;  // cannot happen: a prior only spans frames still in the window
-      blocks.push_back(which == 0 ? f->q : which == 1 ? f->p : f->bias);
+      double* const by_key[] = {f->q, f->p, nullptr, f->bias, f->v, f->bg, f->ba};
+      blocks.push_back(by_key[which]);
     }
     add(prior_->NewCost(), false, std::move(blocks));
   }
@@ -540,6 +817,7 @@ void WindowStamper::Solve() {
           Eigen::Map<Eigen::Vector4d>(f->q) = Eigen::Quaterniond(world_from_cam.R).coeffs();
           Eigen::Map<Eigen::Vector3d>(f->p) = world_from_cam.t;
           Eigen::Map<Eigen::Vector3d>(f->bias).setZero();
+          Eigen::Map<Eigen::Vector3d>(f->v) = f->gps_v;
           f->status = "reset (window diverged from GPS/INS)";
         }
         landmarks_.clear();
@@ -559,6 +837,27 @@ void WindowStamper::Solve() {
     problem.AddParameterBlock(f->q, 4, &quat);
     problem.AddParameterBlock(f->p, 3);
     if (estimating_bias()) problem.AddParameterBlock(f->bias, 3);
+    if (using_imu_) {
+      problem.AddParameterBlock(f->v, 3);
+      problem.AddParameterBlock(f->bg, 3);
+      problem.AddParameterBlock(f->ba, 3);
+    }
+  }
+  // The IMU spans follow the time offset, and the linearisation biases the
+  // estimates, when either has moved (first-order corrections cover the rest).
+  if (using_imu_) {
+    for (size_t i = 1; i < active.size(); ++i) {
+      FrameState *a = active[i - 1], *b = active[i];
+      if (!b->imu || b->imu_from != a->index) continue;
+      const double moved_td = o_.estimate_time_offset ? std::abs(offset_[0] - b->imu_offset) : 0;
+      const double moved_bg = (Eigen::Map<const Eigen::Vector3d>(a->bg) - b->imu->gyro_bias()).norm();
+      const double moved_ba = (Eigen::Map<const Eigen::Vector3d>(a->ba) - b->imu->accel_bias()).norm();
+      if (moved_td > 2e-3 || moved_bg > 2e-4 || moved_ba > 0.02) {
+        const auto keep = b->imu;
+        LinkImu(*a, b);
+        if (!b->imu) b->imu = keep, b->imu_note.clear();  // the samples were there before: keep the old span
+      }
+    }
   }
   if (o_.estimate_time_offset) {
     problem.AddParameterBlock(offset_, 1);
@@ -639,6 +938,10 @@ void WindowStamper::Solve() {
       offset_sigma_ = cov.Compute(blocks, &problem) && cov.GetCovarianceBlock(offset_, offset_, &var) && var >= 0 ? std::sqrt(var) : NAN;
     }
   }
+  if (using_imu_) {
+    last_bg_ = Eigen::Map<const Eigen::Vector3d>(active.back()->bg);
+    last_ba_ = Eigen::Map<const Eigen::Vector3d>(active.back()->ba);
+  }
   last_solve_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -659,6 +962,12 @@ void WindowStamper::Marginalize() {
   if (estimating_bias()) {
     touch.insert(g.bias);
     drop.push_back(g.bias);
+  }
+  if (using_imu_) {
+    for (double* b : {g.v, g.bg, g.ba}) {
+      touch.insert(b);
+      drop.push_back(b);
+    }
   }
   std::vector<double*> points;
   std::vector<uint64_t> spent;
@@ -687,8 +996,10 @@ void WindowStamper::Marginalize() {
       bool found = false;
       for (const FrameState& f : frames_) {
         if (&f == &g) continue;
-        if (b == f.q || b == f.p || b == f.bias) {
-          prior_keys_.emplace_back(f.index, b == f.q ? 0 : b == f.p ? 1 : 3);
+        const double* const by_key[] = {f.q, f.p, nullptr, f.bias, f.v, f.bg, f.ba};
+        for (int which = 0; which < 7; ++which) {
+          if (b != by_key[which]) continue;
+          prior_keys_.emplace_back(f.index, which);
           found = true;
         }
       }
@@ -716,8 +1027,14 @@ StampResult WindowStamper::Result(const FrameState& f) const {
   if (f.estimated) r.world_from_cam = Pose(f);
   r.status = f.status.empty() ? "ok" : f.status;
   if (f.estimated && f.gps_outlier) r.status = "GPS outlier";
+  if (f.estimated && r.status == "ok" && !f.imu_note.empty()) r.status = f.imu_note;
   if (f.estimated && offset_held_ && r.status == "ok") r.status = "time offset beyond its bound: held at its prior";
   return r;
+}
+
+void WindowStamper::KeepIncrement(const FrameState& a, FrameState* b) const {
+  b->has_inc = a.estimated && b->estimated && b->imu && b->imu_from == a.index;
+  if (b->has_inc) b->inc = Pose(a).Inverse() * Pose(*b);
 }
 
 StampResult WindowStamper::Final(const FrameState& f) {
@@ -731,6 +1048,9 @@ StampResult WindowStamper::Final(const FrameState& f) {
   in.has_disp = f.has_disp;
   in.disp_from = f.disp_from;
   in.disp = o_.estimate_time_offset ? Eigen::Vector3d(f.disp - offset_[0] * f.disp_dv) : f.disp;
+  in.has_increment = f.has_inc;
+  in.increment_from = f.imu_from;
+  in.increment = f.inc;
   const ConsistentChain::Output c = chain_.Add(in);
   VLOG_IF(1, !c.fitted) << "chain: frame " << f.index << " predicted: " << c.note;
   r.world_from_cam = c.pose;
@@ -787,6 +1107,37 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     f.status = "no GPS/INS yet";
   }
   f.gps_p = gps_p_raw;
+  if (using_imu_ && f.estimated) {
+    // Velocity from the GPS/INS, the biases carried on; the IMU link from the previous frame.
+    const FrameState* prev = frames_.empty() ? nullptr : &frames_.back();
+    Eigen::Map<Eigen::Vector3d>(f.v) = f.has_gps || !prev ? f.gps_v : Eigen::Vector3d(prev->v[0], prev->v[1], prev->v[2]);
+    if (prev) {
+      std::copy(prev->bg, prev->bg + 3, f.bg);
+      std::copy(prev->ba, prev->ba + 3, f.ba);
+    }
+    if (prev && prev->estimated) {
+      const size_t back = std::min<size_t>(frames_.size(), kImuCheckFrames);
+      LinkImu(*prev, &f, frames_[frames_.size() - back].t);
+      // After a disagreement the IMU is on probation: the next pairs must
+      // agree before one is used again (a clock that slipped agrees now and
+      // then by chance, and one wrong pair held that tightly bends the window).
+      if (f.imu && imu_probation_ > 0) {
+        f.imu.reset();
+        f.imu_note = "IMU on probation after disagreeing with GPS/INS (GPS/INS only): " + std::to_string(imu_probation_) +
+                     " agreeing pairs to go";
+        --imu_probation_;
+        ++imu_counters_.probation;
+      } else if (f.imu) {
+        ++imu_counters_.linked;
+      } else if (f.imu_disagreed) {
+        ++imu_counters_.disagreed;
+        imu_probation_ = kImuProbationPairs;
+      } else {
+        ++imu_counters_.gaps;
+      }
+      LOG_IF(WARNING, !f.imu && imu_counters_.gaps + imu_counters_.disagreed <= 5) << "window: frame " << f.index << ": " << f.imu_note;
+    }
+  }
   if (!f.has_gps && f.estimated) f.status = "no GPS/INS (predicted)";
   if (f.features < 10 && f.estimated && f.status.empty()) f.status = "few features";
   frames_.push_back(std::move(f));
@@ -798,6 +1149,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     // Slide: the oldest frames beyond the window get their final stamp and
     // are marginalised out, with the landmarks they saw.
     while (static_cast<int>(frames_.size()) > o_.window_frames) {
+      if (frames_.size() > 1) KeepIncrement(frames_[0], &frames_[1]);
       out.push_back(Final(frames_.front()));
       if (frames_.front().estimated) Marginalize();
       frames_.pop_front();
@@ -846,8 +1198,10 @@ std::vector<StampResult> WindowStamper::Flush() {
     Triangulate();  // tracks that gained parallax once the poses settled
     Solve();
   }
-  for (FrameState& g : frames_)
-    if (!g.fixed) out.push_back(Final(g));
+  for (size_t i = 0; i < frames_.size(); ++i) {
+    if (i > 0) KeepIncrement(frames_[i - 1], &frames_[i]);
+    if (!frames_[i].fixed) out.push_back(Final(frames_[i]));
+  }
   frames_.clear();
   chain_.Reset();
   landmarks_.clear();

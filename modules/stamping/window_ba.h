@@ -34,10 +34,41 @@
 #include "modules/common/status.h"
 #include "modules/stamping/consistent_chain.h"
 #include "modules/stamping/gpsins_history.h"
+#include "modules/stamping/imu_preintegration.h"
 #include "modules/stamping/marginal_prior.h"
 #include "modules/tracking/feature_tracker.h"
 
 namespace touchdown::stamping {
+
+// The IMU between frames (issue 27), when the vehicle has one and its samples
+// are given (WindowStamper::AddImu): each pair of consecutive frames is held
+// to the preintegrated gyro and accelerometer (Forster et al. 2017), with a
+// velocity and the gyro and accelerometer biases as states of every frame
+// (the biases a random walk from frame to frame). Defaults: a tactical MEMS
+// unit of the ADIS16495-1 class (README "Motion stamping with an IMU").
+struct WindowImuOptions {
+  bool enabled = true;  // fuse the IMU when samples come; false: ignore them
+  ImuNoise noise;       // white noise densities
+  // Bias random walks [rad/s/sqrt(s)], [m/s^2/sqrt(s)]: the datasheet's in-run
+  // stabilities (0.8 deg/h, 3.2 ug) reached in 10 s, ten times faster than
+  // the simulator's unit wanders, for temperature and for a unit we did not measure.
+  double gyro_bias_walk = 0.8 * M_PI / 180 / 3600 / std::sqrt(10.0);
+  double accel_bias_walk = 3.2e-6 * 9.80665 / std::sqrt(10.0);
+  // Prior sigma of the turn-on biases per axis (a generic MEMS unit's, loose:
+  // the window estimates them): 0.1 deg/s and 5 mg.
+  double gyro_bias_sigma = 0.1 * M_PI / 180;
+  double accel_bias_sigma = 0.05;
+  double max_gap_s = 0.05;  // a longer gap between samples breaks the IMU link between two frames
+  // The IMU's relative motion between two frames is checked against the
+  // GPS/INS's (attitude change, velocity change) before it is used: beyond
+  // this many sigmas (plus a floor of 0.1 deg and 0.2 m/s, for biases
+  // not yet estimated: 0.1 deg/s and 5 mg over a frame interval are 0.04 deg
+  // and 0.02 m/s) the pair is left to the GPS/INS and flagged (a bad unit,
+  // or its clock disagreeing with the GPS/INS's), and the next five pairs
+  // must agree before the IMU is used again.
+  double max_disagreement_sigmas = 6;
+  Status Validate() const;
+};
 
 struct WindowOptions {
   int window_frames = 16;           // optimised frames (the stamp delay)
@@ -97,6 +128,7 @@ struct WindowOptions {
   // part. 0 = off (the seed's white model).
   double gps_bias_sigma_m = 0;
   double gps_bias_tau_s = 60;
+  WindowImuOptions imu;
   // Final stamps re-stamped against the frames before them so that they
   // agree over an RMFPP reference's span (ConsistentChain; not in batch).
   ChainOptions chain;
@@ -129,6 +161,20 @@ class WindowStamper {
 
   // GPS/INS in time order; bad samples are rejected and counted (see GpsInsHistory).
   Status AddGpsIns(const GpsInsSample& s) { return gps_.Add(s); }
+  // IMU samples (the GPS/INS clock), in time order. A sample out of order,
+  // not finite, or beyond any unit's range is rejected with an error naming
+  // it. Without any, the window is GPS/INS-only, as without an IMU.
+  Status AddImu(const ImuSample& s);
+  struct ImuCounters {
+    uint64_t accepted = 0, rejected = 0;
+    uint64_t linked = 0;     // frame pairs held by the IMU
+    uint64_t gaps = 0;       // pairs the samples did not cover (gap, ended, not yet arrived)
+    uint64_t disagreed = 0;  // pairs whose IMU motion the GPS/INS contradicted
+    uint64_t probation = 0;  // agreeing pairs left unused after a disagreement
+  };
+  const ImuCounters& imu_counters() const { return imu_counters_; }
+  // The newest frame's gyro and accelerometer bias estimates; nullopt without an IMU.
+  std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> imu_bias() const;
   // A tracked frame (its GPS/INS around its time should have been added).
   // Returns the stamps of frames that became final.
   std::vector<StampResult> AddFrame(const tracking::TrackedFrame& f);
@@ -152,6 +198,7 @@ class WindowStamper {
   // Final stamps the chain fitted, and those it predicted (ConsistentChain).
   int chain_fitted() const { return chain_.fitted(); }
   int chain_predicted() const { return chain_.predicted(); }
+  int chain_followed() const { return chain_.followed(); }  // along the IMU-tied increments
   // The newest frame's GPS position bias estimate (ENU); nullopt when not estimated.
   std::optional<Eigen::Vector3d> gps_bias() const;
   // The time offset's current estimate; nullopt when it is not estimated.
@@ -164,6 +211,20 @@ class WindowStamper {
     double q[4] = {0, 0, 0, 1};  // world_from_cam rotation, Eigen order (x, y, z, w)
     double p[3] = {0, 0, 0};     // camera centre
     double bias[3] = {0, 0, 0};  // GPS position bias (ENU), when gps_bias_sigma_m > 0
+    // With an IMU: body velocity (ENU) and the gyro and accelerometer biases,
+    // and the preintegrated IMU from the previous frame (imu_from).
+    double v[3] = {0, 0, 0}, bg[3] = {0, 0, 0}, ba[3] = {0, 0, 0};
+    std::shared_ptr<const ImuPreintegration> imu;
+    uint64_t imu_from = 0;
+    double imu_offset = 0;  // the time offset the preintegration's span was taken with
+    Eigen::Vector3d imu_wa = Eigen::Vector3d::Zero(), imu_wb = Eigen::Vector3d::Zero();  // rate at the span's ends
+    Eigen::Vector3d imu_fa = Eigen::Vector3d::Zero(), imu_fb = Eigen::Vector3d::Zero();  // specific force there
+    std::string imu_note;   // why the frame has no IMU link to the previous one (empty: linked, or no IMU)
+    // Its pose relative to the IMU-linked previous frame from the solve that
+    // finalised that one (for the chain).
+    bool has_inc = false;
+    Rigid3d inc;
+    bool imu_disagreed = false;
     bool fixed = false, has_gps = false, estimated = false, gps_outlier = false;
     Eigen::Vector3d gps_p = Eigen::Vector3d::Zero();  // body position
     double gps_p_sigma = 1;
@@ -198,6 +259,11 @@ class WindowStamper {
   };
 
   void GpsPrior(FrameState* f) const;
+  // Preintegrates the IMU from frame a to frame b (at the current time
+  // offset and a's biases), checked against the GPS/INS; b.imu stays empty
+  // (and b says why) when the samples do not cover the span or disagree,
+  // there or over [long_t0, b] (NaN: not checked).
+  void LinkImu(const FrameState& a, FrameState* b, double long_t0 = NAN);
   void Triangulate();
   // Every factor over the active frames and the landmarks chosen for the solve.
   void BuildFactors(const std::vector<FrameState*>& active, std::vector<OwnedFactor>* out);
@@ -206,6 +272,8 @@ class WindowStamper {
   StampResult Result(const FrameState& f) const;
   // The final stamp: Result, through the chain when it is on.
   StampResult Final(const FrameState& f);
+  // Before frame a leaves: b's pose relative to it in the current solve, when the IMU links them.
+  void KeepIncrement(const FrameState& a, FrameState* b) const;
   static Rigid3d Pose(const FrameState& f);
 
   WindowOptions o_;
@@ -223,7 +291,15 @@ class WindowStamper {
   bool offset_held_ = false;
   uint64_t offset_solves_ = 0;
   bool estimating_bias() const { return o_.gps_bias_sigma_m > 0; }
-  // What the marginalised frames left: a prior over (frame index, 0 = q / 1 = p / 2 = time offset / 3 = GPS bias) blocks.
+  // IMU samples (bounded like the GPS/INS history); the window carries the
+  // IMU states from the first sample on.
+  std::vector<ImuSample> imu_samples_;
+  bool using_imu_ = false;
+  ImuCounters imu_counters_;
+  int imu_probation_ = 0;
+  Eigen::Vector3d last_bg_ = Eigen::Vector3d::Zero(), last_ba_ = Eigen::Vector3d::Zero();  // the newest frame's, kept past Flush
+  // What the marginalised frames left: a prior over (frame index, 0 = q / 1 = p / 2 = time offset / 3 = GPS bias /
+  // 4 = velocity / 5 = gyro bias / 6 = accelerometer bias) blocks.
   std::optional<MarginalPrior> prior_;
   std::vector<std::pair<uint64_t, int>> prior_keys_;
   double last_solve_ms_ = 0;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <memory>
 #include <random>
 
 #include <Eigen/Geometry>
@@ -118,8 +119,19 @@ struct TurnResult {
   double rot_rmse_deg = 0;
   double late_rot_rmse_deg = 0;  // over the second half of the flight
   double solve_ms = 0;           // mean per frame (informative; not asserted)
+  double rpe_m = 0, rre_deg = 0;  // relative pose error over 25 frames (10 s): translation, rotation
 };
-TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100) {
+// An IMU on the weaving flight: the true rate and specific force, white noise
+// at the tactical unit's densities, constant biases, the samples stamped
+// `clock_offset_s` off the GPS/INS clock and ending at `cut_after_s`.
+struct TurnImu {
+  bool on = false;
+  Eigen::Vector3d gyro_bias = Eigen::Vector3d(4e-4, -3e-4, 2e-4);  // [rad/s] (80 deg/h: a consumer unit's turn-on)
+  Eigen::Vector3d accel_bias = Eigen::Vector3d(0.02, -0.015, 0.01);  // [m/s^2]
+  double cut_after_s = INFINITY;
+  double clock_offset_s = 0;
+};
+TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100, const TurnImu& imu = {}, WindowStamper* keep = nullptr) {
   Synthetic s;
   // Weaving: heading psi = A sin(W t) (up to 9 deg/s, the turn reversing
   // every 12 s), banked to the turn, at 8 m/s; the track integrated at 1 ms.
@@ -135,12 +147,31 @@ TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100) {
     const double bank = std::atan(v * A * W * std::cos(W * t) / 9.81);
     return Rigid3d(EnuFromNed() * NedFromBody(bank + 0.02 * std::sin(0.9 * t), 0.02 * std::cos(0.7 * t), heading(t)), p);
   };
-  WindowStamper w(o, s.cam, s.cam_from_body, Frame());
+  auto accel = [&](double t) {
+    const double h = heading(t), dh = A * W * std::cos(W * t);
+    return Eigen::Vector3d(v * std::cos(h) * dh, -v * std::sin(h) * dh, 0);
+  };
+  std::unique_ptr<WindowStamper> own;
+  if (!keep) own = std::make_unique<WindowStamper>(o, s.cam, s.cam_from_body, Frame());
+  WindowStamper& w = keep ? *keep : *own;
   std::normal_distribution<double> n(0, 1);
-  double t_gps = 0;
+  double t_gps = 0, t_imu = 0;
+  std::mt19937_64 imu_rng(11);
+  const double imu_dt = 1 / 200.0;
   TurnResult out;
   for (int k = 0; k < frames; ++k) {
     const double t = k / 2.5;  // taken at t, stamped t + offset
+    for (; imu.on && t_imu <= std::min(t + offset_s + o.gps_window_s, imu.cut_after_s); t_imu += imu_dt) {
+      const Rigid3d a = world_from_body(t_imu - 1e-3), b = world_from_body(t_imu), c = world_from_body(t_imu + 1e-3);
+      const Eigen::AngleAxisd d(a.R.transpose() * c.R);
+      ImuSample m;
+      m.timestamp = Timestamp::FromSeconds(t_imu + imu.clock_offset_s);
+      const double gn = 2.6e-5 * std::sqrt(200.0), an = 1.4e-4 * std::sqrt(200.0);
+      m.gyro_radps = d.angle() * d.axis() / 2e-3 + imu.gyro_bias + gn * Eigen::Vector3d(n(imu_rng), n(imu_rng), n(imu_rng));
+      m.accel_mps2 = b.R.transpose() * (accel(t_imu) - Eigen::Vector3d(0, 0, -kGravity)) + imu.accel_bias +
+                     an * Eigen::Vector3d(n(imu_rng), n(imu_rng), n(imu_rng));
+      EXPECT_TRUE(w.AddImu(m).ok());
+    }
     for (; t_gps <= t + offset_s + o.gps_window_s; t_gps += 1 / 33.3) {
       Rigid3d wb = world_from_body(t_gps);
       wb.t += 1.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
@@ -177,6 +208,21 @@ TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100) {
     if (2 * r.frame_index >= static_cast<uint64_t>(frames)) late += e2, ++n_late;
   }
   out.rot_rmse_deg = std::sqrt(se / std::max<size_t>(1, out.stamps.size()));
+  {
+    std::vector<StampResult> st = out.stamps;
+    std::sort(st.begin(), st.end(), [](const StampResult& a, const StampResult& b) { return a.frame_index < b.frame_index; });
+    double sr = 0, stt = 0; int np = 0;
+    for (size_t k = 0; k + 25 < st.size(); ++k) {
+      auto truth = [&](const StampResult& r) { return world_from_body(r.t_s - offset_s) * s.cam_from_body.Inverse(); };
+      const Rigid3d rel = st[k].world_from_cam.Inverse() * st[k + 25].world_from_cam;
+      const Rigid3d rel0 = truth(st[k]).Inverse() * truth(st[k + 25]);
+      sr += std::pow(RotationAngleDeg(rel.R, rel0.R), 2);
+      stt += (rel.t - rel0.t).squaredNorm();
+      ++np;
+    }
+    out.rpe_m = std::sqrt(stt / std::max(1, np));
+    out.rre_deg = std::sqrt(sr / std::max(1, np));
+  }
   out.late_rot_rmse_deg = std::sqrt(late / std::max(1, n_late));
   return out;
 }
@@ -224,6 +270,108 @@ TEST(WindowStamper, AnOffsetBeyondItsBoundIsHeldAtThePriorAndFlagged) {
   int flagged = 0;
   for (const auto& s : r.stamps) flagged += s.status == "time offset beyond its bound: held at its prior";
   EXPECT_GT(flagged, 30) << "every frame after the estimate was abandoned says so";
+}
+
+TEST(WindowStamper, AnImuHoldsTheRotationAndItsBiasesAreEstimated) {
+  // The weaving flight with a 20 ms clock offset, once GPS/INS-only and once
+  // with an IMU whose gyro and accelerometer carry consumer-grade turn-on
+  // biases the window is not told. Measured: rotation rmse 0.015 deg (0.042
+  // GPS/INS-only), second half 0.009; offset 20.13 ms; biases to 2 % / 5 %.
+  WindowOptions o = TurnOptions();
+  const TurnResult gps_only = FlyTurn(o, 0.020);
+  TurnImu imu;
+  imu.on = true;
+  WindowStamper w(o, Synthetic().cam, Synthetic().cam_from_body, Frame());
+  const TurnResult with = FlyTurn(o, 0.020, 100, imu, &w);
+  const auto bias = w.imu_bias();
+  ASSERT_TRUE(bias.has_value());
+  std::cout << "window with IMU: rotation rmse " << with.rot_rmse_deg << " deg (GPS/INS only " << gps_only.rot_rmse_deg
+            << "); second half " << with.late_rot_rmse_deg << " (" << gps_only.late_rot_rmse_deg << "); time offset "
+            << with.offset->offset_s * 1e3 << " ms (" << gps_only.offset->offset_s * 1e3 << "); gyro bias " << bias->first.transpose()
+            << " accel bias " << bias->second.transpose() << "; solve " << with.solve_ms << " ms (" << gps_only.solve_ms << ")\n";
+  EXPECT_EQ(w.imu_counters().linked, 99u);
+  EXPECT_EQ(w.imu_counters().gaps + w.imu_counters().disagreed + w.imu_counters().probation, 0u);
+  EXPECT_LT(with.rot_rmse_deg, 0.6 * gps_only.rot_rmse_deg);
+  EXPECT_LT(with.late_rot_rmse_deg, 0.02);
+  std::cout << "  relative pose over 10 s: " << with.rpe_m << " m, " << with.rre_deg << " deg (GPS/INS only " << gps_only.rpe_m << " m, "
+            << gps_only.rre_deg << " deg)\n";
+  EXPECT_LT(with.rpe_m, gps_only.rpe_m);
+  EXPECT_LT(with.rre_deg, 0.5 * gps_only.rre_deg);
+  EXPECT_LT((bias->first - imu.gyro_bias).norm(), 0.2 * imu.gyro_bias.norm());
+  EXPECT_LT((bias->second - imu.accel_bias).norm(), 0.5 * imu.accel_bias.norm());
+  EXPECT_NEAR(with.offset->offset_s, 0.020, 0.001);
+  for (const auto& r : with.stamps) EXPECT_EQ(r.status, "ok") << r.frame_index;
+}
+
+TEST(WindowStamper, AnImuCutMidFlightOrOnAnotherClockFallsBackToGpsInsOnly) {
+  WindowOptions o = TurnOptions();
+  const TurnResult gps_only = FlyTurn(o, 0.0, 80);
+  {
+    // The samples end 16 s into a 32-s flight: the later frames say so and
+    // the window goes on as GPS/INS-only, not worse than without an IMU.
+    TurnImu imu;
+    imu.on = true;
+    imu.cut_after_s = 16;
+    WindowStamper w(o, Synthetic().cam, Synthetic().cam_from_body, Frame());
+    const TurnResult cut = FlyTurn(o, 0.0, 80, imu, &w);
+    int flagged = 0;
+    for (const auto& r : cut.stamps) {
+      EXPECT_TRUE(r.ok) << r.frame_index;
+      if (r.t_s > 16.5) {
+        EXPECT_EQ(r.status.rfind("IMU gap (GPS/INS only)", 0), 0u) << r.frame_index << " " << r.status;
+      }
+      flagged += r.status.rfind("IMU gap", 0) == 0;
+    }
+    EXPECT_GE(flagged, 38);
+    EXPECT_GE(w.imu_counters().gaps, 38u);
+    EXPECT_GE(w.imu_counters().linked, 38u);
+    std::cout << "IMU cut at 16 s: rotation rmse " << cut.rot_rmse_deg << " deg, second half " << cut.late_rot_rmse_deg
+              << " (GPS/INS only " << gps_only.late_rot_rmse_deg << ")\n";
+    EXPECT_LT(cut.late_rot_rmse_deg, 1.3 * gps_only.late_rot_rmse_deg);
+  }
+  {
+    // The IMU's stamps 3 s off the GPS/INS's: its motion contradicts the
+    // GPS/INS's in the turns; those pairs are refused and flagged.
+    TurnImu imu;
+    imu.on = true;
+    imu.clock_offset_s = 3;
+    WindowStamper w(o, Synthetic().cam, Synthetic().cam_from_body, Frame());
+    const TurnResult off = FlyTurn(o, 0.0, 80, imu, &w);
+    int flagged = 0;
+    for (const auto& r : off.stamps) flagged += r.status.rfind("IMU disagrees with GPS/INS", 0) == 0;
+    std::cout << "IMU clock 3 s off: " << w.imu_counters().disagreed << " pairs refused, " << w.imu_counters().probation << " on probation, " << w.imu_counters().linked
+              << " linked; rotation rmse " << off.rot_rmse_deg << " deg (GPS/INS only " << gps_only.rot_rmse_deg << ")\n";
+    EXPECT_GT(flagged, 20);
+    EXPECT_EQ(static_cast<uint64_t>(flagged), w.imu_counters().disagreed);
+    EXPECT_LT(off.rot_rmse_deg, 1.5 * gps_only.rot_rmse_deg);
+  }
+}
+
+TEST(WindowStamper, BadImuSamplesAreRefusedAndNamed) {
+  Synthetic s;
+  WindowStamper w(WindowOptions{}, s.cam, s.cam_from_body, Frame());
+  ImuSample m;
+  m.timestamp = Timestamp::FromSeconds(1);
+  m.accel_mps2 = Eigen::Vector3d(0, 0, -kGravity);
+  EXPECT_TRUE(w.AddImu(m).ok());
+  const Status same = w.AddImu(m);
+  EXPECT_NE(same.message().find("not after the previous sample"), std::string::npos) << same.message();
+  m.timestamp = Timestamp::FromSeconds(1.005);
+  m.gyro_radps.x() = std::nan("");
+  EXPECT_NE(w.AddImu(m).message().find("not finite"), std::string::npos);
+  m.gyro_radps = Eigen::Vector3d(50, 0, 0);
+  EXPECT_NE(w.AddImu(m).message().find("angular rate"), std::string::npos);
+  m.gyro_radps.setZero();
+  m.accel_mps2 = Eigen::Vector3d(0, 0, 1e4);
+  EXPECT_NE(w.AddImu(m).message().find("specific force"), std::string::npos);
+  EXPECT_EQ(w.imu_counters().accepted, 1u);
+  EXPECT_EQ(w.imu_counters().rejected, 4u);
+  WindowOptions bad;
+  bad.imu.max_gap_s = 0;
+  EXPECT_NE(bad.Validate().message().find("window.imu.max_gap_s"), std::string::npos);
+  bad = WindowOptions{};
+  bad.imu.noise.gyro_noise_density = -1;
+  EXPECT_NE(bad.Validate().message().find("imu.gyro_noise_density"), std::string::npos);
 }
 
 TEST(WindowStamper, AGaussMarkovGpsBiasAsAStateDoesNotBendTheRelativeMotion) {
