@@ -30,12 +30,10 @@ ImuSample TrueImu(const Trajectory& trajectory, double t) {
   s.timestamp = Timestamp::FromSeconds(t);
   const Eigen::AngleAxisd d(a.world_from_body.R.transpose() * c.world_from_body.R);
   s.gyro_radps = d.angle() * d.axis() / (2 * h);
-  // The path is a polyline flown at constant speed (its velocity steps at
-  // every vertex): the acceleration is the positions' second difference over
-  // the +-0.25 s the trajectory's attitude is taken over, so the turn's
-  // centripetal force and the bank agree.
-  constexpr double H = 0.25;
-  const Eigen::Vector3d accel_world = (trajectory.At(t + H).position - 2 * b.position + trajectory.At(t - H).position) / (H * H);
+  // The exact second derivative of the trajectory's (smoothed) position,
+  // over the +-0.25 s its attitude is taken over, so the turn's centripetal
+  // force and the bank agree, and the IMU integrates to the truth.
+  const Eigen::Vector3d accel_world = trajectory.Acceleration(t);
   s.accel_mps2 = b.world_from_body.R.transpose() * (accel_world - Eigen::Vector3d(0, 0, -kGravityMps2));
   return s;
 }

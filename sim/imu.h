@@ -36,7 +36,7 @@ constexpr double kGravityMps2 = 9.80665;
 
 // Noise-free IMU reading of the trajectory at t: the body rate (from the
 // attitude at t -+ 1 ms) and the specific force R_wb^T (a - g), a the
-// positions' second difference over -+0.25 s (the path is a polyline).
+// exact second derivative of its position (Trajectory::Acceleration).
 ImuSample TrueImu(const Trajectory& trajectory, double t);
 
 // Samples at rate_hz over [t0, t1], stamped t (+ stamp_offset_s: the

@@ -163,37 +163,80 @@ StatusOr<Trajectory> Trajectory::Create(const FlightOptions& o, double z, double
     // Screw: arc length is horizontal (speed is the horizontal speed).
     tr.arc_[k] = tr.arc_[k - 1] + (tr.path_[k] - tr.path_[k - 1]).head<2>().norm();
   }
+  // The position's integrals at the samples: over each segment the position
+  // is linear in time, so I1 gains (p_a + p_b)/2 dt and I2 gains
+  // I1_a dt + (2 p_a + p_b) dt^2 / 6.
+  tr.int1_.assign(tr.path_.size(), Eigen::Vector3d::Zero());
+  tr.int2_.assign(tr.path_.size(), Eigen::Vector3d::Zero());
+  // (Of the position relative to the start, so that a constant altitude stays exact.)
+  for (size_t k = 1; k < tr.path_.size(); ++k) {
+    const double dt = (tr.arc_[k] - tr.arc_[k - 1]) / o.speed_mps;
+    const Eigen::Vector3d pa = tr.path_[k - 1] - tr.path_[0], pb = tr.path_[k] - tr.path_[0];
+    tr.int1_[k] = tr.int1_[k - 1] + 0.5 * (pa + pb) * dt;
+    tr.int2_[k] = tr.int2_[k - 1] + tr.int1_[k - 1] * dt + (2 * pa + pb) * (dt * dt / 6);
+  }
   return tr;
 }
 
+Eigen::Vector3d Trajectory::RawPosition(double time) const {
+  const double s = std::clamp(time * options_.speed_mps, 0.0, arc_.back());
+  const size_t k = std::min<size_t>(std::upper_bound(arc_.begin(), arc_.end(), s) - arc_.begin(), arc_.size() - 1);
+  const size_t a = k == 0 ? 0 : k - 1;
+  const double seg = arc_[k] - arc_[a];
+  const double f = seg > 0 ? (s - arc_[a]) / seg : 0;
+  return path_[a] + f * (path_[k] - path_[a]);
+}
+
+void Trajectory::Integrals(double t, Eigen::Vector3d* i1, Eigen::Vector3d* i2) const {
+  const double v = options_.speed_mps, t_end = arc_.back() / v;
+  if (t <= 0) {  // held at the start before it
+    i1->setZero();
+    i2->setZero();
+    return;
+  }
+  if (t >= t_end) {  // and at the end after it
+    const double u = t - t_end;
+    const Eigen::Vector3d q = path_.back() - path_.front();
+    *i1 = int1_.back() + q * u;
+    *i2 = int2_.back() + int1_.back() * u + q * (0.5 * u * u);
+    return;
+  }
+  const double s = t * v;
+  const size_t k = std::min<size_t>(std::upper_bound(arc_.begin(), arc_.end(), s) - arc_.begin(), arc_.size() - 1);
+  const size_t a = k == 0 ? 0 : k - 1;
+  const double u = t - arc_[a] / v, seg = (arc_[k] - arc_[a]) / v;
+  const Eigen::Vector3d m = seg > 0 ? Eigen::Vector3d((path_[k] - path_[a]) / seg) : Eigen::Vector3d::Zero();
+  const Eigen::Vector3d q = path_[a] - path_.front();
+  *i1 = int1_[a] + q * u + m * (0.5 * u * u);
+  *i2 = int2_[a] + int1_[a] * u + q * (0.5 * u * u) + m * (u * u * u / 6);
+}
+
+Eigen::Vector3d Trajectory::Acceleration(double t) const {
+  constexpr double H = kSmoothS;
+  return (RawPosition(t + H) - 2 * RawPosition(t) + RawPosition(t - H)) / (H * H);
+}
+
 BodyState Trajectory::At(double t) const {
-  auto pos = [&](double time) -> Eigen::Vector3d {
-    const double s = std::clamp(time * options_.speed_mps, 0.0, arc_.back());
-    const size_t k = std::min<size_t>(std::upper_bound(arc_.begin(), arc_.end(), s) - arc_.begin(), arc_.size() - 1);
-    const size_t a = k == 0 ? 0 : k - 1;
-    const double seg = arc_[k] - arc_[a];
-    const double f = seg > 0 ? (s - arc_[a]) / seg : 0;
-    return path_[a] + f * (path_[k] - path_[a]);
-  };
+  auto pos = [&](double time) { return RawPosition(time); };
   const double dt = 0.25;
   BodyState st;
-  st.position = pos(t);
-  const Eigen::Vector3d p0 = pos(t - dt), p1 = pos(t + dt);
-  // Velocity: the exact derivative of pos(t) (the path's tangent at the
-  // speed; zero where the position is clamped before the start and after
-  // the end), so integrating it gives the positions back. A central
-  // difference over +-dt halved it in the first and last dt.
+  // Position and velocity: the triangle-smoothed path, from the integrals
+  // (the triangle of half-width H is two boxes of width H, so its second
+  // derivative is the second difference of the path over +-H: what
+  // Acceleration returns, and what the simulated IMU reads). The smoothing
+  // moves the path by ~v^2 H^2 / (6 r) inward in a turn of radius r (6 mm
+  // at 8 m/s and 60 m) and not at all on a straight leg.
   {
-    const double s = t * options_.speed_mps;
-    st.velocity.setZero();
-    if (s > 0 && s < arc_.back()) {
-      const size_t k = std::min<size_t>(std::upper_bound(arc_.begin(), arc_.end(), s) - arc_.begin(), arc_.size() - 1);
-      const size_t a = k == 0 ? 0 : k - 1;
-      const double seg = arc_[k] - arc_[a];
-      if (seg > 0) st.velocity = (path_[k] - path_[a]) * (options_.speed_mps / seg);
-    }
+    constexpr double H = kSmoothS;
+    Eigen::Vector3d a1, a2, b1, b2, c1, c2;
+    Integrals(t - H, &a1, &a2);
+    Integrals(t, &b1, &b2);
+    Integrals(t + H, &c1, &c2);
+    st.position = path_.front() + (c2 - 2 * b2 + a2) / (H * H);
+    st.velocity = (c1 - 2 * b1 + a1) / (H * H);
   }
-  const Eigen::Vector2d v0 = (st.position - p0).head<2>(), v1 = (p1 - st.position).head<2>();
+  const Eigen::Vector3d p0 = pos(t - dt), p1 = pos(t + dt), raw = pos(t);
+  const Eigen::Vector2d v0 = (raw - p0).head<2>(), v1 = (p1 - raw).head<2>();
   // Heading (yaw from north, clockwise) along the horizontal motion over +-dt.
   const Eigen::Vector3d chord = (p1 - p0) / (2 * dt);
   const Eigen::Vector2d v = chord.head<2>().norm() > 1e-6 ? Eigen::Vector2d(chord.head<2>()) : Eigen::Vector2d(0, 1);

@@ -56,13 +56,26 @@ class Trajectory {
   // `start_altitude_m`: world z of the flight (ground at start + AGL).
   // `duration_s`: the path is made long enough to fly for that long.
   static StatusOr<Trajectory> Create(const FlightOptions& options, double start_altitude_m, double duration_s);
+  // The body at t. Its position is the path flown at the speed, smoothed
+  // by a triangle of half-width kSmoothS in time (a vehicle does not step
+  // its velocity at each of the path's samples), so that it is C1 with a
+  // piecewise-constant acceleration; the velocity is its exact derivative.
   BodyState At(double t_s) const;
+  // The exact second derivative of At().position (what an accelerometer feels besides gravity).
+  Eigen::Vector3d Acceleration(double t_s) const;
   const std::vector<Eigen::Vector3d>& path() const { return path_; }
+  static constexpr double kSmoothS = 0.25;
 
  private:
+  Eigen::Vector3d RawPosition(double t) const;  // on the polyline, at the speed (clamped at the ends)
+  // The first and second time integrals of RawPosition - path_[0] from t = 0
+  // (exact: the polyline is piecewise linear in time).
+  void Integrals(double t, Eigen::Vector3d* i1, Eigen::Vector3d* i2) const;
+
   FlightOptions options_;
   std::vector<Eigen::Vector3d> path_;  // dense, ~0.25 m between samples
   std::vector<double> arc_;            // arc length at each sample
+  std::vector<Eigen::Vector3d> int1_, int2_;  // the integrals at each sample's time
 };
 
 }  // namespace touchdown::sim

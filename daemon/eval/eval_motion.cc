@@ -53,6 +53,7 @@ struct MethodRun {
   std::optional<stamping::TimeOffsetEstimate> time_offset;  // window, when estimated
   int chain_followed = 0;                                   // window with an IMU: along the IMU-tied increments
   std::optional<stamping::WindowStamper::ImuCounters> imu;  // window, when the sequence has an IMU
+  std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> imu_bias;  // its last gyro / accelerometer bias estimates
 };
 
 constexpr size_t kSpanFrames = 40;  // an RMFPP reference's frames (pipeline.depth.frames_per_reference)
@@ -203,6 +204,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     run.time_offset = (*stamper)->time_offset();
     run.chain_followed = (*stamper)->chain_followed();
     if (const auto c = (*stamper)->imu_counters(); c && c->accepted + c->rejected > 0) run.imu = c;
+    run.imu_bias = (*stamper)->imu_bias();
     run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
     std::vector<StampedPose> tum;
     for (size_t k = 0; k < n; ++k)
@@ -255,7 +257,12 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     if (const auto& c = runs[r].imu) {
       j.Key("imu").BeginObject().Key("samples").Value(static_cast<double>(c->accepted)).Key("rejected").Value(static_cast<double>(c->rejected));
       j.Key("pairs_linked").Value(static_cast<double>(c->linked)).Key("pairs_gap").Value(static_cast<double>(c->gaps)).Key("pairs_disagreed").Value(static_cast<double>(c->disagreed));
-      j.Key("pairs_probation").Value(static_cast<double>(c->probation)).EndObject();
+      j.Key("pairs_probation").Value(static_cast<double>(c->probation));
+      if (const auto& b = runs[r].imu_bias) {
+        j.Key("gyro_bias_radps").BeginArray().Value(b->first.x()).Value(b->first.y()).Value(b->first.z()).EndArray();
+        j.Key("accel_bias_mps2").BeginArray().Value(b->second.x()).Value(b->second.y()).Value(b->second.z()).EndArray();
+      }
+      j.EndObject();
     }
     if (const auto& to = runs[r].time_offset) {
       j.Key("time_offset_s").Value(to->offset_s).Key("time_offset_sigma_s").Value(to->sigma_s);

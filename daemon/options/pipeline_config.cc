@@ -22,6 +22,7 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.window.estimate_time_offset", &w.estimate_time_offset).Add("pipeline.window.time_offset_prior_s", &w.time_offset_prior_s);
   t.Add("pipeline.window.time_offset_sigma_s", &w.time_offset_sigma_s).Add("pipeline.window.max_time_offset_s", &w.max_time_offset_s);
   t.Add("pipeline.window.gps_bias_sigma_m", &w.gps_bias_sigma_m).Add("pipeline.window.gps_bias_tau_s", &w.gps_bias_tau_s);
+  t.Add("pipeline.window.gps_velocity_bias_sigma_mps", &w.gps_velocity_bias_sigma_mps);
   auto& ch = w.chain;
   t.Add("pipeline.window.chain.enabled", &ch.enabled).Add("pipeline.window.chain.frames", &ch.frames);
   t.Add("pipeline.window.chain.pairs", &ch.pairs).Add("pipeline.window.chain.pixel_sigma", &ch.pixel_sigma);
@@ -29,6 +30,12 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.window.chain.min_baseline_m", &ch.min_baseline_m).Add("pipeline.window.chain.min_tracks", &ch.min_tracks);
   t.Add("pipeline.window.chain.max_correction_deg", &ch.max_correction_deg);
   t.Add("pipeline.window.chain.hold_gauge", &ch.hold_gauge);
+  auto& imu = w.imu;
+  t.Add("pipeline.window.imu.enabled", &imu.enabled).Add("pipeline.window.imu.gyro_noise_density", &imu.noise.gyro_noise_density);
+  t.Add("pipeline.window.imu.accel_noise_density", &imu.noise.accel_noise_density);
+  t.Add("pipeline.window.imu.gyro_bias_walk", &imu.gyro_bias_walk).Add("pipeline.window.imu.accel_bias_walk", &imu.accel_bias_walk);
+  t.Add("pipeline.window.imu.gyro_bias_sigma", &imu.gyro_bias_sigma).Add("pipeline.window.imu.accel_bias_sigma", &imu.accel_bias_sigma);
+  t.Add("pipeline.window.imu.max_gap_s", &imu.max_gap_s).Add("pipeline.window.imu.max_disagreement_sigmas", &imu.max_disagreement_sigmas);
   auto& i = o->iekf;
   t.Add("pipeline.iekf.max_features", &i.max_features).Add("pipeline.iekf.iterations", &i.iterations);
   t.Add("pipeline.iekf.pixel_sigma", &i.pixel_sigma).Add("pipeline.iekf.accel_sigma", &i.accel_sigma);

@@ -145,6 +145,38 @@ struct TimedDisplacementPrior {
   }
 };
 
+// With the GPS/INS velocity bias bv a state (the velocities read v + bv):
+// the displacement they integrate to is d - bv dt, the velocity v + bv.
+struct BiasedDisplacementPrior {
+  Eigen::Vector3d d, dv, t_cb;
+  double dt, inv_sigma;
+  template <typename T>
+  bool operator()(const T* qa, const T* pa, const T* qb, const T* pb, const T* td, const T* bv, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> Ra(qa), Rb(qb);
+    const Vec3<T> ba = Vec3<T>(pa[0], pa[1], pa[2]) + Ra * t_cb.cast<T>();
+    const Vec3<T> bb = Vec3<T>(pb[0], pb[1], pb[2]) + Rb * t_cb.cast<T>();
+    const T shift = td ? td[0] : T(0);
+    for (int i = 0; i < 3; ++i) r[i] = (bb[i] - ba[i] - T(d[i]) + shift * T(dv[i]) + bv[i] * T(dt)) * T(inv_sigma);
+    return true;
+  }
+};
+struct UntimedBiasedDisplacementPrior {
+  BiasedDisplacementPrior f;
+  template <typename T>
+  bool operator()(const T* qa, const T* pa, const T* qb, const T* pb, const T* bv, T* r) const {
+    return f(qa, pa, qb, pb, static_cast<const T*>(nullptr), bv, r);
+  }
+};
+struct BiasedVelocityPrior {
+  Eigen::Vector3d meas;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* v, const T* bv, T* r) const {
+    for (int i = 0; i < 3; ++i) r[i] = (v[i] + bv[i] - T(meas[i])) * T(inv_sigma);
+    return true;
+  }
+};
+
 struct OffsetPrior {
   double mean, inv_sigma;
   template <typename T>
@@ -326,6 +358,10 @@ Status WindowOptions::Validate() const {
     return Status::Error("window.gps_bias_sigma_m must be in [0, 100] (0 = no bias state)" + Got(gps_bias_sigma_m));
   }
   if (!(gps_bias_tau_s >= 1 && gps_bias_tau_s <= 1e5)) return Status::Error("window.gps_bias_tau_s must be in [1, 1e5]" + Got(gps_bias_tau_s));
+  if (!(gps_velocity_bias_sigma_mps >= 0 && gps_velocity_bias_sigma_mps <= 10)) {
+    return Status::Error("window.gps_velocity_bias_sigma_mps must be in [0, 10] (0 = no velocity bias state)" +
+                         Got(gps_velocity_bias_sigma_mps));
+  }
   if (!(time_offset_sigma_s > 0 && time_offset_sigma_s <= 1)) {
     return Status::Error("window.time_offset_sigma_s must be in (0, 1]" + Got(time_offset_sigma_s));
   }
@@ -633,33 +669,29 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
           false, {f->q, f->p});
       continue;
     }
-    if (f->has_gps && !f->gps_outlier && estimating_bias()) {
-      if (o_.estimate_time_offset) {
-        add(new ceres::AutoDiffCostFunction<TimedBiasedPositionPrior, 3, 4, 3, 1, 3>(
-                new TimedBiasedPositionPrior{f->gps_p, t_cb, f->gps_v, 1 / f->gps_p_sigma}),
-            false, {f->q, f->p, offset_, f->bias});
-        add(new ceres::AutoDiffCostFunction<TimedAttitudePrior, 3, 4, 1>(
-                new TimedAttitudePrior{f->gps_q.conjugate(), q_cb, rate[i], 1 / f->gps_q_sigma}),
-            false, {f->q, offset_});
-      } else {
-        add(new ceres::AutoDiffCostFunction<BiasedPositionPrior, 3, 4, 3, 3>(
-                new BiasedPositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}),
-            false, {f->q, f->p, f->bias});
-        add(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{f->gps_q.conjugate(), q_cb, 1 / f->gps_q_sigma}),
-            false, {f->q});
-      }
-    } else if (f->has_gps && !f->gps_outlier && o_.estimate_time_offset) {
+    if (!f->has_gps || f->gps_outlier) continue;
+    if (estimating_bias() && o_.estimate_time_offset) {
+      add(new ceres::AutoDiffCostFunction<TimedBiasedPositionPrior, 3, 4, 3, 1, 3>(
+              new TimedBiasedPositionPrior{f->gps_p, t_cb, f->gps_v, 1 / f->gps_p_sigma}),
+          false, {f->q, f->p, offset_, f->bias});
+    } else if (estimating_bias()) {
+      add(new ceres::AutoDiffCostFunction<BiasedPositionPrior, 3, 4, 3, 3>(new BiasedPositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}),
+          false, {f->q, f->p, f->bias});
+    } else if (o_.estimate_time_offset) {
       add(new ceres::AutoDiffCostFunction<TimedPositionPrior, 3, 4, 3, 1>(
               new TimedPositionPrior{f->gps_p, t_cb, f->gps_v, 1 / f->gps_p_sigma}),
           false, {f->q, f->p, offset_});
-      add(new ceres::AutoDiffCostFunction<TimedAttitudePrior, 3, 4, 1>(
-              new TimedAttitudePrior{f->gps_q.conjugate(), q_cb, rate[i], 1 / f->gps_q_sigma}),
-          false, {f->q, offset_});
-    } else if (f->has_gps && !f->gps_outlier) {
+    } else {
       add(new ceres::AutoDiffCostFunction<PositionPrior, 3, 4, 3>(new PositionPrior{f->gps_p, t_cb, 1 / f->gps_p_sigma}), false,
           {f->q, f->p});
-      add(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{f->gps_q.conjugate(), q_cb, 1 / f->gps_q_sigma}),
-          false, {f->q});
+    }
+    const Eigen::Quaterniond meas_inv = f->gps_q.conjugate();
+    const double inv_q = 1 / f->gps_q_sigma;
+    if (o_.estimate_time_offset) {
+      add(new ceres::AutoDiffCostFunction<TimedAttitudePrior, 3, 4, 1>(new TimedAttitudePrior{meas_inv, q_cb, rate[i], inv_q}), false,
+          {f->q, offset_});
+    } else {
+      add(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{meas_inv, q_cb, inv_q}), false, {f->q});
     }
   }
   if (estimating_bias() && !active.empty()) {
@@ -674,6 +706,9 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
       add(new ceres::AutoDiffCostFunction<BiasProcess, 3, 3, 3>(new BiasProcess{a, 1 / sigma}), false,
           {active[i - 1]->bias, active[i]->bias});
     }
+  }
+  if (estimating_vbias()) {  // zero mean; the marginal prior carries what the frames gone said as well
+    add(new ceres::AutoDiffCostFunction<BiasPrior, 3, 3>(new BiasPrior{1 / o_.gps_velocity_bias_sigma_mps}), false, {vbias_});
   }
   if (o_.estimate_time_offset) {
     add(new ceres::AutoDiffCostFunction<OffsetPrior, 1, 1>(new OffsetPrior{o_.time_offset_prior_s, 1 / o_.time_offset_sigma_s}), false,
@@ -695,6 +730,17 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
       if (a->fixed && b->fixed) continue;  // already in the anchors' priors
       if (!b->has_disp || b->disp_from != a->index) continue;
       const double sigma = o_.gps_velocity_sigma_mps * (b->t - a->t) / std::sqrt(std::max(1, b->disp_samples));
+      if (estimating_vbias()) {
+        const BiasedDisplacementPrior f{b->disp, b->disp_dv, t_cb, b->t - a->t, 1 / std::max(sigma, 1e-4)};
+        if (o_.estimate_time_offset) {
+          add(new ceres::AutoDiffCostFunction<BiasedDisplacementPrior, 3, 4, 3, 4, 3, 1, 3>(new BiasedDisplacementPrior(f)), false,
+              {a->q, a->p, b->q, b->p, offset_, vbias_});
+        } else {
+          add(new ceres::AutoDiffCostFunction<UntimedBiasedDisplacementPrior, 3, 4, 3, 4, 3, 3>(new UntimedBiasedDisplacementPrior{f}),
+              false, {a->q, a->p, b->q, b->p, vbias_});
+        }
+        continue;
+      }
       if (o_.estimate_time_offset) {
         add(new ceres::AutoDiffCostFunction<TimedDisplacementPrior, 3, 4, 3, 4, 3, 1>(
                 new TimedDisplacementPrior{b->disp, b->disp_dv, t_cb, 1 / std::max(sigma, 1e-4)}),
@@ -719,7 +765,12 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
     const double v_sigma = o_.gps_velocity_sigma_mps > 0 ? o_.gps_velocity_sigma_mps : 0.5;
     for (FrameState* f : active) {
       if (!f->has_gps || f->gps_outlier) continue;
-      add(new ceres::AutoDiffCostFunction<VelocityPrior, 3, 3>(new VelocityPrior{f->gps_v, 1 / v_sigma}), false, {f->v});
+      if (estimating_vbias()) {
+        add(new ceres::AutoDiffCostFunction<BiasedVelocityPrior, 3, 3, 3>(new BiasedVelocityPrior{f->gps_v, 1 / v_sigma}), false,
+            {f->v, vbias_});
+      } else {
+        add(new ceres::AutoDiffCostFunction<VelocityPrior, 3, 3>(new VelocityPrior{f->gps_v, 1 / v_sigma}), false, {f->v});
+      }
     }
     for (size_t i = 1; i < active.size(); ++i) {
       FrameState *a = active[i - 1], *b = active[i];
@@ -763,8 +814,8 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
   if (prior_) {
     std::vector<double*> blocks;
     for (const auto& [index, which] : prior_keys_) {
-      if (which == 2) {
-        blocks.push_back(offset_);
+      if (which == 2 || which == 8) {
+        blocks.push_back(which == 2 ? offset_ : vbias_);
         continue;
       }
       FrameState* f = nullptr;
@@ -863,6 +914,7 @@ void WindowStamper::Solve() {
     problem.AddParameterBlock(offset_, 1);
     if (offset_held_) problem.SetParameterBlockConstant(offset_);
   }
+  if (estimating_vbias()) problem.AddParameterBlock(vbias_, 3);
   // Landmarks observed at least twice among the active frames.
   std::map<uint64_t, int> count;
   for (FrameState* f : active)
@@ -989,8 +1041,8 @@ void WindowStamper::Marginalize() {
   prior_keys_.clear();
   if (prior_) {
     for (double* b : prior_->kept()) {
-      if (b == offset_) {
-        prior_keys_.emplace_back(0, 2);
+      if (b == offset_ || b == vbias_) {
+        prior_keys_.emplace_back(0, b == offset_ ? 2 : 8);
         continue;
       }
       bool found = false;
@@ -1048,6 +1100,7 @@ StampResult WindowStamper::Final(const FrameState& f) {
   in.has_disp = f.has_disp;
   in.disp_from = f.disp_from;
   in.disp = o_.estimate_time_offset ? Eigen::Vector3d(f.disp - offset_[0] * f.disp_dv) : f.disp;
+  if (estimating_vbias()) in.disp -= Eigen::Map<const Eigen::Vector3d>(vbias_) * (f.t - f.disp_t0);
   in.has_increment = f.has_inc;
   in.increment_from = f.imu_from;
   in.increment = f.inc;
@@ -1070,6 +1123,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     if (const auto d = gps_.DisplacementBetween(frames_.back().t, f.t)) {
       f.has_disp = true;
       f.disp_from = frames_.back().index;
+      f.disp_t0 = frames_.back().t;
       f.disp = d->d;
       f.disp_samples = d->samples;
       if (f.has_gps && frames_.back().has_gps) f.disp_dv = f.gps_v - frames_.back().gps_v;

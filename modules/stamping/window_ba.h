@@ -128,6 +128,12 @@ struct WindowOptions {
   // part. 0 = off (the seed's white model).
   double gps_bias_sigma_m = 0;
   double gps_bias_tau_s = 60;
+  // The GPS/INS velocity bias (issue 27) as one state for the run (the
+  // velocities read v + bv), with this zero-mean prior sigma per axis
+  // [m/s]; the velocity-integrated displacement is then d - bv dt. Over
+  // minutes the GPS positions (their bias bounded, the velocity bias
+  // integrating) tell it. 0 = off.
+  double gps_velocity_bias_sigma_mps = 0;
   WindowImuOptions imu;
   // Final stamps re-stamped against the frames before them so that they
   // agree over an RMFPP reference's span (ConsistentChain; not in batch).
@@ -238,6 +244,7 @@ class WindowStamper {
     // trimmed later; the offline solve needs it at Flush).
     bool has_disp = false;
     uint64_t disp_from = 0;
+    double disp_t0 = 0;  // disp_from's time
     Eigen::Vector3d disp = Eigen::Vector3d::Zero();
     Eigen::Vector3d disp_dv = Eigen::Vector3d::Zero();  // velocity at this frame minus at disp_from (time offset)
     int disp_samples = 0;
@@ -291,6 +298,8 @@ class WindowStamper {
   bool offset_held_ = false;
   uint64_t offset_solves_ = 0;
   bool estimating_bias() const { return o_.gps_bias_sigma_m > 0; }
+  bool estimating_vbias() const { return o_.gps_velocity_bias_sigma_mps > 0 && o_.gps_velocity_sigma_mps > 0; }
+  double vbias_[3] = {0, 0, 0};  // the GPS/INS velocity bias (ENU), when estimated
   // IMU samples (bounded like the GPS/INS history); the window carries the
   // IMU states from the first sample on.
   std::vector<ImuSample> imu_samples_;
@@ -299,7 +308,7 @@ class WindowStamper {
   int imu_probation_ = 0;
   Eigen::Vector3d last_bg_ = Eigen::Vector3d::Zero(), last_ba_ = Eigen::Vector3d::Zero();  // the newest frame's, kept past Flush
   // What the marginalised frames left: a prior over (frame index, 0 = q / 1 = p / 2 = time offset / 3 = GPS bias /
-  // 4 = velocity / 5 = gyro bias / 6 = accelerometer bias) blocks.
+  // 4 = velocity / 5 = gyro bias / 6 = accelerometer bias / 8 = GPS/INS velocity bias) blocks.
   std::optional<MarginalPrior> prior_;
   std::vector<std::pair<uint64_t, int>> prior_keys_;
   double last_solve_ms_ = 0;

@@ -380,11 +380,13 @@ TEST(WindowStamper, AGaussMarkovGpsBiasAsAStateDoesNotBendTheRelativeMotion) {
   // 1 m of white noise. Frames 25 apart (10 s): their relative translation
   // (the final stamps, through the consistent chain as in the daemon) with
   // the bias as a state, against the window that takes the GPS as white.
-  auto relative_error = [](double bias_sigma) {
+  auto relative_error = [](double bias_sigma, const Eigen::Vector3d& velocity_bias = Eigen::Vector3d::Zero(),
+                           double velocity_bias_sigma = 0, int frames = 90) {
     Synthetic s;
     WindowOptions o;
     o.gps_position_sigma_m = 1.0;
     o.gps_bias_sigma_m = bias_sigma;
+    o.gps_velocity_bias_sigma_mps = velocity_bias_sigma;
     WindowStamper w(o, s.cam, s.cam_from_body, Frame());
     std::normal_distribution<double> n(0, 1);
     std::mt19937_64 gm_rng(9);
@@ -392,7 +394,6 @@ TEST(WindowStamper, AGaussMarkovGpsBiasAsAStateDoesNotBendTheRelativeMotion) {
     const double dt = 1 / 33.3, a = std::exp(-dt / 60), drive = 2 * std::sqrt(1 - a * a);
     double t_gps = 0;
     std::vector<StampResult> results;
-    const int frames = 90;
     for (int k = 0; k < frames; ++k) {
       const double t = k / 2.5;
       for (; t_gps <= t + o.gps_window_s; t_gps += dt) {
@@ -401,7 +402,7 @@ TEST(WindowStamper, AGaussMarkovGpsBiasAsAStateDoesNotBendTheRelativeMotion) {
         wb.t += bias + Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
         const Eigen::Vector3d e = 0.003 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
         wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
-        const Eigen::Vector3d v = s.BodyVelocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
+        const Eigen::Vector3d v = s.BodyVelocity(t_gps) + velocity_bias + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
         EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
       }
       for (auto& r : w.AddFrame(s.Observe(static_cast<uint64_t>(k), t, 0.5))) results.push_back(r);
@@ -430,6 +431,14 @@ TEST(WindowStamper, AGaussMarkovGpsBiasAsAStateDoesNotBendTheRelativeMotion) {
             << without << " m without\n";
   EXPECT_LT(with, 0.75 * without);
   EXPECT_LT(with, 0.2);
+  // The velocities biased by 0.03 m/s (0.3 m in 10 s) as well, and the
+  // velocity bias a state: 36 s of a straight line cannot tell it from the
+  // position bias's drift (it takes minutes and turns: README, "The GPS
+  // bias"), and the state must not make it worse.
+  const Eigen::Vector3d vb(0.02, -0.02, 0.01);
+  const double biased = relative_error(2.0, vb), estimated = relative_error(2.0, vb, 0.05);
+  std::cout << "  velocities biased by " << vb.norm() << " m/s: " << biased << " m; the velocity bias a state: " << estimated << " m\n";
+  EXPECT_LT(estimated, 1.2 * biased);
 }
 
 TEST(WindowStamper, MarginalisingTheFramesThatLeaveBeatsAnchoringThem) {
