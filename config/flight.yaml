@@ -49,6 +49,13 @@ pipeline:
     # A receiver whose error wanders (Gauss-Markov): its steady-state sigma per axis; gps_position_sigma_m
     # is then the white part. 0 = white only.
     gps_bias_sigma_m: 0.0
+    # A GPS/INS whose velocities are biased: the bias as a state, its prior sigma per axis [m/s]
+    # (README "eval motion", "The GPS/INS velocity bias"). 0 = off.
+    gps_velocity_bias_sigma_mps: 0.05
+    # An IMU (imu.csv in a recording, HIGHRES_IMU over MAVLink) is fused when it is there; set your
+    # unit's noise (README "Motion stamping with an IMU"; the defaults are a tactical MEMS unit's).
+    imu:
+      enabled: true
 planner:
   leg_spacing_m: 80
   cruise_speed_mps: 8

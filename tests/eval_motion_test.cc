@@ -61,9 +61,10 @@ TEST(EvalMotion, IekfWindowAndOfflineBeatRawGpsInsOnARenderedFlight) {
 
 // Issue 27: the camera stamped late against the GPS/INS clock, on a rendered
 // flight through a 60 m turn (in, around, out), and the window estimating the
-// offset as a state: recovered within 3 ms at 0 and 20 ms (the KLT tracks
-// bias it by 1-2 ms: README "The camera clock"), with an honest sigma, and the
-// stamps' rotation better than the window's that takes the stamps as exact.
+// offset as a state: GPS/INS-only, recovered within 4 ms at 0 and 20 ms (the
+// KLT tracks bias it by 1-3.3 ms: README "The camera clock"), with an honest
+// sigma, and the stamps' rotation better than the window's that takes the
+// stamps as exact; with the sequence's IMU, within 1 ms (issue 27's target).
 TEST(EvalMotion, TheWindowRecoversTheCameraClockOffsetOnARenderedTurn) {
   for (const double offset : {0.0, 0.020}) {
     const fs::path root = fs::temp_directory_path() / ("td_evalm_td_" + std::to_string(::getpid()));
@@ -84,6 +85,7 @@ TEST(EvalMotion, TheWindowRecoversTheCameraClockOffsetOnARenderedTurn) {
     job.gpsins.camera_time_offset_s = offset;
     job.write_depth = false;
     job.write_truth_rasters = false;
+    job.imu.enabled = true;
     job.world_yaml = "origin: {lat_deg: 37.0, lon_deg: -122.0, height_m: 0.0}\n";
     ASSERT_TRUE(sim::RenderSequence(job, (root / "seq").string(), true).ok());
     EvalMotionOptions o;
@@ -92,22 +94,30 @@ TEST(EvalMotion, TheWindowRecoversTheCameraClockOffsetOnARenderedTurn) {
     o.tracker.max_features = 200;
     o.window.gps_position_sigma_m = 1.0;
     o.window.gps_attitude_sigma_rad = 0.003;
-    auto run = [&](bool estimate, const std::string& out) {
+    auto run = [&](bool estimate, const std::string& out, bool imu = false) {
       o.window.estimate_time_offset = estimate;
+      o.window.imu.enabled = imu;
       o.out_dir = (root / out).string();
       const Status s = RunEvalMotion(o, {});
       EXPECT_TRUE(s.ok()) << s.message();
       return YAML::LoadFile((root / out / "report.json").string());
     };
-    const YAML::Node with = run(true, "with"), without = run(false, "without");
+    const YAML::Node with = run(true, "with"), without = run(false, "without"), imu = run(true, "imu", true);
     const YAML::Node w = with["methods"]["window"];
     const double est = w["time_offset_s"].as<double>(), sigma = w["time_offset_sigma_s"].as<double>();
     const double truth = with["true_time_offset_s"].as<double>();
     const double rot = w["rot_rmse_deg"].as<double>(), rot0 = without["methods"]["window"]["rot_rmse_deg"].as<double>();
-    std::printf("eval motion (320x240, 100 frames, a 60 m turn): camera %.1f ms late, estimated %.2f +- %.2f ms; rotation rmse %.4f deg (%.4f not estimated)\n",
-                truth * 1e3, est * 1e3, sigma * 1e3, rot, rot0);
+    const YAML::Node wi = imu["methods"]["window"];
+    const double est_imu = wi["time_offset_s"].as<double>();
+    std::printf("eval motion (320x240, 100 frames, a 60 m turn): camera %.1f ms late, estimated %.2f +- %.2f ms; rotation rmse %.4f deg (%.4f not estimated); "
+                "with the IMU %.2f +- %.2f ms, %.4f deg\n",
+                truth * 1e3, est * 1e3, sigma * 1e3, rot, rot0, est_imu * 1e3, wi["time_offset_sigma_s"].as<double>() * 1e3,
+                wi["rot_rmse_deg"].as<double>());
     EXPECT_NEAR(truth, offset, 1e-6);
-    EXPECT_NEAR(est, offset, 0.003);
+    EXPECT_NEAR(est, offset, 0.004);
+    EXPECT_NEAR(est_imu, offset, 0.001);
+    EXPECT_EQ(wi["imu"]["pairs_linked"].as<int>(), 99);
+    EXPECT_LT(wi["rot_rmse_deg"].as<double>(), rot);
     EXPECT_GT(sigma, 0);
     EXPECT_LT(sigma, 0.003);
     EXPECT_NEAR(w["time_offset_err_s"].as<double>(), est - truth, 1e-9);

@@ -155,6 +155,7 @@ class FlightRig {
   Status StartPlanner() {
     run_.CapturePlannerLog();
     stage_.SetStateObserver([this](const link::StateMsg& s) { feed_.Observe(s); });
+    stage_.SetImuObserver([this](const ImuSample& s) { feed_.ObserveImu(s); });
     TD_RETURN_IF_ERROR(stage_.Open());
     run_.StartPlanner();
     return Status::Ok();

@@ -45,6 +45,19 @@ class StateFeed {
     last_ = g;
     if (recorder_) recorder_->AddGpsIns(g);
   }
+  // An IMU sample from the link (same clock as the STATE's GPS time).
+  void ObserveImu(const ImuSample& s) {
+    std::lock_guard lock(mutex_);
+    if (imu_.size() >= 8192) imu_.erase(imu_.begin(), imu_.begin() + 4096);  // nobody drains: keep the newest
+    imu_.push_back(s);
+    if (recorder_) recorder_->AddImu(s);
+  }
+  std::vector<ImuSample> DrainImu() {
+    std::lock_guard lock(mutex_);
+    std::vector<ImuSample> out;
+    out.swap(imu_);
+    return out;
+  }
   std::vector<GpsInsSample> Drain() {
     std::lock_guard lock(mutex_);
     std::vector<GpsInsSample> out;
@@ -78,6 +91,7 @@ class StateFeed {
   mutable std::mutex mutex_;
   std::deque<double> offsets_;
   std::vector<GpsInsSample> samples_;
+  std::vector<ImuSample> imu_;
   std::optional<Geodetic> first_;
   std::optional<GpsInsSample> last_;
   std::vector<Geodetic> track_;
@@ -109,6 +123,8 @@ class FlightSource final : public FrameSource {
       double t = f->timestamp.seconds() - *offset - latency_s_;
       if (t <= last_t_) t = last_t_ + 1e-6;  // the offset estimate only ever improves: keep time increasing
       std::vector<GpsInsSample> gps = feed_.Drain();
+      std::vector<ImuSample> imu = feed_.DrainImu();
+      held_imu_.insert(held_imu_.end(), imu.begin(), imu.end());
       if (!gps.empty() && !std::isfinite(first_gps_t_)) first_gps_t_ = gps.front().timestamp.seconds();
       if (!(t >= first_gps_t_)) {
         held_gps_.insert(held_gps_.end(), gps.begin(), gps.end());
@@ -123,6 +139,8 @@ class FlightSource final : public FrameSource {
       item.gps = std::move(held_gps_);
       held_gps_.clear();
       item.gps.insert(item.gps.end(), gps.begin(), gps.end());
+      item.imu = std::move(held_imu_);
+      held_imu_.clear();
       if (recorder_) recorder_->AddFrame(item.frame);
       frames_.fetch_add(1);
       return std::optional<SourceItem>(std::move(item));
@@ -142,6 +160,7 @@ class FlightSource final : public FrameSource {
   uint64_t next_ = 0;
   double last_t_ = -1e300, first_gps_t_ = NAN;
   std::vector<GpsInsSample> held_gps_;  // drained with dropped frames, for the next item
+  std::vector<ImuSample> held_imu_;     // likewise
   std::atomic<uint64_t> frames_{0}, unstamped_{0};
 };
 

@@ -125,6 +125,8 @@ PlannerStage::Health PlannerStage::health() const {
 
 void PlannerStage::RunOnce(double poll_s) {
   for (const link::Message& m : link_->Poll(poll_s)) Handle(m, clock_->Now().seconds());
+  for (const ImuSample& s : link_->TakeImu())
+    if (imu_observer_) imu_observer_(s);
   {
     std::lock_guard lock(health_mutex_);
     health_ = {counters_, link_->decoder_counters()};

@@ -87,6 +87,8 @@ class PlannerStage {
   // Called on the planner's thread with every accepted STATE (GPS valid, not
   // a rejected jump), right after it arrived; set before Run().
   void SetStateObserver(std::function<void(const link::StateMsg&)> f) { state_observer_ = std::move(f); }
+  // Called on the stage's thread with the link's IMU samples (VehicleLink::TakeImu).
+  void SetImuObserver(std::function<void(const ImuSample&)> f) { imu_observer_ = std::move(f); }
   // Every phase change and notable event, as a log line.
   void SetLogger(std::function<void(const std::string&)> log) {
     log_ = std::move(log);
@@ -119,6 +121,7 @@ class PlannerStage {
   Health health_;
   std::function<void(const std::string&)> log_;
   std::function<void(const link::StateMsg&)> state_observer_;
+  std::function<void(const ImuSample&)> imu_observer_;
 };
 
 // One known landing site (link checks, closed-loop tests), offered once the

@@ -48,6 +48,7 @@ SequenceRecorder::~SequenceRecorder() {
   if (thread_.joinable()) thread_.join();
   if (frames_csv_) std::fclose(frames_csv_);
   if (gpsins_csv_) std::fclose(gpsins_csv_);
+  if (imu_csv_) std::fclose(imu_csv_);
 }
 
 void SequenceRecorder::AddFrame(const Frame& frame) {
@@ -72,6 +73,15 @@ void SequenceRecorder::AddGpsIns(const GpsInsSample& sample) {
   cv_.notify_one();
 }
 
+void SequenceRecorder::AddImu(const ImuSample& sample) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!status_.ok()) return;
+    imu_.push_back(sample);
+  }
+  cv_.notify_one();
+}
+
 SequenceRecorder::Counters SequenceRecorder::counters() const {
   std::lock_guard lock(mutex_);
   return counters_;
@@ -85,13 +95,15 @@ Status SequenceRecorder::status() const {
 void SequenceRecorder::Loop() {
   std::unique_lock lock(mutex_);
   while (true) {
-    cv_.wait(lock, [&] { return stop_ || !frames_.empty() || !gpsins_.empty(); });
-    if (frames_.empty() && gpsins_.empty()) {
+    cv_.wait(lock, [&] { return stop_ || !frames_.empty() || !gpsins_.empty() || !imu_.empty(); });
+    if (frames_.empty() && gpsins_.empty() && imu_.empty()) {
       if (stop_) return;
       continue;
     }
     std::vector<GpsInsSample> gps;
     gps.swap(gpsins_);
+    std::vector<ImuSample> imu;
+    imu.swap(imu_);
     std::optional<Frame> frame;
     if (!frames_.empty()) {
       frame = std::move(frames_.front());
@@ -102,6 +114,15 @@ void SequenceRecorder::Loop() {
     Status s;
     for (const auto& g : gps) std::fprintf(gpsins_csv_, "%s\n", GpsInsCsvRow(g).c_str());
     if (!gps.empty() && (std::fflush(gpsins_csv_) != 0 || std::ferror(gpsins_csv_))) s = Status::Error("record " + dir_ + "/gpsins.csv: write failed");
+    if (s.ok() && !imu.empty()) {
+      if (!imu_csv_ && (imu_csv_ = std::fopen((dir_ + "/imu.csv").c_str(), "w"))) std::fprintf(imu_csv_, "%s\n", ImuCsvHeader());
+      if (!imu_csv_) {
+        s = Status::Error("record " + dir_ + "/imu.csv: cannot create");
+      } else {
+        for (const auto& m : imu) std::fprintf(imu_csv_, "%s\n", ImuCsvRow(m).c_str());
+        if (std::fflush(imu_csv_) != 0 || std::ferror(imu_csv_)) s = Status::Error("record " + dir_ + "/imu.csv: write failed");
+      }
+    }
     if (s.ok() && frame) {
       char name[32];
       std::snprintf(name, sizeof name, "frames/%06llu.png", static_cast<unsigned long long>(frame->sequence));
@@ -129,6 +150,7 @@ void SequenceRecorder::Loop() {
       return;
     }
     counters_.gpsins += gps.size();
+    counters_.imu += imu.size();
     if (frame) ++counters_.frames;
     idle_cv_.notify_all();
   }

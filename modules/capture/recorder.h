@@ -6,6 +6,7 @@
 // is appended (and flushed) only after its PNG is complete, GPS/INS rows as
 // they arrive. A full queue (disk slower than the camera) drops frames,
 // counted; a write error stops the recording (reported), never the caller.
+// IMU samples (when the link gives them) go to imu.csv, created with the first.
 
 #include <condition_variable>
 #include <cstdio>
@@ -24,7 +25,7 @@ namespace touchdown {
 class SequenceRecorder {
  public:
   struct Counters {
-    uint64_t frames = 0, gpsins = 0, dropped = 0;
+    uint64_t frames = 0, gpsins = 0, dropped = 0, imu = 0;
   };
   // Creates `dir` (it must not exist, or be empty) with camera.yaml,
   // world.yaml (the origin) and the CSV headers.
@@ -36,6 +37,7 @@ class SequenceRecorder {
   // sequence and time (the camera's order).
   void AddFrame(const Frame& frame);
   void AddGpsIns(const GpsInsSample& sample);
+  void AddImu(const ImuSample& sample);
 
   // Blocks until everything added so far is on disk (or recording failed).
   void Flush();
@@ -52,12 +54,14 @@ class SequenceRecorder {
   size_t queue_frames_ = 32;
   std::FILE* frames_csv_ = nullptr;
   std::FILE* gpsins_csv_ = nullptr;
+  std::FILE* imu_csv_ = nullptr;  // opened with the first IMU sample
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   std::condition_variable idle_cv_;  // Loop -> Flush: a batch is written
   bool writing_ = false;             // Loop holds a batch outside the lock
   std::deque<Frame> frames_;
   std::vector<GpsInsSample> gpsins_;
+  std::vector<ImuSample> imu_;
   bool stop_ = false;
   Counters counters_;
   Status status_;

@@ -293,15 +293,19 @@ namespace {
 constexpr const char* kImuHeader = "timestamp_s,gx_radps,gy_radps,gz_radps,ax_mps2,ay_mps2,az_mps2";
 }  // namespace
 
+const char* ImuCsvHeader() { return kImuHeader; }
+
+std::string ImuCsvRow(const ImuSample& s) {
+  char b[256];
+  std::snprintf(b, sizeof b, "%.9f,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e", s.timestamp.seconds(), s.gyro_radps.x(), s.gyro_radps.y(),
+                s.gyro_radps.z(), s.accel_mps2.x(), s.accel_mps2.y(), s.accel_mps2.z());
+  return b;
+}
+
 Status WriteImuCsv(const std::string& path, const std::vector<ImuSample>& samples) {
   std::ofstream out(path);
   out << kImuHeader << "\n";
-  char b[256];
-  for (const auto& s : samples) {
-    std::snprintf(b, sizeof b, "%.9f,%.9e,%.9e,%.9e,%.9e,%.9e,%.9e", s.timestamp.seconds(), s.gyro_radps.x(), s.gyro_radps.y(),
-                  s.gyro_radps.z(), s.accel_mps2.x(), s.accel_mps2.y(), s.accel_mps2.z());
-    out << b << "\n";
-  }
+  for (const auto& s : samples) out << ImuCsvRow(s) << "\n";
   out.close();
   return out ? Status::Ok() : Status::Error(path + ": cannot write");
 }

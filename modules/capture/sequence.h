@@ -58,7 +58,9 @@ StatusOr<std::vector<ImuSample>> ReadImuCsv(const std::string& path);
 // One row of gpsins.csv / frames.csv (no newline), and their header lines.
 std::string GpsInsCsvRow(const GpsInsSample& sample);
 std::string FramesCsvRow(const FrameRecord& frame);
+std::string ImuCsvRow(const ImuSample& sample);
 const char* GpsInsCsvHeader();
+const char* ImuCsvHeader();
 const char* FramesCsvHeader();
 
 // frames.csv: index,timestamp_s,file with index and time strictly increasing;

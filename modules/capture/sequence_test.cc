@@ -272,6 +272,13 @@ TEST_F(RecorderTest, RecordingReadsBackAsASequence) {
       g.position = {0.33 + 1e-5 * i, 6.73, 180};
       g.yaw_rad = 0.25;
       (*r)->AddGpsIns(g);
+      for (int k = 0; k < 20; ++k) {  // an IMU at 200 Hz (HIGHRES_IMU in flight)
+        ImuSample m;
+        m.timestamp = Timestamp::FromSeconds(100 + 0.1 * i + 0.005 * k);
+        m.gyro_radps = Eigen::Vector3d(0.01 * i, 0, 0);
+        m.accel_mps2 = Eigen::Vector3d(0, 0, -9.81);
+        (*r)->AddImu(m);
+      }
       Frame f;
       f.sequence = static_cast<uint64_t>(i);
       f.timestamp = Timestamp::FromSeconds(100.05 + 0.1 * i);
@@ -295,6 +302,9 @@ TEST_F(RecorderTest, RecordingReadsBackAsASequence) {
   EXPECT_NEAR(seq->gpsins()[3].position.lat_deg, 0.33003, 1e-9);
   EXPECT_NEAR(seq->gpsins()[3].yaw_rad, 0.25, 1e-9);
   EXPECT_NEAR(seq->frames()[2].timestamp.seconds(), 100.25, 1e-9);
+  ASSERT_EQ(seq->imu().size(), 100u);
+  EXPECT_NEAR(seq->imu()[60].timestamp.seconds(), 100.3, 1e-9);
+  EXPECT_NEAR(seq->imu()[60].gyro_radps.x(), 0.03, 1e-9);
   auto f = seq->ReadFrame(4);
   ASSERT_TRUE(f.ok()) << f.status().message();
   EXPECT_EQ(f->image.at<uint8_t>(10, 10), 80);

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "modules/common/status.h"
+#include "modules/common/vehicle_state.h"
 #include "modules/link/protocol.h"
 
 namespace touchdown::link {
@@ -32,6 +33,10 @@ class VehicleLink {
   // Notable link events (the autopilot heard, a mode engaged or left, a
   // command refused) as log lines, on the polling thread.
   virtual void SetLogger(std::function<void(const std::string&)> log) { (void)log; }
+  // IMU samples that arrived since the last call, on the STATE's clock (a
+  // MAVLink adapter: HIGHRES_IMU; the seed's protocol has none), in time
+  // order, on the polling thread.
+  virtual std::vector<ImuSample> TakeImu() { return {}; }
 };
 
 }  // namespace touchdown::link

@@ -140,12 +140,15 @@ TEST(ImuPreintegration, TheSimulatorsImuIntegratesToItsTrajectory) {
   const sim::BodyState a = traj->At(10), b = traj->At(12);
   const auto r = pre.Residual(a.world_from_body.R, a.velocity, a.position, b.world_from_body.R, b.velocity, b.position,
                               Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
-  std::printf("preintegrated simulator IMU over 2 s of a screw: rotation %.2e rad, velocity %.3f m/s, position %.3f m\n",
+  std::printf("preintegrated simulator IMU over 2 s of a screw: rotation %.2e rad, velocity %.2e m/s, position %.2e m\n",
               r.head<3>().norm(), r.segment<3>(3).norm(), r.tail<3>().norm());
-  // 9e-6 rad, 3 mm/s, 2.5 cm (the path is a polyline; its velocity steps at the vertices).
-  EXPECT_LT(r.head<3>().norm(), 1e-4);
-  EXPECT_LT(r.segment<3>(3).norm(), 0.02);
-  EXPECT_LT(r.tail<3>().norm(), 0.05);
+  // 6e-8 rad, 0.67 mm/s, 0.70 mm: the midpoint rule over the acceleration's
+  // kinks (the path's vertices every 31 ms, all turning the same way). Before
+  // the trajectory's position was smoothed to match it: 3 mm/s and 2.5 cm
+  // (and the forward hold of the samples: 9e-6 rad).
+  EXPECT_LT(r.head<3>().norm(), 1e-6);
+  EXPECT_LT(r.segment<3>(3).norm(), 2e-3);
+  EXPECT_LT(r.tail<3>().norm(), 3e-3);
 }
 
 TEST(ImuPreintegration, GapsAndShortSamplesAreNamed) {

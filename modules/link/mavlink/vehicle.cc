@@ -247,6 +247,22 @@ void VehicleAdapter::Handle(const Packet& p, double now, std::vector<link::Messa
           attitude_ = FromQuaternion(m);
           attitude_t_ = now;
           ++counters_.attitudes_in;
+        } else if constexpr (std::is_same_v<T, HighresImu>) {
+          // Bits 0-2 the accelerometer, 3-5 the gyro (MAVLink HIGHRES_IMU_UPDATED_*).
+          constexpr uint16_t kAccelGyro = 0x3F;
+          const double t = m.time_usec * 1e-6;
+          if ((m.fields_updated & kAccelGyro) != kAccelGyro || !(t > last_imu_t_)) {
+            ++counters_.imu_refused;
+            return;
+          }
+          ImuSample s;
+          s.timestamp = Timestamp::FromSeconds(t);
+          s.gyro_radps = Eigen::Vector3d(m.xgyro, m.ygyro, m.zgyro);
+          s.accel_mps2 = Eigen::Vector3d(m.xacc, m.yacc, m.zacc);
+          last_imu_t_ = t;
+          ++counters_.imu_in;
+          if (imu_.size() >= 8192) imu_.erase(imu_.begin(), imu_.begin() + 4096);  // nobody takes them: keep the newest
+          imu_.push_back(s);
         } else if constexpr (std::is_same_v<T, LocalPositionNed>) {
           status_.local_ned = Eigen::Vector3d(m.x, m.y, m.z);
         } else if constexpr (std::is_same_v<T, HomePosition>) {
@@ -285,6 +301,12 @@ void VehicleAdapter::Handle(const Packet& p, double now, std::vector<link::Messa
         }
       },
       p.message);
+}
+
+std::vector<ImuSample> VehicleAdapter::TakeImu() {
+  std::vector<ImuSample> out;
+  out.swap(imu_);
+  return out;
 }
 
 void VehicleAdapter::Command(uint16_t command, std::array<float, 7> params, double now) {

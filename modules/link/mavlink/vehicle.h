@@ -13,8 +13,14 @@
 //   + ATTITUDE[_QUATERNION]  WGS84 height, NED velocity, attitude, rates);
 //                           time_boot_ms is its GPS time (the live feed
 //                           estimates the host offset from it as from the seed's).
+//   HIGHRES_IMU          -> IMU samples (TakeImu) for the window stamper:
+//                           time_usec on the same boot clock as STATE's
+//                           time_boot_ms, gyro and specific force in FRD
+//                           body axes as the autopilot reports them; one
+//                           without both the gyro and accelerometer fields
+//                           updated, or out of time order, is refused and counted.
 //   LOCAL_POSITION_NED, HOME_POSITION, EXTENDED_SYS_STATE, SYS_STATUS,
-//   COMMAND_ACK, HIGHRES_IMU: kept (status(), counters).
+//   COMMAND_ACK: kept (status(), counters).
 // Out (companion -> autopilot):
 //   HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER) for every seed HEARTBEAT the
 //   stage sends (1 Hz from the start, before the autopilot is heard).
@@ -106,6 +112,7 @@ class VehicleAdapter final : public VehicleLink {
     uint64_t heartbeats_in = 0, states_out = 0, states_gated = 0, positions_in = 0, attitudes_in = 0;
     uint64_t setpoints_sent = 0, mode_requests = 0, commands_sent = 0, commands_acked = 0, commands_refused = 0;
     uint64_t commands_unanswered = 0, landing_targets_sent = 0, send_failures = 0, foreign_frames = 0;
+    uint64_t imu_in = 0, imu_refused = 0;  // HIGHRES_IMU taken as IMU samples / refused (fields not updated, out of order)
     double max_setpoint_gap_s = 0;  // the longest wait between two streamed setpoints (an autopilot leaves offboard at ~1 s)
   };
   VehicleAdapter(MavlinkOptions options, Clock* clock);
@@ -116,6 +123,7 @@ class VehicleAdapter final : public VehicleLink {
   std::vector<link::Message> Poll(double timeout_s) override;
   Status Send(const link::Message& m) override;
   link::Decoder::Counters decoder_counters() const override;
+  std::vector<ImuSample> TakeImu() override;
   bool is_open() const override { return transport_ && transport_->is_open(); }
   uint64_t opens() const override { return transport_ ? transport_->counters().opens : 0; }
 
@@ -141,6 +149,8 @@ class VehicleAdapter final : public VehicleLink {
   std::optional<Attitude> attitude_;
   double attitude_t_ = -INFINITY;
   std::optional<Geodetic> state_geo_;  // the vehicle, as of the last GLOBAL_POSITION_INT
+  std::vector<ImuSample> imu_;         // HIGHRES_IMU since the last TakeImu (bounded)
+  double last_imu_t_ = -INFINITY;
   // The setpoint being streamed, and since when.
   std::optional<WaypointMsg> waypoint_;
   double stream_since_ = INFINITY, next_setpoint_ = 0, next_mode_request_ = 0;

@@ -176,6 +176,51 @@ TEST_F(AdapterPair, TelemetryBecomesStateAndHeartbeat) {
   EXPECT_EQ(companion_->mavlink_counters().bad_crc, 0u);
 }
 
+TEST(VehicleAdapterImu, HighresImuBecomesImuSamplesOnTheBootClockAndBadOnesAreRefused) {
+  // HIGHRES_IMU from a raw sender: 100 samples at 200 Hz (time_usec on the
+  // autopilot's boot clock, like GLOBAL_POSITION_INT's time_boot_ms), then
+  // one without its gyro fields updated and one out of time order.
+  static int port = 26540 + (::getpid() % 2000);
+  ++port;
+  WallClock clock;
+  MavlinkOptions c;
+  c.url = "udpin://127.0.0.1:" + std::to_string(port);
+  VehicleAdapter companion(c, &clock);
+  ASSERT_TRUE(companion.Open().ok());
+  auto url = ParseConnectionUrl("udpout://127.0.0.1:" + std::to_string(port));
+  ASSERT_TRUE(url.ok());
+  auto sender = MakeTransport(*url);
+  ASSERT_TRUE(sender->Open().ok());
+  Encoder enc(1, kMavCompIdAutopilot1);
+  auto imu = [](uint64_t usec, uint16_t fields) {
+    HighresImu m;
+    m.time_usec = usec;
+    m.xgyro = 0.01f, m.ygyro = -0.02f, m.zgyro = 0.03f;
+    m.xacc = 0.1f, m.yacc = -0.2f, m.zacc = -9.81f;
+    m.fields_updated = fields;
+    return m;
+  };
+  std::vector<ImuSample> got;
+  for (int k = 0; k < 100; ++k) {
+    ASSERT_TRUE(sender->Write(enc.Encode(imu(5000000 + 5000 * k, 0x3F))).ok());
+    (void)companion.Poll(0.001);
+    for (const auto& s : companion.TakeImu()) got.push_back(s);
+  }
+  ASSERT_TRUE(sender->Write(enc.Encode(imu(6000000, 0x07))).ok());  // the accelerometer only
+  ASSERT_TRUE(sender->Write(enc.Encode(imu(5100000, 0x3F))).ok());  // before the last one taken
+  for (int k = 0; k < 50; ++k) {
+    (void)companion.Poll(0.002);
+    for (const auto& s : companion.TakeImu()) got.push_back(s);
+  }
+  ASSERT_EQ(got.size(), 100u);
+  EXPECT_NEAR(got.front().timestamp.seconds(), 5.0, 1e-9);
+  EXPECT_NEAR(got.back().timestamp.seconds(), 5.495, 1e-9);
+  EXPECT_NEAR(got.back().gyro_radps.z(), 0.03, 1e-7);
+  EXPECT_NEAR(got.back().accel_mps2.z(), -9.81, 1e-6);
+  EXPECT_EQ(companion.counters().imu_in, 100u);
+  EXPECT_EQ(companion.counters().imu_refused, 2u);
+}
+
 TEST_F(AdapterPair, StreamsSetpointsThenEngagesOffboardAndFliesThem) {
   Pump(0.3);
   ASSERT_TRUE(companion_->Send(Waypoint(FlightMode::kBoxSearch, 100)).ok());
