@@ -9,6 +9,7 @@
 #include <variant>
 
 #include <glog/logging.h>
+#include <opencv2/core.hpp>
 
 #include "modules/capture/undistort.h"
 #include "modules/common/bounded_queue.h"
@@ -20,6 +21,29 @@ namespace touchdown {
 namespace {
 
 using SteadyClock = std::chrono::steady_clock;
+
+// OpenCV builds the operator singletons behind its matrix expressions
+// (cv::Mat::zeros / ones / eye, scaled sums, products) lazily with
+// double-checked locking and no atomics: the first stage thread to use one
+// constructs it while another may read it. Built here, before the stage
+// threads start, every thread sees them constructed (TSan saw the race in
+// PipelineTest: the tracker's Mat::zeros against a new RMFPP reference's).
+void WarmOpenCvExpressionSingletons() {
+  const cv::Mat a = cv::Mat::zeros(2, 2, CV_32F), b = cv::Mat::ones(2, 2, CV_32F), e = cv::Mat::eye(2, 2, CV_32F);
+  cv::Mat c;
+  c = a + b;
+  c = a - b;
+  c = a * 2.0;
+  c = 2.0 * a + b;
+  c = a.mul(b);
+  c = a * e;
+  c = a.t();
+  c = -a;
+  c = a / 2.0;
+  c = a > b;
+  c = cv::abs(a - b);
+  (void)c;
+}
 
 double MsSince(SteadyClock::time_point t0) {
   return std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
@@ -555,6 +579,7 @@ Status Pipeline::Run(FrameSource& source, const std::function<void(int, int)>& p
   queued_frames_ = 0;
   taken_frames_ = 0;
   Impl impl(*this, source, progress);
+  WarmOpenCvExpressionSingletons();
   // Start downstream first; shut down and join upstream first.
   std::thread mapping([&] { impl.Map(); });
   std::thread detecting([&] { impl.Detect(); });
