@@ -1,9 +1,9 @@
 #include "sim/flight_sim.h"
 
-#include <utility>
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 namespace touchdown::sim {
 namespace {
@@ -28,6 +28,10 @@ Status FlightModelOptions::Validate() const {
   if (!pos(position_gain)) return Status::Error("flightsim.position_gain must be > 0" + Got(position_gain));
   if (!pos(max_speed_mps)) return Status::Error("flightsim.max_speed_mps must be > 0" + Got(max_speed_mps));
   if (!pos(max_vertical_speed_mps)) return Status::Error("flightsim.max_vertical_speed_mps must be > 0" + Got(max_vertical_speed_mps));
+  if (!(attitude_time_constant_s >= 0 && attitude_time_constant_s <= 5)) {
+    return Status::Error("flightsim.attitude_time_constant_s must be in [0, 5]" + Got(attitude_time_constant_s));
+  }
+  if (!(max_yaw_rate_dps > 0 && max_yaw_rate_dps <= 360)) return Status::Error("flightsim.max_yaw_rate_dps must be in (0, 360]" + Got(max_yaw_rate_dps));
   return Status::Ok();
 }
 
@@ -184,13 +188,17 @@ void FlightModel::SubStep(double h) {
   double r = 0;
   if (speed > 1.0) {
     const double yaw_des = M_PI / 2 - std::atan2(vh_.y(), vh_.x());
-    r = std::clamp(WrapPi(yaw_des - yaw_) / h, -yaw_cap, yaw_cap);
+    const double heading_cap = std::min(yaw_cap, o_.max_yaw_rate_dps * M_PI / 180);  // the path may turn faster: the airframe crabs
+    r = std::clamp(WrapPi(yaw_des - yaw_) / h, -heading_cap, heading_cap);
     yaw_ = WrapPi(yaw_ + r * h);
   }
   yaw_rate_ = r;
-  roll_ = std::atan(-speed * turn_rate / kG);  // ENU turn left (+) = roll left (-) in FRD
+  const double roll_des = std::atan(-speed * turn_rate / kG);  // ENU turn left (+) = roll left (-) in FRD
   const double a_fwd = speed > 1e-6 ? accel.dot(vh_) / speed : 0;
-  pitch_ = -std::atan(a_fwd / kG);
+  const double pitch_des = -std::atan(a_fwd / kG);
+  const double follow = o_.attitude_time_constant_s > 0 ? 1 - std::exp(-h / o_.attitude_time_constant_s) : 1.0;
+  roll_ += follow * (roll_des - roll_);
+  pitch_ += follow * (pitch_des - pitch_);
 }
 
 Status FlightSimOptions::Validate() const {
@@ -241,6 +249,13 @@ void FlightComputerSim::RelayOperator(link::OperatorCommand command) {
 FlightComputerSim::Snapshot FlightComputerSim::snapshot() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return snapshot_;
+}
+
+std::vector<FlightComputerSim::Motion> FlightComputerSim::History(double t0_s) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = std::upper_bound(history_.begin(), history_.end(), t0_s, [](double t, const Motion& m) { return t < m.t_s; });
+  if (it != history_.begin()) --it;
+  return std::vector<Motion>(it, history_.end());
 }
 
 void FlightComputerSim::SetStateOffset(const Eigen::Vector3d& offset_enu_m) {
@@ -342,6 +357,12 @@ void FlightComputerSim::Loop() {
     snapshot_.waypoints_rejected = rejected;
     snapshot_.states_sent = states;
     if (const auto* ap = dynamic_cast<const link::mavlink::AutopilotSim*>(&link)) snapshot_.autopilot_mode = ap->custom_mode();
+    if (history_.empty() || now > history_.back().t_s) {
+      history_.push_back({now, snapshot_.enu, snapshot_.velocity, snapshot_.roll_rad, snapshot_.pitch_rad, snapshot_.yaw_rad});
+    } else {
+      history_.back() = {now, snapshot_.enu, snapshot_.velocity, snapshot_.roll_rad, snapshot_.pitch_rad, snapshot_.yaw_rad};
+    }
+    while (history_.size() > 2 && history_.front().t_s < now - kHistoryS) history_.pop_front();
   }
 }
 

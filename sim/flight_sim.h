@@ -26,6 +26,7 @@
 #include <mutex>
 #include <random>
 #include <thread>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -46,6 +47,14 @@ struct FlightModelOptions {
   double position_gain = 0.8;    // [1/s] position-hold loop
   double max_speed_mps = 20;     // airframe limits, whatever the packet says
   double max_vertical_speed_mps = 4;
+  // The airframe's attitude follows what the flight path calls for (the
+  // turn's bank, the acceleration's pitch, the heading of the velocity)
+  // through its attitude loop: bank and pitch with a first-order lag of
+  // this time constant, the heading at most max_yaw_rate_dps. An attitude
+  // that stepped would read on the sim camera's IMU as an impossible rate
+  // (a 25-degree bank in one 20-ms step is 22 rad/s).
+  double attitude_time_constant_s = 0.3;
+  double max_yaw_rate_dps = 60;
   Status Validate() const;
 };
 
@@ -140,6 +149,18 @@ class FlightComputerSim {
   void SetStateOffset(const Eigen::Vector3d& offset_enu_m);
 
   Snapshot snapshot() const;
+  // The true motion at each step of the flight model over the last
+  // kHistoryS seconds, oldest first: the entries from the last one at or
+  // before t0_s on (all kept, when none is that old). For the sensors the
+  // sim camera samples between its frames (GPS/INS, IMU) and the frame's
+  // own pose at its exact time.
+  struct Motion {
+    double t_s = 0;
+    Eigen::Vector3d enu = Eigen::Vector3d::Zero(), velocity = Eigen::Vector3d::Zero();
+    double roll_rad = 0, pitch_rad = 0, yaw_rad = 0;
+  };
+  static constexpr double kHistoryS = 30;
+  std::vector<Motion> History(double t0_s) const;
   const LocalFrame& frame() const { return frame_; }
   // Optional: called (on the sim thread) for every accepted WAYPOINT.
   void SetWaypointCallback(std::function<void(const FlightCommand&)> cb) { on_waypoint_ = std::move(cb); }
@@ -158,6 +179,7 @@ class FlightComputerSim {
   std::atomic<bool> running_{false}, state_output_{true}, heartbeat_output_{true};
   mutable std::mutex mutex_;  // guards snapshot_, relays_, state_offset_
   Snapshot snapshot_;
+  std::deque<Motion> history_;
   Eigen::Vector3d state_offset_ = Eigen::Vector3d::Zero();
   std::deque<link::OperatorCommand> relays_;
   uint32_t operator_sequence_ = 0;

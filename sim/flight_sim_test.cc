@@ -1,6 +1,7 @@
 #include "sim/flight_sim.h"
 
 #include <cmath>
+#include <cstdio>
 
 #include <gtest/gtest.h>
 
@@ -45,6 +46,43 @@ TEST(FlightModel, FliesASquareThroughEveryVertexWithinLimitsAtConstantAltitude) 
   EXPECT_GT(max_speed, 7.0);  // it does reach cruise speed on the legs
   EXPECT_LT(max_dz, 0.5);
   EXPECT_LE(max_yaw_rate, 0.35 + 1e-6);
+}
+
+// The attitude follows the path through the airframe's attitude loop (issue
+// 27: the sim camera's IMU reads its rates): around the square's corners the
+// bank and pitch never step (at most the 0.3 s lag's share per 20 ms of a
+// swing from one limit to the other, +-25 degrees of bank), the heading
+// turns at most 60 deg/s, and the turns are still banked.
+TEST(FlightModel, TheAttitudeFollowsThePathWithoutSteps) {
+  FlightModelOptions o;
+  FlightModel m(o, Eigen::Vector3d(0, 0, 50), 0, 0);
+  const std::vector<Eigen::Vector3d> v = {{80, 0, 50}, {80, 80, 50}, {0, 80, 50}, {0, 0, 50}};
+  size_t i = 0;
+  double max_droll = 0, max_dpitch = 0, max_dyaw = 0, max_roll = 0;
+  double roll = m.roll(), pitch = m.pitch(), yaw = m.yaw();
+  for (int step = 0; step < 50 * 200 && i < v.size(); ++step) {  // 200 s in 20-ms steps
+    const Eigen::Vector3d past = i == 0 ? Eigen::Vector3d(0, 0, 50) : v[i - 1];
+    FlightCommand c = Leg(past, v[i], v[std::min(i + 1, v.size() - 1)], 8);
+    c.yaw_rate = 0;  // the packet sets no limit: the airframe's own
+    m.SetCommand(c);
+    m.Step(0.02);
+    if ((m.position() - v[i]).norm() <= 4) ++i;
+    max_droll = std::max(max_droll, std::abs(m.roll() - roll));
+    max_dpitch = std::max(max_dpitch, std::abs(m.pitch() - pitch));
+    max_dyaw = std::max(max_dyaw, std::abs(std::remainder(m.yaw() - yaw, 2 * M_PI)));
+    max_roll = std::max(max_roll, std::abs(m.roll()));
+    roll = m.roll();
+    pitch = m.pitch();
+    yaw = m.yaw();
+  }
+  ASSERT_EQ(i, v.size()) << "stuck before vertex " << i;
+  const double step_share = 1 - std::exp(-0.02 / o.attitude_time_constant_s);
+  EXPECT_LE(max_droll, step_share * 2 * o.max_bank_deg * M_PI / 180 + 1e-9);
+  EXPECT_LE(max_dpitch, step_share * 2 * std::atan(o.max_accel_mps2 / 9.81) + 1e-9);
+  EXPECT_LE(max_dyaw, o.max_yaw_rate_dps * M_PI / 180 * 0.02 + 1e-9);
+  EXPECT_GT(max_roll, 5 * M_PI / 180);  // it does bank into the turns
+  std::printf("attitude steps per 20 ms: roll %.3f, pitch %.3f, heading %.3f deg; largest bank %.1f deg\n", max_droll * 180 / M_PI,
+              max_dpitch * 180 / M_PI, max_dyaw * 180 / M_PI, max_roll * 180 / M_PI);
 }
 
 TEST(FlightModel, CarriesOnTowardsNextWaypointWhenNoNewPacketArrives) {
@@ -104,6 +142,12 @@ TEST(FlightSimOptions, ValidationNamesTheProblem) {
   o = FlightSimOptions{};
   o.model.max_bank_deg = 80;
   EXPECT_NE(o.Validate().message().find("max_bank_deg"), std::string::npos);
+  o = FlightSimOptions{};
+  o.model.attitude_time_constant_s = std::nan("");
+  EXPECT_NE(o.Validate().message().find("attitude_time_constant_s"), std::string::npos);
+  o = FlightSimOptions{};
+  o.model.max_yaw_rate_dps = 0;
+  EXPECT_NE(o.Validate().message().find("max_yaw_rate_dps"), std::string::npos);
 }
 
 }  // namespace

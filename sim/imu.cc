@@ -38,25 +38,37 @@ ImuSample TrueImu(const Trajectory& trajectory, double t) {
   return s;
 }
 
+ImuErrors::ImuErrors(const ImuOptions& o, uint64_t seed) : o_(o), rng_(seed * 2654435761ULL + 17) {
+  bg_ = Draw(o_.gyro_bias_sigma);
+  ba_ = Draw(o_.accel_bias_sigma);
+}
+
+Eigen::Vector3d ImuErrors::Draw(double sigma) {
+  const double x = sigma * n01_(rng_), y = sigma * n01_(rng_), z = sigma * n01_(rng_);
+  return Eigen::Vector3d(x, y, z);
+}
+
+void ImuErrors::Apply(ImuSample* s) {
+  // White noise of density D sampled at rate f: sigma D sqrt(f).
+  s->gyro_radps += bg_ + Draw(o_.gyro_noise_density * std::sqrt(o_.rate_hz));
+  s->accel_mps2 += ba_ + Draw(o_.accel_noise_density * std::sqrt(o_.rate_hz));
+  const double dt = 1 / o_.rate_hz;
+  bg_ += Draw(o_.gyro_bias_walk * std::sqrt(dt));
+  ba_ += Draw(o_.accel_bias_walk * std::sqrt(dt));
+}
+
 std::vector<ImuSample> SimulateImu(const Trajectory& trajectory, const ImuOptions& o, double t0, double t1, double stamp_offset_s,
                                    uint64_t seed) {
-  std::mt19937_64 rng(seed * 2654435761ULL + 17);
-  std::normal_distribution<double> n01(0, 1);
-  auto draw = [&](double sigma) { return Eigen::Vector3d(sigma * n01(rng), sigma * n01(rng), sigma * n01(rng)); };
+  ImuErrors errors(o, seed);
   const double dt = 1 / o.rate_hz;
-  Eigen::Vector3d bg = draw(o.gyro_bias_sigma), ba = draw(o.accel_bias_sigma);
   std::vector<ImuSample> out;
   for (int k = 0;; ++k) {
     const double t = t0 + k * dt;
     if (t > t1 + 1e-9) break;
     ImuSample s = TrueImu(trajectory, t);
-    // White noise of density D sampled at rate f: sigma D sqrt(f).
-    s.gyro_radps += bg + draw(o.gyro_noise_density * std::sqrt(o.rate_hz));
-    s.accel_mps2 += ba + draw(o.accel_noise_density * std::sqrt(o.rate_hz));
+    errors.Apply(&s);
     s.timestamp = Timestamp::FromSeconds(t + stamp_offset_s);
     out.push_back(s);
-    bg += draw(o.gyro_bias_walk * std::sqrt(dt));
-    ba += draw(o.accel_bias_walk * std::sqrt(dt));
   }
   return out;
 }

@@ -5,6 +5,7 @@
 // and take a random walk. Off by default; `tactical` is the default grade.
 
 #include <cstdint>
+#include <random>
 #include <vector>
 
 #include "modules/common/status.h"
@@ -38,6 +39,25 @@ constexpr double kGravityMps2 = 9.80665;
 // attitude at t -+ 1 ms) and the specific force R_wb^T (a - g), a the
 // exact second derivative of its position (Trajectory::Acceleration).
 ImuSample TrueImu(const Trajectory& trajectory, double t);
+
+// A unit's errors added to a stream of true samples, one at a time: white
+// noise at the options' densities, and biases that start at a turn-on draw
+// and walk by one sample period after each sample (SimulateImu's model; the
+// sim mission's camera feeds it the flight model's motion).
+class ImuErrors {
+ public:
+  ImuErrors(const ImuOptions& options, uint64_t seed);
+  void Apply(ImuSample* s);
+  const Eigen::Vector3d& gyro_bias() const { return bg_; }
+  const Eigen::Vector3d& accel_bias() const { return ba_; }
+
+ private:
+  Eigen::Vector3d Draw(double sigma);
+  ImuOptions o_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> n01_{0, 1};
+  Eigen::Vector3d bg_, ba_;
+};
 
 // Samples at rate_hz over [t0, t1], stamped t (+ stamp_offset_s: the
 // sequence's start time), with the options' noise and biases.

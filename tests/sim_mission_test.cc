@@ -55,7 +55,7 @@ std::string PlannerLog(const YAML::Node& report) {
 
 // The demo world, with a smaller camera, a slower frame rate and a coarser
 // terrain grid (test time; the 320-pixel camera's pixels are 0.43 m).
-SimMissionOptions TestMission(const fs::path& dir) {
+SimMissionOptions TestMission(const fs::path& dir, const std::string& extra_world_yaml = "") {
   std::ifstream in(std::string(TOUCHDOWN_SOURCE_DIR) + "/config/worlds/procedural.yaml");
   std::stringstream text;
   std::string line;
@@ -65,7 +65,7 @@ SimMissionOptions TestMission(const fs::path& dir) {
     if (line.rfind("  resolution_m: 0.25", 0) == 0) line = "  resolution_m: 0.5";  // a quarter of the world's build time
     text << line << "\n";
   }
-  std::ofstream(dir / "world.yaml") << text.str();
+  std::ofstream(dir / "world.yaml") << text.str() << extra_world_yaml;
   SimMissionOptions o;
   o.world_yaml = (dir / "world.yaml").string();
   o.out_dir = (dir / "mission").string();
@@ -187,25 +187,55 @@ TEST(SimMission, LandsOnATruthSafeSiteThroughMavlink) {
   fs::remove_all(dir);
 }
 
-TEST(SimMission, LandsOnATruthSafeSiteOnItsOwnMotionStamps) {
-  const fs::path dir = fs::temp_directory_path() / ("td_simw_" + std::to_string(::getpid()));
+// The mission on the daemon's own motion stamps (the window), `extra_world`
+// appended to the test world: lands, on a truth-safe site. The report.
+YAML::Node LandOnOwnStamps(const std::string& tag, const std::string& extra_world = "") {
+  const fs::path dir = fs::temp_directory_path() / (tag + std::to_string(::getpid()));
   fs::create_directories(dir);
-  SimMissionOptions o = TestMission(dir);
+  SimMissionOptions o = TestMission(dir, extra_world);
   o.auto_approve_s = 2;
   o.monitor.port = 0;  // any free port: tests run in parallel
   o.pipeline.poses = "window";
   const Status s = RunSimMission(o);
-  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_TRUE(s.ok()) << s.message();
+  if (!s.ok()) return YAML::Node();
   const YAML::Node r = YAML::LoadFile(o.out_dir + "/report.json");
   const std::string log = PlannerLog(r);
-  ASSERT_TRUE(r["landed"].as<bool>()) << log;
+  EXPECT_TRUE(r["landed"].as<bool>()) << log;
   EXPECT_TRUE(r["planner_landed"].as<bool>()) << log;
   EXPECT_TRUE(r["landing_site_truth_safe"].as<bool>()) << r["landing_east_m"].as<double>() << ", " << r["landing_north_m"].as<double>();
   EXPECT_GT(r["candidates"].as<int>(), 0);
-  std::printf("sim mission on own stamps: landed at (%.1f, %.1f) after %.0f s simulated, %d frames\n",
-              r["landing_east_m"].as<double>(), r["landing_north_m"].as<double>(), r["mission_s"].as<double>(),
-              r["frames"].as<int>());
+  std::printf("sim mission on own stamps%s: landed at (%.1f, %.1f) after %.0f s simulated, %d frames\n",
+              extra_world.empty() ? "" : (" with " + extra_world.substr(0, extra_world.find('\n'))).c_str(),
+              r["landing_east_m"].as<double>(), r["landing_north_m"].as<double>(), r["mission_s"].as<double>(), r["frames"].as<int>());
   fs::remove_all(dir);
+  return r;
+}
+
+TEST(SimMission, LandsOnATruthSafeSiteOnItsOwnMotionStamps) { LandOnOwnStamps("td_simw_"); }
+
+// The same on a vehicle with an IMU (issue 27): the sim camera samples the
+// flight model's motion at 200 Hz with the tactical grade's errors, and the
+// window fuses it. Every frame pair after the first is tied by the IMU and
+// none disagrees with the GPS/INS: the samples are the motion the frames
+// and the GPS/INS come from, in the body axes and on the clock the window
+// expects (a sign, axis or time error would show as disagreements; before
+// the flight model's attitude had a loop, its stepped bank read as 22 rad/s
+// and 705 of 770 pairs disagreed).
+TEST(SimMission, LandsOnItsOwnMotionStampsWithAnImu) {
+  const YAML::Node r = LandOnOwnStamps("td_simi_", "imu: {enabled: true}\n");
+  ASSERT_TRUE(r && r["imu"]) << "no imu object in the report";
+  const double samples = r["imu"]["samples"].as<double>(), linked = r["imu"]["pairs_linked"].as<double>();
+  const double disagreed = r["imu"]["pairs_disagreed"].as<double>(), gaps = r["imu"]["pairs_gap"].as<double>();
+  const int frames = r["frames"].as<int>();
+  // 200 Hz over the flown frames' span (2 frames/s).
+  EXPECT_GT(samples, 0.9 * 200 * (frames - 1) / 2.0);
+  EXPECT_EQ(r["imu"]["rejected"].as<double>(), 0);
+  EXPECT_GE(linked, 0.9 * (frames - 1));
+  EXPECT_LE(disagreed, 0.02 * frames);
+  EXPECT_EQ(gaps, 0);
+  std::printf("  %.0f IMU samples, %.0f pairs linked, %.0f disagreed, %.0f probation\n", samples, linked, disagreed,
+              r["imu"]["pairs_probation"].as<double>());
 }
 
 }  // namespace

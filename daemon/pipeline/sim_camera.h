@@ -1,7 +1,8 @@
 #pragma once
 // The simulated vehicle's camera as the pipeline's frame source (touchdownd
 // sim mode): frames rendered from the flight-computer simulator's true
-// pose on the mission clock, GPS/INS synthesised between them.
+// pose on the mission clock, GPS/INS (and the world's IMU, when it has one)
+// synthesised between them from the flight model's motion history.
 
 #include <atomic>
 #include <functional>
@@ -16,6 +17,7 @@
 #include "sim/flight_sim.h"
 #include "sim/render_sequence.h"
 #include "sim/gpsins.h"
+#include "sim/imu.h"
 #include "sim/renderer.h"
 #include "sim/world.h"
 
@@ -31,14 +33,17 @@ struct SimWorldFrames {
 
 // The camera of the simulated vehicle: each frame rendered from the vehicle's
 // true pose at the frame time on the mission clock; GPS/INS samples between
-// frames interpolated from the true poses, with the world's GPS/INS noise.
+// frames from the true motion at their times, with the world's GPS/INS
+// errors; with the world's `imu:` enabled, IMU samples at its rate from the
+// same motion (body rate from the attitudes, specific force from the
+// velocities half a sample either side), with its grade's errors.
 class SimCamera final : public FrameSource {
  public:
   SimCamera(const sim::RenderJob& job, const sim::World& world, const sim::FlightComputerSim& fc, Clock* clock, SimWorldFrames frames,
             const std::atomic<bool>& done)
       : job_(job), renderer_(world, job.camera, job.image), fc_(fc), clock_(clock), frames_(frames), done_(done),
         body_from_cam_(sim::JobCamFromBody(job).Inverse()), rng_(job.world.seed + 17),
-        errors_(job.gpsins, job.world.seed + 29) {}
+        errors_(job.gpsins, job.world.seed + 29), imu_errors_(job.imu, job.world.seed + 31) {}
 
   double frame_interval_s() const override { return 1 / job_.frame_rate_hz; }
   StatusOr<std::optional<SourceItem>> Next() override;
@@ -66,9 +71,18 @@ class SimCamera final : public FrameSource {
   void CorruptNext(int n) { corrupt_ += n; }
   void WithholdGpsInsUntil(double t_s) { gpsins_gap_until_ = t_s; }
   int frames_lost_to_stalls() const { return static_cast<int>(stalled_.load()); }
+  // IMU samples delivered (0 without the world's imu:).
+  uint64_t imu_samples() const { return imu_samples_.load(); }
 
  private:
-  Rigid3d BodyPose(const sim::FlightComputerSim::Snapshot& s) const;
+  // The true body pose and velocity at t, interpolated in the flight model's
+  // history (held at its ends).
+  struct Motion {
+    Rigid3d world_from_body;
+    Eigen::Vector3d velocity = Eigen::Vector3d::Zero();
+  };
+  Motion MotionAt(const std::vector<sim::FlightComputerSim::Motion>& history, double t) const;
+  ImuSample TrueImuAt(const std::vector<sim::FlightComputerSim::Motion>& history, double t) const;
   // The simulator's GPS/INS model (sim::NoisyGpsIns) on the interpolated true state.
   GpsInsSample Sample(double t, const Rigid3d& world_from_body, const Eigen::Vector3d& velocity);
 
@@ -82,6 +96,9 @@ class SimCamera final : public FrameSource {
   std::mt19937_64 rng_;
   std::normal_distribution<double> n01_{0, 1};
   sim::GpsInsErrors errors_;  // the unit's correlated errors (off by default)
+  sim::ImuErrors imu_errors_;
+  std::atomic<uint64_t> imu_samples_{0};
+  double next_imu_ = -1e300;
   Timestamp start_;
   std::function<bool()> behind_;
   WallClock* pace_clock_ = nullptr;
@@ -89,7 +106,7 @@ class SimCamera final : public FrameSource {
   std::atomic<double> stall_until_{-1}, gpsins_gap_until_{-1};
   std::atomic<int> corrupt_{0};
   int corrupted_ = 0;
-  std::optional<Rigid3d> last_;
+  bool started_ = false;
   double last_t_ = 0, next_gps_ = -1e300;
 };
 
