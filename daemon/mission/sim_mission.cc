@@ -16,6 +16,7 @@
 #include "daemon/mission/monitor_flood.h"
 #include "daemon/mission/mission_support.h"
 #include "daemon/mission/report.h"
+#include "daemon/mission/sim_operator.h"
 #include "daemon/options/world_config.h"
 #include "daemon/pipeline/sim_camera.h"
 #include "map/export.h"
@@ -82,45 +83,6 @@ StatusOr<sim::Grid<uint8_t>> WriteTruth(const sim::RenderJob& job, const sim::Wo
   TD_RETURN_IF_ERROR(sim::WriteGeoTiff(dir + "/safe_mask.tif", mask, wkt, "safe landing site (1) per DESIGN §4"));
   return mask;
 }
-
-// The simulated operator at the flight computer: approves a held site
-// sim.auto_approve_s into the hold (once), or rejects each held site
-// sim.auto_reject_s into its hold so the search goes on (the soak).
-class SimOperator {
- public:
-  // `relay` is how the operator's command reaches the planner: over the seed
-  // link (the flight computer relays the ground station's OPERATOR), or the
-  // monitor's action when the link is MAVLink, which has no OPERATOR.
-  SimOperator(const SimMissionOptions& o, std::function<void(link::OperatorCommand)> relay) : o_(o), relay_(std::move(relay)) {}
-  void Watch(double now, bool holding) {
-    if (!holding) rejected_this_hold_ = false;
-    if (o_.auto_reject_s >= 0 && holding && !rejected_this_hold_) {
-      if (hold_since_ < 0) hold_since_ = now;
-      if (now - hold_since_ >= o_.auto_reject_s) {
-        relay_(link::OperatorCommand::kRejectSite);
-        ++rejections_;
-        rejected_this_hold_ = true;
-        hold_since_ = -1;
-      }
-    }
-    if (o_.auto_approve_s >= 0 && !approved_ && holding) {
-      if (hold_since_ < 0) hold_since_ = now;
-      if (now - hold_since_ >= o_.auto_approve_s) {
-        relay_(link::OperatorCommand::kApproveLanding);
-        LOG(INFO) << "sim: operator approval relayed (sim.auto_approve_s)";
-        approved_ = true;
-      }
-    }
-  }
-  int rejections() const { return rejections_; }
-
- private:
-  const SimMissionOptions& o_;
-  std::function<void(link::OperatorCommand)> relay_;
-  double hold_since_ = -1;
-  bool approved_ = false, rejected_this_hold_ = false;
-  int rejections_ = 0;
-};
 
 // The mission's world: the job, the built world, and its safe mask (the
 // truth rasters written to OUT/truth/ first, as a sequence's truth/ holds them).
@@ -288,7 +250,7 @@ class SimRig {
   // save the map. Returns the run's status; *out and *log what happened.
   Status Fly(SimOutcome* out, MissionLog** log_out) {
     const double t_start = clock_.Now().seconds();
-    SimOperator op(o_, [this](link::OperatorCommand c) {
+    SimOperator op(o_.auto_approve_s, o_.auto_reject_s, [this](link::OperatorCommand c) {
       if (o_.planner.protocol == link::Protocol::kMavlink) (void)stage_.InjectOperator(c);
       else fc_.RelayOperator(c);
     });
