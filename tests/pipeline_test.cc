@@ -10,6 +10,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -95,6 +96,59 @@ TEST_F(PipelineTest, ReplayWithTruthPosesReproducesEvalLanding) {
                         "obstacle_kernel_m", "obstacle_unresolved_fraction"}) {
     EXPECT_TRUE(c[0][k].IsDefined()) << k;
   }
+}
+
+// The truth figures judge the map's shape on the registered map too (issue
+// 27: own stamps carry the GPS/INS's absolute bias, metres that wander). The
+// truth poses moved by (1.5, -1.0, 0.4) m move the whole map and nothing
+// else; the registration finds the move (within 0.1 m: a quarter of a
+// 0.36 m pixel), and the registered figures are the unmoved map's.
+TEST_F(PipelineTest, TheTruthFiguresRegisterAShiftedMap) {
+  std::ifstream in(Seq() + "/truth/poses.tum");
+  std::ofstream out(Out("shifted.tum"));
+  out.precision(12);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream f(line);
+    double v[8];
+    for (double& x : v) f >> x;
+    out << v[0] << " " << v[1] + 1.5 << " " << v[2] - 1.0 << " " << v[3] + 0.4 << " " << v[4] << " " << v[5] << " " << v[6] << " "
+        << v[7] << "\n";
+  }
+  out.close();
+  EvalLandingOptions e;
+  e.sequence_dir = Seq();
+  e.frames_per_reference = 20;
+  e.reference_stride = 10;
+  e.landing.min_fine_known_fraction = 0;
+  e.out_dir = Out("eval_landing_unshifted");
+  ASSERT_TRUE(RunEvalLanding(e, {}).ok());
+  e.out_dir = Out("eval_landing_shifted");
+  e.poses = Out("shifted.tum");
+  ASSERT_TRUE(RunEvalLanding(e, {}).ok());
+  const YAML::Node a = YAML::LoadFile(Out("eval_landing_unshifted") + "/report.json");
+  const YAML::Node b = YAML::LoadFile(Out("eval_landing_shifted") + "/report.json");
+  const YAML::Node ra = a["registered"], rb = b["registered"];
+  ASSERT_TRUE(ra && rb);
+  EXPECT_NEAR(ra["shift_east_m"].as<double>(), 0, 0.1);
+  EXPECT_NEAR(ra["shift_north_m"].as<double>(), 0, 0.1);
+  EXPECT_NEAR(rb["shift_east_m"].as<double>(), -1.5, 0.1);
+  EXPECT_NEAR(rb["shift_north_m"].as<double>(), 1.0, 0.1);
+  EXPECT_NEAR(rb["offset_m"].as<double>() - ra["offset_m"].as<double>(), 0.4, 0.03);
+  EXPECT_NEAR(rb["elev_rmse_m"].as<double>(), ra["elev_rmse_m"].as<double>(), 0.1 * ra["elev_rmse_m"].as<double>());
+  EXPECT_GT(rb["elev_rmse_unshifted_m"].as<double>(), 1.5 * rb["elev_rmse_m"].as<double>());
+  // The moved map's sites are other squares of ground (the block grid
+  // stays), so the recall agrees as two samplings of one map do.
+  EXPECT_NEAR(rb["truth_safe_sites"].as<int>(), ra["truth_safe_sites"].as<int>(), 5);
+  EXPECT_NEAR(rb["recall"].as<double>(), ra["recall"].as<double>(), 0.06);
+  EXPECT_EQ(rb["false_safe"].as<int>(), ra["false_safe"].as<int>());
+  std::printf("unmoved map registered at (%.2f, %.2f) +- %.2f m\n", ra["shift_east_m"].as<double>(), ra["shift_north_m"].as<double>(),
+              ra["shift_sigma_m"].as<double>());
+  std::printf("registered: shift (%.2f, %.2f) m, offset %+.2f m; elevation RMSE %.3f m registered, %.3f m after the offset alone "
+              "(unmoved map %.3f); recall %.3f (unmoved map %.3f)\n",
+              rb["shift_east_m"].as<double>(), rb["shift_north_m"].as<double>(), rb["offset_m"].as<double>(), rb["elev_rmse_m"].as<double>(),
+              rb["elev_rmse_unshifted_m"].as<double>(), ra["elev_rmse_m"].as<double>(), rb["recall"].as<double>(), ra["recall"].as<double>());
 }
 
 // Issue 25: a corrupt snapshot in the state dir kept the daemon from

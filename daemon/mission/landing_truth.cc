@@ -5,6 +5,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 #include "daemon/options/world_config.h"
 #include "modules/common/stats.h"
@@ -73,7 +77,7 @@ class Truth {
       y1 = std::max(y1, c.y());
     }
     const double* gt = dem_.info().geotransform;
-    const double sp = std::abs(gt[1]), pad = criteria_.site_radius_m + 2 * sp;
+    const double sp = std::abs(gt[1]), pad = criteria_.site_radius_m + 2 * sp + kMaxShiftM;
     const int c0 = std::max(0, static_cast<int>(std::floor((x0 - pad - gt[0]) / sp - 0.5)));
     const int c1 = std::min(dem_.info().width - 1, static_cast<int>(std::ceil((x1 + pad - gt[0]) / sp - 0.5)));
     const int r0 = std::max(0, static_cast<int>(std::floor((gt[3] - (y1 + pad)) / sp - 0.5)));
@@ -90,7 +94,8 @@ class Truth {
   // centres fall between them; on micro-relief a 5 m disc's slope moves by
   // up to 0.6 deg within those 0.7 m, so reading the nearest pixel would
   // judge another disc. nullopt where the grid does not hold the disc (unsafe).
-  std::optional<sim::SiteStats> Site(const Eigen::Vector2d& xy) const {
+  std::optional<sim::SiteStats> Site(const Eigen::Vector2d& map_xy) const {
+    const Eigen::Vector2d xy = map_xy + shift_;
     const double r = criteria_.site_radius_m;
     if (grid_.nx == 0 || xy.x() - r < grid_.x0 || xy.x() + r > grid_.x_max() || xy.y() - r < grid_.y0 || xy.y() + r > grid_.y_max()) {
       return std::nullopt;
@@ -102,7 +107,8 @@ class Truth {
            t->max_residual_m <= criteria_.max_obstacle_m;
   }
   // Any of the (up to four) mask pixels nearest the point unsafe (false_safe_mask_any).
-  bool MaskAnyUnsafe(const Eigen::Vector2d& xy) const {
+  bool MaskAnyUnsafe(const Eigen::Vector2d& map_xy) const {
+    const Eigen::Vector2d xy = map_xy + shift_;
     const Eigen::Vector2d px = mask_.info().PixelOfCrs(xy.x(), xy.y());
     for (double c : {std::floor(px.x() + 1e-9), std::ceil(px.x() - 1e-9)})
       for (double r : {std::floor(px.y() + 1e-9), std::ceil(px.y() - 1e-9)}) {
@@ -112,8 +118,14 @@ class Truth {
     return false;
   }
 
+  // Site() and MaskAnyUnsafe() judge the truth at a map point plus this
+  // (the map's registration against the truth, EstimateRegistration).
+  void SetShift(const Eigen::Vector2d& shift) { shift_ = shift; }
+  static constexpr double kMaxShiftM = 6;  // the registration's search range, per axis
+
  private:
   Truth(sim::GeoRaster dem, sim::GeoRaster mask) : dem_(std::move(dem)), mask_(std::move(mask)) {}
+  Eigen::Vector2d shift_ = Eigen::Vector2d::Zero();
   sim::GeoRaster dem_, mask_;
   sim::SafeMaskOptions criteria_;
   sim::HeightGrid grid_;
@@ -233,8 +245,10 @@ void WriteRecallAndSiteErrors(const map::ElevationMap& m, const map::LandingScor
 // describes its error against the truth's mean over the cell, the figure
 // obstacle heights are read from: pooled (cells, within 1 / 2 sigma, rms of
 // error / sigma, rms error) and by the references fused into the cell.
+// With `shift` and `offset` (a registration): against the truth at the
+// cell's point plus the shift, the offset removed.
 void WriteCellCalibration(const SequenceReader& seq, const map::ElevationMap& m, const map::MapOptions& mo, const Truth& truth,
-                          Json* j) {
+                          Json* j, const Eigen::Vector2d& shift = Eigen::Vector2d::Zero(), double offset = 0) {
   struct Bin {
     double n = 0, in1 = 0, in2 = 0, z2 = 0, e2 = 0;
     void Add(double e, double sg) {
@@ -261,9 +275,9 @@ void WriteCellCalibration(const SequenceReader& seq, const map::ElevationMap& m,
     for (int i = 0; i < L.n * L.n; ++i) {
       const map::MapCell& c = L.cells[i];
       if (c.w < w_min || c.batches == 0) continue;
-      const auto h = truth.AreaMean(org.x() + (i % L.n + 0.5) * cs, org.y() + (i / L.n + 0.5) * cs, cs);
+      const auto h = truth.AreaMean(org.x() + (i % L.n + 0.5) * cs + shift.x(), org.y() + (i / L.n + 0.5) * cs + shift.y(), cs);
       if (!h) continue;
-      const double e = c.z + seq.origin().height_m - *h, sg = map::CellSigma(c);
+      const double e = c.z + seq.origin().height_m - offset - *h, sg = map::CellSigma(c);
       all.Add(e, sg);
       by_batches[std::min<int>(c.batches, kBatchBins) - 1].Add(e, sg);
     }
@@ -279,6 +293,21 @@ void WriteCellCalibration(const SequenceReader& seq, const map::ElevationMap& m,
   j->EndArray().EndObject();
 }
 
+// Calls f(x, y, cell_size, cell) for every known cell of each block's chosen level.
+template <typename F>
+void ForEachChosenCell(const map::ElevationMap& m, const map::MapOptions& mo, F&& f) {
+  const float w_min = m.min_known_weight();
+  for (const map::Block* b : m.Blocks()) {
+    const map::Level& L = b->levels[b->chosen_level];
+    const double cs = mo.cell_size_m[b->chosen_level];
+    const Eigen::Vector2d org = m.BlockOrigin(b->key);
+    for (int i = 0; i < L.n * L.n; ++i) {
+      if (L.cells[i].w < w_min) continue;
+      f(org.x() + (i % L.n + 0.5) * cs, org.y() + (i / L.n + 0.5) * cs, cs, L.cells[i]);
+    }
+  }
+}
+
 // elev_rmse_m (against the truth's mean over each cell), elev_rmse_centre_m
 // (against the height at its centre), elev_offset_m (the mean error) and
 // elev_rmse_offset_m (the RMSE with it removed), elev_median_abs_m, known_cells_compared:
@@ -287,23 +316,15 @@ void WriteElevationErrors(const SequenceReader& seq, const map::ElevationMap& m,
                           Json* j, LandingTruthSummary* summary) {
   std::vector<double> abs_err;
   double sq = 0, sq_centre = 0, sum = 0;
-  const float w_min = m.min_known_weight();
-  for (const map::Block* b : m.Blocks()) {
-    const map::Level& L = b->levels[b->chosen_level];
-    const double cs = mo.cell_size_m[b->chosen_level];
-    const Eigen::Vector2d org = m.BlockOrigin(b->key);
-    for (int i = 0; i < L.n * L.n; ++i) {
-      if (L.cells[i].w < w_min) continue;
-      const double x = org.x() + (i % L.n + 0.5) * cs, y = org.y() + (i / L.n + 0.5) * cs;
-      const auto h = truth.AreaMean(x, y, cs), hc = truth.Height(x, y);
-      if (!h || !hc) continue;
-      const double z = L.cells[i].z + seq.origin().height_m;
-      abs_err.push_back(std::abs(z - *h));
-      sum += z - *h;
-      sq += (z - *h) * (z - *h);
-      sq_centre += (z - *hc) * (z - *hc);
-    }
-  }
+  ForEachChosenCell(m, mo, [&](double x, double y, double cs, const map::MapCell& c) {
+    const auto h = truth.AreaMean(x, y, cs), hc = truth.Height(x, y);
+    if (!h || !hc) return;
+    const double z = c.z + seq.origin().height_m;
+    abs_err.push_back(std::abs(z - *h));
+    sum += z - *h;
+    sq += (z - *h) * (z - *h);
+    sq_centre += (z - *hc) * (z - *hc);
+  });
   std::sort(abs_err.begin(), abs_err.end());
   const double n = static_cast<double>(abs_err.size());
   j->Key("elev_rmse_m").Value(n > 0 ? std::sqrt(sq / n) : NAN);
@@ -393,6 +414,107 @@ void WriteExportErrors(const map::MapRaster& r, const map::MapOptions& mo, doubl
   j->EndObject();
 }
 
+// The map's registration against the truth: the horizontal shift s and the
+// height offset c that best carry the map onto the truth surface,
+// z_map(x) ~ truth(x + s) + c, over the known cells of each block's chosen
+// level (at most ~30000 of them, evenly taken): a 1 m grid search on the
+// robust RMSE (residuals clipped at 2 m about their median), then robust
+// least squares. The own
+// stamps' absolute position is the GPS/INS's, and a receiver's bias wanders
+// by metres (issue 27): the map then holds the right surface a few metres
+// off, and on slopes that reads as height error and, at a slope break, as a
+// wrong site slope. Registered, the figures say how good the map's shape is
+// (the vehicle flies to a site on the same GPS, so what it meets is the
+// shift's change between mapping and landing, not the shift).
+struct Registration {
+  Eigen::Vector2d shift = Eigen::Vector2d::Zero();
+  double offset_m = NAN, rmse_m = NAN, rmse_unshifted_m = NAN;
+  double shift_sigma_m = NAN;  // the larger axis's, from the fit's covariance
+  size_t cells = 0;
+};
+
+Registration EstimateRegistration(const SequenceReader& seq, const map::ElevationMap& m, const map::MapOptions& mo, const Truth& truth) {
+  struct Sample {
+    double x, y, z;
+  };
+  std::vector<Sample> all;
+  ForEachChosenCell(m, mo, [&](double x, double y, double, const map::MapCell& c) { all.push_back({x, y, c.z + seq.origin().height_m}); });
+  Registration r;
+  if (all.empty()) return r;
+  const size_t stride = std::max<size_t>(1, all.size() / 30000);
+  std::vector<Sample> samples;
+  for (size_t i = 0; i < all.size(); i += stride) samples.push_back(all[i]);
+  std::vector<double> e;
+  // Robust RMSE at shift s, and the median residual (the offset).
+  auto cost = [&](const Eigen::Vector2d& sh, double* offset) {
+    e.clear();
+    for (const Sample& p : samples) {
+      const auto h = truth.Height(p.x + sh.x(), p.y + sh.y());
+      if (h) e.push_back(p.z - *h);
+    }
+    if (e.size() < samples.size() / 2 || e.empty()) return std::numeric_limits<double>::infinity();
+    const double med = Median(e);
+    double sq = 0;
+    for (double v : e) sq += std::min(4.0, (v - med) * (v - med));
+    if (offset) *offset = med;
+    return std::sqrt(sq / static_cast<double>(e.size()));
+  };
+  // The basin on a 1 m grid, then Gauss-Newton on (s, c) with Huber weights
+  // (DEM co-registration as Nuth and Kaab 2011 do it, on the residuals'
+  // slope dependence): r = z - h(x + s) - c, d r / d(s, c) = -(h_x, h_y, 1).
+  Eigen::Vector2d best = Eigen::Vector2d::Zero();
+  double best_cost = cost(best, nullptr);
+  r.rmse_unshifted_m = best_cost;
+  for (double dy = -Truth::kMaxShiftM; dy <= Truth::kMaxShiftM + 1e-9; dy += 1.0)
+    for (double dx = -Truth::kMaxShiftM; dx <= Truth::kMaxShiftM + 1e-9; dx += 1.0) {
+      const double c = cost(Eigen::Vector2d(dx, dy), nullptr);
+      if (c < best_cost) {
+        best_cost = c;
+        best = Eigen::Vector2d(dx, dy);
+      }
+    }
+  double offset = 0;
+  cost(best, &offset);
+  constexpr double kStep = 0.25;  // [m] the truth surface's gradient by central differences
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  double sigma = 1;
+  for (int iter = 0; iter < 12; ++iter) {
+    H.setZero();
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    std::vector<double> abs_r;
+    abs_r.reserve(samples.size());
+    for (const Sample& p : samples) {
+      const double x = p.x + best.x(), y = p.y + best.y();
+      const auto h = truth.Height(x, y), hxp = truth.Height(x + kStep, y), hxm = truth.Height(x - kStep, y);
+      const auto hyp = truth.Height(x, y + kStep), hym = truth.Height(x, y - kStep);
+      if (!h || !hxp || !hxm || !hyp || !hym) continue;
+      const double res = p.z - *h - offset;
+      abs_r.push_back(std::abs(res));
+      const double u = std::abs(res) / (2 * sigma), w = u <= 1 ? 1.0 : 1.0 / u;
+      const Eigen::Vector3d J(-(*hxp - *hxm) / (2 * kStep), -(*hyp - *hym) / (2 * kStep), -1);
+      H += w * J * J.transpose();
+      g += w * J * res;
+    }
+    if (abs_r.size() < 10) break;
+    sigma = std::max(1e-3, 1.4826 * Median(abs_r));
+    const Eigen::Vector3d step = -(H + 1e-9 * Eigen::Matrix3d::Identity()).ldlt().solve(g);
+    if (!step.allFinite()) break;
+    best += step.head<2>();
+    offset += step(2);
+    if (best.cwiseAbs().maxCoeff() > Truth::kMaxShiftM) {  // off the searched range: not a registration
+      best = best.cwiseMax(-Truth::kMaxShiftM).cwiseMin(Truth::kMaxShiftM);
+      break;
+    }
+    if (step.head<2>().norm() < 1e-3) break;
+  }
+  const Eigen::Matrix3d cov = sigma * sigma * H.inverse();
+  r.shift_sigma_m = cov.allFinite() ? std::sqrt(std::max(0.0, std::max(cov(0, 0), cov(1, 1)))) : NAN;
+  r.shift = best;
+  r.rmse_m = cost(best, &r.offset_m);
+  r.cells = samples.size();
+  return r;
+}
+
 }  // namespace
 
 Status WriteSiteComparisonsCsv(const std::string& path, const std::vector<SiteComparison>& sites) {
@@ -432,6 +554,27 @@ Status WriteLandingTruthMetrics(const SequenceReader& seq, const map::ElevationM
   WriteRecallAndSiteErrors(m, scorer, lc, *truth, j, summary);
   WriteElevationErrors(seq, m, mo, *truth, j, summary);
   if (exported) WriteExportErrors(*exported, mo, seq.origin().height_m, *truth, j, summary);
+  // The same judged on the registered map (see Registration).
+  const Registration reg = EstimateRegistration(seq, m, mo, *truth);
+  j->Key("registered").BeginObject();
+  j->Key("shift_east_m").Value(reg.shift.x()).Key("shift_north_m").Value(reg.shift.y()).Key("offset_m").Value(reg.offset_m);
+  j->Key("elev_rmse_m").Value(reg.rmse_m).Key("elev_rmse_unshifted_m").Value(reg.rmse_unshifted_m);
+  j->Key("shift_sigma_m").Value(reg.shift_sigma_m).Key("cells").Value(static_cast<double>(reg.cells));
+  truth->SetShift(reg.shift);
+  int reg_resolved_fs = 0, reg_resolved = 0;
+  const int reg_false_safe = WriteFalseSafe(m, scorer, *truth, j, &reg_resolved_fs, &reg_resolved);
+  j->Key("resolved_false_safe").Value(reg_resolved_fs);
+  LandingTruthSummary reg_summary;
+  WriteRecallAndSiteErrors(m, scorer, lc, *truth, j, &reg_summary);
+  if (std::isfinite(reg.offset_m)) WriteCellCalibration(seq, m, mo, *truth, j, reg.shift, reg.offset_m);
+  j->EndObject();
+  if (summary) {
+    summary->registration_shift_m = reg.shift;
+    summary->registered_false_safe = reg_false_safe;
+    summary->registered_truth_safe_sites = reg_summary.truth_safe_sites;
+    summary->registered_truth_safe_found = reg_summary.truth_safe_found;
+    summary->registered_elev_rmse_m = reg.rmse_m;
+  }
   return Status::Ok();
 }
 
