@@ -160,6 +160,10 @@ void FlightModel::SubStep(double h) {
         turn_rate = WrapPi(psi_new - psi) / h;
       }
       vh_new = sp_new * Eigen::Vector2d(std::cos(psi_new), std::sin(psi_new));
+      // Below 1 m/s the new way is taken at once, but the velocity still
+      // changes at no more than the airframe's acceleration (a step would
+      // read on the sim camera's IMU as hundreds of m/s^2).
+      if (sp < 1.0) vh_new = vh_ + ClampNorm(vh_new - vh_, a * h);
       break;
     }
   }

@@ -52,14 +52,16 @@ TEST(FlightModel, FliesASquareThroughEveryVertexWithinLimitsAtConstantAltitude) 
 // 27: the sim camera's IMU reads its rates): around the square's corners the
 // bank and pitch never step (at most the 0.3 s lag's share per 20 ms of a
 // swing from one limit to the other, +-25 degrees of bank), the heading
-// turns at most 60 deg/s, and the turns are still banked.
+// turns at most 60 deg/s, the turns are still banked, and the velocity
+// changes no faster than the airframe accelerates.
 TEST(FlightModel, TheAttitudeFollowsThePathWithoutSteps) {
   FlightModelOptions o;
   FlightModel m(o, Eigen::Vector3d(0, 0, 50), 0, 0);
   const std::vector<Eigen::Vector3d> v = {{80, 0, 50}, {80, 80, 50}, {0, 80, 50}, {0, 0, 50}};
   size_t i = 0;
-  double max_droll = 0, max_dpitch = 0, max_dyaw = 0, max_roll = 0;
+  double max_droll = 0, max_dpitch = 0, max_dyaw = 0, max_roll = 0, max_accel = 0;
   double roll = m.roll(), pitch = m.pitch(), yaw = m.yaw();
+  Eigen::Vector3d vel = m.velocity();
   for (int step = 0; step < 50 * 200 && i < v.size(); ++step) {  // 200 s in 20-ms steps
     const Eigen::Vector3d past = i == 0 ? Eigen::Vector3d(0, 0, 50) : v[i - 1];
     FlightCommand c = Leg(past, v[i], v[std::min(i + 1, v.size() - 1)], 8);
@@ -71,6 +73,8 @@ TEST(FlightModel, TheAttitudeFollowsThePathWithoutSteps) {
     max_dpitch = std::max(max_dpitch, std::abs(m.pitch() - pitch));
     max_dyaw = std::max(max_dyaw, std::abs(std::remainder(m.yaw() - yaw, 2 * M_PI)));
     max_roll = std::max(max_roll, std::abs(m.roll()));
+    max_accel = std::max(max_accel, (m.velocity() - vel).norm() / 0.02);
+    vel = m.velocity();
     roll = m.roll();
     pitch = m.pitch();
     yaw = m.yaw();
@@ -81,8 +85,26 @@ TEST(FlightModel, TheAttitudeFollowsThePathWithoutSteps) {
   EXPECT_LE(max_dpitch, step_share * 2 * std::atan(o.max_accel_mps2 / 9.81) + 1e-9);
   EXPECT_LE(max_dyaw, o.max_yaw_rate_dps * M_PI / 180 * 0.02 + 1e-9);
   EXPECT_GT(max_roll, 5 * M_PI / 180);  // it does bank into the turns
-  std::printf("attitude steps per 20 ms: roll %.3f, pitch %.3f, heading %.3f deg; largest bank %.1f deg\n", max_droll * 180 / M_PI,
-              max_dpitch * 180 / M_PI, max_dyaw * 180 / M_PI, max_roll * 180 / M_PI);
+  // The velocity never steps either: speed and climb change at <= max_accel
+  // each, the direction at <= g tan(max bank).
+  const double g_tan = 9.81 * std::tan(o.max_bank_deg * M_PI / 180);
+  EXPECT_LE(max_accel, std::sqrt(2 * o.max_accel_mps2 * o.max_accel_mps2 + g_tan * g_tan) + 1e-6);
+  // Below 1 m/s the model takes a new direction at once (no bank to turn),
+  // but not a new velocity: sent back the way it came at 0.9 m/s.
+  FlightModel slow(o, Eigen::Vector3d(0, 0, 50), 0, 0);
+  double slow_accel = 0;
+  Eigen::Vector3d slow_v = slow.velocity();
+  for (int step = 0; step < 500; ++step) {
+    const double east = step < 250 ? 100 : -100;
+    slow.SetCommand(Leg(Eigen::Vector3d(0, 0, 50), Eigen::Vector3d(east, 0, 50), Eigen::Vector3d(east, 0, 50), 0.9));
+    slow.Step(0.02);
+    slow_accel = std::max(slow_accel, (slow.velocity() - slow_v).norm() / 0.02);
+    slow_v = slow.velocity();
+  }
+  EXPECT_LT(slow.velocity().x(), -0.5);  // it did turn back
+  EXPECT_LE(slow_accel, o.max_accel_mps2 + 1e-6);
+  std::printf("attitude steps per 20 ms: roll %.3f, pitch %.3f, heading %.3f deg; largest bank %.1f deg, acceleration %.2f m/s^2\n",
+              max_droll * 180 / M_PI, max_dpitch * 180 / M_PI, max_dyaw * 180 / M_PI, max_roll * 180 / M_PI, max_accel);
 }
 
 TEST(FlightModel, CarriesOnTowardsNextWaypointWhenNoNewPacketArrives) {
