@@ -52,6 +52,9 @@ pipeline:
     # A GPS/INS whose velocities are biased: the bias as a state, its prior sigma per axis [m/s]
     # (README "eval motion", "The GPS/INS velocity bias"). 0 = off.
     gps_velocity_bias_sigma_mps: 0.05
+    # An INS whose attitude drifts: the drift as a state, a random walk of this density per axis
+    # [rad/sqrt(s)] (0.6 deg/sqrt(h) = 1.75e-4; README "eval motion", "The INS attitude drift"). 0 = off.
+    gps_attitude_walk_rad_per_sqrt_s: 1.75e-4
     # An IMU (imu.csv in a recording, HIGHRES_IMU over MAVLink) is fused when it is there; set your
     # unit's noise (README "Motion stamping with an IMU"; the defaults are a tactical MEMS unit's).
     imu:

@@ -38,7 +38,7 @@ const char kUsage[] =
     "  eval motion SEQDIR [--method gpsins|iekf|analytic|window|offline|all] [--out DIR] [--window-frames N] [--iterations I]\n"
     "         [--max-landmarks L] [--anchor-sigma-m S] [--anchor-sigma-rad S] [--sparse] [--no-chain] [--analytic-refine] [--rho R]\n"
     "         [--accel-sigma A] [--angular-accel-sigma W] [--max-frames N] [--estimate-time-offset]\n"
-    "         [--gps-bias-sigma-m S] [--gps-velocity-sigma-mps S] [--gps-velocity-bias-sigma-mps S] [--no-imu] [--gps-position-sigma-m S] [--gps-attitude-sigma-rad S] [--iekf-... see README]\n"
+    "         [--gps-bias-sigma-m S] [--gps-velocity-sigma-mps S] [--gps-velocity-bias-sigma-mps S] [--gps-attitude-walk-rad-per-sqrt-s W] [--gps-attitude-bias-sigma-rad S] [--no-imu] [--gps-position-sigma-m S] [--gps-attitude-sigma-rad S] [--iekf-... see README]\n"
     "      Motion stamps by each method against truth; writes DIR/poses_<method>.tum and DIR/report.json.\n"
     "  eval target [--synthetic N] [--seed S] [--out DIR] [--world-views V] [--tau T] [--no-peer] [--save-images]\n"
     "      Landing-target detector ROC on rendered terrain with pasted targets, against OpenCV\n"

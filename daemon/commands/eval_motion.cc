@@ -18,7 +18,8 @@ int EvalMotionCommand(int argc, char** argv) {
                             {"iekf-angular-accel-sigma", true}, {"iekf-mount-sigma-rad", true}, {"iekf-seed-promotion", false},
                             {"iekf-reference-walk-m", true}, {"iekf-reference-walk-rad", true}, {"gps-position-sigma-m", true},
                             {"follow-s", true}, {"estimate-time-offset", false}, {"time-offset-sigma-s", true},
-                            {"gps-bias-sigma-m", true}, {"gps-bias-tau-s", true}, {"no-imu", false}, {"gps-velocity-sigma-mps", true}, {"gps-velocity-bias-sigma-mps", true}});
+                            {"gps-bias-sigma-m", true}, {"gps-bias-tau-s", true}, {"no-imu", false}, {"gps-velocity-sigma-mps", true}, {"gps-velocity-bias-sigma-mps", true},
+                            {"gps-attitude-walk-rad-per-sqrt-s", true}, {"gps-attitude-bias-sigma-rad", true}});
   if (!args.error().empty()) return UsageError(args.error());
   if (args.positional().size() != 1) return UsageError("eval motion needs one SEQDIR");
   EvalMotionOptions o;
@@ -54,7 +55,9 @@ int EvalMotionCommand(int argc, char** argv) {
   if (args.Has("estimate-time-offset")) o.window.estimate_time_offset = true;
   if (!args.Num("time-offset-sigma-s", &o.window.time_offset_sigma_s) || !args.Num("gps-bias-sigma-m", &o.window.gps_bias_sigma_m) ||
       !args.Num("gps-bias-tau-s", &o.window.gps_bias_tau_s) || !args.Num("gps-velocity-sigma-mps", &o.window.gps_velocity_sigma_mps) ||
-      !args.Num("gps-velocity-bias-sigma-mps", &o.window.gps_velocity_bias_sigma_mps)) {
+      !args.Num("gps-velocity-bias-sigma-mps", &o.window.gps_velocity_bias_sigma_mps) ||
+      !args.Num("gps-attitude-walk-rad-per-sqrt-s", &o.window.gps_attitude_walk_rad_per_sqrt_s) ||
+      !args.Num("gps-attitude-bias-sigma-rad", &o.window.gps_attitude_bias_sigma_rad)) {
     return UsageError(args.error());
   }
   if (!args.Int("iekf-features", &o.iekf.max_features) || !args.Int("iekf-iterations", &o.iekf.iterations) ||

@@ -54,6 +54,7 @@ struct MethodRun {
   int chain_followed = 0;                                   // window with an IMU: along the IMU-tied increments
   std::optional<stamping::WindowStamper::ImuCounters> imu;  // window, when the sequence has an IMU
   std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> imu_bias;  // its last gyro / accelerometer bias estimates
+  std::optional<Eigen::Vector3d> attitude_bias;  // its last INS attitude bias estimate
 };
 
 constexpr size_t kSpanFrames = 40;  // an RMFPP reference's frames (pipeline.depth.frames_per_reference)
@@ -205,6 +206,7 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
     run.chain_followed = (*stamper)->chain_followed();
     if (const auto c = (*stamper)->imu_counters(); c && c->accepted + c->rejected > 0) run.imu = c;
     run.imu_bias = (*stamper)->imu_bias();
+    run.attitude_bias = (*stamper)->gps_attitude_bias();
     run.total_ms += std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
     std::vector<StampedPose> tum;
     for (size_t k = 0; k < n; ++k)
@@ -263,6 +265,11 @@ Status RunEvalMotion(const EvalMotionOptions& o, const std::function<void(int, i
         j.Key("accel_bias_mps2").BeginArray().Value(b->second.x()).Value(b->second.y()).Value(b->second.z()).EndArray();
       }
       j.EndObject();
+    }
+    if (const auto& b = runs[r].attitude_bias) {
+      const Eigen::Vector3d d = *b * (180 / M_PI);
+      j.Key("ins_attitude_bias_deg").BeginArray().Value(d.x()).Value(d.y()).Value(d.z()).EndArray();
+      LOG(INFO) << "eval motion: " << runs[r].name << ": INS attitude bias at the end (body axes) " << d.transpose() << " deg";
     }
     if (const auto& to = runs[r].time_offset) {
       j.Key("time_offset_s").Value(to->offset_s).Key("time_offset_sigma_s").Value(to->sigma_s);

@@ -134,6 +134,14 @@ TEST(DaemonConfig, BadKeysAndValuesAreNamed) {
   c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {window: {gps_velocity_sigma_mps: -1}}\n"));
   ASSERT_TRUE(c.ok());
   EXPECT_NE(c->Validate().message().find("gps_velocity_sigma_mps"), std::string::npos) << c->Validate().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {window: {gps_attitude_walk_rad_per_sqrt_s: 1}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("window.gps_attitude_walk_rad_per_sqrt_s must be in [0, 0.1]"), std::string::npos)
+      << c->Validate().message();
+  c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\npipeline: {window: {gps_attitude_bias_sigma_rad: 0}}\n"));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->Validate().message().find("window.gps_attitude_bias_sigma_rad must be in (0, 0.5]"), std::string::npos)
+      << c->Validate().message();
   // Issue 25's config quirks: a second `mode:` was accepted, 010 read as
   // octal 8, frames_per_reference 2000000000 accepted.
   c = LoadDaemonConfig(WriteConfig("mode: replay\ncamera: replay:/x\nmode: flight\n"));

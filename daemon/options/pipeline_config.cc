@@ -23,6 +23,8 @@ void BindPipelineKeys(KeyTable& t, PipelineOptions* o) {
   t.Add("pipeline.window.time_offset_sigma_s", &w.time_offset_sigma_s).Add("pipeline.window.max_time_offset_s", &w.max_time_offset_s);
   t.Add("pipeline.window.gps_bias_sigma_m", &w.gps_bias_sigma_m).Add("pipeline.window.gps_bias_tau_s", &w.gps_bias_tau_s);
   t.Add("pipeline.window.gps_velocity_bias_sigma_mps", &w.gps_velocity_bias_sigma_mps);
+  t.Add("pipeline.window.gps_attitude_walk_rad_per_sqrt_s", &w.gps_attitude_walk_rad_per_sqrt_s)
+      .Add("pipeline.window.gps_attitude_bias_sigma_rad", &w.gps_attitude_bias_sigma_rad);
   auto& ch = w.chain;
   t.Add("pipeline.window.chain.enabled", &ch.enabled).Add("pipeline.window.chain.frames", &ch.frames);
   t.Add("pipeline.window.chain.pairs", &ch.pairs).Add("pipeline.window.chain.pixel_sigma", &ch.pixel_sigma);

@@ -104,6 +104,7 @@ class WindowMethod final : public Stamper {
   Status AddImu(const ImuSample& s) override { return window_.AddImu(s); }
   std::optional<WindowStamper::ImuCounters> imu_counters() const override { return window_.imu_counters(); }
   std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> imu_bias() const override { return window_.imu_bias(); }
+  std::optional<Eigen::Vector3d> gps_attitude_bias() const override { return window_.gps_attitude_bias(); }
   // The frame's GPS/INS prior takes samples within gps_window_s of it.
   double lookahead_s(double) const override { return gps_window_s_; }
   tracking::FeatureTracker::Predictor Predict(double t) override {

@@ -51,6 +51,8 @@ class Stamper {
   virtual std::optional<WindowStamper::ImuCounters> imu_counters() const { return std::nullopt; }
   // Window with an IMU: the newest gyro and accelerometer bias estimates.
   virtual std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> imu_bias() const { return std::nullopt; }
+  // Window with the INS attitude bias a state: its newest estimate (body axes, rad).
+  virtual std::optional<Eigen::Vector3d> gps_attitude_bias() const { return std::nullopt; }
   // How far past a frame's time the GPS/INS must reach before the frame is
   // stamped (the method's fixed delay), given the running frame interval.
   virtual double lookahead_s(double frame_dt_s) const = 0;

@@ -112,6 +112,12 @@ struct BiasPrior {
   }
 };
 
+// The GPS/INS attitude without the INS attitude bias b (body axes): R = meas Exp(-b).
+Eigen::Quaterniond Unbiased(const Eigen::Quaterniond& meas, const double* b) {
+  const Eigen::Vector3d v(-b[0], -b[1], -b[2]);
+  return v.norm() > 0 ? Eigen::Quaterniond(meas * Eigen::AngleAxisd(v.norm(), v.normalized())) : meas;
+}
+
 struct TimedAttitudePrior {
   Eigen::Quaterniond meas_inv, q_cb;
   Eigen::Vector3d w;
@@ -128,6 +134,36 @@ struct TimedAttitudePrior {
     r[1] = s * e.y() * T(inv_sigma);
     r[2] = s * e.z() * T(inv_sigma);
     return true;
+  }
+};
+
+// The attitude prior with the INS attitude bias b a state (body axes: the
+// unit reads R Exp(b)), at the frame time moved by td when td is given.
+struct BiasedAttitudePrior {
+  Eigen::Quaterniond meas_inv, q_cb;
+  Eigen::Vector3d w;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* q, const T* td, const T* b, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> qwc(q);
+    // Exp(td w) and Exp(b), to second order (a few milliradians each).
+    const Vec3<T> h = w.cast<T>() * ((td ? td[0] : T(0)) * T(0.5));
+    const Eigen::Quaternion<T> shift(T(1) - T(0.5) * h.squaredNorm(), h.x(), h.y(), h.z());
+    const Vec3<T> hb(b[0] * T(0.5), b[1] * T(0.5), b[2] * T(0.5));
+    const Eigen::Quaternion<T> drift(T(1) - T(0.5) * hb.squaredNorm(), hb.x(), hb.y(), hb.z());
+    Eigen::Quaternion<T> e = shift * meas_inv.cast<T>() * qwc * q_cb.cast<T>() * drift;
+    const T s = e.w() < T(0) ? T(-2) : T(2);
+    r[0] = s * e.x() * T(inv_sigma);
+    r[1] = s * e.y() * T(inv_sigma);
+    r[2] = s * e.z() * T(inv_sigma);
+    return true;
+  }
+};
+struct UntimedBiasedAttitudePrior {
+  BiasedAttitudePrior f;
+  template <typename T>
+  bool operator()(const T* q, const T* b, T* r) const {
+    return f(q, static_cast<const T*>(nullptr), b, r);
   }
 };
 
@@ -358,6 +394,13 @@ Status WindowOptions::Validate() const {
     return Status::Error("window.gps_bias_sigma_m must be in [0, 100] (0 = no bias state)" + Got(gps_bias_sigma_m));
   }
   if (!(gps_bias_tau_s >= 1 && gps_bias_tau_s <= 1e5)) return Status::Error("window.gps_bias_tau_s must be in [1, 1e5]" + Got(gps_bias_tau_s));
+  if (!(gps_attitude_walk_rad_per_sqrt_s >= 0 && gps_attitude_walk_rad_per_sqrt_s <= 0.1)) {
+    return Status::Error("window.gps_attitude_walk_rad_per_sqrt_s must be in [0, 0.1] (0 = no attitude bias state)" +
+                         Got(gps_attitude_walk_rad_per_sqrt_s));
+  }
+  if (!(gps_attitude_bias_sigma_rad > 0 && gps_attitude_bias_sigma_rad <= 0.5)) {
+    return Status::Error("window.gps_attitude_bias_sigma_rad must be in (0, 0.5]" + Got(gps_attitude_bias_sigma_rad));
+  }
   if (!(gps_velocity_bias_sigma_mps >= 0 && gps_velocity_bias_sigma_mps <= 10)) {
     return Status::Error("window.gps_velocity_bias_sigma_mps must be in [0, 10] (0 = no velocity bias state)" +
                          Got(gps_velocity_bias_sigma_mps));
@@ -396,6 +439,11 @@ std::optional<TimeOffsetEstimate> WindowStamper::time_offset() const {
 std::optional<Eigen::Vector3d> WindowStamper::gps_bias() const {
   if (!estimating_bias() || frames_.empty()) return std::nullopt;
   return Eigen::Vector3d(frames_.back().bias[0], frames_.back().bias[1], frames_.back().bias[2]);
+}
+
+std::optional<Eigen::Vector3d> WindowStamper::gps_attitude_bias() const {
+  if (!estimating_abias()) return std::nullopt;
+  return frames_.empty() ? last_abias_ : Eigen::Vector3d(frames_.back().abias[0], frames_.back().abias[1], frames_.back().abias[2]);
 }
 
 std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> WindowStamper::imu_bias() const {
@@ -687,7 +735,14 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
     }
     const Eigen::Quaterniond meas_inv = f->gps_q.conjugate();
     const double inv_q = 1 / f->gps_q_sigma;
-    if (o_.estimate_time_offset) {
+    if (estimating_abias() && o_.estimate_time_offset) {
+      add(new ceres::AutoDiffCostFunction<BiasedAttitudePrior, 3, 4, 1, 3>(new BiasedAttitudePrior{meas_inv, q_cb, rate[i], inv_q}),
+          false, {f->q, offset_, f->abias});
+    } else if (estimating_abias()) {
+      add(new ceres::AutoDiffCostFunction<UntimedBiasedAttitudePrior, 3, 4, 3>(
+              new UntimedBiasedAttitudePrior{{meas_inv, q_cb, Eigen::Vector3d::Zero(), inv_q}}),
+          false, {f->q, f->abias});
+    } else if (o_.estimate_time_offset) {
       add(new ceres::AutoDiffCostFunction<TimedAttitudePrior, 3, 4, 1>(new TimedAttitudePrior{meas_inv, q_cb, rate[i], inv_q}), false,
           {f->q, offset_});
     } else {
@@ -705,6 +760,20 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
       const double sigma = o_.gps_bias_sigma_m * std::sqrt(std::max(1 - a * a, 1e-12));
       add(new ceres::AutoDiffCostFunction<BiasProcess, 3, 3, 3>(new BiasProcess{a, 1 / sigma}), false,
           {active[i - 1]->bias, active[i]->bias});
+    }
+  }
+  if (estimating_abias() && !active.empty()) {
+    // The attitude bias walks frame to frame; the unit's alignment on the
+    // oldest frame until a marginal prior carries what came before.
+    if (!prior_) {
+      add(new ceres::AutoDiffCostFunction<BiasPrior, 3, 3>(new BiasPrior{1 / o_.gps_attitude_bias_sigma_rad}), false,
+          {active.front()->abias});
+    }
+    for (size_t i = 1; i < active.size(); ++i) {
+      const double dt = std::max(active[i]->t - active[i - 1]->t, 1e-3);
+      add(new ceres::AutoDiffCostFunction<BiasProcess, 3, 3, 3>(
+              new BiasProcess{1, 1 / (o_.gps_attitude_walk_rad_per_sqrt_s * std::sqrt(dt))}),
+          false, {active[i - 1]->abias, active[i]->abias});
     }
   }
   if (estimating_vbias()) {  // zero mean; the marginal prior carries what the frames gone said as well
@@ -822,7 +891,7 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
       for (FrameState* g : active)
         if (g->index == index) f = g;
       if (!f) return;  // cannot happen: a prior only spans frames still in the window
-      double* const by_key[] = {f->q, f->p, nullptr, f->bias, f->v, f->bg, f->ba};
+      double* const by_key[] = {f->q, f->p, nullptr, f->bias, f->v, f->bg, f->ba, f->abias};
       blocks.push_back(by_key[which]);
     }
     add(prior_->NewCost(), false, std::move(blocks));
@@ -864,7 +933,7 @@ void WindowStamper::Solve() {
       if (c.norm() > 3 * std::sqrt(3.0) * sigma + o_.gps_outlier_m) {
         for (FrameState* f : active) {
           if (f->fixed || !f->has_gps) continue;
-          const Rigid3d world_from_cam = Rigid3d(f->gps_q.toRotationMatrix(), f->gps_p) * cam_from_body_.Inverse();
+          const Rigid3d world_from_cam = Rigid3d(Unbiased(f->gps_q, f->abias).toRotationMatrix(), f->gps_p) * cam_from_body_.Inverse();
           Eigen::Map<Eigen::Vector4d>(f->q) = Eigen::Quaterniond(world_from_cam.R).coeffs();
           Eigen::Map<Eigen::Vector3d>(f->p) = world_from_cam.t;
           Eigen::Map<Eigen::Vector3d>(f->bias).setZero();
@@ -888,6 +957,7 @@ void WindowStamper::Solve() {
     problem.AddParameterBlock(f->q, 4, &quat);
     problem.AddParameterBlock(f->p, 3);
     if (estimating_bias()) problem.AddParameterBlock(f->bias, 3);
+    if (estimating_abias()) problem.AddParameterBlock(f->abias, 3);
     if (using_imu_) {
       problem.AddParameterBlock(f->v, 3);
       problem.AddParameterBlock(f->bg, 3);
@@ -972,6 +1042,8 @@ void WindowStamper::Solve() {
   so.minimizer_progress_to_stdout = false;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
+  VLOG(2) << "window: solve to frame " << active.back()->index << ": " << summary.iterations.size() << " iterations, cost "
+          << summary.initial_cost << " -> " << summary.final_cost;
   if (estimating_offset()) {
     if (!(std::abs(offset_[0]) <= o_.max_time_offset_s)) {
       LOG(WARNING) << "window: time offset estimate " << offset_[0] * 1e3 << " ms is beyond +-" << o_.max_time_offset_s * 1e3
@@ -994,6 +1066,7 @@ void WindowStamper::Solve() {
     last_bg_ = Eigen::Map<const Eigen::Vector3d>(active.back()->bg);
     last_ba_ = Eigen::Map<const Eigen::Vector3d>(active.back()->ba);
   }
+  if (estimating_abias()) last_abias_ = Eigen::Map<const Eigen::Vector3d>(active.back()->abias);
   last_solve_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -1014,6 +1087,10 @@ void WindowStamper::Marginalize() {
   if (estimating_bias()) {
     touch.insert(g.bias);
     drop.push_back(g.bias);
+  }
+  if (estimating_abias()) {
+    touch.insert(g.abias);
+    drop.push_back(g.abias);
   }
   if (using_imu_) {
     for (double* b : {g.v, g.bg, g.ba}) {
@@ -1048,8 +1125,8 @@ void WindowStamper::Marginalize() {
       bool found = false;
       for (const FrameState& f : frames_) {
         if (&f == &g) continue;
-        const double* const by_key[] = {f.q, f.p, nullptr, f.bias, f.v, f.bg, f.ba};
-        for (int which = 0; which < 7; ++which) {
+        const double* const by_key[] = {f.q, f.p, nullptr, f.bias, f.v, f.bg, f.ba, f.abias};
+        for (int which = 0; which < 8; ++which) {
           if (b != by_key[which]) continue;
           prior_keys_.emplace_back(f.index, which);
           found = true;
@@ -1135,6 +1212,9 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     const double a = std::exp(-std::max(f.t - frames_.back().t, 0.0) / o_.gps_bias_tau_s);
     for (int i = 0; i < 3; ++i) f.bias[i] = a * frames_.back().bias[i];
   }
+  if (estimating_abias() && !frames_.empty()) std::copy(frames_.back().abias, frames_.back().abias + 3, f.abias);  // the walk's mean
+  const Eigen::Quaterniond gps_q_raw = f.gps_q;
+  f.gps_q = Unbiased(f.gps_q, f.abias);
   const Eigen::Vector3d gps_p_raw = f.gps_p;
   f.gps_p -= Eigen::Map<const Eigen::Vector3d>(f.bias);
   // Initial pose: constant velocity from the last two estimates, else GPS/INS.
@@ -1161,6 +1241,7 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
     f.status = "no GPS/INS yet";
   }
   f.gps_p = gps_p_raw;
+  f.gps_q = gps_q_raw;
   if (using_imu_ && f.estimated) {
     // Velocity from the GPS/INS, the biases carried on; the IMU link from the previous frame.
     const FrameState* prev = frames_.empty() ? nullptr : &frames_.back();
@@ -1183,6 +1264,19 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
         ++imu_counters_.probation;
       } else if (f.imu) {
         ++imu_counters_.linked;
+        // Start from where the IMU carries the previous frame's estimate
+        // (Forster eq. 33): the constant-velocity guess is metres off in a
+        // turn's entry, and held that tightly the window's ten iterations did
+        // not always get back (a 0.2 deg step in a 30 m-radius turn).
+        const Eigen::Vector3d bg(prev->bg[0], prev->bg[1], prev->bg[2]), ba(prev->ba[0], prev->ba[1], prev->ba[2]);
+        const Eigen::Vector3d v0(prev->v[0], prev->v[1], prev->v[2]), g(0, 0, -kGravity);
+        const Rigid3d body0 = Pose(*prev) * cam_from_body_;
+        const double dt = f.imu->dt();
+        const Rigid3d body1(body0.R * f.imu->dR(bg), body0.t + v0 * dt + 0.5 * g * dt * dt + body0.R * f.imu->dp(bg, ba));
+        const Rigid3d cam1 = body1 * cam_from_body_.Inverse();
+        Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(cam1.R).normalized().coeffs();
+        Eigen::Map<Eigen::Vector3d>(f.p) = cam1.t;
+        Eigen::Map<Eigen::Vector3d>(f.v) = v0 + g * dt + body0.R * f.imu->dv(bg, ba);
       } else if (f.imu_disagreed) {
         ++imu_counters_.disagreed;
         imu_probation_ = kImuProbationPairs;

@@ -134,6 +134,15 @@ struct WindowOptions {
   // minutes the GPS positions (their bias bounded, the velocity bias
   // integrating) tell it. 0 = off.
   double gps_velocity_bias_sigma_mps = 0;
+  // The INS attitude's slow drift (issue 27) as a state: a rotation in body
+  // axes per frame (the unit reads R Exp(b)), a random walk from frame to
+  // frame with this density [rad/sqrt(s)], and zero mean with
+  // gps_attitude_bias_sigma_rad on the oldest frame (the unit's alignment),
+  // so that the absolute attitude follows what the IMU, the GPS and the
+  // tracks tell where they tell it, and the INS elsewhere.
+  // gps_attitude_sigma_rad is then the white part. 0 = off.
+  double gps_attitude_walk_rad_per_sqrt_s = 0;
+  double gps_attitude_bias_sigma_rad = 0.002;
   WindowImuOptions imu;
   // Final stamps re-stamped against the frames before them so that they
   // agree over an RMFPP reference's span (ConsistentChain; not in batch).
@@ -207,6 +216,8 @@ class WindowStamper {
   int chain_followed() const { return chain_.followed(); }  // along the IMU-tied increments
   // The newest frame's GPS position bias estimate (ENU); nullopt when not estimated.
   std::optional<Eigen::Vector3d> gps_bias() const;
+  // The newest frame's INS attitude bias estimate (body axes, rad); nullopt when not estimated.
+  std::optional<Eigen::Vector3d> gps_attitude_bias() const;
   // The time offset's current estimate; nullopt when it is not estimated.
   std::optional<TimeOffsetEstimate> time_offset() const;
 
@@ -217,6 +228,7 @@ class WindowStamper {
     double q[4] = {0, 0, 0, 1};  // world_from_cam rotation, Eigen order (x, y, z, w)
     double p[3] = {0, 0, 0};     // camera centre
     double bias[3] = {0, 0, 0};  // GPS position bias (ENU), when gps_bias_sigma_m > 0
+    double abias[3] = {0, 0, 0};  // INS attitude bias (body axes), when gps_attitude_walk_rad_per_sqrt_s > 0
     // With an IMU: body velocity (ENU) and the gyro and accelerometer biases,
     // and the preintegrated IMU from the previous frame (imu_from).
     double v[3] = {0, 0, 0}, bg[3] = {0, 0, 0}, ba[3] = {0, 0, 0};
@@ -298,6 +310,7 @@ class WindowStamper {
   bool offset_held_ = false;
   uint64_t offset_solves_ = 0;
   bool estimating_bias() const { return o_.gps_bias_sigma_m > 0; }
+  bool estimating_abias() const { return o_.gps_attitude_walk_rad_per_sqrt_s > 0; }
   bool estimating_vbias() const { return o_.gps_velocity_bias_sigma_mps > 0 && o_.gps_velocity_sigma_mps > 0; }
   double vbias_[3] = {0, 0, 0};  // the GPS/INS velocity bias (ENU), when estimated
   // IMU samples (bounded like the GPS/INS history); the window carries the
@@ -307,8 +320,10 @@ class WindowStamper {
   ImuCounters imu_counters_;
   int imu_probation_ = 0;
   Eigen::Vector3d last_bg_ = Eigen::Vector3d::Zero(), last_ba_ = Eigen::Vector3d::Zero();  // the newest frame's, kept past Flush
+  Eigen::Vector3d last_abias_ = Eigen::Vector3d::Zero();  // the newest frame's INS attitude bias, kept past Flush
   // What the marginalised frames left: a prior over (frame index, 0 = q / 1 = p / 2 = time offset / 3 = GPS bias /
-  // 4 = velocity / 5 = gyro bias / 6 = accelerometer bias / 8 = GPS/INS velocity bias) blocks.
+  // 4 = velocity / 5 = gyro bias / 6 = accelerometer bias / 7 = INS attitude bias /
+  // 8 = GPS/INS velocity bias) blocks.
   std::optional<MarginalPrior> prior_;
   std::vector<std::pair<uint64_t, int>> prior_keys_;
   double last_solve_ms_ = 0;

@@ -131,7 +131,11 @@ struct TurnImu {
   double cut_after_s = INFINITY;
   double clock_offset_s = 0;
 };
-TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100, const TurnImu& imu = {}, WindowStamper* keep = nullptr) {
+// ins_walk: the GPS/INS attitude also carries a random walk of this density
+// [rad/sqrt(s)] per body axis (the unit reads R Exp(walk)); its value at the
+// end goes to *walk_end.
+TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100, const TurnImu& imu = {}, WindowStamper* keep = nullptr,
+                   double ins_walk = 0, Eigen::Vector3d* walk_end = nullptr) {
   Synthetic s;
   // Weaving: heading psi = A sin(W t) (up to 9 deg/s, the turn reversing
   // every 12 s), banked to the turn, at 8 m/s; the track integrated at 1 ms.
@@ -156,7 +160,8 @@ TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100, co
   WindowStamper& w = keep ? *keep : *own;
   std::normal_distribution<double> n(0, 1);
   double t_gps = 0, t_imu = 0;
-  std::mt19937_64 imu_rng(11);
+  std::mt19937_64 imu_rng(11), walk_rng(13);
+  Eigen::Vector3d walk = Eigen::Vector3d::Zero();
   const double imu_dt = 1 / 200.0;
   TurnResult out;
   for (int k = 0; k < frames; ++k) {
@@ -175,7 +180,8 @@ TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100, co
     for (; t_gps <= t + offset_s + o.gps_window_s; t_gps += 1 / 33.3) {
       Rigid3d wb = world_from_body(t_gps);
       wb.t += 1.0 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
-      const Eigen::Vector3d e = 0.003 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng)) + Eigen::Vector3d(1e-12, 0, 0);
+      if (ins_walk > 0) walk += ins_walk * std::sqrt(1 / 33.3) * Eigen::Vector3d(n(walk_rng), n(walk_rng), n(walk_rng));
+      const Eigen::Vector3d e = 0.003 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng)) + walk + Eigen::Vector3d(1e-12, 0, 0);
       wb.R = wb.R * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix();
       const Eigen::Vector3d v = velocity(t_gps) + 0.05 * Eigen::Vector3d(n(s.rng), n(s.rng), n(s.rng));
       EXPECT_TRUE(w.AddGpsIns(SampleOf(t_gps, wb, v)).ok());
@@ -199,6 +205,7 @@ TurnResult FlyTurn(const WindowOptions& o, double offset_s, int frames = 100, co
   }
   for (auto& r : w.Flush()) out.stamps.push_back(r);
   out.offset = w.time_offset();
+  if (walk_end) *walk_end = walk;
   double se = 0, late = 0;
   int n_late = 0;
   for (const auto& r : out.stamps) {
@@ -299,6 +306,38 @@ TEST(WindowStamper, AnImuHoldsTheRotationAndItsBiasesAreEstimated) {
   EXPECT_LT(with.rre_deg, 0.5 * gps_only.rre_deg);
   EXPECT_LT((bias->first - imu.gyro_bias).norm(), 0.2 * imu.gyro_bias.norm());
   EXPECT_LT((bias->second - imu.accel_bias).norm(), 0.5 * imu.accel_bias.norm());
+  EXPECT_NEAR(with.offset->offset_s, 0.020, 0.001);
+  for (const auto& r : with.stamps) EXPECT_EQ(r.status, "ok") << r.frame_index;
+}
+
+TEST(WindowStamper, TheInsAttitudeDriftAsAStateLeavesTheAbsoluteAttitudeToTheImu) {
+  // The weaving flight with an IMU, its GPS/INS attitude drifting as a random
+  // walk of 0.05 deg/sqrt(s) per axis (5x the realistic preset's 0.6 deg/sqrt(h),
+  // so that 40 s show it: 0.3 deg at the end). Without the state the stamps
+  // follow the drift; with it the IMU's gravity and the turns' accelerations
+  // hold the attitude, and the drift is estimated. Measured: rotation rmse
+  // 0.046 deg against 0.212 without (relative over 10 s 0.008 against 0.114);
+  // the drift to 0.09 deg of its 0.42 (the heading the least: 0.08 deg).
+  WindowOptions o = TurnOptions();
+  const double walk = 5 * 0.6 * M_PI / 180 / 60;  // [rad/sqrt(s)]
+  TurnImu imu;
+  imu.on = true;
+  Eigen::Vector3d truth_end;
+  const TurnResult plain = FlyTurn(o, 0.020, 100, imu, nullptr, walk, &truth_end);
+  o.gps_attitude_walk_rad_per_sqrt_s = walk;
+  WindowStamper w(o, Synthetic().cam, Synthetic().cam_from_body, Frame());
+  const TurnResult with = FlyTurn(o, 0.020, 100, imu, &w, walk);
+  const auto est = w.gps_attitude_bias();
+  ASSERT_TRUE(est.has_value());
+  std::cout << "window with IMU, INS attitude drifting " << truth_end.norm() * 180 / M_PI << " deg by the end: rotation rmse "
+            << with.rot_rmse_deg << " deg with the drift state (" << plain.rot_rmse_deg << " without); drift estimated "
+            << (*est * 180 / M_PI).transpose() << " deg, truth " << (truth_end * 180 / M_PI).transpose() << "; relative over 10 s "
+            << with.rre_deg << " deg (" << plain.rre_deg << ")\n";
+  EXPECT_GT(truth_end.norm() * 180 / M_PI, 0.1) << "the drift is there to be seen";
+  EXPECT_LT(with.rot_rmse_deg, 0.5 * plain.rot_rmse_deg);
+  EXPECT_LT(with.rot_rmse_deg, 0.07);
+  EXPECT_LT(with.rre_deg, 0.25 * plain.rre_deg);
+  EXPECT_LT((*est - truth_end).norm(), 0.35 * truth_end.norm()) << "the drift itself is estimated";
   EXPECT_NEAR(with.offset->offset_s, 0.020, 0.001);
   for (const auto& r : with.stamps) EXPECT_EQ(r.status, "ok") << r.frame_index;
 }
