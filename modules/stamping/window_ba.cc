@@ -118,27 +118,9 @@ Eigen::Quaterniond Unbiased(const Eigen::Quaterniond& meas, const double* b) {
   return v.norm() > 0 ? Eigen::Quaterniond(meas * Eigen::AngleAxisd(v.norm(), v.normalized())) : meas;
 }
 
-struct TimedAttitudePrior {
-  Eigen::Quaterniond meas_inv, q_cb;
-  Eigen::Vector3d w;
-  double inv_sigma;
-  template <typename T>
-  bool operator()(const T* q, const T* td, T* r) const {
-    const Eigen::Map<const Eigen::Quaternion<T>> qwc(q);
-    // Exp(td w), to second order (|td w| is a few milliradians).
-    const Vec3<T> h = w.cast<T>() * (td[0] * T(0.5));
-    const Eigen::Quaternion<T> shift(T(1) - T(0.5) * h.squaredNorm(), h.x(), h.y(), h.z());
-    Eigen::Quaternion<T> e = shift * meas_inv.cast<T>() * qwc * q_cb.cast<T>();
-    const T s = e.w() < T(0) ? T(-2) : T(2);
-    r[0] = s * e.x() * T(inv_sigma);
-    r[1] = s * e.y() * T(inv_sigma);
-    r[2] = s * e.z() * T(inv_sigma);
-    return true;
-  }
-};
-
-// The attitude prior with the INS attitude bias b a state (body axes: the
-// unit reads R Exp(b)), at the frame time moved by td when td is given.
+// The attitude prior at the frame time moved by td (meas Exp(-td w), w the
+// body rate) when td is given, with the INS attitude bias b (body axes: the
+// unit reads R Exp(b)) when b is given.
 struct BiasedAttitudePrior {
   Eigen::Quaterniond meas_inv, q_cb;
   Eigen::Vector3d w;
@@ -149,7 +131,7 @@ struct BiasedAttitudePrior {
     // Exp(td w) and Exp(b), to second order (a few milliradians each).
     const Vec3<T> h = w.cast<T>() * ((td ? td[0] : T(0)) * T(0.5));
     const Eigen::Quaternion<T> shift(T(1) - T(0.5) * h.squaredNorm(), h.x(), h.y(), h.z());
-    const Vec3<T> hb(b[0] * T(0.5), b[1] * T(0.5), b[2] * T(0.5));
+    const Vec3<T> hb = b ? Vec3<T>(b[0] * T(0.5), b[1] * T(0.5), b[2] * T(0.5)) : Vec3<T>::Zero();
     const Eigen::Quaternion<T> drift(T(1) - T(0.5) * hb.squaredNorm(), hb.x(), hb.y(), hb.z());
     Eigen::Quaternion<T> e = shift * meas_inv.cast<T>() * qwc * q_cb.cast<T>() * drift;
     const T s = e.w() < T(0) ? T(-2) : T(2);
@@ -157,6 +139,13 @@ struct BiasedAttitudePrior {
     r[1] = s * e.y() * T(inv_sigma);
     r[2] = s * e.z() * T(inv_sigma);
     return true;
+  }
+};
+struct TimedAttitudePrior {
+  BiasedAttitudePrior f;
+  template <typename T>
+  bool operator()(const T* q, const T* td, T* r) const {
+    return f(q, td, static_cast<const T*>(nullptr), r);
   }
 };
 struct UntimedBiasedAttitudePrior {
@@ -743,7 +732,7 @@ void WindowStamper::BuildFactors(const std::vector<FrameState*>& active, std::ve
               new UntimedBiasedAttitudePrior{{meas_inv, q_cb, Eigen::Vector3d::Zero(), inv_q}}),
           false, {f->q, f->abias});
     } else if (o_.estimate_time_offset) {
-      add(new ceres::AutoDiffCostFunction<TimedAttitudePrior, 3, 4, 1>(new TimedAttitudePrior{meas_inv, q_cb, rate[i], inv_q}), false,
+      add(new ceres::AutoDiffCostFunction<TimedAttitudePrior, 3, 4, 1>(new TimedAttitudePrior{{meas_inv, q_cb, rate[i], inv_q}}), false,
           {f->q, offset_});
     } else {
       add(new ceres::AutoDiffCostFunction<AttitudePrior, 3, 4>(new AttitudePrior{meas_inv, q_cb, inv_q}), false, {f->q});
