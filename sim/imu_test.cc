@@ -48,6 +48,30 @@ TEST(Imu, AConstantRateTurnReadsItsRateAndTheCentripetalForce) {
   }
 }
 
+TEST(Imu, APathNotFlownNorthStartsAndEndsWithoutAHeadingJump) {
+  // Held before the start and after the end, the heading was north: a screw
+  // (starting east) or a line flown at 45 deg read a rate of up to 785 rad/s
+  // there, and the sequence's own reader refused its imu.csv.
+  FlightOptions f;
+  f.speed_mps = 8;
+  f.attitude_wobble_deg = 0;
+  for (const auto& [pattern, heading] : {std::pair{FlightOptions::Pattern::kScrew, 0.0}, {FlightOptions::Pattern::kLine, 45.0}}) {
+    f.pattern = pattern;
+    f.heading_deg = heading;
+    auto tr = Trajectory::Create(f, 120, 20);
+    ASSERT_TRUE(tr.ok()) << tr.status().message();
+    for (double t = -2; t < 22; t += 0.005) {
+      const ImuSample s = TrueImu(*tr, t);
+      // The start's step to 8 m/s smoothed over +-0.25 s is 32 m/s^2; the
+      // screw's bank steps to 4.7 deg at its start (an impulse of ~16 rad/s in one sample).
+      EXPECT_LT(s.gyro_radps.norm(), 20) << static_cast<int>(pattern) << " at " << t;
+      EXPECT_LT(s.accel_mps2.norm(), 50) << static_cast<int>(pattern) << " at " << t;
+    }
+    // The heading held before the start is the path's first.
+    EXPECT_NEAR(tr->At(-1).yaw, tr->At(1).yaw, pattern == FlightOptions::Pattern::kScrew ? 0.15 : 1e-6);
+  }
+}
+
 TEST(Imu, NoiseHasItsDensityAndTheBiasesWalk) {
   const Trajectory line = Flight(FlightOptions::Pattern::kLine);
   ImuOptions o;
