@@ -63,8 +63,8 @@ TEST(Imu, APathNotFlownNorthStartsAndEndsWithoutAHeadingJump) {
     for (double t = -2; t < 22; t += 0.005) {
       const ImuSample s = TrueImu(*tr, t);
       // The start's step to 8 m/s smoothed over +-0.25 s is 32 m/s^2; the
-      // screw's bank steps to 4.7 deg at its start (an impulse of ~16 rad/s in one sample).
-      EXPECT_LT(s.gyro_radps.norm(), 20) << static_cast<int>(pattern) << " at " << t;
+      // screw's bank comes in over those 0.5 s (it stepped to 4.7 deg: ~16 rad/s in one sample).
+      EXPECT_LT(s.gyro_radps.norm(), 1) << static_cast<int>(pattern) << " at " << t;
       EXPECT_LT(s.accel_mps2.norm(), 50) << static_cast<int>(pattern) << " at " << t;
     }
     // The heading held before the start is the path's first.

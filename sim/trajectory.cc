@@ -235,8 +235,7 @@ BodyState Trajectory::At(double t) const {
     st.position = path_.front() + (c2 - 2 * b2 + a2) / (H * H);
     st.velocity = (c1 - 2 * b1 + a1) / (H * H);
   }
-  const Eigen::Vector3d p0 = pos(t - dt), p1 = pos(t + dt), raw = pos(t);
-  const Eigen::Vector2d v0 = (raw - p0).head<2>(), v1 = (p1 - raw).head<2>();
+  const Eigen::Vector3d p0 = pos(t - dt), p1 = pos(t + dt);
   // Heading (yaw from north, clockwise) along the horizontal motion over +-dt.
   const Eigen::Vector3d chord = (p1 - p0) / (2 * dt);
   // Held before the start and after the end, the heading is the path's
@@ -250,14 +249,17 @@ BodyState Trajectory::At(double t) const {
                             : t > 0 && last.norm() > 1e-9 ? last
                                                            : Eigen::Vector2d(0, 1);
   st.yaw = std::atan2(v.x(), v.y());
-  // Coordinated turn: roll = atan(v * yaw_rate / g).
-  double yaw_rate = 0;
-  if (v0.norm() > 1e-6 && v1.norm() > 1e-6) {
-    const double cross = v0.x() * v1.y() - v0.y() * v1.x();
-    yaw_rate = -std::atan2(cross, v0.dot(v1)) / dt;  // clockwise positive
+  // Coordinated turn: roll = atan(a_lateral / g), from the smoothed motion
+  // (continuous: the raw path's chords stepped the bank at a screw's start,
+  // where the vehicle held before it sets off already turning).
+  double lateral = 0;
+  const Eigen::Vector2d vh = st.velocity.head<2>();
+  if (vh.norm() > 0.1) {
+    const Eigen::Vector2d ah = Acceleration(t).head<2>();
+    lateral = -(vh.x() * ah.y() - vh.y() * ah.x()) / vh.norm();  // towards the right of the track: a clockwise turn
   }
   const double w = options_.attitude_wobble_deg * kRadPerDeg;
-  st.roll = std::atan(options_.speed_mps * yaw_rate / kG) + w * std::sin(2 * M_PI * 0.23 * t);
+  st.roll = std::atan(lateral / kG) + w * std::sin(2 * M_PI * 0.23 * t);
   st.pitch = w * std::sin(2 * M_PI * 0.17 * t + 1.0);
   st.world_from_body = Rigid3d(EnuFromNed() * NedFromBody(st.roll, st.pitch, st.yaw), st.position);
   return st;

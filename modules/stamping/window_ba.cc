@@ -1035,7 +1035,8 @@ void WindowStamper::Solve() {
           << summary.initial_cost << " -> " << summary.final_cost;
   if (estimating_offset()) {
     if (!(std::abs(offset_[0]) <= o_.max_time_offset_s)) {
-      LOG(WARNING) << "window: time offset estimate " << offset_[0] * 1e3 << " ms is beyond +-" << o_.max_time_offset_s * 1e3
+      LOG(WARNING) << "window: time offset estimate " << offset_[0] * 1e3 << " ms at frame " << active.back()->index << " is beyond +-"
+                   << o_.max_time_offset_s * 1e3
                    << " ms: held at its prior (" << o_.time_offset_prior_s * 1e3 << " ms) from now on";
       offset_[0] = o_.time_offset_prior_s;
       offset_held_ = true;
