@@ -1254,10 +1254,19 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
         ++imu_counters_.probation;
       } else if (f.imu) {
         ++imu_counters_.linked;
+      } else if (f.imu_disagreed) {
+        ++imu_counters_.disagreed;
+        imu_probation_ = kImuProbationPairs;
+      } else {
+        ++imu_counters_.gaps;
+      }
+      if (f.imu && !o_.batch) {
         // Start from where the IMU carries the previous frame's estimate
         // (Forster eq. 33): the constant-velocity guess is metres off in a
         // turn's entry, and held that tightly the window's ten iterations did
-        // not always get back (a 0.2 deg step in a 30 m-radius turn).
+        // not always get back (a 0.2 deg step in a 30 m-radius turn). Not
+        // offline, where every frame starts at its GPS/INS: there the previous
+        // frame is not solved yet, and chaining would dead-reckon the flight.
         const Eigen::Vector3d bg(prev->bg[0], prev->bg[1], prev->bg[2]), ba(prev->ba[0], prev->ba[1], prev->ba[2]);
         const Eigen::Vector3d v0(prev->v[0], prev->v[1], prev->v[2]), g(0, 0, -kGravity);
         const Rigid3d body0 = Pose(*prev) * cam_from_body_;
@@ -1267,11 +1276,6 @@ std::vector<StampResult> WindowStamper::AddFrame(const tracking::TrackedFrame& t
         Eigen::Map<Eigen::Vector4d>(f.q) = Eigen::Quaterniond(cam1.R).normalized().coeffs();
         Eigen::Map<Eigen::Vector3d>(f.p) = cam1.t;
         Eigen::Map<Eigen::Vector3d>(f.v) = v0 + g * dt + body0.R * f.imu->dv(bg, ba);
-      } else if (f.imu_disagreed) {
-        ++imu_counters_.disagreed;
-        imu_probation_ = kImuProbationPairs;
-      } else {
-        ++imu_counters_.gaps;
       }
       LOG_IF(WARNING, !f.imu && imu_counters_.gaps + imu_counters_.disagreed <= 5) << "window: frame " << f.index << ": " << f.imu_note;
     }
