@@ -241,13 +241,13 @@ BodyState Trajectory::At(double t) const {
   // Held before the start and after the end, the heading is the path's
   // there (north was a jump of up to 180 deg at the start of any path not
   // flown north: a screw's IMU read 785 rad/s).
-  const size_t n = path_.size();
-  const Eigen::Vector2d first = n >= 2 ? Eigen::Vector2d((path_[1] - path_[0]).head<2>()) : Eigen::Vector2d::Zero();
-  const Eigen::Vector2d last = n >= 2 ? Eigen::Vector2d((path_[n - 1] - path_[n - 2]).head<2>()) : Eigen::Vector2d::Zero();
-  const Eigen::Vector2d v = chord.head<2>().norm() > 1e-6 ? Eigen::Vector2d(chord.head<2>())
-                            : t <= 0 && first.norm() > 1e-9 ? first
-                            : t > 0 && last.norm() > 1e-9 ? last
-                                                           : Eigen::Vector2d(0, 1);
+  Eigen::Vector2d v = chord.head<2>();
+  if (v.norm() <= 1e-6) {
+    const size_t n = path_.size();
+    v = n < 2 ? Eigen::Vector2d(0, 1) : t <= 0 ? Eigen::Vector2d((path_[1] - path_[0]).head<2>())
+                                               : Eigen::Vector2d((path_[n - 1] - path_[n - 2]).head<2>());
+    if (v.norm() <= 1e-9) v = Eigen::Vector2d(0, 1);
+  }
   st.yaw = std::atan2(v.x(), v.y());
   // Coordinated turn: roll = atan(a_lateral / g), from the smoothed motion
   // (continuous: the raw path's chords stepped the bank at a screw's start,
